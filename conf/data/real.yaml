@@ -1,0 +1,8 @@
+# Real datasets on disk. Set the roots, e.g.
+#   python -m src.params data=real data.ade20k_root=/datasets/ADEChallengeData2016 \
+#       data.opensurfaces_root=/datasets/opensurfaces data.geomat_root=/datasets/geomat
+source: real
+ade20k_root: ???
+ade20k_layout: sceneparsing
+opensurfaces_root: ???
+geomat_root: ???

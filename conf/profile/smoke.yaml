@@ -1,0 +1,11 @@
+# @package _global_
+# Tiny sizes for the tests: the whole pipeline in seconds.
+profile: smoke
+synthesize:
+  ade20k: {train_images: 10, val_images: 4, height: [48, 64], width: [64, 96]}
+  opensurfaces: {photos: 6, height: [48, 64], width: [64, 96], label_height: 128}
+  geomat: {train_per_class_and_scale: 1, test_per_class_and_scale: 1}
+terrain:
+  height: 32
+  width: 64
+  min_terrain_fraction: 0.05

@@ -1,0 +1,61 @@
+seed: 0
+synthesize:
+  ade20k:
+    train_images: 240
+    val_images: 60
+    height:
+    - 192
+    - 256
+    width:
+    - 256
+    - 384
+  opensurfaces:
+    photos: 150
+    height:
+    - 192
+    - 256
+    width:
+    - 256
+    - 384
+    label_height: 1024
+  geomat:
+    train_per_class_and_scale: 8
+    test_per_class_and_scale: 5
+    scales:
+    - 100
+    - 200
+    - 400
+    - 800
+    patch_size: 100
+    height_std_cm:
+    - 0.05
+    - 3.7
+terrain:
+  mapping: conf/mapping/terrain.yaml
+  path_class: unlabelled
+  min_terrain_fraction: 0.1
+  height: 128
+  width: 256
+  train_fraction: 0.65
+  on_bad_file: skip
+roughness:
+  scales:
+  - 400
+  - 800
+  patch_size: 100
+  neighbours: 9
+  depth_sign: -1.0
+  depth_to_cm: 100.0
+  split_folders:
+    train: train
+    val: test
+  histogram_bins: 37
+  histogram_max_cm: 3.7
+  on_bad_file: skip
+data:
+  source: synthetic
+  ade20k_root: data/raw/ade20k/ADEChallengeData2016
+  ade20k_layout: sceneparsing
+  opensurfaces_root: data/raw/opensurfaces
+  geomat_root: data/raw/geomat
+profile: default

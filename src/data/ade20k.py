@@ -1,0 +1,142 @@
+"""ADE20K on disk (shared/FORMATS.md): the SceneParsing release (ADEChallengeData2016) and the
+full release's `*_seg.png` masks. The study takes most terrain classes from ADE20K (Sec. IV-A.1)."""
+
+from __future__ import annotations
+
+import pickle
+from pathlib import Path
+
+import numpy as np
+import scipy.io
+
+from src.data.images import read_label_png
+from src.data.inventory import AnnotatedImage, require_directory
+from src.errors import DataError
+
+SCENEPARSING_SPLITS = ("training", "validation")
+NUM_SCENEPARSING_CLASSES = 150
+
+
+def read_object_info(path: str | Path) -> dict[int, str]:
+    """objectInfo150.txt -> {index: name}. Columns are tab-separated (Idx Ratio Train Val Name);
+    some index cells carry a stray space, so every cell is stripped."""
+    path = Path(path)
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except OSError as error:
+        raise DataError(path, f"cannot read the class list ({error.strerror})") from error
+    names: dict[int, str] = {}
+    for number, line in enumerate(lines[1:], start=2):
+        if not line.strip():
+            continue
+        cells = [cell.strip() for cell in line.split("\t")]
+        if len(cells) != 5 or not cells[0].isdigit():
+            raise DataError(path, f"line {number} is not 'Idx<TAB>Ratio<TAB>Train<TAB>Val<TAB>Name'")
+        names[int(cells[0])] = cells[4]
+    if sorted(names) != list(range(1, NUM_SCENEPARSING_CLASSES + 1)):
+        raise DataError(path, f"expected class indices 1..{NUM_SCENEPARSING_CLASSES}, found {len(names)} rows")
+    return names
+
+
+def list_sceneparsing(root: str | Path) -> tuple[list[AnnotatedImage], list[DataError]]:
+    """Every `images/<split>/*.jpg` with its `annotations/<split>/<stem>.png`; photos without an
+    annotation (and annotations without a photo) come back as problems, to be counted."""
+    root = require_directory(root, "ADE20K SceneParsing")
+    samples, problems = [], []
+    for split in SCENEPARSING_SPLITS:
+        image_dir, annotation_dir = root / "images" / split, root / "annotations" / split
+        images = {path.stem: path for path in sorted(image_dir.glob("*.jpg"))}
+        annotations = {path.stem: path for path in sorted(annotation_dir.glob("*.png"))}
+        for stem, image_path in images.items():
+            if stem in annotations:
+                samples.append(AnnotatedImage("ade20k", stem, image_path, annotations[stem]))
+            else:
+                problems.append(DataError(image_path, "no annotation PNG for this image"))
+        problems += [DataError(path, "annotation without an image") for stem, path in annotations.items()
+                     if stem not in images]
+    if not samples:
+        raise DataError(root, "no image/annotation pairs under images/{training,validation}")
+    return samples, problems
+
+
+def read_sceneparsing_annotation(path: str | Path, image_shape: tuple[int, int]) -> np.ndarray:
+    """A SceneParsing annotation (uint8, 0 = other, 1..150 classes) of the photo's exact size."""
+    annotation = read_label_png(path, channels=1)
+    if annotation.shape != tuple(image_shape):
+        raise DataError(path, f"annotation is {annotation.shape[1]}x{annotation.shape[0]}, "
+                              f"its image {image_shape[1]}x{image_shape[0]} (the format has them equal)")
+    largest = int(annotation.max())
+    if largest > NUM_SCENEPARSING_CLASSES:
+        raise DataError(path, f"class index {largest} out of range 0..{NUM_SCENEPARSING_CLASSES}")
+    return annotation
+
+
+# --- full release --------------------------------------------------------------------------------
+
+def decode_full_segmentation(seg_rgb: np.ndarray) -> np.ndarray:
+    """Class mask of a full-release `*_seg.png` (RGB): R/10 * 256 + G; 0 = nothing."""
+    red = seg_rgb[..., 0].astype(np.int32)
+    green = seg_rgb[..., 1].astype(np.int32)
+    return (red // 10) * 256 + green
+
+
+class _ArraysOnlyUnpickler(pickle.Unpickler):
+    """Reads index_ade20k.pkl without running code: only NumPy arrays and plain containers load."""
+
+    _ALLOWED = {("numpy", "ndarray"), ("numpy", "dtype"), ("numpy.core.multiarray", "_reconstruct"),
+                ("numpy._core.multiarray", "_reconstruct"), ("numpy.core.multiarray", "scalar"),
+                ("numpy._core.multiarray", "scalar"), ("collections", "OrderedDict")}
+
+    def find_class(self, module: str, name: str):  # noqa: D401 - pickle hook
+        if (module, name) not in self._ALLOWED:
+            raise pickle.UnpicklingError(f"refusing to load {module}.{name}")
+        return super().find_class(module, name)
+
+
+def read_full_object_names(root: str | Path) -> list[str]:
+    """`objectnames` of the full release index: `index_ade20k.pkl` (2021) or `index_ade20k.mat`
+    (2016), found under `root`. Mask value j names `objectnames[j - 1]`."""
+    root = Path(root)
+    pickles, mats = sorted(root.rglob("index_ade20k.pkl")), sorted(root.rglob("index_ade20k.mat"))
+    if pickles:
+        try:
+            with pickles[0].open("rb") as handle:
+                index = _ArraysOnlyUnpickler(handle).load()  # noqa: S301 - restricted to arrays
+        except (pickle.UnpicklingError, EOFError, OSError, ValueError) as error:
+            raise DataError(pickles[0], f"not a readable ADE20K index ({error})") from error
+        return [str(name) for name in index["objectnames"]]
+    if mats:
+        try:
+            index = scipy.io.loadmat(mats[0], squeeze_me=True, struct_as_record=False)["index"]
+        except (KeyError, ValueError, OSError) as error:
+            raise DataError(mats[0], f"not a readable ADE20K index ({error})") from error
+        return [str(name) for name in np.atleast_1d(index.objectnames)]
+    raise DataError(root, "no index_ade20k.pkl or index_ade20k.mat under the full-release root")
+
+
+def list_full_release(root: str | Path) -> tuple[list[AnnotatedImage], list[DataError]]:
+    """Every `<name>.jpg` beside its `<name>_seg.png`, anywhere under `root`."""
+    root = require_directory(root, "ADE20K full release")
+    samples, problems = [], []
+    for image_path in sorted(root.rglob("*.jpg")):
+        seg_path = image_path.with_name(f"{image_path.stem}_seg.png")
+        if seg_path.exists():
+            samples.append(AnnotatedImage("ade20k", image_path.stem, image_path, seg_path))
+        else:
+            problems.append(DataError(image_path, "no _seg.png for this image"))
+    if not samples:
+        raise DataError(root, "no <name>.jpg / <name>_seg.png pairs")
+    return samples, problems
+
+
+def read_full_annotation(path: str | Path, image_shape: tuple[int, int], num_names: int) -> np.ndarray:
+    """A full-release class mask (int32, 0 = nothing, j = objectnames[j-1]) of the photo's size."""
+    mask = decode_full_segmentation(read_label_png(path, channels=3))
+    if mask.shape != tuple(image_shape):
+        raise DataError(path, f"mask is {mask.shape[1]}x{mask.shape[0]}, its image "
+                              f"{image_shape[1]}x{image_shape[0]} (the format has them equal)")
+    largest = int(mask.max())
+    if largest > num_names:
+        raise DataError(path, f"class value {largest} beyond the {num_names} names of the index")
+    return mask
+

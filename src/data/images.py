@@ -1,0 +1,75 @@
+"""Reading and writing image files with OpenCV, with one-line errors that name the file.
+
+Paths go through NumPy buffers (`cv2.imdecode`/`cv2.imencode`), so non-ASCII paths work too.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from src.atomic import write_bytes
+from src.errors import DataError
+
+_JPEG_START, _JPEG_END = b"\xff\xd8", b"\xff\xd9"
+
+
+def _read_bytes(path: Path) -> bytes:
+    try:
+        data = path.read_bytes()
+    except OSError as error:
+        raise DataError(path, f"cannot read file ({error.strerror})") from error
+    if not data:
+        raise DataError(path, "empty file")
+    return data
+
+
+def read_color_image(path: str | Path) -> np.ndarray:
+    """An 8-bit image file as an HxWx3 RGB uint8 array; corrupt or truncated files raise DataError."""
+    path = Path(path)
+    data = _read_bytes(path)
+    if data.startswith(_JPEG_START) and not data.rstrip(b"\x00\r\n ").endswith(_JPEG_END):
+        # libjpeg decodes a truncated JPEG with a grey bottom and only a warning: refuse it here.
+        raise DataError(path, "truncated JPEG (no end-of-image marker)")
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    if image is None:
+        raise DataError(path, "not a readable image (corrupt or unknown format)")
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+def read_label_png(path: str | Path, channels: int) -> np.ndarray:
+    """A label PNG exactly as stored: HxW uint8 for 1 channel, HxWx3 RGB uint8 for 3 channels."""
+    path = Path(path)
+    data = _read_bytes(path)
+    labels = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if labels is None:
+        raise DataError(path, "not a readable PNG (corrupt or truncated)")
+    if labels.dtype != np.uint8:
+        raise DataError(path, f"label PNG must be 8-bit, found {labels.dtype}")
+    found = 1 if labels.ndim == 2 else labels.shape[2]
+    if found != channels:
+        raise DataError(path, f"label PNG must have {channels} channel(s), found {found}")
+    if channels == 3:
+        labels = cv2.cvtColor(labels, cv2.COLOR_BGR2RGB)
+    return labels
+
+
+def _encode(path: Path, image: np.ndarray, extension: str, params: list[int]) -> None:
+    if image.ndim == 3:
+        image = cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
+    ok, buffer = cv2.imencode(extension, image, params)
+    if not ok:
+        raise DataError(path, f"OpenCV could not encode the image as {extension}")
+    write_bytes(path, buffer.tobytes())
+
+
+def write_png(path: str | Path, image: np.ndarray) -> None:
+    """Lossless PNG (RGB or single channel), written atomically."""
+    _encode(Path(path), image, ".png", [cv2.IMWRITE_PNG_COMPRESSION, 3])
+
+
+def write_jpeg(path: str | Path, image: np.ndarray, quality: int = 92) -> None:
+    """RGB JPEG, written atomically."""
+    _encode(Path(path), image, ".jpg", [cv2.IMWRITE_JPEG_QUALITY, quality])
