@@ -1,0 +1,57 @@
+# The pipeline (shared/DESIGN.md). Each stage: its script, the code it runs, the exact params it
+# reads from params.yaml (composed from conf/), and its outputs. `dvc repro` rebuilds what changed.
+stages:
+  synthesize:
+    cmd: python -m stages.synthesize
+    deps:
+      - stages/synthesize.py
+      - src/data/synthetic
+      - src/data/textures.py
+      - src/data/images.py
+      - src/data/resources
+      - src/atomic.py
+    params:
+      - seed
+      - synthesize
+    outs:
+      - data/raw
+
+  build_terrain:
+    cmd: python -m stages.build_terrain
+    deps:
+      - stages/build_terrain.py
+      - src/data/terrain_dataset.py
+      - src/data/ade20k.py
+      - src/data/opensurfaces.py
+      - src/data/labels.py
+      - src/data/weights.py
+      - src/data/images.py
+      - src/data/inventory.py
+      - src/atomic.py
+      - ${terrain.mapping}
+      - ${data.ade20k_root}
+      - ${data.opensurfaces_root}
+    params:
+      - seed
+      - terrain
+      - data.ade20k_root
+      - data.ade20k_layout
+      - data.opensurfaces_root
+    outs:
+      - data/terrain
+
+  build_roughness:
+    cmd: python -m stages.build_roughness
+    deps:
+      - stages/build_roughness.py
+      - src/data/roughness_dataset.py
+      - src/data/roughness.py
+      - src/data/geomat.py
+      - src/data/inventory.py
+      - src/atomic.py
+      - ${data.geomat_root}
+    params:
+      - roughness
+      - data.geomat_root
+    outs:
+      - data/roughness

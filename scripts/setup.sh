@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# Create the virtual environment .venv (or $1) and install the project into it, once.
+# torch is pinned to the CPU wheel (torch==2.13.0) so that no multi-GB CUDA build is pulled.
+set -euo pipefail
+venv="${1:-.venv}"
+stamp="$venv/.installed"
+if [ -f "$stamp" ] && [ "$stamp" -nt pyproject.toml ]; then exit 0; fi
+
+# System libraries: Open3D needs libusb-1.0 (and libgomp) at import time.
+missing=()
+for lib in libusb-1.0.so.0:libusb-1.0-0 libgomp.so.1:libgomp1; do
+  ldconfig -p | grep -q "${lib%%:*}" || missing+=("${lib##*:}")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    echo "setup: installing system packages: ${missing[*]}"
+    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${missing[@]}" >/dev/null
+  else
+    echo "setup: missing system packages, install them first: sudo apt-get install ${missing[*]}" >&2
+    exit 1
+  fi
+fi
+
+python3 -m venv "$venv"
+"$venv/bin/python" -m pip install -q --upgrade pip 2>&1 | grep -v "^WARNING: Location" || true
+# torch first, from the CPU wheel, so the project's torch>= requirement is already met.
+"$venv/bin/pip" install -q torch==2.13.0 2>&1 | grep -v "^WARNING: Location" || true
+"$venv/bin/pip" install -q -e ".[dev]" 2>&1 | grep -v "^WARNING: Location" || true
+"$venv/bin/python" -c "import torch, open3d, cv2, dvc, hydra" || { echo "setup: the install is broken" >&2; exit 1; }
+touch "$stamp"
+echo "setup: $venv ready (torch $("$venv/bin/python" -c 'import torch; print(torch.__version__)'))"

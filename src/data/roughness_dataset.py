@@ -1,0 +1,114 @@
+"""The roughness dataset (Sec. IV-A.2, App. D.2): GeoMat patches at the 400 and 800 scales,
+resized to 100x100, with per-pixel ground-truth roughness in cm and a validity mask."""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+from src.data.geomat import CLASSES, list_patches, read_patch
+from src.data.roughness import roughness_map
+from src.errors import ConfigError, DataError
+
+
+@dataclass(frozen=True)
+class RoughnessSettings:
+    """The `roughness` params: see conf/config.yaml."""
+
+    scales: list[int]
+    patch_size: int
+    neighbours: int
+    depth_sign: float
+    depth_to_cm: float
+    split_folders: dict[str, str]
+    histogram_bins: int
+    histogram_max_cm: float
+    on_bad_file: str
+
+    @classmethod
+    def from_params(cls, roughness: dict) -> RoughnessSettings:
+        settings = cls([int(s) for s in roughness["scales"]], int(roughness["patch_size"]),
+                       int(roughness["neighbours"]), float(roughness["depth_sign"]),
+                       float(roughness["depth_to_cm"]), dict(roughness["split_folders"]),
+                       int(roughness["histogram_bins"]), float(roughness["histogram_max_cm"]),
+                       roughness["on_bad_file"])
+        if settings.neighbours < 3:
+            raise ConfigError("roughness.neighbours", f"{settings.neighbours}: a plane needs k >= 3")
+        if settings.depth_sign not in (1.0, -1.0):
+            raise ConfigError("roughness.depth_sign", f"{settings.depth_sign} must be 1 or -1")
+        if settings.depth_to_cm <= 0 or settings.patch_size < 3:
+            raise ConfigError("roughness.depth_to_cm/patch_size", "must be positive (patch_size >= 3)")
+        if set(settings.split_folders) != {"train", "val"}:
+            raise ConfigError("roughness.split_folders", "must name the folders of train and val")
+        if settings.on_bad_file not in ("skip", "error"):
+            raise ConfigError("roughness.on_bad_file", f"'{settings.on_bad_file}' must be skip or error")
+        return settings
+
+
+def ground_truth(path: Path, settings: RoughnessSettings) -> dict[str, np.ndarray]:
+    """One patch -> image (uint8 HxWx3), roughness (float32 cm, 0 where invalid), valid (bool)."""
+    patch = read_patch(path, settings.depth_sign)
+    depth, image, intrinsics = patch.depth, patch.image, patch.intrinsics.copy()
+    size = settings.patch_size
+    if depth.shape != (size, size):   # resize the crop, scaling the intrinsics with it
+        scale_x, scale_y = size / depth.shape[1], size / depth.shape[0]
+        intrinsics[0] *= scale_x
+        intrinsics[1] *= scale_y
+        depth = cv2.resize(depth, (size, size), interpolation=cv2.INTER_NEAREST)
+        image = cv2.resize(image, (size, size), interpolation=cv2.INTER_AREA)
+    try:
+        roughness = roughness_map(depth, intrinsics, k=settings.neighbours) * settings.depth_to_cm
+    except ValueError as error:
+        raise DataError(path, str(error)) from error
+    valid = np.isfinite(roughness)
+    return {"image": image, "roughness": np.where(valid, roughness, 0.0).astype(np.float32),
+            "valid": valid, "class_index": np.int64(patch.class_index)}
+
+
+def build_roughness_dataset(geomat_root: str, roughness: dict, out_dir: Path) -> dict:
+    """Write `out_dir/{train,val}/<patch>.npz` and return the statistics."""
+    settings = RoughnessSettings.from_params(roughness)
+    files, left_out = list_patches(geomat_root, settings.scales, settings.split_folders)
+    skipped: list[dict] = []
+    values: dict[str, list[np.ndarray]] = {"train": [], "val": []}
+    classes: dict[str, Counter] = {"train": Counter(), "val": Counter()}
+    root = Path(geomat_root)
+    for split, paths in files.items():
+        for path in tqdm(paths, desc=f"build_roughness {split}", leave=False):
+            try:
+                sample = ground_truth(path, settings)
+            except DataError as error:
+                if settings.on_bad_file == "error":
+                    raise
+                skipped.append({"file": error.path, "detail": error.problem})
+                continue
+            name = "_".join(path.relative_to(root).with_suffix("").parts[1:]).replace(" ", "")
+            target = out_dir / split / f"{name}.npz"
+            target.parent.mkdir(parents=True, exist_ok=True)
+            np.savez_compressed(target, **sample)
+            values[split].append(sample["roughness"][sample["valid"]])
+            classes[split][CLASSES[int(sample["class_index"]) - 1]] += 1
+    if not values["train"] or not values["val"]:
+        raise DataError(root, f"no usable patches in train or val ({len(skipped)} skipped)")
+    edges = np.linspace(0.0, settings.histogram_max_cm, settings.histogram_bins + 1)
+    summary = {}
+    for split, chunks in values.items():
+        all_values = np.concatenate(chunks)
+        histogram, _ = np.histogram(np.clip(all_values, 0, settings.histogram_max_cm), bins=edges)
+        summary[split] = {
+            "patches": len(chunks), "valid_pixels": int(all_values.size),
+            "min_cm": float(all_values.min()), "max_cm": float(all_values.max()),
+            "mean_cm": float(all_values.mean()),
+            "percentiles_cm": {str(q): float(np.percentile(all_values, q)) for q in (1, 50, 99)},
+            "histogram": {"edges_cm": edges.round(6).tolist(), "counts": histogram.tolist(),
+                          "above_max": int((all_values > settings.histogram_max_cm).sum())},
+            "patches_by_class": dict(sorted(classes[split].items())),
+        }
+    return {"splits": summary, "scales": settings.scales, "neighbours": settings.neighbours,
+            "patch_size": settings.patch_size, "unit": "cm",
+            "left_out": left_out, "skipped": {"total": len(skipped), "files": skipped}}

@@ -1,0 +1,96 @@
+"""Synthetic GeoMat patches: a rough height field on a tilted plane, seen by a pinhole camera,
+shaded under a directional light so that roughness is visible in the image (Sec. IV-A.2).
+
+Each `.mat` holds Class, Depth (negative, metres: the GeoMat sign convention), Image, Intrinsics
+and Extrinsics, at every crop scale (100/200/400/800, in the file name), in train/ and test/.
+`synthesis.json` beside them records each patch's height-field amplitude, which is not part of
+the format but lets tests check that the roughness ground truth follows it."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import cv2
+import numpy as np
+import scipy.io
+
+from src.atomic import write_bytes, write_json
+from src.data.geomat import CLASSES
+from src.data.textures import render_material, shade_height_field, to_uint8
+
+# GeoMat class -> (texture, relative roughness): smooth cement and metal, coarse gravel and mulch.
+APPEARANCE = {
+    "Asphalt": ("asphalt", 0.5), "Brick": ("brick", 0.6), "Cement - Granular": ("concrete", 0.5),
+    "Cement - Smooth": ("concrete", 0.15), "Concrete - Cast-in-Place": ("concrete", 0.35),
+    "Concrete - Precast": ("concrete", 0.25), "Foliage": ("foliage", 1.0), "Grass": ("grass", 0.8),
+    "Gravel": ("stone", 1.0), "Marble": ("stone", 0.15), "Metal - Grills": ("metal", 0.3),
+    "Paving": ("stone", 0.45), "Soil - Compact": ("earth", 0.4), "Soil - Dirt and Vegetation": ("earth", 0.7),
+    "Soil - Loose": ("sand", 0.6), "Soil - Mulch": ("earth", 0.9), "Stone - Granular": ("stone", 0.8),
+    "Stone - Limestone": ("stone", 0.5), "Wood": ("wood", 0.3),
+}
+FULL_FOCAL_PX = 3000.0       # focal length of the high-resolution photos the crops come from
+MM_PER_CROP_PX = 1.0          # ground footprint of one original pixel
+
+
+def height_field(rng: np.random.Generator, size: int, amplitude_m: float) -> np.ndarray:
+    """Multi-octave value noise with standard deviation `amplitude_m` (metres)."""
+    field = np.zeros((size, size), np.float64)
+    for cells, weight in ((4, 0.6), (10, 0.8), (25, 1.0), (50, 1.0)):
+        coarse = rng.standard_normal((cells, cells))
+        field += cv2.resize(coarse, (size, size), interpolation=cv2.INTER_CUBIC) * weight
+    field -= field.mean()
+    return field * (amplitude_m / max(field.std(), 1e-12))
+
+
+def render_patch(rng: np.random.Generator, class_name: str, scale: int, size: int,
+                 amplitude_cm: float) -> dict[str, np.ndarray]:
+    """The fields of one patch file."""
+    texture, _ = APPEARANCE[class_name]
+    focal = FULL_FOCAL_PX * size / scale                     # the crop is resized to `size`
+    distance = FULL_FOCAL_PX * MM_PER_CROP_PX / 1000.0 * rng.uniform(0.8, 1.25)
+    centre = (size - 1) / 2.0
+    tilt = rng.uniform(-0.4, 0.4, size=2)                     # plane slopes dz/dx, dz/dy
+    v, u = np.mgrid[0:size, 0:size].astype(np.float64)
+    rays_x, rays_y = (u - centre) / focal, (v - centre) / focal
+    plane_depth = distance / (1.0 - tilt[0] * rays_x - tilt[1] * rays_y)
+    bumps = height_field(rng, size, amplitude_cm / 100.0)
+    depth = plane_depth - bumps                               # bumps rise towards the camera
+    if rng.random() < 0.15:                                   # SfM holes: a few invalid pixels
+        holes = rng.random((size, size)) < 0.02
+        depth[holes] = 0.0
+    light = np.array([*rng.uniform(-0.7, 0.7, size=2), 1.0])
+    albedo = render_material(texture, size, size, rng)
+    pixel_m = distance / focal
+    image = to_uint8(shade_height_field(bumps, albedo, light, pixel_size=pixel_m))
+    intrinsics = np.array([[focal, 0.0, centre], [0.0, focal, centre], [0.0, 0.0, 1.0]])
+    angle = rng.uniform(-np.pi, np.pi)
+    rotation = np.array([[np.cos(angle), -np.sin(angle), 0.0], [np.sin(angle), np.cos(angle), 0.0],
+                         [0.0, 0.0, 1.0]])
+    extrinsics = np.hstack([rotation, rng.uniform(-5, 5, size=(3, 1))])
+    return {"Class": np.array([[CLASSES.index(class_name) + 1]], np.float64),
+            "Depth": -depth, "Image": image, "Intrinsics": intrinsics, "Extrinsics": extrinsics}
+
+
+def write_geomat(root: Path, config: dict, seed: int) -> dict:
+    """Write train/ and test/ patches under `root`; returns counts for the stage summary."""
+    per_split = {"train": config["train_per_class_and_scale"], "test": config["test_per_class_and_scale"]}
+    low, high = config["height_std_cm"]
+    amplitudes: dict[str, float] = {}
+    for split, number in per_split.items():
+        for class_number, class_name in enumerate(CLASSES, start=1):
+            _, relative = APPEARANCE[class_name]
+            for scale in config["scales"]:
+                for index in range(number):
+                    rng = np.random.default_rng([seed, 40, split == "test", class_number, scale, index])
+                    amplitude = float(rng.uniform(low, high) * relative)
+                    fields = render_patch(rng, class_name, scale, config["patch_size"], amplitude)
+                    image_id = int(rng.integers(1, 1000))
+                    relative_path = (f"{split}/{class_name}/"
+                                     f"{class_name}_{image_id:03d}_{scale}x{scale}_{index:03d}.mat")
+                    buffer = io.BytesIO()
+                    scipy.io.savemat(buffer, fields, do_compression=True)
+                    write_bytes(root / relative_path, buffer.getvalue())
+                    amplitudes[relative_path] = round(amplitude, 6)
+    write_json(root / "synthesis.json", {"height_std_cm": amplitudes})
+    return {"patches": len(amplitudes)}

@@ -1,0 +1,80 @@
+"""Synthetic indoor scenes written as the OpenSurfaces release: `photos/<id>.jpg`,
+`photos-labels/<id>.png` (R substance, G object name, B scene; 0 unlabelled) rendered
+`label_height` px high whatever the photo size, and `label-substance-colors.csv`."""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from src.atomic import write_text
+from src.data.images import write_jpeg, write_png
+from src.data.synthetic.layout import render_regions, smooth_field
+from src.data.textures import apply_lighting, render_material, to_uint8
+
+# substance id (release ids, 1-based in name order) -> materials it may be drawn with
+WALLS = {27: ["plaster"], 1: ["brick"], 24: ["plaster"], 6: ["concrete"]}
+FLOORS = {43: ["wood"], 44: ["wood"], 34: ["stone"], 6: ["concrete"], 3: ["fabric"]}
+OBJECTS = {22: ["metal"], 43: ["wood"], 44: ["wood"], 45: ["wood"], 9: ["fabric"], 34: ["stone"],
+           29: ["plaster"]}
+OBJECT_WEIGHTS = {22: 6, 43: 2, 44: 1, 45: 1, 9: 1, 34: 1, 29: 1}
+UNLABELLED_SHARE = 0.25   # OpenSurfaces labels are sparse: some surfaces carry no label
+
+
+def substance_names() -> list[str]:
+    text = resources.files("src.data").joinpath("resources/opensurfaces_substances.txt").read_text("utf-8")
+    return text.splitlines()
+
+
+def indoor_layout(rng: np.random.Generator, height: int, width: int, objects: int) -> np.ndarray:
+    """Region 0 wall, 1 floor below a wavy floor line, 2.. rotated boxes (furniture, panels)."""
+    rows = (np.arange(height, dtype=np.float32)[:, None] + 0.5) / height
+    floor_line = rng.uniform(0.35, 0.7) + 0.03 * smooth_field(rng, 1, width, cells=3)
+    regions = np.where(rows < floor_line, 0, 1).astype(np.int32)
+    for index in range(objects):
+        centre = (float(rng.uniform(0.15, 0.85) * width), float(rng.uniform(0.25, 0.9) * height))
+        size = (float(rng.uniform(0.12, 0.4) * width), float(rng.uniform(0.12, 0.4) * height))
+        box = cv2.boxPoints((centre, size, float(rng.uniform(-25, 25))))
+        cv2.fillPoly(regions, [np.round(box).astype(np.int32)], 2 + index)
+    return regions
+
+
+def render_photo(rng: np.random.Generator, height: int, width: int, label_height: int
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """(RGB uint8 photo, RGB uint8 label image of height `label_height`, same aspect ratio)."""
+    label_width = round(label_height * width / height)
+    wall, floor = int(rng.choice(list(WALLS))), int(rng.choice(list(FLOORS)))
+    weights = np.array(list(OBJECT_WEIGHTS.values()), float)
+    objects = rng.choice(list(OBJECT_WEIGHTS), size=int(rng.integers(2, 5)), p=weights / weights.sum())
+    label_regions = indoor_layout(rng, label_height, label_width, len(objects))
+    regions = cv2.resize(label_regions, (width, height), interpolation=cv2.INTER_NEAREST)
+    substances = [wall, floor, *objects.tolist()]
+    materials = [str(rng.choice(WALLS[wall])), str(rng.choice(FLOORS[floor]))]
+    materials += [str(rng.choice(OBJECTS[int(s)])) for s in objects]
+    photo = to_uint8(apply_lighting(render_regions(regions, materials, rng, render_material), rng))
+    labelled = rng.random(len(substances)) >= UNLABELLED_SHARE
+    red = np.where(labelled, substances, 0).astype(np.uint8)
+    green = np.where(labelled, rng.integers(1, 200, len(substances)), 0).astype(np.uint8)
+    blue = np.where(labelled, int(rng.integers(1, 60)), 0).astype(np.uint8)
+    label = np.stack([red[label_regions], green[label_regions], blue[label_regions]], axis=-1)
+    return photo, label
+
+
+def write_opensurfaces(root: Path, config: dict, seed: int) -> dict:
+    """Write the release layout under `root`; returns counts for the stage summary."""
+    names = substance_names()
+    rows = ["substance_id,substance_name,red_color"]
+    rows += [f"{index},{name},{index}" for index, name in enumerate(names, start=1)]
+    write_text(root / "label-substance-colors.csv", "\n".join(rows) + "\n")
+    for index in range(1, config["photos"] + 1):
+        rng = np.random.default_rng([seed, 30, index])
+        height = int(rng.integers(config["height"][0], config["height"][1] + 1))
+        width = int(rng.integers(config["width"][0], config["width"][1] + 1))
+        photo, label = render_photo(rng, height, width, config["label_height"])
+        photo_id = 100000 + index
+        write_jpeg(root / "photos" / f"{photo_id}.jpg", photo)
+        write_png(root / "photos-labels" / f"{photo_id}.png", label)
+    return {"photos": config["photos"]}
