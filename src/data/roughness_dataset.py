@@ -79,7 +79,7 @@ def build_roughness_dataset(geomat_root: str, roughness: dict, out_dir: Path) ->
     classes: dict[str, Counter] = {"train": Counter(), "val": Counter()}
     root = Path(geomat_root)
     for split, paths in files.items():
-        for path in tqdm(paths, desc=f"build_roughness {split}", leave=False):
+        for path in tqdm(paths, desc=f"build_roughness {split}", leave=False, disable=None):
             try:
                 sample = ground_truth(path, settings)
             except DataError as error:

@@ -128,7 +128,7 @@ def build_terrain_dataset(data: dict, terrain: dict, seed: int, out_dir: Path) -
         for problem in source.problems:
             skip(problem, "unpaired file")
         kept[source.name] = []
-        for sample in tqdm(source.samples, desc=f"build_terrain {source.name}", leave=False):
+        for sample in tqdm(source.samples, desc=f"build_terrain {source.name}", leave=False, disable=None):
             try:
                 image = read_color_image(sample.image_path)
                 labels = source.labels(sample, image.shape[:2])

@@ -16,6 +16,12 @@ def smooth_field(rng: np.random.Generator, height: int, width: int, cells: int =
     return cv2.resize(coarse, (width, height), interpolation=cv2.INTER_CUBIC)
 
 
+def smooth_curve(rng: np.random.Generator, length: int, cells: int = 4) -> np.ndarray:
+    """A smooth random 1-D profile in about [-1, 1] over `length` samples, `cells` bumps across."""
+    coarse = rng.uniform(-1.0, 1.0, size=(1, cells)).astype(np.float32)
+    return cv2.resize(coarse, (length, 1), interpolation=cv2.INTER_CUBIC)[0]
+
+
 def warped_voronoi(rng: np.random.Generator, height: int, width: int, seeds: np.ndarray,
                    warp: float = 0.06) -> np.ndarray:
     """Index of the nearest seed (rows of `seeds`, normalised (y, x)) for every pixel, after
@@ -36,8 +42,8 @@ def outdoor_layout(rng: np.random.Generator, height: int, width: int, ground_reg
                              rng.uniform(0.0, 1.0, ground_regions)])
     regions = warped_voronoi(rng, height, width, seeds) + 1
     rows = (np.arange(height, dtype=np.float32)[:, None] + 0.5) / height
-    skyline = horizon + 0.05 * smooth_field(rng, 1, width, cells=3)
-    regions[np.broadcast_to(rows < skyline, regions.shape)] = 0
+    skyline = horizon + 0.05 * smooth_curve(rng, width)
+    regions[rows < skyline[None, :]] = 0
     return regions, ground_regions + 1
 
 

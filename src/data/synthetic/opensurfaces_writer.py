@@ -12,7 +12,7 @@ import numpy as np
 
 from src.atomic import write_text
 from src.data.images import write_jpeg, write_png
-from src.data.synthetic.layout import render_regions, smooth_field
+from src.data.synthetic.layout import render_regions, smooth_curve
 from src.data.textures import apply_lighting, render_material, to_uint8
 
 # substance id (release ids, 1-based in name order) -> materials it may be drawn with
@@ -32,8 +32,8 @@ def substance_names() -> list[str]:
 def indoor_layout(rng: np.random.Generator, height: int, width: int, objects: int) -> np.ndarray:
     """Region 0 wall, 1 floor below a wavy floor line, 2.. rotated boxes (furniture, panels)."""
     rows = (np.arange(height, dtype=np.float32)[:, None] + 0.5) / height
-    floor_line = rng.uniform(0.35, 0.7) + 0.03 * smooth_field(rng, 1, width, cells=3)
-    regions = np.where(rows < floor_line, 0, 1).astype(np.int32)
+    floor_line = rng.uniform(0.35, 0.7) + 0.03 * smooth_curve(rng, width)
+    regions = np.where(rows < floor_line[None, :], 0, 1).astype(np.int32)
     for index in range(objects):
         centre = (float(rng.uniform(0.15, 0.85) * width), float(rng.uniform(0.25, 0.9) * height))
         size = (float(rng.uniform(0.12, 0.4) * width), float(rng.uniform(0.12, 0.4) * height))

@@ -1,0 +1,144 @@
+"""The built datasets: what build_terrain and build_roughness write, checked against the files."""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import scipy.io
+
+from src.data.geomat import read_patch
+from src.data.labels import TERRAIN_LABELS
+from src.data.roughness import roughness_map
+from src.data.roughness_dataset import RoughnessSettings, build_roughness_dataset, ground_truth
+from src.data.terrain_dataset import build_terrain_dataset
+from src.data.weights import median_frequency_weights
+
+REPOSITORY = Path(__file__).resolve().parents[1]
+
+
+def _build_terrain(raw: Path, out: Path, params: dict, seed: int = 0) -> dict:
+    data = {"ade20k_root": str(raw / "ade20k" / "ADEChallengeData2016"), "ade20k_layout": "sceneparsing",
+            "opensurfaces_root": str(raw / "opensurfaces")}
+    terrain = {**params["terrain"], "mapping": str(REPOSITORY / "conf/mapping/terrain.yaml")}
+    out.mkdir(parents=True)
+    return build_terrain_dataset(data, terrain, seed, out)
+
+
+@pytest.fixture(scope="module")
+def terrain(raw_root, smoke_params, tmp_path_factory):
+    out = tmp_path_factory.mktemp("terrain") / "terrain"
+    return out, _build_terrain(raw_root, out, smoke_params)
+
+
+def test_terrain_files_have_the_profile_size_and_table_d1_labels(terrain, smoke_params):
+    out, stats = terrain
+    height, width = smoke_params["terrain"]["height"], smoke_params["terrain"]["width"]
+    for split in ("train", "val"):
+        images = sorted(p.name for p in (out / split / "images").iterdir())
+        assert images == sorted(p.name for p in (out / split / "labels").iterdir())
+        assert len(images) == stats["images"][split] > 0
+        for name in images:
+            image = cv2.imread(str(out / split / "images" / name), cv2.IMREAD_UNCHANGED)
+            labels = cv2.imread(str(out / split / "labels" / name), cv2.IMREAD_UNCHANGED)
+            assert image.shape == (height, width, 3) and labels.shape == (height, width)
+            assert labels.max() <= 6
+
+
+def test_terrain_stats_match_the_written_labels(terrain):
+    out, stats = terrain
+    for split in ("train", "val"):
+        counts = np.zeros(len(TERRAIN_LABELS), np.int64)
+        for path in (out / split / "labels").iterdir():
+            counts += np.bincount(cv2.imread(str(path), cv2.IMREAD_UNCHANGED).ravel(), minlength=7)
+        assert [stats["pixel_counts"][split][name] for name in TERRAIN_LABELS] == counts.tolist()
+    train = [stats["pixel_counts"]["train"][name] for name in TERRAIN_LABELS[:6]]
+    np.testing.assert_allclose([stats["class_weights"][name] for name in TERRAIN_LABELS[:6]],
+                               median_frequency_weights(train))
+
+
+def test_terrain_split_is_65_35_per_source_and_indexed(terrain, smoke_params):
+    out, stats = terrain
+    rows = {split: list(csv.DictReader((out / split / "index.csv").open())) for split in ("train", "val")}
+    for source, counts in stats["images_by_source"].items():
+        in_train = sum(row["sample"].startswith(source) for row in rows["train"])
+        assert in_train == round(smoke_params["terrain"]["train_fraction"] * counts["kept"])
+    assert all(Path(row["source_file"]).exists() for split in rows.values() for row in split)
+    found = sum(c["found"] for c in stats["images_by_source"].values())
+    assert stats["images"]["train"] + stats["images"]["val"] + stats["skipped"]["total"] == found
+
+
+def _tree_digest(root: Path) -> str:
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*")):
+        if path.is_file():
+            digest.update(path.relative_to(root).as_posix().encode() + path.read_bytes())
+    return digest.hexdigest()
+
+
+def test_terrain_build_is_deterministic_and_seeded(raw_root, smoke_params, tmp_path, terrain):
+    _build_terrain(raw_root, tmp_path / "again", smoke_params)
+    assert _tree_digest(tmp_path / "again") == _tree_digest(terrain[0])
+    _build_terrain(raw_root, tmp_path / "other_seed", smoke_params, seed=1)
+    assert _tree_digest(tmp_path / "other_seed") != _tree_digest(terrain[0])
+
+
+def test_terrain_threshold_skips_and_counts(raw_root, smoke_params, tmp_path):
+    strict = {**smoke_params, "terrain": {**smoke_params["terrain"], "min_terrain_fraction": 1.0}}
+    with pytest.raises(Exception, match="no usable images"):
+        _build_terrain(raw_root, tmp_path / "none", strict)
+
+
+@pytest.fixture(scope="module")
+def roughness(raw_root, smoke_params, tmp_path_factory):
+    out = tmp_path_factory.mktemp("roughness") / "roughness"
+    return out, build_roughness_dataset(str(raw_root / "geomat"), smoke_params["roughness"], out)
+
+
+def test_roughness_samples_are_cm_maps_with_a_validity_mask(roughness, raw_root, smoke_params):
+    out, stats = roughness
+    for split in ("train", "val"):
+        files = sorted((out / split).glob("*.npz"))
+        assert len(files) == stats["splits"][split]["patches"] == 19 * 2
+        with np.load(files[0], allow_pickle=False) as sample:
+            assert sample["image"].shape == (100, 100, 3) and sample["image"].dtype == np.uint8
+            assert sample["roughness"].dtype == np.float32 and sample["valid"].dtype == bool
+            assert np.all(sample["roughness"][~sample["valid"]] == 0) and np.all(sample["roughness"] >= 0)
+    # cm = 100 x the depth's metres, the depth made positive
+    patch_file = sorted((raw_root / "geomat" / "train").rglob("*_800x800_*.mat"))[0]
+    patch = read_patch(patch_file, depth_sign=-1.0)
+    sample = ground_truth(patch_file, RoughnessSettings.from_params(smoke_params["roughness"]))
+    expected = roughness_map(patch.depth, patch.intrinsics) * 100.0
+    np.testing.assert_allclose(sample["roughness"][sample["valid"]], expected[np.isfinite(expected)], rtol=1e-6)
+
+
+def test_roughness_stats_histogram_counts_every_valid_pixel(roughness):
+    _, stats = roughness
+    for split in stats["splits"].values():
+        histogram = split["histogram"]
+        assert sum(histogram["counts"]) == split["valid_pixels"]
+        assert len(histogram["edges_cm"]) == len(histogram["counts"]) + 1
+        assert 0 <= split["min_cm"] <= split["percentiles_cm"]["50"] <= split["max_cm"]
+    assert stats["left_out"] == {"scale 100 not kept": 19 * 2, "scale 200 not kept": 19 * 2}  # 19 classes x 2 splits
+
+
+def test_larger_patch_is_resized_with_its_intrinsics(tmp_path, smoke_params):
+    """A 200x200 crop of a plane is resized to 100x100; the plane stays a plane (roughness 0)."""
+    size, focal = 200, 400.0
+    v, u = np.mgrid[0:size, 0:size].astype(float)
+    depth = 2.0 / (1.0 - 0.2 * (u - 99.5) / focal)          # a tilted plane seen by the camera
+    buffer = io.BytesIO()
+    scipy.io.savemat(buffer, {"Class": np.array([[1.0]]), "Depth": -depth,
+                              "Image": np.zeros((size, size, 3), np.uint8),
+                              "Intrinsics": np.array([[focal, 0, 99.5], [0, focal, 99.5], [0, 0, 1]]),
+                              "Extrinsics": np.zeros((3, 4))})
+    path = tmp_path / "Asphalt_001_400x400_000.mat"
+    path.write_bytes(buffer.getvalue())
+    sample = ground_truth(path, RoughnessSettings.from_params(smoke_params["roughness"]))
+    assert sample["roughness"].shape == (100, 100) and sample["valid"].all()
+    assert sample["roughness"].max() < 1e-6
