@@ -9,6 +9,12 @@ stages:
       - src/data/textures.py
       - src/data/images.py
       - src/data/resources
+      - src/data/class_lists.py
+      - src/data/geomat.py
+      - src/data/inventory.py
+      - src/stage.py
+      - src/params.py
+      - src/errors.py
       - src/atomic.py
     params:
       - seed
@@ -27,6 +33,10 @@ stages:
       - src/data/weights.py
       - src/data/images.py
       - src/data/inventory.py
+      - src/data/class_lists.py
+      - src/stage.py
+      - src/params.py
+      - src/errors.py
       - src/atomic.py
       - ${terrain.mapping}
       - ${data.ade20k_root}
@@ -48,6 +58,9 @@ stages:
       - src/data/roughness.py
       - src/data/geomat.py
       - src/data/inventory.py
+      - src/stage.py
+      - src/params.py
+      - src/errors.py
       - src/atomic.py
       - ${data.geomat_root}
     params:

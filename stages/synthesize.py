@@ -19,6 +19,8 @@ def synthesize(params: dict) -> None:
         ade = write_ade20k(staging / "ade20k" / "ADEChallengeData2016", config["ade20k"], seed)
         surfaces = write_opensurfaces(staging / "opensurfaces", config["opensurfaces"], seed)
         patches = write_geomat(staging / "geomat", config["geomat"], seed)
+    if params["data"]["source"] != "synthetic":
+        print("synthesize: data.source is real, so the stages below read your roots, not this data")
     print(f"synthesize: wrote {OUTPUT}/ade20k ({ade['images']} images), {OUTPUT}/opensurfaces "
           f"({surfaces['photos']} photos), {OUTPUT}/geomat ({patches['patches']} patches)")
 

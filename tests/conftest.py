@@ -37,3 +37,21 @@ def raw_copy(tmp_path, raw_root) -> Path:
     target = tmp_path / "raw"
     shutil.copytree(raw_root, target)
     return target
+
+
+@pytest.fixture
+def build_terrain(smoke_params):
+    """build_terrain_dataset on a raw root, with the smoke params and `terrain` overrides."""
+    from src.data.terrain_dataset import build_terrain_dataset
+
+    mapping = str(Path(__file__).resolve().parents[1] / "conf" / "mapping" / "terrain.yaml")
+
+    def build(raw: Path, out: Path, seed: int = 0, layout: str = "sceneparsing", ade_root: Path | None = None,
+              **overrides) -> dict:
+        data = {"ade20k_root": str(ade_root or raw / "ade20k" / "ADEChallengeData2016"), "ade20k_layout": layout,
+                "opensurfaces_root": str(raw / "opensurfaces")}
+        out.mkdir(parents=True)
+        return build_terrain_dataset(data, {**smoke_params["terrain"], "mapping": mapping, **overrides}, seed, out)
+
+    return build
+

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-import hashlib
 import io
 from pathlib import Path
 
@@ -13,27 +12,19 @@ import pytest
 import scipy.io
 
 from src.data.geomat import read_patch
-from src.data.labels import TERRAIN_LABELS
+from src.data.labels import TERRAIN_LABELS, map_ade150
 from src.data.roughness import roughness_map
 from src.data.roughness_dataset import RoughnessSettings, build_roughness_dataset, ground_truth
-from src.data.terrain_dataset import build_terrain_dataset
 from src.data.weights import median_frequency_weights
+from tests.helpers import tree_digest
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 
 
-def _build_terrain(raw: Path, out: Path, params: dict, seed: int = 0) -> dict:
-    data = {"ade20k_root": str(raw / "ade20k" / "ADEChallengeData2016"), "ade20k_layout": "sceneparsing",
-            "opensurfaces_root": str(raw / "opensurfaces")}
-    terrain = {**params["terrain"], "mapping": str(REPOSITORY / "conf/mapping/terrain.yaml")}
-    out.mkdir(parents=True)
-    return build_terrain_dataset(data, terrain, seed, out)
-
-
-@pytest.fixture(scope="module")
-def terrain(raw_root, smoke_params, tmp_path_factory):
-    out = tmp_path_factory.mktemp("terrain") / "terrain"
-    return out, _build_terrain(raw_root, out, smoke_params)
+@pytest.fixture
+def terrain(raw_root, build_terrain, tmp_path):
+    out = tmp_path / "terrain"
+    return out, build_terrain(raw_root, out)
 
 
 def test_terrain_files_have_the_profile_size_and_table_d1_labels(terrain, smoke_params):
@@ -73,25 +64,45 @@ def test_terrain_split_is_65_35_per_source_and_indexed(terrain, smoke_params):
     assert stats["images"]["train"] + stats["images"]["val"] + stats["skipped"]["total"] == found
 
 
-def _tree_digest(root: Path) -> str:
-    digest = hashlib.sha256()
-    for path in sorted(root.rglob("*")):
-        if path.is_file():
-            digest.update(path.relative_to(root).as_posix().encode() + path.read_bytes())
-    return digest.hexdigest()
+def test_terrain_build_is_deterministic_and_seeded(raw_root, build_terrain, tmp_path, terrain):
+    build_terrain(raw_root, tmp_path / "again")
+    assert tree_digest(tmp_path / "again") == tree_digest(terrain[0])
+    build_terrain(raw_root, tmp_path / "other_seed", seed=1)
+    assert tree_digest(tmp_path / "other_seed") != tree_digest(terrain[0])
 
 
-def test_terrain_build_is_deterministic_and_seeded(raw_root, smoke_params, tmp_path, terrain):
-    _build_terrain(raw_root, tmp_path / "again", smoke_params)
-    assert _tree_digest(tmp_path / "again") == _tree_digest(terrain[0])
-    _build_terrain(raw_root, tmp_path / "other_seed", smoke_params, seed=1)
-    assert _tree_digest(tmp_path / "other_seed") != _tree_digest(terrain[0])
+def test_terrain_threshold_counts_what_it_filters(raw_root, build_terrain, tmp_path):
+    """The count of 'too little terrain' equals an independent count over the ADE annotations."""
+    threshold = 0.5
+    expected = 0
+    for path in sorted((raw_root / "ade20k" / "ADEChallengeData2016" / "annotations").rglob("*.png")):
+        labels = map_ade150(cv2.imread(str(path), cv2.IMREAD_UNCHANGED))
+        expected += np.mean(labels < 6) < threshold
+    stats = build_terrain(raw_root, tmp_path / "terrain", min_terrain_fraction=threshold)
+    ade_filtered = [item for item in stats["skipped"]["files"]
+                    if item["reason"] == "too little terrain" and "ADE_" in item["file"]]
+    assert len(ade_filtered) == expected > 0
 
 
-def test_terrain_threshold_skips_and_counts(raw_root, smoke_params, tmp_path):
-    strict = {**smoke_params, "terrain": {**smoke_params["terrain"], "min_terrain_fraction": 1.0}}
-    with pytest.raises(Exception, match="no usable images"):
-        _build_terrain(raw_root, tmp_path / "none", strict)
+def test_resized_labels_only_hold_values_of_the_source(terrain, raw_root):
+    out, _ = terrain
+    for name in ("ADE_train_00000001", "ADE_train_00000002"):
+        written = next((out / split / "labels" / f"ade20k_{name}.png" for split in ("train", "val")
+                        if (out / split / "labels" / f"ade20k_{name}.png").exists()), None)
+        if written is None:
+            continue
+        source = raw_root / "ade20k" / "ADEChallengeData2016" / "annotations" / "training" / f"{name}.png"
+        original = set(np.unique(map_ade150(cv2.imread(str(source), cv2.IMREAD_UNCHANGED))).tolist())
+        assert set(np.unique(cv2.imread(str(written), cv2.IMREAD_UNCHANGED)).tolist()) <= original
+
+
+def test_paths_with_spaces_and_non_ascii_characters(raw_root, build_terrain, tmp_path):
+    import shutil
+
+    raw = tmp_path / "räw dätä"
+    shutil.copytree(raw_root, raw)
+    stats = build_terrain(raw, tmp_path / "tërrain out")
+    assert stats["images"]["train"] > 0 and stats["skipped"]["by_reason"].get("unreadable or invalid file") is None
 
 
 @pytest.fixture(scope="module")
@@ -121,7 +132,7 @@ def test_roughness_stats_histogram_counts_every_valid_pixel(roughness):
     _, stats = roughness
     for split in stats["splits"].values():
         histogram = split["histogram"]
-        assert sum(histogram["counts"]) == split["valid_pixels"]
+        assert sum(histogram["counts"]) + histogram["above_max"] == split["valid_pixels"]
         assert len(histogram["edges_cm"]) == len(histogram["counts"]) + 1
         assert 0 <= split["min_cm"] <= split["percentiles_cm"]["50"] <= split["max_cm"]
     assert stats["left_out"] == {"scale 100 not kept": 19 * 2, "scale 200 not kept": 19 * 2}  # 19 classes x 2 splits

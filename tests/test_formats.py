@@ -2,16 +2,22 @@
 
 from __future__ import annotations
 
-import hashlib
 import io
+import pickle
+import time
 
 import cv2
 import numpy as np
+import pytest
 import scipy.io
 
 from src.data import ade20k, geomat, opensurfaces
 from src.data.images import read_color_image, read_label_png, write_png
 from src.data.synthetic.ade20k_writer import GROUND, OBJECTS, TOP, write_ade20k
+from src.data.synthetic.geomat_writer import write_geomat
+from src.data.synthetic.opensurfaces_writer import write_opensurfaces
+from src.errors import DataError
+from tests.helpers import tree_digest
 
 
 def test_ade20k_sceneparsing_layout(raw_root, smoke_params):
@@ -53,7 +59,6 @@ def test_opensurfaces_labels_are_rendered_at_the_label_height(raw_root, smoke_pa
         resized = opensurfaces.read_substance_labels(sample.annotation_path, photo.shape[:2], substances)
         assert resized.shape == photo.shape[:2]
         assert set(np.unique(resized)) <= set(substances) | {0}
-        assert (label[..., 0] == 0).any() or (label[..., 0] > 0).all()
 
 
 def test_geomat_patches_follow_the_format(raw_root, smoke_params):
@@ -84,16 +89,18 @@ def test_patch_scale_from_file_name():
     assert geomat.patch_scale("Wood_400x800.mat") is None
 
 
-def _digest(root):
-    return hashlib.sha256(b"".join(p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file())).hexdigest()
-
-
-def test_synthesis_is_deterministic(tmp_path, smoke_params):
-    config = smoke_params["synthesize"]
-    write_ade20k(tmp_path / "a", config["ade20k"], seed=3)
-    write_ade20k(tmp_path / "b", config["ade20k"], seed=3)
-    write_ade20k(tmp_path / "c", config["ade20k"], seed=4)
-    assert _digest(tmp_path / "a") == _digest(tmp_path / "b") != _digest(tmp_path / "c")
+@pytest.mark.parametrize("writer, section", [(write_ade20k, "ade20k"), (write_opensurfaces, "opensurfaces"),
+                                             (write_geomat, "geomat")])
+def test_synthesis_is_deterministic(tmp_path, smoke_params, monkeypatch, writer, section):
+    """Same seed, same bytes, whatever the clock says (MAT headers carry a date); another seed differs."""
+    config = smoke_params["synthesize"][section]
+    if section == "geomat":
+        config = {**config, "scales": [400]}
+    writer(tmp_path / "a", config, 3)
+    monkeypatch.setattr(time, "asctime", lambda *args: "Thu Jan  1 00:00:00 1970")
+    writer(tmp_path / "b", config, 3)
+    writer(tmp_path / "c", config, 4)
+    assert tree_digest(tmp_path / "a") == tree_digest(tmp_path / "b") != tree_digest(tmp_path / "c")
 
 
 def test_synthetic_roughness_follows_the_height_field(raw_root):
@@ -113,23 +120,66 @@ def test_synthetic_roughness_follows_the_height_field(raw_root):
     assert np.corrcoef(rank(amplitude), rank(roughness))[0, 1] > 0.8
 
 
-def test_full_release_segmentation_decoding(tmp_path):
-    """Full ADE20K: class = R/10 * 256 + G, named by the index's objectnames (j -> names[j-1])."""
-    root = tmp_path / "ADE20K_2016_07_26"
+def _full_release(root, index: str = "mat", protocol: int = 4):
+    """A two-image ADE20K full release: one scene of 'thing 300' over 'thing 7', one of 'path'."""
     folder = root / "images" / "training" / "u" / "urban"
     folder.mkdir(parents=True)
-    image = np.zeros((4, 6, 3), np.uint8)
-    seg = np.zeros((4, 6, 3), np.uint8)
-    seg[:2, :, 0], seg[:2, :, 1] = 10, 44       # (10/10)*256 + 44 = 300
-    seg[2:, :, 0], seg[2:, :, 1] = 0, 7         # 7
-    cv2.imwrite(str(folder / "ADE_train_00000001.jpg"), image)
-    write_png(folder / "ADE_train_00000001_seg.png", seg)
-    names = np.array([f"thing {i}" for i in range(1, 301)], dtype=object)
-    buffer = io.BytesIO()
-    scipy.io.savemat(buffer, {"index": {"objectnames": names}})
-    (root / "index_ade20k.mat").write_bytes(buffer.getvalue())
+    names = [f"thing {i}" for i in range(1, 301)]
+    for value, name in ((53, "path"), (10, "grass"), (47, "sand"), (35, "rock, stone"), (7, "road, route"),
+                        (12, "sidewalk, pavement")):
+        names[value - 1] = name                          # every class the mapping file names
+    for number, (top, bottom) in enumerate([(300, 7), (53, 10)], start=1):
+        seg = np.zeros((4, 6, 3), np.uint8)
+        for rows, value in ((slice(0, 2), top), (slice(2, 4), bottom)):
+            seg[rows, :, 0], seg[rows, :, 1] = (value // 256) * 10, value % 256
+        cv2.imwrite(str(folder / f"ADE_train_{number:08d}.jpg"), np.zeros((4, 6, 3), np.uint8))
+        write_png(folder / f"ADE_train_{number:08d}_seg.png", seg)
+    if index == "mat":
+        buffer = io.BytesIO()
+        scipy.io.savemat(buffer, {"index": {"objectnames": np.array(names, dtype=object)}})
+        (root / "index_ade20k.mat").write_bytes(buffer.getvalue())
+    else:
+        payload = {"objectnames": names, "filename": np.array(["ADE_train_00000001.jpg"]), "wordnet": np.arange(3)}
+        (root / "index_ade20k.pkl").write_bytes(pickle.dumps(payload, protocol=protocol))
+    return root
+
+
+def test_full_release_segmentation_decoding(tmp_path):
+    """Full ADE20K: class = R/10 * 256 + G, named by the index's objectnames (j -> names[j-1])."""
+    root = _full_release(tmp_path / "ADE20K_2016_07_26")
     samples, problems = ade20k.list_full_release(root)
     object_names = ade20k.read_full_object_names(root)
     mask = ade20k.read_full_annotation(samples[0].annotation_path, (4, 6), len(object_names))
     assert problems == [] and len(object_names) == 300
-    assert mask[0, 0] == 300 and object_names[mask[0, 0] - 1] == "thing 300" and mask[3, 0] == 7
+    assert mask[0, 0] == 300 and object_names[mask[0, 0] - 1] == "thing 300"
+    assert mask[3, 0] == 7 and object_names[6] == "road, route"
+
+
+@pytest.mark.parametrize("protocol", [2, 4, 5])
+def test_full_release_pickle_index_loads_without_running_code(tmp_path, protocol):
+    root = _full_release(tmp_path / "ADE20K_2021_17_01", index="pkl", protocol=protocol)
+    assert ade20k.read_full_object_names(root)[52] == "path"
+
+
+def test_pickle_index_that_would_run_code_is_refused(tmp_path):
+    class Exploit:
+        def __reduce__(self):
+            return (print, ("this must never run",))
+
+    root = tmp_path / "ADE20K_2021_17_01"
+    root.mkdir()
+    (root / "index_ade20k.pkl").write_bytes(pickle.dumps({"objectnames": [Exploit()]}))
+    with pytest.raises(DataError, match="index_ade20k.pkl: not a readable ADE20K index .*refusing"):
+        ade20k.read_full_object_names(root)
+
+
+@pytest.mark.parametrize("path_class, label", [("unlabelled", 6), ("sand", 0), ("road_sidewalk", 4)])
+def test_full_release_through_the_terrain_builder(tmp_path, raw_root, build_terrain, path_class, label):
+    root = _full_release(tmp_path / "ADE20K_2021_17_01", index="pkl")
+    out = tmp_path / "terrain"
+    stats = build_terrain(raw_root, out, layout="full", ade_root=root, path_class=path_class,
+                          min_terrain_fraction=0.0, height=8, width=12)
+    assert stats["images_by_source"]["ade20k"] == {"found": 2, "kept": 2}
+    written = next(out.rglob("labels/ade20k_ADE_train_00000002.png"))
+    labels = cv2.imread(str(written), cv2.IMREAD_UNCHANGED)
+    assert labels[0, 0] == label and labels[-1, 0] == 5    # path on top, grass below

@@ -83,9 +83,11 @@ def decode_full_segmentation(seg_rgb: np.ndarray) -> np.ndarray:
 class _ArraysOnlyUnpickler(pickle.Unpickler):
     """Reads index_ade20k.pkl without running code: only NumPy arrays and plain containers load."""
 
-    _ALLOWED = {("numpy", "ndarray"), ("numpy", "dtype"), ("numpy.core.multiarray", "_reconstruct"),
-                ("numpy._core.multiarray", "_reconstruct"), ("numpy.core.multiarray", "scalar"),
-                ("numpy._core.multiarray", "scalar"), ("collections", "OrderedDict")}
+    _ALLOWED = {("numpy", "ndarray"), ("numpy", "dtype"), ("collections", "OrderedDict"),
+                ("_codecs", "encode")}   # protocol 2 stores array bytes through _codecs.encode
+    _ALLOWED |= {(f"numpy.{core}.{module}", name) for core in ("core", "_core")
+                 for module, name in (("multiarray", "_reconstruct"), ("multiarray", "scalar"),
+                                      ("numeric", "_frombuffer"))}
 
     def find_class(self, module: str, name: str):  # noqa: D401 - pickle hook
         if (module, name) not in self._ALLOWED:
@@ -124,6 +126,8 @@ def list_full_release(root: str | Path) -> tuple[list[AnnotatedImage], list[Data
             samples.append(AnnotatedImage("ade20k", image_path.stem, image_path, seg_path))
         else:
             problems.append(DataError(image_path, "no _seg.png for this image"))
+    problems += [DataError(path, "_seg.png without an image") for path in sorted(root.rglob("*_seg.png"))
+                 if not path.with_name(path.name.removesuffix("_seg.png") + ".jpg").exists()]
     if not samples:
         raise DataError(root, "no <name>.jpg / <name>_seg.png pairs")
     return samples, problems

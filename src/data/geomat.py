@@ -84,11 +84,14 @@ def read_patch(path: str | Path, depth_sign: float = -1.0) -> Patch:
     missing = [name for name in REQUIRED_FIELDS if name not in fields]
     if missing:
         raise DataError(path, f"missing field(s) {', '.join(missing)}")
-    depth = np.asarray(fields["Depth"], dtype=np.float64)
-    image = np.asarray(fields["Image"])
-    intrinsics = np.asarray(fields["Intrinsics"], dtype=np.float64)
-    extrinsics = np.asarray(fields["Extrinsics"], dtype=np.float64)
-    class_index = int(np.asarray(fields["Class"]).ravel()[0])
+    try:
+        depth = np.asarray(fields["Depth"], dtype=np.float64)
+        image = np.asarray(fields["Image"])
+        intrinsics = np.asarray(fields["Intrinsics"], dtype=np.float64)
+        extrinsics = np.asarray(fields["Extrinsics"], dtype=np.float64)
+        class_index = int(np.asarray(fields["Class"]).ravel()[0])
+    except (ValueError, TypeError, IndexError) as error:
+        raise DataError(path, f"a field is not numeric or is empty ({error})") from error
     if depth.ndim != 2:
         raise DataError(path, f"Depth must be 2-D, found shape {depth.shape}")
     if image.shape != (*depth.shape, 3) or image.dtype != np.uint8:

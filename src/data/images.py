@@ -13,7 +13,7 @@ import numpy as np
 from src.atomic import write_bytes
 from src.errors import DataError
 
-_JPEG_START, _JPEG_END = b"\xff\xd8", b"\xff\xd9"
+_JPEG_START, _JPEG_SCAN, _JPEG_END = b"\xff\xd8", b"\xff\xda", b"\xff\xd9"
 
 
 def _read_bytes(path: Path) -> bytes:
@@ -30,9 +30,11 @@ def read_color_image(path: str | Path) -> np.ndarray:
     """An 8-bit image file as an HxWx3 RGB uint8 array; corrupt or truncated files raise DataError."""
     path = Path(path)
     data = _read_bytes(path)
-    if data.startswith(_JPEG_START) and not data.rstrip(b"\x00\r\n ").endswith(_JPEG_END):
+    if data.startswith(_JPEG_START) and data.rfind(_JPEG_END) < data.rfind(_JPEG_SCAN):
         # libjpeg decodes a truncated JPEG with a grey bottom and only a warning: refuse it here.
-        raise DataError(path, "truncated JPEG (no end-of-image marker)")
+        # The end-of-image marker must follow the last scan (bytes after it are allowed; 0xFF in
+        # coded data is byte-stuffed, so the marker cannot occur inside a scan).
+        raise DataError(path, "truncated JPEG (no end-of-image marker after the last scan)")
     image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
     if image is None:
         raise DataError(path, "not a readable image (corrupt or unknown format)")

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from src.data.class_lists import ade20k_150_names, opensurfaces_substances
 from src.errors import DataError
 
 TERRAIN_LABELS = ("sand", "wood", "stone", "metal", "road_sidewalk", "grass", "unlabelled")
@@ -19,9 +20,8 @@ UNLABELLED = TERRAIN_LABELS.index("unlabelled")
 NUM_TERRAIN_CLASSES = UNLABELLED          # the six classes a network predicts
 ADE_PATH_CLASS = "path"                   # ADE "path": sand or road, decided by terrain.path_class
 
-_REPOSITORY = Path(__file__).resolve().parents[2]
-DEFAULT_MAPPING = _REPOSITORY / "conf" / "mapping" / "terrain.yaml"
-_RESOURCES = Path(__file__).resolve().parent / "resources"
+DEFAULT_MAPPING = Path(__file__).resolve().parents[2] / "conf" / "mapping" / "terrain.yaml"
+PATH_CLASSES = ("unlabelled", "sand", "road_sidewalk")
 
 
 def load_mapping(path: str | Path) -> dict[str, dict[str, str]]:
@@ -57,14 +57,17 @@ def lookup_table(class_names: dict[int, str], class_to_label: dict[str, str], ma
     return table
 
 
+def with_path_class(entries: dict[str, str], path_class: str) -> dict[str, str]:
+    """A mapping section with ADE "path" set to `path_class` (sand and road share that class)."""
+    if path_class not in PATH_CLASSES:
+        raise ValueError(f"path class '{path_class}' must be one of {', '.join(PATH_CLASSES)}")
+    return {**entries, ADE_PATH_CLASS: path_class}
+
+
 def ade150_table(object_info: dict[int, str], mapping: dict[str, dict[str, str]],
                  mapping_path: str | Path, path_class: str = "unlabelled") -> np.ndarray:
     """Lookup table for SceneParsing annotations (0..150), with ADE "path" -> `path_class`."""
-    if path_class not in ("unlabelled", "sand", "road_sidewalk"):
-        raise DataError(mapping_path, f"terrain.path_class '{path_class}' must be unlabelled, sand "
-                                      "or road_sidewalk")
-    entries = dict(mapping.get("ade20k", {}))
-    entries[ADE_PATH_CLASS] = path_class
+    entries = with_path_class(mapping.get("ade20k", {}), path_class)
     return lookup_table({0: "other objects", **object_info}, entries, mapping_path, "ade20k")
 
 
@@ -79,9 +82,8 @@ def apply_table(values: np.ndarray, table: np.ndarray) -> np.ndarray:
 @lru_cache(maxsize=1)
 def _default_tables() -> tuple[np.ndarray, np.ndarray]:
     mapping = load_mapping(DEFAULT_MAPPING)
-    ade_names = (_RESOURCES / "ade20k_150_names.txt").read_text(encoding="utf-8").splitlines()
-    substances = (_RESOURCES / "opensurfaces_substances.txt").read_text(encoding="utf-8").splitlines()
-    ade = ade150_table(dict(enumerate(ade_names, start=1)), mapping, DEFAULT_MAPPING)
+    ade = ade150_table(dict(enumerate(ade20k_150_names(), start=1)), mapping, DEFAULT_MAPPING)
+    substances = opensurfaces_substances()
     surfaces = lookup_table({0: "unlabelled", **dict(enumerate(substances, start=1))},
                             mapping.get("opensurfaces", {}), DEFAULT_MAPPING, "opensurfaces")
     return ade, surfaces

@@ -25,49 +25,49 @@ __all__ = ["back_project", "roughness_map"]
 
 def _check_inputs(depth: np.ndarray, intrinsics: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     depth = np.asarray(depth)
-    K = np.asarray(intrinsics, dtype=np.float64)
+    camera = np.asarray(intrinsics, dtype=np.float64)
     if depth.ndim != 2:
         raise ValueError(f"depth must be a 2-D HxW array, got shape {depth.shape}")
-    if K.shape != (3, 3):
-        raise ValueError(f"intrinsics must be a 3x3 matrix, got shape {K.shape}")
-    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    if camera.shape != (3, 3):
+        raise ValueError(f"intrinsics must be a 3x3 matrix, got shape {camera.shape}")
+    fx, fy, cx, cy = camera[0, 0], camera[1, 1], camera[0, 2], camera[1, 2]
     if not np.all(np.isfinite([fx, fy, cx, cy])) or fx <= 0 or fy <= 0:
         raise ValueError(
             f"intrinsics need finite fx, fy > 0 and finite cx, cy; got fx={fx}, fy={fy}, cx={cx}, cy={cy}"
         )
-    return depth, K
+    return depth, camera
 
 
 def back_project(depth: np.ndarray, intrinsics: np.ndarray) -> np.ndarray:
     """Organized point cloud (HxWx3, float64) of an HxW depth image.
 
     x = (u - cx) z / fx, y = (v - cy) z / fy, z = depth, with u the column and
-    v the row index; K's skew entry is ignored, as in the thesis.  Invalid
+    v the row index; the camera's skew entry is ignored, as in the thesis.  Invalid
     depth (<= 0, NaN, inf) gives a NaN point.
     """
-    depth, K = _check_inputs(depth, intrinsics)
+    depth, camera = _check_inputs(depth, intrinsics)
     z = depth.astype(np.float64)
     z[~(np.isfinite(z) & (z > 0))] = np.nan
     v, u = np.indices(z.shape, dtype=np.float64)
-    x = (u - K[0, 2]) * z / K[0, 0]
-    y = (v - K[1, 2]) * z / K[1, 1]
+    x = (u - camera[0, 2]) * z / camera[0, 0]
+    y = (v - camera[1, 2]) * z / camera[1, 1]
     return np.stack([x, y, z], axis=-1)
 
 
 def _knn_indices(points: np.ndarray, k: int) -> np.ndarray:
     """(N, k) indices of the k nearest points of each of the N points (itself included)."""
-    pts = o3c.Tensor.from_numpy(np.ascontiguousarray(points, dtype=np.float64))
-    nns = o3c.nns.NearestNeighborSearch(pts)
-    if not nns.knn_index():
+    tensor_points = o3c.Tensor.from_numpy(np.ascontiguousarray(points, dtype=np.float64))
+    search = o3c.nns.NearestNeighborSearch(tensor_points)
+    if not search.knn_index():
         raise RuntimeError("Open3D failed to build the k-NN index")
-    indices, _ = nns.knn_search(pts, k)
+    indices, _ = search.knn_search(tensor_points, k)
     return indices.numpy()
 
 
 def _smallest_eigenvectors(a, b, c, d, e, f) -> np.ndarray:
     """Unit eigenvectors (3, N) of the smallest eigenvalue of [[a,d,e],[d,b,f],[e,f,c]].
 
-    Closed form (trigonometric eigenvalues, then the null vector of C - lam*I as
+    Closed form (trigonometric eigenvalues, then the null vector of C - eigenvalue*I as
     the longest cross product of two of its rows); it is ~20x faster than a
     batched ``np.linalg.eigh``, which still handles the rare ill-conditioned
     cases (near-collinear or coincident neighbours).
@@ -78,18 +78,18 @@ def _smallest_eigenvectors(a, b, c, d, e, f) -> np.ndarray:
         p = np.sqrt(p2 / 6)
         A, B, C, D, E, F = (a - q) / p, (b - q) / p, (c - q) / p, d / p, e / p, f / p
         half_det = (A * (B * C - F * F) - D * (D * C - F * E) + E * (D * F - B * E)) / 2
-        lam = q + 2 * p * np.cos(np.arccos(np.clip(half_det, -1, 1)) / 3 + 2 * np.pi / 3)
-    m0, m1, m2 = a - lam, b - lam, c - lam
-    # Rows of M = C - lam*I are (m0,d,e), (d,m1,f), (e,f,m2); their pairwise cross products.
-    cand = np.stack([
+        eigenvalue = q + 2 * p * np.cos(np.arccos(np.clip(half_det, -1, 1)) / 3 + 2 * np.pi / 3)
+    m0, m1, m2 = a - eigenvalue, b - eigenvalue, c - eigenvalue
+    # Rows of M = C - eigenvalue*I are (m0,d,e), (d,m1,f), (e,f,m2); their pairwise cross products.
+    candidates = np.stack([
         np.stack([d * f - e * m1, e * d - m0 * f, m0 * m1 - d * d]),
         np.stack([d * m2 - e * f, e * e - m0 * m2, m0 * f - d * e]),
         np.stack([m1 * m2 - f * f, f * e - d * m2, d * f - m1 * e]),
     ])  # (3 candidates, 3 coords, N)
-    norms = np.sqrt((cand**2).sum(axis=1))
+    norms = np.sqrt((candidates**2).sum(axis=1))
     best = norms.argmax(axis=0)
     cols = np.arange(a.size)
-    normal = cand[best, :, cols].T / norms[best, cols]
+    normal = candidates[best, :, cols].T / norms[best, cols]
     # Conditioning: the longest cross product is ~ the product of the two eigen-gaps.
     bad = ~(norms[best, cols] > 1e-3 * p2)
     if bad.any():
@@ -101,12 +101,12 @@ def _smallest_eigenvectors(a, b, c, d, e, f) -> np.ndarray:
 def _plane_distances(points: np.ndarray, indices: np.ndarray) -> np.ndarray:
     """|n . (p - centroid)| of each point to the plane fitted to its neighbours."""
     coords = np.ascontiguousarray(points.T)               # (3, N)
-    nbr = np.take(coords, indices, axis=1)                # (3, N, k)
-    centroid = np.einsum("dnk->dn", nbr) / indices.shape[1]  # (3, N); faster than mean()
-    nbr -= centroid[:, :, None]
+    neighbours = np.take(coords, indices, axis=1)                # (3, N, k)
+    centroid = np.einsum("dnk->dn", neighbours) / indices.shape[1]  # (3, N); faster than mean()
+    neighbours -= centroid[:, :, None]
     # Scatter matrix entries (the 1/k of the covariance does not change its eigenvectors).
-    xx, yy, zz = (np.einsum("nk,nk->n", nbr[i], nbr[i]) for i in range(3))
-    xy, xz, yz = (np.einsum("nk,nk->n", nbr[i], nbr[j]) for i, j in ((0, 1), (0, 2), (1, 2)))
+    xx, yy, zz = (np.einsum("nk,nk->n", neighbours[i], neighbours[i]) for i in range(3))
+    xy, xz, yz = (np.einsum("nk,nk->n", neighbours[i], neighbours[j]) for i, j in ((0, 1), (0, 2), (1, 2)))
     normal = _smallest_eigenvectors(xx, yy, zz, xy, xz, yz)
     return np.abs((normal * (coords - centroid)).sum(axis=0))
 

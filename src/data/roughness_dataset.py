@@ -89,6 +89,8 @@ def build_roughness_dataset(geomat_root: str, roughness: dict, out_dir: Path) ->
                 continue
             name = "_".join(path.relative_to(root).with_suffix("").parts[1:]).replace(" ", "")
             target = out_dir / split / f"{name}.npz"
+            if target.exists():
+                raise DataError(path, f"another patch already gave the output name {target.name}")
             target.parent.mkdir(parents=True, exist_ok=True)
             np.savez_compressed(target, **sample)
             values[split].append(sample["roughness"][sample["valid"]])
@@ -99,7 +101,7 @@ def build_roughness_dataset(geomat_root: str, roughness: dict, out_dir: Path) ->
     summary = {}
     for split, chunks in values.items():
         all_values = np.concatenate(chunks)
-        histogram, _ = np.histogram(np.clip(all_values, 0, settings.histogram_max_cm), bins=edges)
+        histogram, _ = np.histogram(all_values, bins=edges)   # values above the last edge: above_max
         summary[split] = {
             "patches": len(chunks), "valid_pixels": int(all_values.size),
             "min_cm": float(all_values.min()), "max_cm": float(all_values.max()),

@@ -1,6 +1,6 @@
 """The terrain segmentation dataset (Sec. IV-A.1, App. D.1): ADE20K + OpenSurfaces images with
-the study's seven labels (Table D.1), filtered for terrain, resized, split 65/35, with the
-per-class pixel counts of Fig. D.1 and the median-frequency weights of App. C.3."""
+the study's seven labels (Table D.1), filtered for terrain, resized, split 65/35 per source, with
+the per-class pixel counts of Fig. D.1 and the median-frequency weights of App. C.3."""
 
 from __future__ import annotations
 
@@ -9,7 +9,8 @@ import io
 import os
 import shutil
 from collections import Counter
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
@@ -20,15 +21,20 @@ from src.data import ade20k, opensurfaces
 from src.data.images import read_color_image, write_png
 from src.data.inventory import AnnotatedImage
 from src.data.labels import (
+    ADE_PATH_CLASS,
     NUM_TERRAIN_CLASSES,
+    PATH_CLASSES,
     TERRAIN_LABELS,
     ade150_table,
     apply_table,
     load_mapping,
     lookup_table,
+    with_path_class,
 )
 from src.data.weights import median_frequency_weights
 from src.errors import ConfigError, DataError
+
+SPLITS = ("train", "val")
 
 
 @dataclass(frozen=True)
@@ -52,6 +58,8 @@ class TerrainSettings:
         return settings
 
     def check(self) -> None:
+        if self.path_class not in PATH_CLASSES:
+            raise ConfigError("terrain.path_class", f"'{self.path_class}' must be one of {', '.join(PATH_CLASSES)}")
         if not 0.0 <= self.min_terrain_fraction <= 1.0:
             raise ConfigError("terrain.min_terrain_fraction", f"{self.min_terrain_fraction} is outside 0..1")
         if not 0.0 < self.train_fraction < 1.0:
@@ -62,14 +70,15 @@ class TerrainSettings:
             raise ConfigError("terrain.on_bad_file", f"'{self.on_bad_file}' must be skip or error")
 
 
+@dataclass
 class Source:
-    """One raw dataset: its samples on disk and how to turn an annotation into terrain labels."""
+    """One raw dataset: its samples on disk, the files that could not be paired, and how to turn
+    a sample's annotation into terrain labels (`read_labels(annotation_path, image_shape)`)."""
 
-    def __init__(self, name: str, samples: list[AnnotatedImage], problems: list[DataError], label_reader):
-        self.name, self.samples, self.problems, self._read_labels = name, samples, problems, label_reader
-
-    def labels(self, sample: AnnotatedImage, image_shape: tuple[int, int]) -> np.ndarray:
-        return self._read_labels(sample.annotation_path, image_shape)
+    name: str
+    samples: list[AnnotatedImage]
+    problems: list[DataError]
+    read_labels: Callable[[Path, tuple[int, int]], np.ndarray]
 
 
 def ade20k_source(root: str, layout: str, mapping: dict, settings: TerrainSettings) -> Source:
@@ -83,7 +92,9 @@ def ade20k_source(root: str, layout: str, mapping: dict, settings: TerrainSettin
     if layout == "full":
         samples, problems = ade20k.list_full_release(root)
         names = ade20k.read_full_object_names(root)
-        entries = dict(mapping.get("ade20k_full", {}))
+        entries = with_path_class(mapping.get("ade20k_full", {}), settings.path_class)
+        if ADE_PATH_CLASS not in names:          # a release without "path" needs no entry
+            entries.pop(ADE_PATH_CLASS)
         table = lookup_table({0: "nothing", **dict(enumerate(names, start=1))}, entries,
                              settings.mapping, "ade20k_full")
         return Source("ade20k", samples, problems, lambda path, shape: apply_table(
@@ -100,10 +111,83 @@ def opensurfaces_source(root: str, mapping: dict, settings: TerrainSettings) -> 
         opensurfaces.read_substance_labels(path, shape, substances), table))
 
 
-def _split(names: list[str], train_fraction: float, seed: int) -> set[str]:
-    """A seeded train subset of one source's kept samples."""
+@dataclass
+class Collected:
+    """What the read-filter-resize pass kept, in a pending folder, and what it left out."""
+
+    kept: dict[str, list[str]] = field(default_factory=dict)          # source -> sample names
+    origin: dict[str, str] = field(default_factory=dict)              # sample name -> source file
+    pixel_counts: dict[str, np.ndarray] = field(default_factory=dict)  # sample name -> label histogram
+    skipped: list[dict] = field(default_factory=list)
+
+
+def collect(sources: list[Source], settings: TerrainSettings, pending: Path) -> Collected:
+    """Read every sample, map its labels, keep it if it holds enough terrain, and write it resized
+    (area for the image, nearest neighbour for the labels) under `pending/{images,labels}`.
+
+    Unreadable or invalid files are skipped and counted (or raised with on_bad_file=error); an
+    image with too little terrain is filtered out and counted, as the study's selection did."""
+    collected = Collected()
+    size = (settings.width, settings.height)
+
+    def skip(error: DataError, reason: str) -> None:
+        if settings.on_bad_file == "error":
+            raise error
+        collected.skipped.append({"file": error.path, "reason": reason, "detail": error.problem})
+
+    for source in sources:
+        for problem in source.problems:
+            skip(problem, "unpaired file")
+        collected.kept[source.name] = []
+        for sample in tqdm(source.samples, desc=f"build_terrain {source.name}", leave=False, disable=None):
+            try:
+                image = read_color_image(sample.image_path)
+                labels = source.read_labels(sample.annotation_path, image.shape[:2])
+            except DataError as error:
+                skip(error, "unreadable or invalid file")
+                continue
+            terrain_share = float(np.mean(labels < NUM_TERRAIN_CLASSES))
+            if terrain_share < settings.min_terrain_fraction:
+                collected.skipped.append({"file": str(sample.image_path), "reason": "too little terrain",
+                                          "detail": f"terrain covers {terrain_share:.3f} of the image"})
+                continue
+            name = f"{source.name}_{sample.sample_id}"
+            if name in collected.origin:
+                raise DataError(sample.image_path, f"same sample name as {collected.origin[name]}")
+            labels = cv2.resize(labels, size, interpolation=cv2.INTER_NEAREST)
+            write_png(pending / "images" / f"{name}.png", cv2.resize(image, size, interpolation=cv2.INTER_AREA))
+            write_png(pending / "labels" / f"{name}.png", labels)
+            collected.kept[source.name].append(name)
+            collected.origin[name] = str(sample.image_path)
+            collected.pixel_counts[name] = np.bincount(labels.ravel(), minlength=len(TERRAIN_LABELS))
+    return collected
+
+
+def train_subset(names: list[str], train_fraction: float, seed: int) -> set[str]:
+    """A seeded train subset of one source's kept samples (the study's 65 % / 35 %)."""
     order = np.random.default_rng([seed, 65]).permutation(len(names))
     return {names[i] for i in order[: round(train_fraction * len(names))]}
+
+
+def distribute(collected: Collected, pending: Path, out_dir: Path, train: set[str]
+               ) -> tuple[dict[str, int], dict[str, np.ndarray]]:
+    """Move the pending files into out_dir/{train,val}, write each split's index.csv, and return
+    the number of images and the per-class pixel counts of each split."""
+    counts = {split: np.zeros(len(TERRAIN_LABELS), np.int64) for split in SPLITS}
+    rows: dict[str, list[tuple[str, str]]] = {split: [] for split in SPLITS}
+    for name in sorted(collected.origin):
+        split = "train" if name in train else "val"
+        for kind in ("images", "labels"):
+            (out_dir / split / kind).mkdir(parents=True, exist_ok=True)
+            os.replace(pending / kind / f"{name}.png", out_dir / split / kind / f"{name}.png")
+        counts[split] += collected.pixel_counts[name]
+        rows[split].append((name, collected.origin[name]))
+    for split in SPLITS:
+        buffer = io.StringIO()
+        csv.writer(buffer, lineterminator="\n").writerows([("sample", "source_file"), *rows[split]])
+        (out_dir / split).mkdir(parents=True, exist_ok=True)
+        (out_dir / split / "index.csv").write_text(buffer.getvalue(), encoding="utf-8")
+    return {split: len(rows[split]) for split in SPLITS}, counts
 
 
 def build_terrain_dataset(data: dict, terrain: dict, seed: int, out_dir: Path) -> dict:
@@ -112,72 +196,26 @@ def build_terrain_dataset(data: dict, terrain: dict, seed: int, out_dir: Path) -
     mapping = load_mapping(settings.mapping)
     sources = [ade20k_source(data["ade20k_root"], data["ade20k_layout"], mapping, settings),
                opensurfaces_source(data["opensurfaces_root"], mapping, settings)]
-    skipped: list[dict] = []
-
-    def skip(error: DataError, reason: str) -> None:
-        if settings.on_bad_file == "error":
-            raise error
-        skipped.append({"file": error.path, "reason": reason, "detail": error.problem})
-
     pending = out_dir / "pending"
-    kept: dict[str, list[str]] = {}
-    origin: dict[str, str] = {}
-    pixel_counts: dict[str, np.ndarray] = {}
-    size = (settings.width, settings.height)
-    for source in sources:
-        for problem in source.problems:
-            skip(problem, "unpaired file")
-        kept[source.name] = []
-        for sample in tqdm(source.samples, desc=f"build_terrain {source.name}", leave=False, disable=None):
-            try:
-                image = read_color_image(sample.image_path)
-                labels = source.labels(sample, image.shape[:2])
-            except DataError as error:
-                skip(error, "unreadable or invalid file")
-                continue
-            terrain_share = float(np.mean(labels < NUM_TERRAIN_CLASSES))
-            if terrain_share < settings.min_terrain_fraction:
-                skip(DataError(sample.image_path, f"terrain covers {terrain_share:.3f} of the image"),
-                     "too little terrain")
-                continue
-            name = f"{source.name}_{sample.sample_id}"
-            labels = cv2.resize(labels, size, interpolation=cv2.INTER_NEAREST)
-            write_png(pending / "images" / f"{name}.png", cv2.resize(image, size, interpolation=cv2.INTER_AREA))
-            write_png(pending / "labels" / f"{name}.png", labels)
-            kept[source.name].append(name)
-            origin[name] = str(sample.image_path)
-            pixel_counts[name] = np.bincount(labels.ravel(), minlength=len(TERRAIN_LABELS))
-
-    if not origin:
-        raise DataError(out_dir, f"no usable images: {len(skipped)} skipped "
-                                 f"({dict(Counter(item['reason'] for item in skipped))})")
-    train = set().union(*(_split(names, settings.train_fraction, seed) for names in kept.values()))
-    counts = {split: np.zeros(len(TERRAIN_LABELS), np.int64) for split in ("train", "val")}
-    index_rows: dict[str, list[tuple[str, str]]] = {"train": [], "val": []}
-    for name in sorted(origin):
-        split = "train" if name in train else "val"
-        for kind in ("images", "labels"):
-            (out_dir / split / kind).mkdir(parents=True, exist_ok=True)
-            os.replace(pending / kind / f"{name}.png", out_dir / split / kind / f"{name}.png")
-        counts[split] += pixel_counts[name]
-        index_rows[split].append((name, origin[name]))
+    collected = collect(sources, settings, pending)
+    if not collected.origin:
+        reasons = dict(Counter(item["reason"] for item in collected.skipped))
+        raise DataError(out_dir, f"no usable images: {len(collected.skipped)} left out ({reasons})")
+    train = set().union(*(train_subset(names, settings.train_fraction, seed) for names in collected.kept.values()))
+    images, counts = distribute(collected, pending, out_dir, train)
     shutil.rmtree(pending)
-    for split, rows in index_rows.items():
-        buffer = io.StringIO()
-        csv.writer(buffer, lineterminator="\n").writerows([("sample", "source_file"), *rows])
-        (out_dir / split / "index.csv").write_text(buffer.getvalue(), encoding="utf-8")
-
     weights = median_frequency_weights(counts["train"][:NUM_TERRAIN_CLASSES])
     return {
         "size": {"height": settings.height, "width": settings.width},
         "labels": list(TERRAIN_LABELS),
-        "images": {split: len(rows) for split, rows in index_rows.items()},
-        "images_by_source": {source.name: {"found": len(source.samples), "kept": len(kept[source.name])}
+        "images": images,
+        "images_by_source": {source.name: {"found": len(source.samples), "kept": len(collected.kept[source.name])}
                              for source in sources},
         "pixel_counts": {split: dict(zip(TERRAIN_LABELS, map(int, c), strict=True)) for split, c in counts.items()},
         "class_weights": dict(zip(TERRAIN_LABELS[:NUM_TERRAIN_CLASSES], map(float, weights), strict=True)),
-        "skipped": {"total": len(skipped), "by_reason": dict(Counter(item["reason"] for item in skipped)),
-                    "files": skipped},
+        "skipped": {"total": len(collected.skipped),
+                    "by_reason": dict(Counter(item["reason"] for item in collected.skipped)),
+                    "files": collected.skipped},
         "path_class": settings.path_class,
         "min_terrain_fraction": settings.min_terrain_fraction,
     }

@@ -3,12 +3,12 @@ uint8 annotation PNGs with the real 150-class indices, and objectInfo150.txt."""
 
 from __future__ import annotations
 
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
 from src.atomic import write_text
+from src.data.class_lists import ade20k_150_names
 from src.data.images import write_jpeg, write_png
 from src.data.synthetic.layout import add_blobs, outdoor_layout, render_regions
 from src.data.textures import apply_lighting, render_material, to_uint8
@@ -22,11 +22,6 @@ GROUND_WEIGHTS = {47: 3, 35: 3, 7: 2, 12: 2, 10: 3, 53: 1, 14: 1, 22: 0.5}
 TOP = {3: ["sky"], 2: ["brick", "concrete"], 5: ["foliage"], 17: ["stone", "foliage"]}
 OBJECTS = {13: ["fabric"], 44: ["plaster"], 18: ["foliage"], 0: ["plaster", "concrete"]}
 
-
-def class_names() -> list[str]:
-    """The 150 SceneParsing class names, index 1 first (public objectInfo150.txt)."""
-    text = resources.files("src.data").joinpath("resources/ade20k_150_names.txt").read_text("utf-8")
-    return text.splitlines()
 
 
 def render_scene(rng: np.random.Generator, height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
@@ -47,7 +42,7 @@ def render_scene(rng: np.random.Generator, height: int, width: int) -> tuple[np.
     return to_uint8(image), annotation
 
 
-def _object_info(names: list[str], pixel_counts: np.ndarray, train_images: np.ndarray,
+def _object_info(names: tuple[str, ...], pixel_counts: np.ndarray, train_images: np.ndarray,
                  val_images: np.ndarray) -> str:
     """objectInfo150.txt with the synthetic data's own statistics; a stray space after some
     indices, as in the public file, so readers must strip cells."""
@@ -62,7 +57,7 @@ def _object_info(names: list[str], pixel_counts: np.ndarray, train_images: np.nd
 
 def write_ade20k(root: Path, config: dict, seed: int) -> dict:
     """Write the SceneParsing layout under `root`; returns counts for the stage summary."""
-    names = class_names()
+    names = ade20k_150_names()
     pixel_counts = np.zeros(len(names) + 1, np.int64)
     present = {"training": np.zeros(len(names) + 1, np.int64),
                "validation": np.zeros(len(names) + 1, np.int64)}

@@ -29,6 +29,9 @@ APPEARANCE = {
     "Soil - Loose": ("sand", 0.6), "Soil - Mulch": ("earth", 0.9), "Stone - Granular": ("stone", 0.8),
     "Stone - Limestone": ("stone", 0.5), "Wood": ("wood", 0.3),
 }
+# scipy writes the creation time into the 116-byte text header of a MAT v5 file: replace it, so the
+# same seed gives the same bytes (DVC hashes them).
+MAT_HEADER = b"MATLAB 5.0 MAT-file, written by TSRE stage synthesize".ljust(116, b" ")
 FULL_FOCAL_PX = 3000.0       # focal length of the high-resolution photos the crops come from
 MM_PER_CROP_PX = 1.0          # ground footprint of one original pixel
 
@@ -90,7 +93,7 @@ def write_geomat(root: Path, config: dict, seed: int) -> dict:
                                      f"{class_name}_{image_id:03d}_{scale}x{scale}_{index:03d}.mat")
                     buffer = io.BytesIO()
                     scipy.io.savemat(buffer, fields, do_compression=True)
-                    write_bytes(root / relative_path, buffer.getvalue())
+                    write_bytes(root / relative_path, MAT_HEADER + buffer.getvalue()[len(MAT_HEADER):])
                     amplitudes[relative_path] = round(amplitude, 6)
     write_json(root / "synthesis.json", {"height_std_cm": amplitudes})
     return {"patches": len(amplitudes)}

@@ -4,13 +4,13 @@
 
 from __future__ import annotations
 
-from importlib import resources
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from src.atomic import write_text
+from src.data.class_lists import opensurfaces_substances
 from src.data.images import write_jpeg, write_png
 from src.data.synthetic.layout import render_regions, smooth_curve
 from src.data.textures import apply_lighting, render_material, to_uint8
@@ -23,10 +23,6 @@ OBJECTS = {22: ["metal"], 43: ["wood"], 44: ["wood"], 45: ["wood"], 9: ["fabric"
 OBJECT_WEIGHTS = {22: 6, 43: 2, 44: 1, 45: 1, 9: 1, 34: 1, 29: 1}
 UNLABELLED_SHARE = 0.25   # OpenSurfaces labels are sparse: some surfaces carry no label
 
-
-def substance_names() -> list[str]:
-    text = resources.files("src.data").joinpath("resources/opensurfaces_substances.txt").read_text("utf-8")
-    return text.splitlines()
 
 
 def indoor_layout(rng: np.random.Generator, height: int, width: int, objects: int) -> np.ndarray:
@@ -65,7 +61,7 @@ def render_photo(rng: np.random.Generator, height: int, width: int, label_height
 
 def write_opensurfaces(root: Path, config: dict, seed: int) -> dict:
     """Write the release layout under `root`; returns counts for the stage summary."""
-    names = substance_names()
+    names = opensurfaces_substances()
     rows = ["substance_id,substance_name,red_color"]
     rows += [f"{index},{name},{index}" for index, name in enumerate(names, start=1)]
     write_text(root / "label-substance-colors.csv", "\n".join(rows) + "\n")
