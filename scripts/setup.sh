@@ -25,7 +25,7 @@ python3 -m venv "$venv"
 "$venv/bin/python" -m pip install -q --upgrade pip 2>&1 | grep -v "^WARNING: Location" || true
 # torch first, from the CPU wheel, so the project's torch>= requirement is already met.
 "$venv/bin/pip" install -q torch==2.13.0 2>&1 | grep -v "^WARNING: Location" || true
-"$venv/bin/pip" install -q -e ".[dev]" 2>&1 | grep -v "^WARNING: Location" || true
+"$venv/bin/pip" install -q -e ".[dev,deploy]" 2>&1 | grep -v "^WARNING: Location" || true
 "$venv/bin/python" -c "import torch, open3d, cv2, dvc, hydra" || { echo "setup: the install is broken" >&2; exit 1; }
 touch "$stamp"
 echo "setup: $venv ready (torch $("$venv/bin/python" -c 'import torch; print(torch.__version__)'))"

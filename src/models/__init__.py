@@ -1,0 +1,33 @@
+"""The study's networks (App. B.1.2, Sec. III-B): build them by name."""
+
+from __future__ import annotations
+
+from torch import nn
+
+from src.models.enet import ENet
+from src.models.fcn8s import FCN8s
+from src.models.fold import fold_batchnorm
+from src.models.freeze import freeze_first_n_convs
+from src.models.segnet import SegNet
+from src.models.terrain_model import TerrainModel
+
+SEGMENTATION_NETWORKS = ("segnet", "enet", "fcn8s")
+WITH_ROUGHNESS = ("segnet_roughness", "enet_roughness")
+MODEL_NAMES = SEGMENTATION_NETWORKS + WITH_ROUGHNESS
+
+
+def build_model(name: str, num_classes: int, **kw) -> nn.Module:
+    """`segnet`, `enet`, `fcn8s`, or `segnet_roughness` / `enet_roughness` (the network with the
+    roughness branch: a TerrainModel). Keywords: `width` (segnet, fcn8s), `main_kernel` and
+    `skip` (the branch's ablations)."""
+    branch = {key: kw.pop(key) for key in ("main_kernel", "skip") if key in kw}
+    base = name.removesuffix("_roughness")
+    if name not in MODEL_NAMES:
+        raise ValueError(f"unknown model '{name}': choose one of {', '.join(MODEL_NAMES)}")
+    if branch and name not in WITH_ROUGHNESS:
+        raise ValueError(f"{', '.join(branch)} only apply to a model with the roughness branch")
+    network = {"segnet": SegNet, "enet": ENet, "fcn8s": FCN8s}[base](num_classes, **kw)
+    return TerrainModel(network, **branch) if name in WITH_ROUGHNESS else network
+
+
+__all__ = ["MODEL_NAMES", "build_model", "fold_batchnorm", "freeze_first_n_convs"]

@@ -1,0 +1,62 @@
+"""Building blocks shared by the networks.
+
+Conventions every network in src/models follows (fold_batchnorm relies on them):
+- a BatchNorm2d always directly follows its Conv2d / ConvTranspose2d inside an nn.Sequential;
+- unpooling goes through `unpool` (a scatter, so the ONNX exporter can translate it: PyTorch has
+  no ONNX symbolic for max_unpool2d, pytorch/pytorch#25088)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+
+@dataclass
+class BranchTap:
+    """Where a roughness branch attaches to a segmentation network (Sec. III-B): the features it
+    reads, and per up-projection the pooling indices to unpool with (None: FCRN's top-left
+    unpooling) and the spatial size to restore, deepest first."""
+
+    features: torch.Tensor
+    unpool_steps: list[tuple[torch.Tensor | None, tuple[int, int]]]
+
+
+def conv_bn_relu(in_channels: int, out_channels: int, kernel_size: int = 3) -> nn.Sequential:
+    """Conv (same padding, with bias as in VGG16-BN and Caffe SegNet) -> BN -> ReLU."""
+    return nn.Sequential(
+        nn.Conv2d(in_channels, out_channels, kernel_size, padding=kernel_size // 2),
+        nn.BatchNorm2d(out_channels),
+        nn.ReLU(inplace=True),
+    )
+
+
+def max_pool_with_indices(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """2x2 / stride 2 max-pooling that keeps the argmax (per-plane flat index h * W + w).
+
+    ceil_mode as in Caffe's SegNet, so odd sizes lose no pixel."""
+    return F.max_pool2d(x, kernel_size=2, stride=2, ceil_mode=True, return_indices=True)
+
+
+def unpool(values: torch.Tensor, indices: torch.Tensor, output_size: tuple[int, int]) -> torch.Tensor:
+    """Max-unpooling: each value goes back to the position its pooling index names, zeros elsewhere.
+
+    Equal to F.max_unpool2d(values, indices, 2, 2, output_size=output_size), written as a scatter
+    along the flattened plane so that it exports to ONNX (ScatterElements)."""
+    batch, channels = values.shape[:2]
+    height, width = output_size
+    flat = values.new_zeros(batch, channels, height * width)
+    flat = flat.scatter(2, indices.flatten(2), values.flatten(2))
+    return flat.view(batch, channels, height, width)
+
+
+def unpool_top_left(values: torch.Tensor, output_size: tuple[int, int]) -> torch.Tensor:
+    """FCRN's unpooling (Laina et al. 2016): each value at the top-left of its 2x2 cell, zeros elsewhere.
+
+    Used where no pooling indices exist (the ENet roughness variant's last up-projection)."""
+    batch, channels, height, width = values.shape
+    out = values.new_zeros(batch, channels, 2 * height, 2 * width)
+    out[:, :, ::2, ::2] = values
+    return out[:, :, : output_size[0], : output_size[1]]

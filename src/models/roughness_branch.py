@@ -1,0 +1,68 @@
+"""The roughness module (Sec. III-B, App. B.2): a branch on the segmentation network's early
+features that regresses per-pixel roughness, upsampling with up-projection blocks."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from src.models.layers import BranchTap, unpool, unpool_top_left
+
+
+class UpProjection(nn.Module):
+    """Up-projection block (App. B.2.2, Fig. B.5; FCRN, Laina et al. 2016), with the study's change:
+    unpooling by the stored pooling indices instead of FCRN's top-left placement.
+
+    unpool -> main: k x k conv, BN, ReLU, 3x3 conv, BN; shortcut: 3x3 conv, BN; sum; ReLU.
+    `main_kernel` 5 is the study's choice, 3 its ablation (Fig. B.7); `skip=False` drops the
+    shortcut (Fig. B.6)."""
+
+    def __init__(self, in_channels: int, out_channels: int, main_kernel: int = 5, skip: bool = True):
+        super().__init__()
+        if main_kernel not in (3, 5):
+            raise ValueError(f"main_kernel must be 3 or 5, got {main_kernel}")
+        self.main = nn.Sequential(
+            nn.Conv2d(in_channels, out_channels, main_kernel, padding=main_kernel // 2, bias=False),
+            nn.BatchNorm2d(out_channels),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(out_channels, out_channels, 3, padding=1, bias=False),
+            nn.BatchNorm2d(out_channels),
+        )
+        self.shortcut = nn.Sequential(
+            nn.Conv2d(in_channels, out_channels, 3, padding=1, bias=False),
+            nn.BatchNorm2d(out_channels),
+        ) if skip else None
+
+    def forward(self, x: torch.Tensor, indices: torch.Tensor | None, size: tuple[int, int]) -> torch.Tensor:
+        x = unpool_top_left(x, size) if indices is None else unpool(x, indices, size)
+        out = self.main(x)
+        if self.shortcut is not None:
+            out = out + self.shortcut(x)
+        return torch.relu(out)
+
+
+class RoughnessBranch(nn.Module):
+    """3x3 conv + ReLU -> up-projection -> 1x1 conv + ReLU -> up-projection -> 3x3 conv + ReLU to
+    one channel at the input size (Sec. III-B). Widths follow the tap: each unpooling by indices
+    needs as many channels as the indices have (`unpool_channels`; None = top-left unpooling)."""
+
+    def __init__(self, feature_channels: int, unpool_channels: list[int | None], main_kernel: int = 5,
+                 skip: bool = True):
+        super().__init__()
+        if len(unpool_channels) != 2:
+            raise ValueError("the branch has two up-projections: give two unpool channel counts")
+        first = unpool_channels[0] or feature_channels
+        second = unpool_channels[1] or first
+        last = max(second // 2, 8)
+        self.reduce = nn.Sequential(nn.Conv2d(feature_channels, first, 3, padding=1), nn.ReLU(inplace=True))
+        self.up_first = UpProjection(first, second, main_kernel, skip)
+        self.pool_features = nn.Sequential(nn.Conv2d(second, second, 1), nn.ReLU(inplace=True))
+        self.up_second = UpProjection(second, last, main_kernel, skip)
+        self.head = nn.Sequential(nn.Conv2d(last, 1, 3, padding=1), nn.ReLU(inplace=True))
+
+    def forward(self, tap: BranchTap) -> torch.Tensor:
+        (first_indices, first_size), (second_indices, second_size) = tap.unpool_steps
+        x = self.reduce(tap.features)
+        x = self.pool_features(self.up_first(x, first_indices, first_size))
+        x = self.up_second(x, second_indices, second_size)
+        return self.head(x)[:, 0]

@@ -1,0 +1,58 @@
+"""The combined network of Fig. 1: segmentation and roughness from one forward pass, and the
+study's inference rule (Sec. III-A): softmax, then a confidence below 0.4 -> unlabelled."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from src.models.roughness_branch import RoughnessBranch
+
+UNLABELLED = 6
+
+
+class TerrainModel(nn.Module):
+    """A segmentation network with a roughness branch on its tap. forward -> (logits, roughness),
+    roughness (N, H, W) in the unit it was trained in (cm), non-negative (final ReLU)."""
+
+    def __init__(self, segmentation: nn.Module, main_kernel: int = 5, skip: bool = True):
+        super().__init__()
+        feature_channels, unpool_channels = segmentation.branch_channels
+        self.segmentation = segmentation
+        self.roughness = RoughnessBranch(feature_channels, unpool_channels, main_kernel, skip)
+        self._segmentation_frozen = False
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        logits, tap = self.segmentation.forward_with_tap(x)
+        return logits, self.roughness(tap)
+
+    def freeze_segmentation(self) -> None:
+        """Sec. III-B: the segmentation weights stay fixed while the branch trains; their BN layers
+        keep their statistics (eval mode) even when the model is put in train mode."""
+        for parameter in self.segmentation.parameters():
+            parameter.requires_grad_(False)
+        self._segmentation_frozen = True
+        self.segmentation.eval()
+
+    def train(self, mode: bool = True) -> TerrainModel:
+        super().train(mode)
+        if self._segmentation_frozen:
+            self.segmentation.eval()
+        return self
+
+
+def labels_from_logits(logits: torch.Tensor, threshold: float = 0.4) -> torch.Tensor:
+    """Arg-max labels, with pixels whose top softmax probability is below `threshold` set to
+    unlabelled (6): the study's confidence rule."""
+    if not 0.0 <= threshold <= 1.0:
+        raise ValueError(f"threshold must be within 0..1, got {threshold}")
+    confidence, labels = torch.softmax(logits, dim=1).max(dim=1)
+    return torch.where(confidence < threshold, torch.full_like(labels, UNLABELLED), labels)
+
+
+@torch.inference_mode()
+def predict(model: TerrainModel, images: torch.Tensor, threshold: float = 0.4) -> tuple[torch.Tensor, torch.Tensor]:
+    """Inference with the combined network (Sec. III, V-B): per-pixel labels 0..6 after the
+    confidence rule, and roughness (N, H, W) in cm, already non-negative (the head's ReLU)."""
+    logits, roughness = model.eval()(images)
+    return labels_from_logits(logits, threshold), roughness
