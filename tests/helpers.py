@@ -3,7 +3,13 @@
 from __future__ import annotations
 
 import hashlib
+import os
+import shutil
+import subprocess
+import sys
 from pathlib import Path
+
+REPOSITORY = Path(__file__).resolve().parents[1]
 
 
 def tree_digest(root: Path) -> str:
@@ -13,3 +19,29 @@ def tree_digest(root: Path) -> str:
         if path.is_file():
             digest.update(path.relative_to(root).as_posix().encode() + path.read_bytes())
     return digest.hexdigest()
+
+
+def run(arguments: list[str] | tuple[str, ...], cwd: Path, env: dict[str, str] | None = None) -> str:
+    """Run a command in `cwd`, fail the test with its output unless it exits 0; return its stdout.
+
+    The stages' commands say `python`: the interpreter's bin folder goes first on PATH, as `make repro`
+    does with .venv/bin, so that they run in this virtualenv."""
+    path = f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"
+    result = subprocess.run(list(arguments), cwd=cwd, capture_output=True, text=True, check=False,
+                            env={**os.environ, **(env or {}), "PATH": path})
+    assert result.returncode == 0, f"{' '.join(arguments)} failed:\n{result.stdout}\n{result.stderr}"
+    return result.stdout
+
+
+def copy_repository(target: Path, source: Path = REPOSITORY) -> Path:
+    """The project's files (tracked and untracked, not ignored) in a new, uncommitted git repository at
+    `target`, without data/ and dvc.lock: as if nothing had been built yet."""
+    files = run(["git", "ls-files", "--cached", "--others", "--exclude-standard", "-z"], source)
+    for name in filter(None, files.split("\0")):
+        if (source / name).is_file():
+            (target / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(source / name, target / name)
+    shutil.rmtree(target / "data", ignore_errors=True)
+    (target / "dvc.lock").unlink(missing_ok=True)
+    run(["git", "init", "-q"], target)
+    return target
