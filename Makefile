@@ -11,7 +11,7 @@ setup:
 # dvc runs each stage's `python`: the one of .venv, first on PATH.
 repro: setup
 	PATH="$(abspath $(BIN)):$$PATH" dvc repro
-	@echo "outputs: data/terrain/stats.json data/roughness/stats.json"
+	@echo "outputs: data/terrain/stats.json data/roughness/stats.json models/seg/*/summary.json models/rough/*/summary.json"
 
 test: setup
 	$(BIN)/ruff check .
@@ -24,4 +24,4 @@ params: setup
 	$(BIN)/python -m src.params $(OVERRIDES)
 
 clean:
-	rm -rf data/raw data/terrain data/roughness
+	rm -rf data/raw data/terrain data/roughness models checkpoints

@@ -68,3 +68,66 @@ stages:
       - data.geomat_root
     outs:
       - data/roughness
+
+  # Training checkpoints live in checkpoints/ (git-ignored, not DVC outputs, so `dvc repro` keeps
+  # them): a killed run resumes from its last epoch; a checkpoint of other settings is ignored.
+  train_segmentation:
+    foreach: [segnet, enet]
+    do:
+      cmd: python -m stages.train_segmentation --network ${item}
+      deps:
+        - stages/train_segmentation.py
+        - src/train
+        - src/models
+        - src/metrics.py
+        - src/data/torch_datasets.py
+        - src/data/augmentation.py
+        - src/stage.py
+        - src/atomic.py
+        - data/terrain
+      params:
+        - seed
+        - models.${item}
+        - segmentation_training
+        - inference.confidence_threshold
+      outs:
+        - models/seg/${item}/model.pt
+        - models/seg/${item}/summary.json:
+            cache: false
+      plots:
+        - models/seg/${item}/history.tsv:
+            cache: false
+            x: epoch
+            y: val_mean_iou
+
+  train_roughness:
+    matrix:
+      optimizer: [sgd, adam, rmsprop]
+      loss: [berhu, euclidean]
+    cmd: python -m stages.train_roughness --optimizer ${item.optimizer} --loss ${item.loss}
+    deps:
+      - stages/train_roughness.py
+      - src/train
+      - src/models
+      - src/metrics.py
+      - src/data/torch_datasets.py
+      - src/data/augmentation.py
+      - src/stage.py
+      - src/atomic.py
+      - data/roughness
+      - models/seg/segnet/model.pt
+    params:
+      - seed
+      - models.segnet
+      - roughness_training
+      - roughness_branch
+      - optimizers.${item.optimizer}
+    outs:
+      - models/rough/${item.optimizer}-${item.loss}/model.pt
+      - models/rough/${item.optimizer}-${item.loss}/summary.json:
+          cache: false
+    plots:
+      - models/rough/${item.optimizer}-${item.loss}/history.tsv:
+          cache: false
+          x: epoch
+          y: val_rmse

@@ -1,4 +1,61 @@
 seed: 0
+model: segnet
+optimizer: sgd
+loss: berhu
+models:
+  segnet:
+    width: 0.25
+  enet: {}
+  fcn8s:
+    width: 0.25
+sweep:
+  name: null
+  terrain_dir: data/terrain
+  roughness_dir: data/roughness
+  reports_dir: reports/sweeps
+  stages:
+  - segmentation
+  - roughness
+  segmentation_weights: null
+  threads: null
+roughness_branch:
+  main_kernel: 5
+  skip: true
+inference:
+  confidence_threshold: 0.4
+segmentation_training:
+  epochs: 12
+  batch_size: 10
+  learning_rate: 0.01
+  momentum: 0.9
+  weight_decay: 0.0005
+  freeze_first_convs: 1
+  pretrained: null
+  augmentation:
+    enabled: true
+    flip_probability: 0.25
+    photometric_probability: 0.25
+roughness_training:
+  network: segnet
+  epochs: 8
+  batch_size: 25
+  clip_grad_norm: 1.0
+  augmentation:
+    enabled: true
+    flip_probability: 0.25
+    photometric_probability: 0.25
+optimizers:
+  sgd:
+    learning_rate: 0.025
+    momentum: 0.9
+    weight_decay: 0.0005
+  adam:
+    learning_rate: 0.001
+    weight_decay: 0.0
+  rmsprop:
+    learning_rate: 0.0001
+    momentum: 0.0
+    weight_decay: 0.0
 synthesize:
   ade20k:
     train_images: 240
@@ -34,8 +91,8 @@ terrain:
   mapping: conf/mapping/terrain.yaml
   path_class: unlabelled
   min_terrain_fraction: 0.1
-  height: 128
-  width: 256
+  height: 96
+  width: 192
   train_fraction: 0.65
   on_bad_file: skip
 roughness:

@@ -10,6 +10,62 @@ defaults:
 
 seed: 0
 
+# What a single run or a sweep trains (python -m src.sweep model=segnet,enet optimizer=sgd,adam ...).
+# The DVC stages train every network and the whole optimizer x loss grid, so the settings of all
+# of them live in the tables below (a Hydra group could hold only one at a time).
+model: segnet                     # segmentation network: segnet | enet
+optimizer: sgd                    # roughness branch optimizer: sgd | adam | rmsprop (Table B.4)
+loss: berhu                       # roughness loss: berhu | euclidean
+
+# The networks (App. B.1.2); width scales SegNet's / FCN-8s's channels (1.0 = the published ones).
+models:
+  segnet: {width: 1.0}
+  enet: {}
+  fcn8s: {width: 1.0}
+
+# Sweeps (python -m src.sweep; see its docstring): where jobs read their data and where the table goes.
+sweep:
+  name: null                      # table reports/sweeps/<name>/; null = made from the overrides
+  terrain_dir: data/terrain       # build_terrain's output
+  roughness_dir: data/roughness   # build_roughness's output
+  reports_dir: reports/sweeps
+  stages: [segmentation, roughness]   # [roughness]: train branches on segmentation_weights only
+  segmentation_weights: null      # model.pt for a roughness-only sweep, e.g. models/seg/segnet/model.pt
+  threads: null                   # torch threads per job; null = torch's default (one per core)
+
+# The roughness branch (Sec. III-B, App. B.2) and the inference rule (Sec. III-A).
+roughness_branch:
+  main_kernel: 5                  # first conv of each up-projection's main branch: 5 (study) or 3 (Fig. B.7)
+  skip: true                      # the up-projections' shortcut branch (Fig. B.6)
+inference:
+  confidence_threshold: 0.4       # max softmax probability below this -> unlabelled (6)
+
+# Segmentation fine-tuning (Sec. III-A, App. B.1.3, App. C).
+segmentation_training:
+  epochs: 50
+  batch_size: 10
+  learning_rate: 1.0e-3           # constant (Fig. B.4: 1e-2 peaks lower)
+  momentum: 0.9
+  weight_decay: 5.0e-4            # the paper's value; App. B.1.3 says 5e-3
+  freeze_first_convs: 1           # App. C.1, Fig. C.3: 0, 1 or 2
+  pretrained: null                # SegNet / VGG16 weights file (Cityscapes or SUN RGB-D in the study)
+  augmentation: {enabled: true, flip_probability: 0.25, photometric_probability: 0.25}
+
+# Roughness branch training (Sec. III-B, App. B.2.3), on the frozen segmentation network.
+roughness_training:
+  network: segnet                 # the network whose weights (models/seg/<network>) the branch reads
+  epochs: 50
+  batch_size: 25
+  clip_grad_norm: 1.0             # a large early step can push the ReLU head off for good (see README)
+  augmentation: {enabled: true, flip_probability: 0.25, photometric_probability: 0.25}
+
+# The study's roughness lr, 1e-7, is for Caffe's loss summed over 25 x 100 x 100 pixels; the
+# losses here are means over valid pixels, so SGD's equivalent is about 1e-7 x 250,000 = 0.025.
+optimizers:
+  sgd: {learning_rate: 0.025, momentum: 0.9, weight_decay: 5.0e-4}
+  adam: {learning_rate: 1.0e-3, weight_decay: 0.0}
+  rmsprop: {learning_rate: 1.0e-4, momentum: 0.0, weight_decay: 0.0}
+
 # Stage synthesize: the embedded default, written in the public on-disk formats (shared/FORMATS.md).
 synthesize:
   ade20k:

@@ -34,3 +34,13 @@ def test_real_data_roots_must_be_set():
         require(params, "data.ade20k_root")
     params = yaml.safe_load(compose_params(["data=real", "data.ade20k_root=/datasets/ade"]))
     assert require(params, "data.ade20k_root") == "/datasets/ade"
+
+
+@pytest.mark.parametrize("profile", ["smoke", "default", "thesis"])
+def test_every_configured_network_builds(profile):
+    from src.models import build_model
+
+    params = yaml.safe_load(compose_params([f"profile={profile}"]))
+    for name, settings in params["models"].items():
+        assert build_model(name, 6, **settings) is not None
+    assert params["model"] in params["models"] and params["optimizer"] in params["optimizers"]

@@ -11,7 +11,8 @@ import pytest
 
 from tests.helpers import copy_repository, run
 
-STAGES = ("synthesize", "build_terrain", "build_roughness")
+STAGES = ("synthesize", "build_terrain", "build_roughness", "train_segmentation@segnet", "train_segmentation@enet",
+          *(f"train_roughness@{o}-{loss}" for o in ("sgd", "adam", "rmsprop") for loss in ("berhu", "euclidean")))
 
 
 @pytest.fixture(scope="module")
@@ -34,6 +35,8 @@ def test_dvc_repro_builds_the_data_stages_then_does_nothing(repository_copy):
     assert set(terrain["class_weights"]) == {"sand", "wood", "stone", "metal", "road_sidewalk", "grass"}
     assert roughness["splits"]["train"]["patches"] == 19 * 2   # 19 classes x scales 400, 800
     assert not list((repository_copy / "data").glob(".*tmp-*")), "a staging directory was left behind"
+    summary = json.loads((repository_copy / "models/rough/sgd-berhu/summary.json").read_text())
+    assert summary["val_rmse"] > 0 and "mean_baseline" in summary
 
     second = run([sys.executable, "-m", "dvc", "repro"], repository_copy)
     assert "Running stage" not in second

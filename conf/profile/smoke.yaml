@@ -9,3 +9,12 @@ terrain:
   height: 32
   width: 64
   min_terrain_fraction: 0.05
+models:
+  segnet: {width: 0.125}
+  fcn8s: {width: 0.125}
+segmentation_training:
+  epochs: 2
+  batch_size: 4
+roughness_training:
+  epochs: 2
+  batch_size: 8

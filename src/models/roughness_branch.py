@@ -60,6 +60,16 @@ class RoughnessBranch(nn.Module):
         self.up_second = UpProjection(second, last, main_kernel, skip)
         self.head = nn.Sequential(nn.Conv2d(last, 1, 3, padding=1), nn.ReLU(inplace=True))
 
+    @torch.no_grad()
+    def start_from_constant(self, value: float) -> None:
+        """Make the head output `value` everywhere (zero weights, bias = value): training then starts
+        at the predict-the-mean baseline. With the ReLU output, a random start leaves most pixels on
+        the ReLU's flat side, where no gradient flows, and the branch stalls (measured on the
+        embedded default); the study does not say how Caffe initialised the head."""
+        convolution = self.head[0]
+        convolution.weight.zero_()
+        convolution.bias.fill_(value)
+
     def forward(self, tap: BranchTap) -> torch.Tensor:
         (first_indices, first_size), (second_indices, second_size) = tap.unpool_steps
         x = self.reduce(tap.features)

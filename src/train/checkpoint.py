@@ -1,0 +1,92 @@
+"""Training checkpoints: everything needed to resume a run exactly (model, optimizer, the global
+torch RNG, the epoch, the history so far), written atomically and read with weights_only=True, so a
+checkpoint file cannot run code. A checkpoint carries the fingerprint of the settings that made it;
+a run resumes only from a checkpoint of the same settings."""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import pickle
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from src.atomic import write_bytes
+from src.errors import DataError
+
+_SOURCE = Path(__file__).resolve().parents[1]     # src/
+
+
+def source_hash() -> str:
+    """A hash of the project's Python sources: a checkpoint written by other code is not resumed."""
+    digest = hashlib.sha256()
+    for path in sorted(_SOURCE.rglob("*.py")):
+        digest.update(path.relative_to(_SOURCE).as_posix().encode() + path.read_bytes())
+    return digest.hexdigest()
+
+
+def fingerprint(settings: dict) -> str:
+    """A short hash of what defines a run: its JSON-serialisable settings (and data), and the code."""
+    payload = json.dumps({"settings": settings, "code": source_hash()}, sort_keys=True, default=str)
+    return hashlib.sha256(payload.encode()).hexdigest()[:16]
+
+
+def save_checkpoint(path: Path, model: nn.Module, optimizer: torch.optim.Optimizer, epoch: int,
+                    history: list[dict], run_fingerprint: str) -> None:
+    buffer = io.BytesIO()
+    torch.save({"model": model.state_dict(), "optimizer": optimizer.state_dict(), "epoch": epoch,
+                "torch_rng": torch.get_rng_state(), "history": history, "fingerprint": run_fingerprint}, buffer)
+    write_bytes(path, buffer.getvalue())
+
+
+def read_checkpoint(path: Path) -> dict:
+    """A checkpoint (or weights) file as a dict of tensors and plain values; DataError if it is
+    not one (random bytes, a pickle that would run code, a truncated file)."""
+    try:
+        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
+    except (pickle.UnpicklingError, RuntimeError, EOFError, OSError, ValueError) as error:
+        raise DataError(path, f"not a PyTorch checkpoint ({str(error).splitlines()[0]})") from error
+    if not isinstance(checkpoint, dict):
+        raise DataError(path, "not a checkpoint (expected a dict)")
+    return checkpoint
+
+
+def resume(path: Path, model: nn.Module, optimizer: torch.optim.Optimizer, run_fingerprint: str
+           ) -> tuple[int, list[dict]]:
+    """Load the checkpoint at `path` if it belongs to this run; returns (epochs done, history).
+    A missing checkpoint or one of other settings starts from scratch: (0, [])."""
+    if not path.exists():
+        return 0, []
+    checkpoint = read_checkpoint(path)
+    if checkpoint.get("fingerprint") != run_fingerprint:
+        return 0, []
+    model.load_state_dict(checkpoint["model"])
+    optimizer.load_state_dict(checkpoint["optimizer"])
+    torch.set_rng_state(checkpoint["torch_rng"])
+    return int(checkpoint["epoch"]), list(checkpoint["history"])
+
+
+def load_weights(path: Path, model: nn.Module, what: str) -> dict:
+    """Load a weights file written by save_weights into `model`; a file of another network or class
+    count is a DataError naming the file and the first tensor that does not fit."""
+    weights = read_checkpoint(path)
+    state = weights.get("model", weights)
+    own = model.state_dict()
+    missing = sorted(set(own) - set(state))
+    wrong = [k for k in own if k in state and state[k].shape != own[k].shape]
+    if missing or wrong:
+        detail = f"missing {missing[0]}" if missing else (
+            f"{wrong[0]} is {tuple(state[wrong[0]].shape)}, expected {tuple(own[wrong[0]].shape)}")
+        raise DataError(path, f"not weights of this {what}: {detail}")
+    model.load_state_dict(state)
+    return {k: v for k, v in weights.items() if k != "model"}
+
+
+def save_weights(path: Path, model: nn.Module, **metadata) -> None:
+    """The trained weights with plain metadata (network name, class count, ...), atomically."""
+    buffer = io.BytesIO()
+    torch.save({"model": model.state_dict(), **metadata}, buffer)
+    write_bytes(path, buffer.getvalue())

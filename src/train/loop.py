@@ -1,0 +1,80 @@
+"""The epoch loop both trainings share: shuffle per epoch, one optimizer step per batch, validate,
+record the epoch, checkpoint, report; resumable from the checkpoint of the same run."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+from torch import nn
+from torch.utils.data import DataLoader, Dataset, DistributedSampler, RandomSampler, Sampler
+from tqdm import tqdm
+
+from src.train import distributed
+from src.train.checkpoint import resume, save_checkpoint
+
+
+def epoch_sampler(dataset: Dataset, seed: int, epoch: int) -> Sampler:
+    """A shuffle of its own per epoch (App. D.1: shuffled each epoch), independent of any RNG state;
+    under torchrun, this process's shard of it."""
+    if distributed.active():
+        sampler = DistributedSampler(dataset, shuffle=True, seed=seed, drop_last=False)
+        sampler.set_epoch(epoch)
+        return sampler
+    return RandomSampler(dataset, generator=torch.Generator().manual_seed(seed * 100_003 + epoch))
+
+
+@dataclass
+class Run:
+    """One training run: what it trains, on what, and where it keeps its checkpoint."""
+
+    label: str                                   # for progress lines, e.g. "segnet" or "sgd-berhu"
+    model: nn.Module                             # what the checkpoint holds
+    trained: nn.Module                           # the part that learns (the model, or the roughness branch)
+    optimizer: torch.optim.Optimizer
+    train_set: Dataset                           # with set_epoch(epoch) for the augmentation draws
+    epochs: int
+    batch_size: int
+    seed: int
+    checkpoint: Path
+    fingerprint: str
+    clip_grad_norm: float | None = None          # largest gradient norm of a step (None: no clipping)
+
+
+def train_epochs(run: Run, batch_loss: Callable[[nn.Module, tuple], torch.Tensor], validate: Callable[[], dict],
+                 describe: Callable[[dict], str], progress: bool = True) -> list[dict]:
+    """Train `run` to its last epoch, resuming from its checkpoint; returns one record per epoch:
+    {"epoch", "train_loss", **validate(), "seconds"}. `batch_loss(trained, batch)` must run the
+    forward pass through the module it is given (under torchrun, the DDP wrapper that averages
+    the gradients)."""
+    done, history = resume(run.checkpoint, run.model, run.optimizer, run.fingerprint)
+    progress = progress and distributed.is_main_process()
+    trained = distributed.wrap(run.trained)
+    for epoch in range(done, run.epochs):
+        started = time.perf_counter()
+        run.train_set.set_epoch(epoch)
+        sampler = epoch_sampler(run.train_set, run.seed, epoch)
+        loader = DataLoader(run.train_set, batch_size=run.batch_size, sampler=sampler)
+        run.model.train()
+        losses = []
+        for batch in tqdm(loader, desc=f"{run.label} epoch {epoch + 1}", leave=False, disable=not progress or None):
+            run.optimizer.zero_grad(set_to_none=True)
+            loss = batch_loss(trained, batch)
+            loss.backward()
+            if run.clip_grad_norm:
+                nn.utils.clip_grad_norm_(run.trained.parameters(), run.clip_grad_norm)
+            run.optimizer.step()
+            losses.append(loss.item())
+        record = {"epoch": epoch + 1, "train_loss": sum(losses) / len(losses), **validate()}
+        record["seconds"] = time.perf_counter() - started
+        history.append(record)
+        if distributed.is_main_process():
+            save_checkpoint(run.checkpoint, run.model, run.optimizer, epoch + 1, history, run.fingerprint)
+        distributed.synchronise()
+        if progress:
+            print(f"{run.label} epoch {epoch + 1}/{run.epochs}: loss {record['train_loss']:.4f}, {describe(record)} "
+                  f"({record['seconds']:.1f} s)", flush=True)
+    return history

@@ -1,0 +1,80 @@
+"""Training the roughness module (Sec. III-B, App. B.2.3): the segmentation network's weights are
+loaded and frozen, only the branch on its early features learns, with berHu or Euclidean loss over
+the valid pixels and SGD, Adam or RMSProp (Table B.4). Validation RMSE / RMSLE after every epoch,
+beside the predict-the-training-mean baseline; checkpoints and resume as for segmentation."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from src.data.augmentation import AugmentationSettings
+from src.data.torch_datasets import RoughnessDataset
+from src.errors import ConfigError
+from src.metrics import rmse, rmsle
+from src.models.terrain_model import TerrainModel
+from src.train.checkpoint import fingerprint, load_weights
+from src.train.loop import Run, train_epochs
+from src.train.losses import LOSSES
+from src.train.optimizers import build_optimizer
+from src.train.segmentation import build_segmentation_network
+from src.train.validation import roughness_predictions
+
+
+def mean_baseline(train_set: RoughnessDataset, val_set: RoughnessDataset) -> dict[str, float]:
+    """RMSE / RMSLE of predicting the mean training roughness everywhere (the bar to beat)."""
+    train_values = np.concatenate([train_set[i][1].numpy()[train_set[i][2].numpy()] for i in range(len(train_set))])
+    truth = np.stack([val_set[i][1].numpy() for i in range(len(val_set))])
+    valid = np.stack([val_set[i][2].numpy() for i in range(len(val_set))])
+    constant = np.full_like(truth, float(train_values.mean()))
+    return {"mean_cm": float(train_values.mean()), "val_rmse": rmse(constant, truth, valid),
+            "val_rmsle": rmsle(constant, truth, valid)}
+
+
+def train_roughness(optimizer_name: str, loss_name: str, params: dict, roughness_dir: Path,
+                    segmentation_weights: Path, checkpoint_path: Path, progress: bool = True
+                    ) -> tuple[TerrainModel, list[dict], dict]:
+    """Train the branch with `optimizer_name` x `loss_name`; returns the combined model, the
+    per-epoch history and the mean baseline."""
+    if loss_name not in LOSSES:
+        raise ConfigError("loss", f"unknown loss '{loss_name}': choose {', '.join(LOSSES)}")
+    settings, seed = params["roughness_training"], int(params["seed"])
+    network = settings["network"]
+    torch.manual_seed(seed)
+    segmentation = build_segmentation_network(network, {**params, "segmentation_training": {}})
+    load_weights(segmentation_weights, segmentation, f"{network} network")
+    model = TerrainModel(segmentation, **params["roughness_branch"])
+    model.freeze_segmentation()
+    optimizer = build_optimizer(optimizer_name, model.roughness.parameters(), params["optimizers"][optimizer_name])
+    loss_function = LOSSES[loss_name]
+    train_set = RoughnessDataset(roughness_dir, "train", AugmentationSettings.from_params(settings["augmentation"]),
+                                 seed=seed)
+    val_set = RoughnessDataset(roughness_dir, "val")
+    baseline = mean_baseline(RoughnessDataset(roughness_dir, "train"), val_set)
+    model.roughness.start_from_constant(baseline["mean_cm"])   # a fresh run starts at the baseline
+    run = fingerprint({"optimizer": params["optimizers"][optimizer_name], "loss": loss_name, "training": settings,
+                       "branch": params["roughness_branch"], "seed": seed,
+                       "segmentation": hashlib.sha256(segmentation_weights.read_bytes()).hexdigest(),
+                       "data": (roughness_dir / "stats.json").read_text(encoding="utf-8")})
+
+    def batch_loss(branch: torch.nn.Module, batch: tuple) -> torch.Tensor:
+        images, roughness, valid = batch
+        with torch.no_grad():
+            tap = model.segmentation.tap(images)       # frozen: only the branch learns
+        return loss_function(branch(tap), roughness, valid)
+
+    def validate() -> dict:
+        predicted, truth, valid = roughness_predictions(model, val_set)
+        return {"val_rmse": rmse(predicted, truth, valid), "val_rmsle": rmsle(predicted, truth, valid)}
+
+    history = train_epochs(
+        Run(f"{optimizer_name}-{loss_name}", model, model.roughness, optimizer, train_set, int(settings["epochs"]),
+            int(settings["batch_size"]), seed, checkpoint_path, run, settings.get("clip_grad_norm")),
+        batch_loss=batch_loss, validate=validate,
+        describe=lambda r: (f"val RMSE {r['val_rmse']:.4f} cm (mean baseline {baseline['val_rmse']:.4f}), "
+                            f"RMSLE {r['val_rmsle']:.4f}"),
+        progress=progress)
+    return model, history, baseline

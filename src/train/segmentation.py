@@ -1,0 +1,63 @@
+"""Fine-tuning a segmentation network on the terrain dataset (Sec. III-A, App. B.1.3, C): weighted
+cross-entropy with the median-frequency weights, label 6 ignored, SGD at a constant learning rate,
+the first convolutions frozen, on-the-fly augmentation, validation mIoU and class-average accuracy
+after every epoch, and a checkpoint after every epoch from which a killed run resumes exactly."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from src.data.augmentation import AugmentationSettings
+from src.data.labels import NUM_TERRAIN_CLASSES, UNLABELLED
+from src.data.torch_datasets import TerrainSegmentationDataset, load_class_weights
+from src.metrics import class_average_accuracy, mean_iou
+from src.models import build_model, freeze_first_n_convs
+from src.models.segnet import SegNet, load_pretrained
+from src.train.checkpoint import fingerprint
+from src.train.loop import Run, train_epochs
+from src.train.optimizers import build_optimizer
+from src.train.validation import segmentation_confusion
+
+
+def build_segmentation_network(name: str, params: dict) -> nn.Module:
+    """The network of `models.<name>`, initialised from `segmentation_training.pretrained` if set."""
+    model = build_model(name, NUM_TERRAIN_CLASSES, **params["models"][name])
+    pretrained = params["segmentation_training"].get("pretrained")
+    if pretrained:
+        if not isinstance(model, SegNet):
+            raise ValueError(f"segmentation_training.pretrained: weights can be loaded into segnet only, not {name}")
+        load_pretrained(model, pretrained)
+    return model
+
+
+def train_segmentation(name: str, params: dict, terrain_dir: Path, checkpoint_path: Path,
+                       progress: bool = True) -> tuple[nn.Module, list[dict]]:
+    """Train `name` (segnet, enet) on terrain_dir/{train,val}; returns the model and the per-epoch history."""
+    settings, seed = params["segmentation_training"], int(params["seed"])
+    torch.manual_seed(seed)
+    model = build_segmentation_network(name, params)
+    freeze_first_n_convs(model, int(settings["freeze_first_convs"]))
+    optimizer = build_optimizer("sgd", [p for p in model.parameters() if p.requires_grad], settings)
+    criterion = nn.CrossEntropyLoss(weight=load_class_weights(terrain_dir / "stats.json"), ignore_index=UNLABELLED)
+    train_set = TerrainSegmentationDataset(terrain_dir, "train", AugmentationSettings.from_params(
+        settings["augmentation"]), seed=seed)
+    val_set = TerrainSegmentationDataset(terrain_dir, "val")
+    run = fingerprint({"network": name, "model": params["models"][name], "training": settings, "seed": seed,
+                       "data": (terrain_dir / "stats.json").read_text(encoding="utf-8")})
+    threshold = float(params["inference"]["confidence_threshold"])
+
+    def validate() -> dict:
+        confusion = segmentation_confusion(model, val_set, threshold=None)
+        return {"val_mean_iou": mean_iou(confusion), "val_class_average_accuracy": class_average_accuracy(confusion),
+                "val_mean_iou_thresholded": mean_iou(segmentation_confusion(model, val_set, threshold=threshold))}
+
+    history = train_epochs(
+        Run(name, model, model, optimizer, train_set, int(settings["epochs"]), int(settings["batch_size"]), seed,
+            checkpoint_path, run),
+        batch_loss=lambda trained, batch: criterion(trained(batch[0]), batch[1]), validate=validate,
+        describe=lambda r: f"val mIoU {r['val_mean_iou']:.4f}, class accuracy {r['val_class_average_accuracy']:.4f}",
+        progress=progress)
+    return model, history

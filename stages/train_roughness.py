@@ -1,0 +1,47 @@
+"""Stage train_roughness (matrix optimizer x loss): data/roughness + models/seg/<network> ->
+models/rough/<optimizer>-<loss>/."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from src.atomic import atomic_directory, write_json, write_text
+from src.stage import run_stage
+from src.train import distributed
+from src.train.checkpoint import save_weights
+from src.train.history import history_tsv
+from src.train.roughness import train_roughness
+
+ROUGHNESS = Path("data/roughness")
+
+
+def make_stage(optimizer: str, loss: str):
+    def stage(params: dict) -> None:
+        name = f"{optimizer}-{loss}"
+        output, checkpoint = Path("models/rough") / name, Path("checkpoints/rough") / name / "last.pt"
+        weights = Path("models/seg") / params["roughness_training"]["network"] / "model.pt"
+        model, history, baseline = train_roughness(optimizer, loss, params, ROUGHNESS, weights, checkpoint)
+        if not distributed.is_main_process():
+            return
+        with atomic_directory(output) as staging:
+            save_weights(staging / "model.pt", model, network=params["roughness_training"]["network"],
+                         optimizer=optimizer, loss=loss, branch=params["roughness_branch"])
+            write_text(staging / "history.tsv", history_tsv(history))
+            write_json(staging / "summary.json", {"optimizer": optimizer, "loss": loss, **history[-1],
+                                                  "mean_baseline": baseline})
+        last = history[-1]
+        print(f"train_roughness: wrote {output}/model.pt, history.tsv, summary.json; "
+              f"val RMSE {last['val_rmse']:.4f} cm (mean baseline {baseline['val_rmse']:.4f}), "
+              f"RMSLE {last['val_rmsle']:.4f}")
+    return stage
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--optimizer", required=True, choices=["sgd", "adam", "rmsprop"])
+    parser.add_argument("--loss", required=True, choices=["berhu", "euclidean"])
+    arguments = parser.parse_args()
+    name = f"{arguments.optimizer}-{arguments.loss}"
+    distributed.start()
+    run_stage(f"train_roughness {name}", make_stage(arguments.optimizer, arguments.loss))
