@@ -46,7 +46,8 @@ def test_pushed_results_pull_into_a_fresh_clone_with_nothing_to_rebuild(tmp_path
     assert any(path.is_file() for path in (remote / "files").rglob("*")), "dvc push stored nothing"
     cloud = run([*DVC, "status", "--cloud"], original, first_machine)
     assert "in sync" in cloud, cloud
-    commit(original, "Smoke results in the shared remote", "dvc.lock", ".dvc/config", "data/.gitignore")
+    # dvc.lock, .dvc/config, the .gitignore files DVC wrote and the summaries / curves kept in git
+    commit(original, "Smoke results in the shared remote")
     assert run(["git", "status", "--porcelain"], original) == "", "something the clone needs is not committed"
 
     # 3. another machine: a fresh clone (no data/, no DVC cache) and `dvc pull`
