@@ -172,3 +172,15 @@ def test_a_checkpoint_of_other_settings_or_code_is_not_resumed(tmp_path, monkeyp
     assert checkpoints.resume(tmp_path / "last.pt", model, optimizer, checkpoints.fingerprint({"lr": 0.2})) == (0, [])
     monkeypatch.setattr(checkpoints, "source_hash", lambda: "other code")
     assert checkpoints.fingerprint({"lr": 0.1}) != run
+
+
+def test_pretrained_file_that_is_not_a_checkpoint_is_a_one_line_data_error(smoke_params, tmp_path):
+    from src.errors import DataError
+    from src.train.segmentation import build_segmentation_network
+
+    junk = tmp_path / "cityscapes.caffemodel.pt"
+    junk.write_bytes(b"\x80\x04 definitely not weights")
+    training = {**smoke_params["segmentation_training"], "pretrained": str(junk)}
+    params = {**smoke_params, "segmentation_training": training}
+    with pytest.raises(DataError, match="cityscapes.caffemodel.pt: not a PyTorch checkpoint"):
+        build_segmentation_network("segnet", params)

@@ -1,5 +1,7 @@
-"""Multi-process training with torchrun (DistributedDataParallel): one process per GPU (NCCL) or,
-on CPUs, per core group (gloo). Without torchrun's environment everything is a single process.
+"""Multi-process training with torchrun (DistributedDataParallel on the gloo backend): several CPU
+processes on one or more nodes. Without torchrun's environment everything is a single process.
+The training loop runs on the CPU for now; the GPU path (NCCL, SyncBatchNorm, tensors on the device)
+is not written yet.
 
     torchrun --nproc_per_node=2 -m stages.train_segmentation --network segnet
     torchrun --nnodes=2 --node_rank=0 --master_addr=HOST --nproc_per_node=4 -m stages.train_segmentation ...
@@ -11,7 +13,6 @@ from __future__ import annotations
 
 import os
 
-import torch
 import torch.distributed as dist
 from torch import nn
 
@@ -19,9 +20,7 @@ from torch import nn
 def start() -> None:
     """Join the process group torchrun describes (WORLD_SIZE > 1); a no-op otherwise."""
     if int(os.environ.get("WORLD_SIZE", "1")) > 1 and not dist.is_initialized():
-        dist.init_process_group(backend="nccl" if torch.cuda.is_available() else "gloo")
-        if torch.cuda.is_available():
-            torch.cuda.set_device(int(os.environ.get("LOCAL_RANK", "0")))
+        dist.init_process_group(backend="gloo")
 
 
 def active() -> bool:
@@ -38,11 +37,6 @@ def synchronise() -> None:
 
 
 def wrap(module: nn.Module) -> nn.Module:
-    """DistributedDataParallel around the module that trains (SyncBatchNorm on GPUs, where each
-    process's batch is a shard; train-mode BN on CPUs sees only the local shard)."""
-    if not active():
-        return module
-    if torch.cuda.is_available():
-        module = nn.SyncBatchNorm.convert_sync_batchnorm(module).cuda()
-        return nn.parallel.DistributedDataParallel(module, device_ids=[torch.cuda.current_device()])
-    return nn.parallel.DistributedDataParallel(module)
+    """DistributedDataParallel around the module that trains. Train-mode BN sees only this process's
+    shard of the batch (SyncBatchNorm, the remedy, needs GPUs)."""
+    return nn.parallel.DistributedDataParallel(module) if active() else module

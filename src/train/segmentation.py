@@ -13,6 +13,7 @@ from torch import nn
 from src.data.augmentation import AugmentationSettings
 from src.data.labels import NUM_TERRAIN_CLASSES, UNLABELLED
 from src.data.torch_datasets import TerrainSegmentationDataset, load_class_weights
+from src.errors import ConfigError, DataError
 from src.metrics import class_average_accuracy, mean_iou
 from src.models import build_model, freeze_first_n_convs
 from src.models.segnet import SegNet, load_pretrained
@@ -28,8 +29,11 @@ def build_segmentation_network(name: str, params: dict) -> nn.Module:
     pretrained = params["segmentation_training"].get("pretrained")
     if pretrained:
         if not isinstance(model, SegNet):
-            raise ValueError(f"segmentation_training.pretrained: weights can be loaded into segnet only, not {name}")
-        load_pretrained(model, pretrained)
+            raise ConfigError("segmentation_training.pretrained", f"weights load into segnet only, not {name}")
+        try:
+            load_pretrained(model, pretrained)
+        except ValueError as error:     # the message already names the file
+            raise DataError(pretrained, str(error).removeprefix(f"{pretrained}: ")) from error
     return model
 
 
