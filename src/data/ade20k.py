@@ -59,12 +59,17 @@ def list_sceneparsing(root: str | Path) -> tuple[list[AnnotatedImage], list[Data
     return samples, problems
 
 
+def _check_size(path: str | Path, mask: np.ndarray, image_shape: tuple[int, int], what: str) -> None:
+    """Both ADE20K releases store masks at their photo's exact size."""
+    if mask.shape != tuple(image_shape):
+        raise DataError(path, f"{what} is {mask.shape[1]}x{mask.shape[0]}, its image "
+                              f"{image_shape[1]}x{image_shape[0]} (the format has them equal)")
+
+
 def read_sceneparsing_annotation(path: str | Path, image_shape: tuple[int, int]) -> np.ndarray:
     """A SceneParsing annotation (uint8, 0 = other, 1..150 classes) of the photo's exact size."""
     annotation = read_label_png(path, channels=1)
-    if annotation.shape != tuple(image_shape):
-        raise DataError(path, f"annotation is {annotation.shape[1]}x{annotation.shape[0]}, "
-                              f"its image {image_shape[1]}x{image_shape[0]} (the format has them equal)")
+    _check_size(path, annotation, image_shape, "annotation")
     largest = int(annotation.max())
     if largest > NUM_SCENEPARSING_CLASSES:
         raise DataError(path, f"class index {largest} out of range 0..{NUM_SCENEPARSING_CLASSES}")
@@ -136,9 +141,7 @@ def list_full_release(root: str | Path) -> tuple[list[AnnotatedImage], list[Data
 def read_full_annotation(path: str | Path, image_shape: tuple[int, int], num_names: int) -> np.ndarray:
     """A full-release class mask (int32, 0 = nothing, j = objectnames[j-1]) of the photo's size."""
     mask = decode_full_segmentation(read_label_png(path, channels=3))
-    if mask.shape != tuple(image_shape):
-        raise DataError(path, f"mask is {mask.shape[1]}x{mask.shape[0]}, its image "
-                              f"{image_shape[1]}x{image_shape[0]} (the format has them equal)")
+    _check_size(path, mask, image_shape, "mask")
     largest = int(mask.max())
     if largest > num_names:
         raise DataError(path, f"class value {largest} beyond the {num_names} names of the index")
