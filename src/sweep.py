@@ -188,8 +188,7 @@ def train_and_evaluate(params: dict, job_dir: Path, base: Path, progress: bool =
     """The job's trainings; returns its metrics (None for a part sweep.stages left out)."""
     import torch
 
-    from src.train.checkpoint import save_weights
-    from src.train.history import history_tsv
+    from src.train.outputs import write_training_outputs
     from src.train.roughness import train_roughness
     from src.train.segmentation import train_segmentation
 
@@ -209,11 +208,8 @@ def train_and_evaluate(params: dict, job_dir: Path, base: Path, progress: bool =
         terrain_dir = dataset_directory(settings, "terrain_dir", base, "build_terrain")
         model, history = train_segmentation(network, params, terrain_dir, job_dir / "checkpoints" / "segmentation.pt",
                                             progress=progress)
-        with atomic_directory(job_dir / "seg") as staging:
-            save_weights(staging / "model.pt", model, network=network, num_classes=model.num_classes,
-                         model_settings=params["models"][network])
-            write_text(staging / "history.tsv", history_tsv(history))
-            write_json(staging / "summary.json", {"network": network, **history[-1]})
+        write_training_outputs(job_dir / "seg", model, history, {"network": network, "num_classes": model.num_classes,
+                                                                 "model_settings": params["models"][network]})
         metrics.update({key: history[-1][key] for key in ("val_mean_iou", "val_class_average_accuracy")})
         log.info("segmentation %s: val mIoU %.4f, class-average accuracy %.4f", network, metrics["val_mean_iou"],
                  metrics["val_class_average_accuracy"])
@@ -233,12 +229,8 @@ def train_and_evaluate(params: dict, job_dir: Path, base: Path, progress: bool =
         roughness_dir = dataset_directory(settings, "roughness_dir", base, "build_roughness")
         model, history, baseline = train_roughness(optimizer, loss, params, roughness_dir, weights,
                                                    job_dir / "checkpoints" / "roughness.pt", progress=progress)
-        with atomic_directory(job_dir / "rough") as staging:
-            save_weights(staging / "model.pt", model, network=network, optimizer=optimizer, loss=loss,
-                         branch=params["roughness_branch"])
-            write_text(staging / "history.tsv", history_tsv(history))
-            write_json(staging / "summary.json", {"optimizer": optimizer, "loss": loss, **history[-1],
-                                                  "mean_baseline": baseline})
+        write_training_outputs(job_dir / "rough", model, history, {"network": network, "optimizer": optimizer,
+                               "loss": loss, "branch": params["roughness_branch"]}, {"mean_baseline": baseline})
         metrics.update(val_rmse=history[-1]["val_rmse"], val_rmsle=history[-1]["val_rmsle"],
                        baseline_val_rmse=baseline["val_rmse"])
         log.info("roughness %s-%s: val RMSE %.4f cm (mean baseline %.4f), RMSLE %.4f", optimizer, loss,

@@ -6,11 +6,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from src.atomic import atomic_directory, write_json, write_text
 from src.stage import run_stage
 from src.train import distributed
-from src.train.checkpoint import save_weights
-from src.train.history import history_tsv
+from src.train.outputs import write_training_outputs
 from src.train.roughness import train_roughness
 
 ROUGHNESS = Path("data/roughness")
@@ -24,12 +22,9 @@ def make_stage(optimizer: str, loss: str):
         model, history, baseline = train_roughness(optimizer, loss, params, ROUGHNESS, weights, checkpoint)
         if not distributed.is_main_process():
             return
-        with atomic_directory(output) as staging:
-            save_weights(staging / "model.pt", model, network=params["roughness_training"]["network"],
-                         optimizer=optimizer, loss=loss, branch=params["roughness_branch"])
-            write_text(staging / "history.tsv", history_tsv(history))
-            write_json(staging / "summary.json", {"optimizer": optimizer, "loss": loss, **history[-1],
-                                                  "mean_baseline": baseline})
+        write_training_outputs(output, model, history,
+                               {"network": params["roughness_training"]["network"], "optimizer": optimizer,
+                                "loss": loss, "branch": params["roughness_branch"]}, {"mean_baseline": baseline})
         last = history[-1]
         print(f"train_roughness: wrote {output}/model.pt, history.tsv, summary.json; "
               f"val RMSE {last['val_rmse']:.4f} cm (mean baseline {baseline['val_rmse']:.4f}), "

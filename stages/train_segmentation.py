@@ -5,11 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from src.atomic import atomic_directory, write_json, write_text
 from src.stage import run_stage
 from src.train import distributed
-from src.train.checkpoint import save_weights
-from src.train.history import history_tsv
+from src.train.outputs import write_training_outputs
 from src.train.segmentation import train_segmentation
 
 TERRAIN = Path("data/terrain")
@@ -21,11 +19,8 @@ def make_stage(network: str):
         model, history = train_segmentation(network, params, TERRAIN, checkpoint)
         if not distributed.is_main_process():
             return
-        with atomic_directory(output) as staging:
-            save_weights(staging / "model.pt", model, network=network, num_classes=model.num_classes,
-                         model_settings=params["models"][network])
-            write_text(staging / "history.tsv", history_tsv(history))
-            write_json(staging / "summary.json", {"network": network, **history[-1]})
+        write_training_outputs(output, model, history, {"network": network, "num_classes": model.num_classes,
+                                                        "model_settings": params["models"][network]})
         last = history[-1]
         print(f"train_segmentation: wrote {output}/model.pt, history.tsv, summary.json; val mIoU "
               f"{last['val_mean_iou']:.4f}, class-average accuracy {last['val_class_average_accuracy']:.4f}")

@@ -41,8 +41,10 @@ import torch
 from onnx import helper, numpy_helper
 from torch import nn
 
+from src.errors import DataError
 from src.models.fold import fold_batchnorm
 from src.models.terrain_model import TerrainModel
+from src.models.weights import load_weights
 
 INPUT_NAME = "image"
 DEFAULT_SIZE = (256, 512)  # the study's input size (Table B.1); the robot feeds a 192x384 bottom crop (Sec. V.B)
@@ -171,40 +173,6 @@ def onnx_max_abs_diff(model: nn.Module, path: str | Path, images: torch.Tensor) 
     return {name: float(difference.max()) for name, difference in onnx_differences(model, path, images).items()}
 
 
-class CheckpointError(ValueError):
-    """A checkpoint that cannot be loaded into the model asked for (message: one line)."""
-
-
-def load_checkpoint(model: nn.Module, path: str | Path) -> None:
-    """Load a state dict, or {"model": state dict}, saved with torch.save (read with weights_only=True,
-    so the file cannot run code). Any mismatch with `model` is a CheckpointError naming the file."""
-    path = Path(path)
-    try:
-        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as error:  # a CLI boundary: missing file, not a torch file, disallowed content ...
-        reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-        raise CheckpointError(f"{path}: cannot read checkpoint ({reason})") from error
-    state = checkpoint.get("model", checkpoint) if isinstance(checkpoint, dict) else None
-    if not isinstance(state, dict) or not all(isinstance(value, torch.Tensor) for value in state.values()):
-        raise CheckpointError(f"{path}: not a state dict or a {{'model': state dict}} checkpoint")
-    own = model.state_dict()
-    missing = sorted(set(own) - set(state))
-    unexpected = sorted(set(state) - set(own))
-    reshaped = [key for key in own if key in state and state[key].shape != own[key].shape]
-    if missing or unexpected or reshaped:
-        parts = []
-        if reshaped:
-            key = reshaped[0]
-            parts.append(f"{len(reshaped)} tensor(s) of another shape, e.g. {key} {list(state[key].shape)} "
-                         f"vs {list(own[key].shape)}")
-        if missing:
-            parts.append(f"{len(missing)} missing, e.g. {missing[0]}")
-        if unexpected:
-            parts.append(f"{len(unexpected)} unexpected, e.g. {unexpected[0]}")
-        raise CheckpointError(f"{path}: not a checkpoint of this {type(model).__name__} ({'; '.join(parts)})")
-    model.load_state_dict(state)
-
-
 def _parse_size(text: str) -> tuple[int, int]:
     try:
         height, width = (int(part) for part in text.lower().split("x"))
@@ -257,8 +225,8 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(str(error))
     if args.checkpoint is not None:
         try:
-            load_checkpoint(model, args.checkpoint)
-        except CheckpointError as error:
+            load_weights(args.checkpoint, model, args.model)
+        except DataError as error:
             print(f"error: {error}", file=sys.stderr)
             raise SystemExit(1) from None
     model.eval()

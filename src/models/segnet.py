@@ -3,13 +3,14 @@
 
 from __future__ import annotations
 
-import pickle
 from pathlib import Path
 
 import torch
 from torch import nn
 
+from src.errors import DataError
 from src.models.layers import BranchTap, conv_bn_relu, max_pool_with_indices, unpool
+from src.models.weights import read_checkpoint
 
 # (channels, convolutions) of the five VGG16 stages
 VGG16_STAGES = ((64, 2), (128, 2), (256, 3), (512, 3), (512, 3))
@@ -118,10 +119,10 @@ def load_pretrained(model: SegNet, path: str | Path) -> dict[str, list[str]]:
     of which every tensor whose name and shape match is copied (a classifier for another class
     count is left out). Loaded with weights_only=True: the file cannot run code."""
     try:
-        checkpoint = torch.load(Path(path), map_location="cpu", weights_only=True)
-    except (pickle.UnpicklingError, RuntimeError, EOFError, OSError) as error:
-        raise ValueError(f"{path}: not a PyTorch checkpoint ({str(error).splitlines()[0]})") from error
-    state = checkpoint.get("model", checkpoint) if isinstance(checkpoint, dict) else None
+        checkpoint = read_checkpoint(path)
+    except DataError as error:
+        raise ValueError(str(error)) from error
+    state = checkpoint.get("model", checkpoint)
     if not isinstance(state, dict):
         raise ValueError(f"{path}: not a state dict or checkpoint")
     if any(key.startswith("features.") for key in state):

@@ -8,14 +8,15 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-import pickle
 from pathlib import Path
 
 import torch
 from torch import nn
 
 from src.atomic import write_bytes
-from src.errors import DataError
+from src.models.weights import load_weights, read_checkpoint
+
+__all__ = ["fingerprint", "load_weights", "read_checkpoint", "resume", "save_checkpoint", "save_weights"]
 
 _SOURCE = Path(__file__).resolve().parents[1]     # src/
 
@@ -42,18 +43,6 @@ def save_checkpoint(path: Path, model: nn.Module, optimizer: torch.optim.Optimiz
     write_bytes(path, buffer.getvalue())
 
 
-def read_checkpoint(path: Path) -> dict:
-    """A checkpoint (or weights) file as a dict of tensors and plain values; DataError if it is
-    not one (random bytes, a pickle that would run code, a truncated file)."""
-    try:
-        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
-    except (pickle.UnpicklingError, RuntimeError, EOFError, OSError, ValueError) as error:
-        raise DataError(path, f"not a PyTorch checkpoint ({str(error).splitlines()[0]})") from error
-    if not isinstance(checkpoint, dict):
-        raise DataError(path, "not a checkpoint (expected a dict)")
-    return checkpoint
-
-
 def resume(path: Path, model: nn.Module, optimizer: torch.optim.Optimizer, run_fingerprint: str
            ) -> tuple[int, list[dict]]:
     """Load the checkpoint at `path` if it belongs to this run; returns (epochs done, history).
@@ -67,22 +56,6 @@ def resume(path: Path, model: nn.Module, optimizer: torch.optim.Optimizer, run_f
     optimizer.load_state_dict(checkpoint["optimizer"])
     torch.set_rng_state(checkpoint["torch_rng"])
     return int(checkpoint["epoch"]), list(checkpoint["history"])
-
-
-def load_weights(path: Path, model: nn.Module, what: str) -> dict:
-    """Load a weights file written by save_weights into `model`; a file of another network or class
-    count is a DataError naming the file and the first tensor that does not fit."""
-    weights = read_checkpoint(path)
-    state = weights.get("model", weights)
-    own = model.state_dict()
-    missing = sorted(set(own) - set(state))
-    wrong = [k for k in own if k in state and state[k].shape != own[k].shape]
-    if missing or wrong:
-        detail = f"missing {missing[0]}" if missing else (
-            f"{wrong[0]} is {tuple(state[wrong[0]].shape)}, expected {tuple(own[wrong[0]].shape)}")
-        raise DataError(path, f"not weights of this {what}: {detail}")
-    model.load_state_dict(state)
-    return {k: v for k, v in weights.items() if k != "model"}
 
 
 def save_weights(path: Path, model: nn.Module, **metadata) -> None:

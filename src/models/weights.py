@@ -1,0 +1,45 @@
+"""Weights files: read with `torch.load(weights_only=True)`, so a file cannot run code, and loaded
+into a network only when every tensor fits. One-line DataErrors name the file."""
+
+from __future__ import annotations
+
+import pickle
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from src.errors import DataError
+
+
+def read_checkpoint(path: str | Path) -> dict:
+    """A checkpoint (or weights) file as a dict of tensors and plain values; DataError if it is
+    not one (random bytes, a pickle that would run code, a truncated or missing file)."""
+    try:
+        checkpoint = torch.load(Path(path), map_location="cpu", weights_only=True)
+    except (pickle.UnpicklingError, RuntimeError, EOFError, OSError, ValueError) as error:
+        raise DataError(path, f"not a PyTorch checkpoint ({str(error).splitlines()[0]})") from error
+    if not isinstance(checkpoint, dict):
+        raise DataError(path, "not a checkpoint (expected a dict)")
+    return checkpoint
+
+
+def load_weights(path: str | Path, model: nn.Module, what: str) -> dict:
+    """Load a state dict, or {"model": state dict, ...metadata}, into `model`; a file of another
+    network or class count is a DataError naming the file and the first tensor that does not fit.
+    Returns the metadata."""
+    weights = read_checkpoint(path)
+    state = weights.get("model", weights)
+    own = model.state_dict()
+    missing = sorted(set(own) - set(state))
+    unexpected = sorted(set(state) - set(own))
+    wrong = [k for k in own if k in state and getattr(state[k], "shape", None) != own[k].shape]
+    if missing or unexpected or wrong:
+        if wrong:
+            found = getattr(state[wrong[0]], "shape", type(state[wrong[0]]).__name__)
+            detail = f"{wrong[0]} is {tuple(found)}, expected {tuple(own[wrong[0]].shape)}"
+        else:
+            detail = f"missing {missing[0]}" if missing else f"unexpected {unexpected[0]}"
+        raise DataError(path, f"not weights of this {what}: {detail}")
+    model.load_state_dict(state)
+    return {k: v for k, v in weights.items() if k != "model"}
