@@ -1,4 +1,5 @@
 seed: 0
+device: cpu
 model: segnet
 optimizer: sgd
 loss: berhu
@@ -46,7 +47,7 @@ roughness_training:
     photometric_probability: 0.25
 optimizers:
   sgd:
-    learning_rate: 0.025
+    learning_rate: 0.005
     momentum: 0.9
     weight_decay: 0.0005
   adam:
@@ -87,6 +88,7 @@ synthesize:
     height_std_cm:
     - 0.05
     - 3.7
+    albedo_contrast: 0.4
 terrain:
   mapping: conf/mapping/terrain.yaml
   path_class: unlabelled
@@ -109,6 +111,35 @@ roughness:
   histogram_bins: 37
   histogram_max_cm: 3.7
   on_bad_file: skip
+export:
+  fold_batchnorm: true
+  check_size:
+  - 192
+  - 384
+evaluate:
+  samples: 4
+benchmark:
+  models:
+  - fcn8s
+  - segnet
+  - enet
+  - segnet_roughness
+  - enet_roughness
+  sizes:
+  - - 256
+    - 512
+  - - 192
+    - 384
+  paths:
+  - eager
+  - folded
+  width: 1.0
+  warmup: 2
+  runs: 10
+  threads: null
+  device: cpu
+report:
+  sweeps_dir: reports/sweeps
 data:
   source: synthetic
   ade20k_root: data/raw/ade20k/ADEChallengeData2016

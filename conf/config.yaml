@@ -9,6 +9,7 @@ defaults:
   - profile: default
 
 seed: 0
+device: cpu                       # where training runs: cpu (deterministic) | cuda (one GPU per torchrun process)
 
 # What a single run or a sweep trains (python -m src.sweep model=segnet,enet optimizer=sgd,adam ...).
 # The DVC stages train every network and the whole optimizer x loss grid, so the settings of all
@@ -53,16 +54,18 @@ segmentation_training:
 
 # Roughness branch training (Sec. III-B, App. B.2.3), on the frozen segmentation network.
 roughness_training:
-  network: segnet                 # the network whose weights (models/seg/<network>) the branch reads
+  network: ${model}               # the network whose weights (models/seg/<network>) the branch reads
   epochs: 50
   batch_size: 25
   clip_grad_norm: 1.0             # a large early step can push the ReLU head off for good (see README)
   augmentation: {enabled: true, flip_probability: 0.25, photometric_probability: 0.25}
 
-# The study's roughness lr, 1e-7, is for Caffe's loss summed over 25 x 100 x 100 pixels; the
-# losses here are means over valid pixels, so SGD's equivalent is about 1e-7 x 250,000 = 0.025.
+# The study's roughness lr, 1e-7, is for Caffe's loss summed over 25 x 100 x 100 pixels; the losses
+# here are means over valid pixels, so SGD's equivalent would be 1e-7 x 250,000 = 0.025, but on the
+# embedded default that drives the ReLU head to zero output within an epoch. Of 0.025, 0.005, 0.003
+# and 0.001, only 0.005 beat the mean baseline with both losses in 8 epochs (README, "Roughness lr").
 optimizers:
-  sgd: {learning_rate: 0.025, momentum: 0.9, weight_decay: 5.0e-4}
+  sgd: {learning_rate: 0.005, momentum: 0.9, weight_decay: 5.0e-4}
   adam: {learning_rate: 1.0e-3, weight_decay: 0.0}
   rmsprop: {learning_rate: 1.0e-4, momentum: 0.0, weight_decay: 0.0}
 
@@ -83,7 +86,8 @@ synthesize:
     test_per_class_and_scale: 23    # ~ 880 val patches
     scales: [100, 200, 400, 800]
     patch_size: 100
-    height_std_cm: [0.05, 3.7]      # std of the rendered height fields, times a per-class factor
+    height_std_cm: [0.05, 3.7]      # std of the height fields: log-uniform in this range, times a per-class factor
+    albedo_contrast: 0.4            # texture contrast of the material colour; 1 = as in the scenes (see README)
 
 # Stage build_terrain (Sec. IV-A.1, App. D.1, Table D.1, App. C.3).
 terrain:
@@ -106,3 +110,28 @@ roughness:
   histogram_bins: 37
   histogram_max_cm: 3.7
   on_bad_file: skip
+
+# Stage export_model: the selected model (model + optimizer-loss branch) for the robot (Sec. V-B).
+export:
+  fold_batchnorm: true            # merge BN into the convolutions of the ONNX graph (App. A)
+  check_size: [192, 384]          # ONNX vs PyTorch are compared at this size (the robot's bottom crop)
+
+# Stage evaluate (App. D.3): every trained model on the whole val split -> metrics/*.json.
+evaluate:
+  samples: 4                      # val images (Fig. 3) and roughness patches (Fig. 5) kept for the report
+
+# Stage benchmark (Table B.1, Table A.1, Sec. V.B): batch-1 inference time of the study's networks at
+# the published width (time does not depend on the weights), on this machine's device.
+benchmark:
+  models: [fcn8s, segnet, enet, segnet_roughness, enet_roughness]
+  sizes: [[256, 512], [192, 384]]   # the study's input, and the robot's bottom crop (Sec. V-B)
+  paths: [eager, folded]            # folded = BN merged into the convolutions (App. A)
+  width: 1.0
+  warmup: 2
+  runs: 10
+  threads: null                     # torch threads; null = one per core
+  device: cpu                       # cpu | cuda
+
+# Stage report -> reports/index.html (one self-contained file).
+report:
+  sweeps_dir: reports/sweeps

@@ -38,5 +38,4 @@ if __name__ == "__main__":
     parser.add_argument("--loss", required=True, choices=["berhu", "euclidean"])
     arguments = parser.parse_args()
     name = f"{arguments.optimizer}-{arguments.loss}"
-    distributed.start()
     run_stage(f"train_roughness {name}", make_stage(arguments.optimizer, arguments.loss))

@@ -31,5 +31,4 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--network", required=True, choices=["segnet", "enet"])
     network = parser.parse_args().network
-    distributed.start()
     run_stage(f"train_segmentation {network}", make_stage(network))

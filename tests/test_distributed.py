@@ -71,3 +71,29 @@ def test_torchrun_trains_and_rank_zero_writes_once(tmp_path, raw_root, smoke_par
     assert result.stdout.count("train_segmentation: wrote") == 1          # rank 0 only
     summary = yaml.safe_load((tmp_path / "models/seg/enet/summary.json").read_text())
     assert summary["epoch"] == 1
+
+
+def test_training_device_is_the_cpu_or_a_clear_error():
+    from src.errors import ConfigError
+    from src.train import distributed
+
+    assert distributed.training_device("cpu") == torch.device("cpu")
+    assert distributed.backend(torch.device("cpu")) == "gloo"
+    assert distributed.backend(torch.device("cuda", 0)) == "nccl"
+    with pytest.raises(ConfigError, match="config key device: unknown device 'tpu'"):
+        distributed.training_device("tpu")
+    if not torch.cuda.is_available():
+        with pytest.raises(ConfigError, match="no CUDA GPU"):
+            distributed.training_device("cuda")
+
+
+def test_sync_batchnorm_conversion_keeps_parameters_and_checkpoint_keys():
+    """What the GPU path relies on: converting BN to SyncBatchNorm in place keeps the very
+    parameter objects the optimizer holds, and the state-dict keys a checkpoint is saved under."""
+    model = SegNet(6, width=0.125)
+    parameters, keys = list(model.parameters()), list(model.state_dict())
+    converted = torch.nn.SyncBatchNorm.convert_sync_batchnorm(model)
+    assert converted is model
+    assert any(isinstance(m, torch.nn.SyncBatchNorm) for m in model.modules())
+    assert all(a is b for a, b in zip(parameters, model.parameters(), strict=True))
+    assert list(model.state_dict()) == keys

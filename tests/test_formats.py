@@ -120,6 +120,25 @@ def test_synthetic_roughness_follows_the_height_field(raw_root):
     assert np.corrcoef(rank(amplitude), rank(roughness))[0, 1] > 0.8
 
 
+def test_synthetic_roughness_shows_in_the_image(raw_root):
+    """The roughness branch can only learn what the image shows: across patches, the image's fine
+    detail (mean |Laplacian| of the grey image) must rise with the mean ground-truth roughness."""
+    import json
+
+    from src.data.roughness import roughness_map
+
+    amplitudes = json.loads((raw_root / "geomat" / "synthesis.json").read_text())["height_std_cm"]
+    pairs = []
+    for relative in amplitudes:
+        if "_400x400_" in relative or "_800x800_" in relative:
+            patch = geomat.read_patch(raw_root / "geomat" / relative)
+            grey = cv2.cvtColor(patch.image, cv2.COLOR_RGB2GRAY).astype(np.float32)
+            detail = np.abs(cv2.Laplacian(grey, cv2.CV_32F)).mean()
+            pairs.append((detail, np.nanmean(roughness_map(patch.depth, patch.intrinsics))))
+    detail, roughness = np.log(np.array(pairs)).T
+    assert np.corrcoef(detail, roughness)[0, 1] > 0.75
+
+
 def _full_release(root, index: str = "mat", protocol: int = 4):
     """A two-image ADE20K full release: one scene of 'thing 300' over 'thing 7', one of 'path'."""
     folder = root / "images" / "training" / "u" / "urban"

@@ -116,8 +116,7 @@ def test_same_seed_same_params_give_bitwise_identical_weights_and_metrics(data, 
     params = _params(smoke_params, epochs=2)
     runs = [train_segmentation("enet", params, data / "terrain", tmp_path / f"{i}.pt", progress=False) for i in (0, 1)]
     assert _equal_states(runs[0][0].state_dict(), runs[1][0].state_dict())
-    strip = [[{k: v for k, v in row.items() if k != "seconds"} for row in history] for _, history in runs]
-    assert strip[0] == strip[1]
+    assert runs[0][1] == runs[1][1]              # the history holds no wall-clock time
     other = _params(smoke_params, epochs=2)
     other["seed"] = 1
     third, _ = train_segmentation("enet", other, data / "terrain", tmp_path / "seed1.pt", progress=False)

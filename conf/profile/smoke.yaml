@@ -18,3 +18,11 @@ segmentation_training:
 roughness_training:
   epochs: 2
   batch_size: 8
+benchmark:
+  models: [segnet, enet, segnet_roughness]
+  sizes: [[32, 64]]
+  width: 0.125
+  warmup: 1
+  runs: 2
+evaluate:
+  samples: 2

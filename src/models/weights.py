@@ -1,14 +1,17 @@
-"""Weights files: read with `torch.load(weights_only=True)`, so a file cannot run code, and loaded
-into a network only when every tensor fits. One-line DataErrors name the file."""
+"""Weights files: written atomically with plain metadata; read with `torch.load(weights_only=True)`, so
+a file cannot run code, and loaded into a network only when every tensor fits. One-line DataErrors
+name the file."""
 
 from __future__ import annotations
 
+import io
 import pickle
 from pathlib import Path
 
 import torch
 from torch import nn
 
+from src.atomic import write_bytes
 from src.errors import DataError
 
 
@@ -43,3 +46,11 @@ def load_weights(path: str | Path, model: nn.Module, what: str) -> dict:
         raise DataError(path, f"not weights of this {what}: {detail}")
     model.load_state_dict(state)
     return {k: v for k, v in weights.items() if k != "model"}
+
+
+def save_weights(path: Path, model: nn.Module, **metadata) -> None:
+    """The trained weights (on the CPU, whatever device trained them) with plain metadata (network
+    name, class count, ...), atomically."""
+    buffer = io.BytesIO()
+    torch.save({"model": {k: v.cpu() for k, v in model.state_dict().items()}, **metadata}, buffer)
+    write_bytes(path, buffer.getvalue())

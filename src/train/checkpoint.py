@@ -14,7 +14,7 @@ import torch
 from torch import nn
 
 from src.atomic import write_bytes
-from src.models.weights import load_weights, read_checkpoint
+from src.models.weights import load_weights, read_checkpoint, save_weights
 
 __all__ = ["fingerprint", "load_weights", "read_checkpoint", "resume", "save_checkpoint", "save_weights"]
 
@@ -38,8 +38,11 @@ def fingerprint(settings: dict) -> str:
 def save_checkpoint(path: Path, model: nn.Module, optimizer: torch.optim.Optimizer, epoch: int,
                     history: list[dict], run_fingerprint: str) -> None:
     buffer = io.BytesIO()
-    torch.save({"model": model.state_dict(), "optimizer": optimizer.state_dict(), "epoch": epoch,
-                "torch_rng": torch.get_rng_state(), "history": history, "fingerprint": run_fingerprint}, buffer)
+    state = {"model": model.state_dict(), "optimizer": optimizer.state_dict(), "epoch": epoch,
+             "torch_rng": torch.get_rng_state(), "history": history, "fingerprint": run_fingerprint}
+    if torch.cuda.is_initialized():
+        state["cuda_rng"] = torch.cuda.get_rng_state_all()
+    torch.save(state, buffer)
     write_bytes(path, buffer.getvalue())
 
 
@@ -55,11 +58,6 @@ def resume(path: Path, model: nn.Module, optimizer: torch.optim.Optimizer, run_f
     model.load_state_dict(checkpoint["model"])
     optimizer.load_state_dict(checkpoint["optimizer"])
     torch.set_rng_state(checkpoint["torch_rng"])
+    if "cuda_rng" in checkpoint and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(checkpoint["cuda_rng"])
     return int(checkpoint["epoch"]), list(checkpoint["history"])
-
-
-def save_weights(path: Path, model: nn.Module, **metadata) -> None:
-    """The trained weights with plain metadata (network name, class count, ...), atomically."""
-    buffer = io.BytesIO()
-    torch.save({"model": model.state_dict(), **metadata}, buffer)
-    write_bytes(path, buffer.getvalue())

@@ -42,17 +42,20 @@ class Run:
     checkpoint: Path
     fingerprint: str
     clip_grad_norm: float | None = None          # largest gradient norm of a step (None: no clipping)
+    device: torch.device = torch.device("cpu")   # where the model and the batches go (distributed.training_device)
 
 
 def train_epochs(run: Run, batch_loss: Callable[[nn.Module, tuple], torch.Tensor], validate: Callable[[], dict],
                  describe: Callable[[dict], str], progress: bool = True) -> list[dict]:
     """Train `run` to its last epoch, resuming from its checkpoint; returns one record per epoch:
-    {"epoch", "train_loss", **validate(), "seconds"}. `batch_loss(trained, batch)` must run the
-    forward pass through the module it is given (under torchrun, the DDP wrapper that averages
-    the gradients)."""
+    {"epoch", "train_loss", **validate()} (no wall-clock time: the records are outputs, and the
+    same run must give the same bytes). `batch_loss(trained, batch)` gets the batch on run.device
+    and must run the forward pass through the module it is given (under torchrun, the DDP wrapper
+    that averages the gradients)."""
+    run.model.to(run.device)                     # before resuming: the optimizer state follows the parameters
     done, history = resume(run.checkpoint, run.model, run.optimizer, run.fingerprint)
     progress = progress and distributed.is_main_process()
-    trained = distributed.wrap(run.trained)
+    trained = distributed.wrap(run.trained, run.device)
     for epoch in range(done, run.epochs):
         started = time.perf_counter()
         run.train_set.set_epoch(epoch)
@@ -62,19 +65,18 @@ def train_epochs(run: Run, batch_loss: Callable[[nn.Module, tuple], torch.Tensor
         losses = []
         for batch in tqdm(loader, desc=f"{run.label} epoch {epoch + 1}", leave=False, disable=not progress or None):
             run.optimizer.zero_grad(set_to_none=True)
-            loss = batch_loss(trained, batch)
+            loss = batch_loss(trained, [tensor.to(run.device, non_blocking=True) for tensor in batch])
             loss.backward()
             if run.clip_grad_norm:
                 nn.utils.clip_grad_norm_(run.trained.parameters(), run.clip_grad_norm)
             run.optimizer.step()
             losses.append(loss.item())
         record = {"epoch": epoch + 1, "train_loss": sum(losses) / len(losses), **validate()}
-        record["seconds"] = time.perf_counter() - started
         history.append(record)
         if distributed.is_main_process():
             save_checkpoint(run.checkpoint, run.model, run.optimizer, epoch + 1, history, run.fingerprint)
         distributed.synchronise()
         if progress:
             print(f"{run.label} epoch {epoch + 1}/{run.epochs}: loss {record['train_loss']:.4f}, {describe(record)} "
-                  f"({record['seconds']:.1f} s)", flush=True)
+                  f"({time.perf_counter() - started:.1f} s)", flush=True)
     return history

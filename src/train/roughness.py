@@ -16,6 +16,7 @@ from src.data.torch_datasets import RoughnessDataset
 from src.errors import ConfigError
 from src.metrics import rmse, rmsle
 from src.models.terrain_model import TerrainModel
+from src.train import distributed
 from src.train.checkpoint import fingerprint, load_weights
 from src.train.loop import Run, train_epochs
 from src.train.losses import LOSSES
@@ -43,6 +44,8 @@ def train_roughness(optimizer_name: str, loss_name: str, params: dict, roughness
         raise ConfigError("loss", f"unknown loss '{loss_name}': choose {', '.join(LOSSES)}")
     settings, seed = params["roughness_training"], int(params["seed"])
     network = settings["network"]
+    device = distributed.training_device(params["device"])
+    distributed.start(device)
     torch.manual_seed(seed)
     segmentation = build_segmentation_network(network, {**params, "segmentation_training": {}})
     load_weights(segmentation_weights, segmentation, f"{network} network")
@@ -72,7 +75,8 @@ def train_roughness(optimizer_name: str, loss_name: str, params: dict, roughness
 
     history = train_epochs(
         Run(f"{optimizer_name}-{loss_name}", model, model.roughness, optimizer, train_set, int(settings["epochs"]),
-            int(settings["batch_size"]), seed, checkpoint_path, run, settings.get("clip_grad_norm")),
+            int(settings["batch_size"]), seed, checkpoint_path, run, settings.get("clip_grad_norm"),
+            device),
         batch_loss=batch_loss, validate=validate,
         describe=lambda r: (f"val RMSE {r['val_rmse']:.4f} cm (mean baseline {baseline['val_rmse']:.4f}), "
                             f"RMSLE {r['val_rmsle']:.4f}"),

@@ -17,10 +17,11 @@ from src.errors import ConfigError, DataError
 from src.metrics import class_average_accuracy, mean_iou
 from src.models import build_model, freeze_first_n_convs
 from src.models.segnet import SegNet, load_pretrained
+from src.train import distributed
 from src.train.checkpoint import fingerprint
 from src.train.loop import Run, train_epochs
 from src.train.optimizers import build_optimizer
-from src.train.validation import segmentation_confusion
+from src.train.validation import segmentation_confusions
 
 
 def build_segmentation_network(name: str, params: dict) -> nn.Module:
@@ -41,11 +42,14 @@ def train_segmentation(name: str, params: dict, terrain_dir: Path, checkpoint_pa
                        progress: bool = True) -> tuple[nn.Module, list[dict]]:
     """Train `name` (segnet, enet) on terrain_dir/{train,val}; returns the model and the per-epoch history."""
     settings, seed = params["segmentation_training"], int(params["seed"])
+    device = distributed.training_device(params["device"])
+    distributed.start(device)
     torch.manual_seed(seed)
     model = build_segmentation_network(name, params)
     freeze_first_n_convs(model, int(settings["freeze_first_convs"]))
     optimizer = build_optimizer("sgd", [p for p in model.parameters() if p.requires_grad], settings)
-    criterion = nn.CrossEntropyLoss(weight=load_class_weights(terrain_dir / "stats.json"), ignore_index=UNLABELLED)
+    weights = load_class_weights(terrain_dir / "stats.json")
+    criterion = nn.CrossEntropyLoss(weight=weights, ignore_index=UNLABELLED).to(device)
     train_set = TerrainSegmentationDataset(terrain_dir, "train", AugmentationSettings.from_params(
         settings["augmentation"]), seed=seed)
     val_set = TerrainSegmentationDataset(terrain_dir, "val")
@@ -54,13 +58,14 @@ def train_segmentation(name: str, params: dict, terrain_dir: Path, checkpoint_pa
     threshold = float(params["inference"]["confidence_threshold"])
 
     def validate() -> dict:
-        confusion = segmentation_confusion(model, val_set, threshold=None)
-        return {"val_mean_iou": mean_iou(confusion), "val_class_average_accuracy": class_average_accuracy(confusion),
-                "val_mean_iou_thresholded": mean_iou(segmentation_confusion(model, val_set, threshold=threshold))}
+        confusion, _ = segmentation_confusions(model, val_set, threshold)      # one pass, both matrices
+        plain = confusion["without_threshold"]
+        return {"val_mean_iou": mean_iou(plain), "val_class_average_accuracy": class_average_accuracy(plain),
+                "val_mean_iou_thresholded": mean_iou(confusion["with_threshold"])}
 
     history = train_epochs(
         Run(name, model, model, optimizer, train_set, int(settings["epochs"]), int(settings["batch_size"]), seed,
-            checkpoint_path, run),
+            checkpoint_path, run, device=device),
         batch_loss=lambda trained, batch: criterion(trained(batch[0]), batch[1]), validate=validate,
         describe=lambda r: f"val mIoU {r['val_mean_iou']:.4f}, class accuracy {r['val_class_average_accuracy']:.4f}",
         progress=progress)

@@ -18,6 +18,7 @@ import scipy.io
 from src.atomic import write_bytes, write_json
 from src.data.geomat import CLASSES
 from src.data.textures import render_material, shade_height_field, to_uint8
+from src.errors import ConfigError
 
 # GeoMat class -> (texture, relative roughness): smooth cement and metal, coarse gravel and mulch.
 APPEARANCE = {
@@ -47,8 +48,9 @@ def height_field(rng: np.random.Generator, size: int, amplitude_m: float) -> np.
 
 
 def render_patch(rng: np.random.Generator, class_name: str, scale: int, size: int,
-                 amplitude_cm: float) -> dict[str, np.ndarray]:
-    """The fields of one patch file."""
+                 amplitude_cm: float, albedo_contrast: float) -> dict[str, np.ndarray]:
+    """The fields of one patch file. `albedo_contrast` scales the material texture about its mean
+    colour: in a close-up of a surface, fine detail comes mostly from its relief (the shading)."""
     texture, _ = APPEARANCE[class_name]
     focal = FULL_FOCAL_PX * size / scale                     # the crop is resized to `size`
     distance = FULL_FOCAL_PX * MM_PER_CROP_PX / 1000.0 * rng.uniform(0.8, 1.25)
@@ -64,6 +66,8 @@ def render_patch(rng: np.random.Generator, class_name: str, scale: int, size: in
         depth[holes] = 0.0
     light = np.array([*rng.uniform(-0.7, 0.7, size=2), 1.0])
     albedo = render_material(texture, size, size, rng)
+    mean_colour = albedo.reshape(-1, 3).mean(axis=0)
+    albedo = mean_colour + albedo_contrast * (albedo - mean_colour)
     pixel_m = distance / focal
     image = to_uint8(shade_height_field(bumps, albedo, light, pixel_size=pixel_m))
     intrinsics = np.array([[focal, 0.0, centre], [0.0, focal, centre], [0.0, 0.0, 1.0]])
@@ -78,7 +82,12 @@ def render_patch(rng: np.random.Generator, class_name: str, scale: int, size: in
 def write_geomat(root: Path, config: dict, seed: int) -> dict:
     """Write train/ and test/ patches under `root`; returns counts for the stage summary."""
     per_split = {"train": config["train_per_class_and_scale"], "test": config["test_per_class_and_scale"]}
-    low, high = config["height_std_cm"]
+    if not 0 < config["height_std_cm"][0] <= config["height_std_cm"][1]:
+        raise ConfigError("synthesize.geomat.height_std_cm", f"must be [low, high] with 0 < low <= high, "
+                                                              f"got {config['height_std_cm']}")
+    if not 0 <= config["albedo_contrast"] <= 1:
+        raise ConfigError("synthesize.geomat.albedo_contrast", f"must be within 0..1, got {config['albedo_contrast']}")
+    low, high = np.log(config["height_std_cm"])
     amplitudes: dict[str, float] = {}
     for split, number in per_split.items():
         for class_number, class_name in enumerate(CLASSES, start=1):
@@ -86,8 +95,9 @@ def write_geomat(root: Path, config: dict, seed: int) -> dict:
             for scale in config["scales"]:
                 for index in range(number):
                     rng = np.random.default_rng([seed, 40, split == "test", class_number, scale, index])
-                    amplitude = float(rng.uniform(low, high) * relative)
-                    fields = render_patch(rng, class_name, scale, config["patch_size"], amplitude)
+                    amplitude = float(np.exp(rng.uniform(low, high)) * relative)   # log-uniform
+                    fields = render_patch(rng, class_name, scale, config["patch_size"], amplitude,
+                                          config["albedo_contrast"])
                     image_id = int(rng.integers(1, 1000))
                     relative_path = (f"{split}/{class_name}/"
                                      f"{class_name}_{image_id:03d}_{scale}x{scale}_{index:03d}.mat")
