@@ -1,26 +1,32 @@
 #!/usr/bin/env bash
-# Create the virtual environment .venv (or $1) and install the project into it, once.
+# Check the system packages, then create the virtual environment .venv (or $1) and install the
+# project into it, once (again when pyproject.toml is newer).
 # torch is pinned to the CPU wheel (torch==2.13.0) so that no multi-GB CUDA build is pulled.
 set -euo pipefail
 venv="${1:-.venv}"
 stamp="$venv/.installed"
-if [ -f "$stamp" ] && [ "$stamp" -nt pyproject.toml ]; then exit 0; fi
 
-# System libraries: Open3D needs libusb-1.0 (and libgomp) at import time.
+# System libraries: Open3D needs libusb-1.0 (and libgomp) at import time. Debian's chromium is for the
+# report's browser test (tests/test_report_browser.py: it fails in CI without it, skips elsewhere).
 missing=()
 for lib in libusb-1.0.so.0:libusb-1.0-0 libgomp.so.1:libgomp1; do
   ldconfig -p | grep -q "${lib%%:*}" || missing+=("${lib##*:}")
 done
-if [ ${#missing[@]} -gt 0 ]; then
+optional=()
+[ -x /usr/bin/chromium ] || optional+=(chromium)
+if [ ${#missing[@]} -gt 0 ] || [ ${#optional[@]} -gt 0 ]; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
-    echo "setup: installing system packages: ${missing[*]}"
-    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${missing[@]}" >/dev/null
-  else
-    echo "setup: missing system packages, install them first: sudo apt-get install ${missing[*]}" >&2
+    echo "setup: installing system packages: ${missing[*]} ${optional[*]}"
+    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${missing[@]}" "${optional[@]}" >/dev/null
+  elif [ ${#missing[@]} -gt 0 ]; then
+    echo "setup: missing system packages, install them first: sudo apt-get install ${missing[*]} ${optional[*]}" >&2
     exit 1
+  else
+    echo "setup: no /usr/bin/chromium: the report's browser test skips (fails with CI=true); sudo apt-get install chromium" >&2
   fi
 fi
 
+if [ -f "$stamp" ] && [ "$stamp" -nt pyproject.toml ]; then exit 0; fi
 python3 -m venv "$venv"
 "$venv/bin/python" -m pip install -q --upgrade pip 2>&1 | grep -v "^WARNING: Location" || true
 # torch first, from the CPU wheel, so the project's torch>= requirement is already met.

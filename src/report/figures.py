@@ -1,0 +1,277 @@
+"""The study's figures, redrawn from what the stages wrote, as inline PNG (data: URIs).
+
+Matplotlib through its object API (no pyplot state) on the Agg canvas, fixed sizes, dpi and fonts,
+and PNG metadata without the Software stamp, so equal inputs give equal bytes."""
+
+from __future__ import annotations
+
+import base64
+import io
+from dataclasses import dataclass
+
+import matplotlib
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import ListedColormap
+from matplotlib.figure import Figure
+from matplotlib.patches import Patch
+from matplotlib.ticker import MaxNLocator
+
+from src.report import thesis
+from src.report.inputs import (
+    CONFUSION_MATRICES,
+    ROUGHNESS_MODELS,
+    ROUGHNESS_SAMPLES,
+    SEGMENTATION_MODELS,
+    SEGMENTATION_SAMPLES,
+    TERRAIN_STATS,
+    ReportInputs,
+    ordered,
+)
+
+DPI = 100
+STYLE = {"font.family": "DejaVu Sans", "font.size": 9, "svg.hashsalt": "tsre-report", "path.simplify": True,
+         "axes.prop_cycle": matplotlib.cycler(color=["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd",
+                                                     "#8c564b", "#e377c2", "#7f7f7f"])}
+
+# Fig. 3 colours: the six classes of Table D.1 and label 6 (unlabelled / irrelevant)
+CLASS_COLOURS = {"sand": (237, 201, 120), "wood": (139, 90, 43), "stone": (150, 150, 150), "metal": (70, 130, 180),
+                 "road_sidewalk": (128, 64, 128), "grass": (60, 170, 60), "unlabelled": (0, 0, 0)}
+LABEL_ORDER = (*thesis.CLASSES, "unlabelled")
+OVERLAY_OPACITY = 0.55
+HEATMAP = "magma"
+
+
+@dataclass(frozen=True)
+class FigureImage:
+    key: str
+    title: str
+    reference: str
+    source: str
+    caption: str
+    data_uri: str
+    alt: str
+
+
+def png_data_uri(figure: Figure) -> str:
+    FigureCanvasAgg(figure)
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=DPI, metadata={"Software": None})
+    return "data:image/png;base64," + base64.b64encode(buffer.getvalue()).decode("ascii")
+
+
+def new_figure(width: float, height: float) -> Figure:
+    return Figure(figsize=(width, height), dpi=DPI, layout="constrained")
+
+
+def class_legend(figure: Figure, columns: int = 7) -> None:
+    handles = [Patch(facecolor=np.array(CLASS_COLOURS[name]) / 255, edgecolor="black", linewidth=0.5,
+                     label=thesis.CLASS_TITLES[name]) for name in LABEL_ORDER]
+    figure.legend(handles=handles, loc="outside lower center", ncols=columns, frameon=False)
+
+
+# -------------------------------------------------------------------------------------- Fig. D.1
+
+def class_pixel_counts(inputs: ReportInputs) -> FigureImage:
+    """Fig. D.1: pixels per class in the training (and validation) split."""
+    counts = inputs.terrain_stats["pixel_counts"]
+    names = ordered(counts["train"], LABEL_ORDER)
+    with matplotlib.rc_context(STYLE):
+        figure = new_figure(7.5, 3.2)
+        axes = figure.add_subplot()
+        positions = np.arange(len(names))
+        for offset, split in ((-0.2, "train"), (0.2, "val")):
+            values = [counts.get(split, {}).get(name, 0) for name in names]
+            axes.bar(positions + offset, values, width=0.4, label=split,
+                     color=[np.array(CLASS_COLOURS.get(name, (90, 90, 90))) / 255 for name in names],
+                     edgecolor="black", linewidth=0.5, alpha=1.0 if split == "train" else 0.5,
+                     hatch=None if split == "train" else "//")
+        axes.set_xticks(positions, [thesis.CLASS_TITLES.get(name, name) for name in names])
+        axes.set_ylabel("pixels")
+        axes.legend(title="split (val hatched)")
+        axes.set_title("Pixel count per class")
+        uri = png_data_uri(figure)
+    return FigureImage("figure-d1", "Pixel count for each class", "Fig. D.1",
+                       f"stage build_terrain → {TERRAIN_STATS} (pixel_counts)",
+                       "Labelled pixels per class (solid: train, hatched: val); unlabelled pixels are ignored by "
+                       "the loss.", uri, "bar chart of pixel counts per class")
+
+
+# ---------------------------------------------------------------------------------------- Fig. 3
+
+def overlay(image: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """The image with each pixel tinted by the colour of its label (0..6)."""
+    palette = np.array([CLASS_COLOURS[name] for name in LABEL_ORDER], dtype=np.float64)
+    labels = np.clip(labels.astype(np.int64), 0, len(palette) - 1)
+    blended = (1 - OVERLAY_OPACITY) * image.astype(np.float64) + OVERLAY_OPACITY * palette[labels]
+    return np.clip(np.rint(blended), 0, 255).astype(np.uint8)
+
+
+def segmentation_examples(inputs: ReportInputs) -> FigureImage:
+    """Fig. 3: validation images, ground truth and each network's prediction, as overlays."""
+    samples, networks = inputs.segmentation_samples, inputs.networks
+    count = len(samples["names"])
+    columns = ["image", "ground truth", *(thesis.NETWORK_TITLES.get(network, network) for network in networks)]
+    height, width = samples["images"].shape[1:3]
+    panel = 2.4
+    with matplotlib.rc_context(STYLE):
+        figure = new_figure(panel * len(columns), max(1, count) * panel * height / width + 0.9)
+        grid = figure.subplots(max(1, count), len(columns), squeeze=False)
+        for row in range(count):
+            image = samples["images"][row]
+            panels = [image, overlay(image, samples["truth"][row]),
+                      *(overlay(image, samples[f"predicted_{network}"][row]) for network in networks)]
+            for column, picture in enumerate(panels):
+                axes = grid[row][column]
+                axes.imshow(picture, interpolation="nearest")
+                axes.set_xticks([])
+                axes.set_yticks([])
+                if row == 0:
+                    axes.set_title(columns[column])
+            grid[row][0].set_ylabel(f"#{row + 1}")   # the names are listed under the figure
+        class_legend(figure)
+        uri = png_data_uri(figure)
+    threshold = inputs.segmentation["threshold"]
+    return FigureImage("figure-3", "Segmentation results on the validation set", "Fig. 3",
+                       f"stage evaluate → {SEGMENTATION_SAMPLES}",
+                       f"Each row one validation image: the image, its ground truth and the predictions (with the "
+                       f"confidence rule: max probability < {threshold:g} → unlabelled), as colour overlays.",
+                       uri, "validation images with ground-truth and predicted labels")
+
+
+# ---------------------------------------------------------------------------------------- Fig. 5
+
+def roughness_examples(inputs: ReportInputs) -> FigureImage:
+    """Fig. 5: roughness ground truth vs prediction, both on one colour scale."""
+    samples, selected = inputs.roughness_samples, inputs.roughness["selected"]
+    truth, valid = samples["truth"].astype(np.float64), samples["valid"].astype(bool)
+    predicted = samples[f"predicted_{selected}"].astype(np.float64)
+    count = len(samples["names"])
+    shown = np.concatenate([truth[valid & np.isfinite(truth)], predicted[np.isfinite(predicted)]])
+    top = float(shown.max()) if shown.size and shown.max() > 0 else 1.0
+    colours = matplotlib.colormaps[HEATMAP].with_extremes(bad="#c8c8c8")
+    with matplotlib.rc_context(STYLE):
+        figure = new_figure(7.2, max(1, count) * 2.2 + 0.6)
+        grid = figure.subplots(max(1, count), 3, squeeze=False)
+        heat = None
+        for row in range(count):
+            mask = valid[row] & np.isfinite(truth[row])
+            panels = [(samples["images"][row], None), (np.ma.masked_where(~mask, truth[row]), colours),
+                      (np.ma.masked_where(~np.isfinite(predicted[row]), predicted[row]), colours)]
+            for column, (picture, cmap) in enumerate(panels):
+                axes = grid[row][column]
+                if cmap is None:
+                    axes.imshow(picture, interpolation="nearest")
+                else:
+                    heat = axes.imshow(picture, cmap=cmap, vmin=0.0, vmax=top, interpolation="nearest")
+                axes.set_xticks([])
+                axes.set_yticks([])
+                if row == 0:
+                    axes.set_title(("image", "ground truth", f"prediction ({selected})")[column], parse_math=False)
+            grid[row][0].set_ylabel(f"#{row + 1}")
+        if heat is not None:
+            figure.colorbar(heat, ax=grid[:, 1:].ravel().tolist(), label="roughness (cm), one scale for all")
+        uri = png_data_uri(figure)
+    return FigureImage("figure-5", "Roughness estimation: ground truth vs prediction", "Fig. 5",
+                       f"stage evaluate → {ROUGHNESS_SAMPLES} (truth, valid, predicted_{selected})",
+                       f"Validation patches: the image, the ground-truth roughness and the prediction of {selected}, "
+                       f"both heat maps on one colour scale (0 to {top:.2f} cm); grey = no valid depth.",
+                       uri, "roughness heat maps, ground truth and prediction")
+
+
+# ------------------------------------------------------------------------------- Fig. B.4, B.6
+
+def segmentation_curves(inputs: ReportInputs) -> FigureImage:
+    """Fig. B.4 (our variant): validation mean IoU per epoch of both networks."""
+    with matplotlib.rc_context(STYLE):
+        figure = new_figure(6.5, 3.2)
+        axes = figure.add_subplot()
+        for network, curve in inputs.segmentation_curves.items():
+            title = thesis.NETWORK_TITLES.get(network, network)
+            line, = axes.plot(curve["epoch"], curve["val_mean_iou"], marker="o", markersize=3, label=title)
+            axes.plot(curve["epoch"], curve["val_mean_iou_thresholded"], linestyle="--", color=line.get_color(),
+                      label=f"{title}, confidence rule")
+        axes.set_xlabel("epoch")
+        axes.xaxis.set_major_locator(MaxNLocator(integer=True))
+        axes.set_ylabel("validation mean IoU")
+        axes.grid(alpha=0.3)
+        axes.legend()
+        uri = png_data_uri(figure)
+    return FigureImage("figure-b4", "Validation mean IoU per epoch", "Fig. B.4",
+                       f"stage train_segmentation → {SEGMENTATION_MODELS}/<network>/history.tsv",
+                       "Validation mean IoU after each epoch (dashed: with the confidence rule). The thesis's "
+                       "Fig. B.4 compares two learning rates of SegNet; here the two networks at the configured "
+                       "rate (for the learning rates: python -m src.sweep "
+                       "segmentation_training.learning_rate=1e-2,1e-3).",
+                       uri, "validation mean IoU per epoch")
+
+
+def roughness_curves(inputs: ReportInputs) -> FigureImage:
+    """Fig. B.6 (our variant): validation RMSE per epoch of the optimizer x loss grid, with the baseline."""
+    names = list(inputs.roughness_curves)
+    baselines = sorted({round(float(inputs.roughness_summaries[name]["mean_baseline"]["val_rmse"]), 6)
+                        for name in names})
+    with matplotlib.rc_context(STYLE):
+        figure = new_figure(6.5, 3.4)
+        axes = figure.add_subplot()
+        for name in names:
+            curve = inputs.roughness_curves[name]
+            axes.plot(curve["epoch"], curve["val_rmse"], marker="o", markersize=3, label=name)
+        for baseline in baselines:
+            axes.axhline(baseline, color="black", linestyle=":", linewidth=1.2,
+                         label=f"mean baseline {baseline:.4f}" if baseline == baselines[0] else None)
+        axes.set_xlabel("epoch")
+        axes.xaxis.set_major_locator(MaxNLocator(integer=True))
+        axes.set_ylabel("validation RMSE (cm)")
+        axes.grid(alpha=0.3)
+        axes.legend(fontsize=7, ncols=2)
+        uri = png_data_uri(figure)
+    return FigureImage("figure-b6", "Roughness validation RMSE per epoch", "Fig. B.6",
+                       f"stage train_roughness → {ROUGHNESS_MODELS}/<optimizer>-<loss>/history.tsv, summary.json "
+                       "(mean_baseline)",
+                       "Validation RMSE after each epoch for every optimizer x loss; dotted: predicting the training "
+                       "mean. The thesis's Fig. B.6 compares the branch with and without its skip connection (a "
+                       "sweep: python -m src.sweep roughness_branch.skip=true,false).", uri,
+                       "validation RMSE per epoch")
+
+
+# ---------------------------------------------------------------------------------- confusion
+
+def confusion_figure(inputs: ReportInputs, network: str) -> FigureImage:
+    """Row-normalised confusion matrices of one network, without and with the confidence rule."""
+    confusion = inputs.confusion
+    classes, columns = confusion["classes"], confusion["columns"]
+    variants = (("without_threshold", "without the confidence rule"), ("with_threshold", "with the confidence rule"))
+    cmap = ListedColormap(matplotlib.colormaps["Blues"](np.linspace(0.02, 0.9, 256)))
+    with matplotlib.rc_context(STYLE):
+        figure = new_figure(11, 4.6)
+        grid = figure.subplots(1, 2, squeeze=False)[0]
+        for axes, (variant, title) in zip(grid, variants, strict=True):
+            counts = np.array(confusion["models"][network][variant], dtype=np.float64)
+            totals = counts.sum(axis=1, keepdims=True)
+            share = np.divide(counts, totals, out=np.zeros_like(counts), where=totals > 0)
+            axes.imshow(share, cmap=cmap, vmin=0, vmax=1, interpolation="nearest")
+            for row in range(share.shape[0]):
+                for column in range(share.shape[1]):
+                    axes.text(column, row, f"{share[row, column]:.2f}\n{int(counts[row, column])}", ha="center",
+                              va="center", fontsize=6.5, color="white" if share[row, column] > 0.55 else "black",
+                              parse_math=False)
+            axes.set_xticks(range(len(columns)), [thesis.CLASS_TITLES.get(str(name), str(name)) for name in columns],
+                            rotation=35, ha="right")
+            axes.set_yticks(range(len(classes)), [thesis.CLASS_TITLES.get(str(name), str(name)) for name in classes])
+            axes.set_xlabel("predicted")
+            axes.set_ylabel("true")
+            axes.set_title(title)
+        uri = png_data_uri(figure)
+    name = thesis.NETWORK_TITLES.get(network, network)
+    return FigureImage(f"confusion-{network}", f"Confusion matrix, {name}", "App. D.3.1 (basis of Fig. 2, Table B.3)",
+                       f"stage evaluate → {CONFUSION_MATRICES} (models.{network})",
+                       "Rows: true class, normalised to 1 (each cell: share, then the pixel count); the last column "
+                       "counts pixels the confidence rule made unlabelled.", uri, f"confusion matrices of {name}")
+
+
+def all_figures(inputs: ReportInputs) -> dict[str, FigureImage]:
+    figures = [class_pixel_counts(inputs), segmentation_examples(inputs),
+               *(confusion_figure(inputs, network) for network in inputs.networks), segmentation_curves(inputs),
+               roughness_examples(inputs), roughness_curves(inputs)]
+    return {figure.key: figure for figure in figures}

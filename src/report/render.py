@@ -1,0 +1,54 @@
+"""The report as one self-contained HTML page: the inputs read and checked, the tables and figures
+built, the Jinja2 template rendered with autoescaping (every string from a dataset is escaped)."""
+
+from __future__ import annotations
+
+from datetime import datetime, timezone
+from pathlib import Path
+
+from jinja2 import Environment, FileSystemLoader, StrictUndefined
+
+from src.report.figures import all_figures
+from src.report.inputs import load_inputs
+from src.report.provenance import RERUN, provenance
+from src.report.tables import all_tables
+
+TEMPLATES = Path(__file__).resolve().parent / "templates"
+TEMPLATE = "report.html.j2"
+REPORT = "reports/index.html"
+SKIPPED_FILES_SHOWN = 200
+
+
+def environment() -> Environment:
+    return Environment(loader=FileSystemLoader(TEMPLATES), autoescape=True, undefined=StrictUndefined,
+                       trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True)
+
+
+def generation_time() -> str:
+    return datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")   # noqa: UP017 (py3.10)
+
+
+def build_report(root: Path, params: dict, params_file: Path, report: str = REPORT,
+                 generated_at: str | None = None) -> str:
+    """The HTML text of the report of the pipeline's outputs under `root`. `generated_at` is the one
+    date in the page (now, by default): with it fixed, equal inputs give equal bytes."""
+    root = Path(root)
+    inputs = load_inputs(root, params, Path(params_file))
+    report_dir = (root / report).parent
+    skipped = inputs.terrain_stats["skipped"]
+    return environment().get_template(TEMPLATE).render(
+        provenance=provenance(root, params, inputs.params_sha256),
+        generated_at=generated_at or generation_time(),
+        rerun=RERUN,
+        tables=all_tables(inputs, report_dir),
+        figures=all_figures(inputs),
+        inputs=inputs.files,
+        skipped_by_reason=sorted((skipped.get("by_reason") or {}).items()),
+        skipped_files=skipped["files"][:SKIPPED_FILES_SHOWN],
+        skipped_total=len(skipped["files"]),
+        segmentation_sample_names=[str(name) for name in inputs.segmentation_samples["names"]],
+        roughness_sample_names=[str(name) for name in inputs.roughness_samples["names"]],
+        absent_classes=inputs.segmentation["absent_classes"],
+        selected=inputs.roughness["selected"],
+        device=inputs.timing["device"],
+    )

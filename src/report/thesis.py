@@ -1,0 +1,100 @@
+"""The thesis's numbers that the report sets beside ours, each with the table or figure it comes from
+(shared/STUDY.md, "Results to reproduce"; shared/thesis.txt where STUDY.md points). Nothing here is
+measured: these are quotations."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class ThesisValue:
+    """One number of the thesis; `value` None when the thesis shows it only in a plot. `printed` is
+    the number as the thesis prints it (0.6650, not 0.665)."""
+
+    value: float | None
+    reference: str
+    printed: str | None = None
+
+
+def printed(text: str, reference: str) -> ThesisValue:
+    """A thesis number from its printed form: printed("0.6650", "Table B.4")."""
+    return ThesisValue(float(text), reference, text)
+
+
+CLASSES = ("sand", "wood", "stone", "metal", "road_sidewalk", "grass")
+CLASS_TITLES = {"sand": "sand", "wood": "wood", "stone": "stone", "metal": "metal",
+                "road_sidewalk": "road/sidewalk", "grass": "grass", "unlabelled": "unlabelled"}
+NETWORK_TITLES = {"segnet": "SegNet", "enet": "ENet", "fcn8s": "FCN-8"}
+OPTIMIZER_TITLES = {"sgd": "SGD", "adam": "Adam", "rmsprop": "RMSProp"}
+LOSS_TITLES = {"berhu": "berHu", "euclidean": "Euclidean"}
+
+# Where the thesis ran: Caffe on a 12 GB GPU (STUDY.md, App. B.2.1), real datasets.
+THESIS_DEVICE = "the thesis's GPU (Caffe, 12 GB; model not named)"
+
+# Table B.3 (and Fig. 2): per-class IoU on the validation set.
+_IOU = {
+    "segnet": ("0.4203", "0.6218", "0.5146", "0.4369", "0.2165", "0.5966"),
+    "enet": ("0.3627", "0.5903", "0.2528", "0.2394", "0.1969", "0.5667"),
+}
+PER_CLASS_IOU = {network: {name: printed(text, "Table B.3") for name, text in zip(CLASSES, values, strict=True)}
+                 for network, values in _IOU.items()}
+
+# Fig. 2 is a bar chart: the text gives no number. Its mean IoU is the mean of Table B.3's row.
+MEAN_IOU = {network: printed(f"{sum(map(float, values)) / len(values):.4f}", "mean of Table B.3 (Fig. 2 plots it)")
+            for network, values in _IOU.items()}
+CLASS_AVERAGE_ACCURACY = {network: ThesisValue(None, "Fig. 2 (bar chart; no number in the text)")
+                          for network in _IOU}
+
+# Table B.4: validation RMSE / RMSLE of the roughness branch, optimizer x loss (cm).
+_ROUGHNESS = {
+    "adam-berhu": ("0.5797", "0.1559"), "adam-euclidean": ("0.6650", "0.1742"),
+    "rmsprop-berhu": ("0.5579", "0.1540"), "rmsprop-euclidean": ("0.5675", "0.1618"),
+    "sgd-berhu": ("0.4335", "0.1119"), "sgd-euclidean": ("0.4350", "0.1123"),
+}
+ROUGHNESS_ERRORS = {name: {"rmse": printed(rmse, "Table B.4"), "rmsle": printed(rmsle, "Table B.4")}
+                    for name, (rmse, rmsle) in _ROUGHNESS.items()}
+THESIS_SELECTED_ROUGHNESS = "sgd-berhu"   # App. B.2.3: "SGD is found to give the best performance"
+
+# Table I: prior work [24] (roughness from IMU accelerations, another measure), quoted, not rerun.
+PRIOR_WORK = (
+    {"architecture": "TerrainNet", "optimizer": "RMSprop", "loss": "Euclidean",
+     "rmse": printed("6.4219", "Table I"), "rmsle": ThesisValue(None, "Table I (not reported)")},
+    {"architecture": "cifar10", "optimizer": "Adadelta", "loss": "Euclidean",
+     "rmse": printed("5.9741", "Table I"), "rmsle": ThesisValue(None, "Table I (not reported)")},
+)
+TABLE_I_OURS = ("sgd-euclidean", "sgd-berhu")   # Table I's "Ours" rows = Table B.4's SGD rows
+
+# Table B.1: inference time at 256x512 on the thesis's GPU (BN merged: App. A, Sec. IV-B.1).
+INFERENCE_SIZE = "256x512"
+INFERENCE = {
+    "fcn8s": {"ms": printed("71.4011", "Table B.1"), "fps": printed("14", "Table B.1")},
+    "segnet": {"ms": printed("18.54", "Table B.1"), "fps": printed("54.79", "Table B.1")},
+    "enet": {"ms": printed("10.25", "Table B.1"), "fps": printed("97.56", "Table B.1")},
+}
+
+# Table A.1: SegNet before / after merging batch normalization into the convolutions.
+BATCHNORM_MERGE = {"before": printed("23.4988", "Table A.1"), "after": printed("18.54", "Table A.1")}
+
+# Sec. V-B: the full model (segmentation + roughness) at 256x512; on the robot the input is the
+# bottom 192x384 crop, for which the thesis gives no time.
+ROBOT_CROP_SIZE = "192x384"
+FULL_MODEL = {INFERENCE_SIZE: printed("30.59", "Sec. V-B"),
+              ROBOT_CROP_SIZE: ThesisValue(None, "Sec. V-B (the robot's input; no time given)")}
+
+# Sec. IV-B.2: the ground-truth roughness range and the (under-estimated) predicted range, cm.
+GROUND_TRUTH_RANGE_CM = (printed("0", "Sec. IV-B.2"), printed("3.7", "Sec. IV-B.2"))
+PREDICTED_RANGE_CM = (printed("0.05", "Sec. IV-B.2"), printed("1.4", "Sec. IV-B.2"))
+
+# Sec. IV-A: dataset sizes.
+TERRAIN_IMAGES = printed("1380", "Sec. IV-A.1 (65 % train / 35 % val)")
+TERRAIN_TRAIN_FRACTION = 0.65
+ROUGHNESS_PATCHES = {"train": printed("1375", "Sec. IV-A.2"), "val": printed("880", "Sec. IV-A.2")}
+
+# Table B.2: mean IoU on public benchmarks, from the networks' own papers (quoted, not rerun).
+PUBLIC_BENCHMARKS = ("CamVid", "SUN RGB-D", "Cityscapes")
+PUBLIC_BENCHMARK_MEAN_IOU = {
+    "fcn8s": (printed("0.5080", "Table B.2"), printed("0.2633", "Table B.2"), printed("0.6530", "Table B.2")),
+    "segnet": (printed("0.5718", "Table B.2"), printed("0.2746", "Table B.2"), printed("0.5610", "Table B.2")),
+    "enet": (printed("0.5130", "Table B.2"), printed("0.1970", "Table B.2"), printed("0.5830", "Table B.2")),
+}
