@@ -11,7 +11,8 @@ setup:
 # dvc runs each stage's `python`: the one of .venv, first on PATH.
 repro: setup
 	PATH="$(abspath $(BIN)):$$PATH" dvc repro
-	@echo "outputs: data/terrain/stats.json data/roughness/stats.json models/seg/*/summary.json models/rough/*/summary.json"
+	@echo "metrics: metrics/segmentation.json metrics/roughness.json metrics/timing.json (dvc metrics show)"
+	@echo "report: $(abspath reports/index.html)"
 
 test: setup
 	$(BIN)/ruff check .
@@ -24,4 +25,4 @@ params: setup
 	$(BIN)/python -m src.params $(OVERRIDES)
 
 clean:
-	rm -rf data/raw data/terrain data/roughness models checkpoints
+	rm -rf data/raw data/terrain data/roughness models checkpoints evaluation metrics reports/index.html

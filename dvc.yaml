@@ -87,6 +87,7 @@ stages:
         - data/terrain
       params:
         - seed
+        - device
         - models.${item}
         - segmentation_training
         - inference.confidence_threshold
@@ -94,11 +95,8 @@ stages:
         - models/seg/${item}/model.pt
         - models/seg/${item}/summary.json:
             cache: false
-      plots:
         - models/seg/${item}/history.tsv:
             cache: false
-            x: epoch
-            y: val_mean_iou
 
   train_roughness:
     matrix:
@@ -115,10 +113,12 @@ stages:
       - src/stage.py
       - src/atomic.py
       - data/roughness
-      - models/seg/segnet/model.pt
+      - models/seg/${model}/model.pt
     params:
       - seed
-      - models.segnet
+      - device
+      - model
+      - models.${model}
       - roughness_training
       - roughness_branch
       - optimizers.${item.optimizer}
@@ -126,8 +126,155 @@ stages:
       - models/rough/${item.optimizer}-${item.loss}/model.pt
       - models/rough/${item.optimizer}-${item.loss}/summary.json:
           cache: false
-    plots:
       - models/rough/${item.optimizer}-${item.loss}/history.tsv:
           cache: false
-          x: epoch
-          y: val_rmse
+
+  # The model the robot runs: `model` + the `optimizer`-`loss` branch (dvc exp run -S optimizer=adam).
+  export_model:
+    cmd: python -m stages.export_model
+    deps:
+      - stages/export_model.py
+      - src/models
+      - src/data/labels.py
+      - src/errors.py
+      - src/stage.py
+      - src/atomic.py
+      - models/rough/${optimizer}-${loss}/model.pt
+    params:
+      - seed
+      - model
+      - models.${model}
+      - optimizer
+      - loss
+      - roughness_training.network
+      - roughness_branch
+      - inference
+      - export
+    outs:
+      - models/deployed/model.pt
+      - models/deployed/model.onnx
+      - models/deployed/summary.json:
+          cache: false
+
+  # Every trained model on the whole val split (App. D.3): Fig. 2, Table B.3, Table B.4.
+  evaluate:
+    cmd: python -m stages.evaluate
+    deps:
+      - stages/evaluate.py
+      - src/evaluation
+      - src/metrics.py
+      - src/train
+      - src/models
+      - src/data/torch_datasets.py
+      - src/data/augmentation.py
+      - src/data/labels.py
+      - src/data/images.py
+      - src/stage.py
+      - src/params.py
+      - src/errors.py
+      - src/atomic.py
+      - data/terrain
+      - data/roughness
+      - models/seg/segnet/model.pt
+      - models/seg/enet/model.pt
+      - models/rough/sgd-berhu/model.pt
+      - models/rough/sgd-euclidean/model.pt
+      - models/rough/adam-berhu/model.pt
+      - models/rough/adam-euclidean/model.pt
+      - models/rough/rmsprop-berhu/model.pt
+      - models/rough/rmsprop-euclidean/model.pt
+    params:
+      - seed
+      - optimizer
+      - loss
+      - models.segnet
+      - models.enet
+      - roughness_training.network
+      - roughness_branch
+      - inference.confidence_threshold
+      - evaluate
+    metrics:
+      - metrics/segmentation.json:
+          cache: false
+      - metrics/roughness.json:
+          cache: false
+    outs:
+      - evaluation
+
+  # Inference time of the study's networks (Table B.1, Table A.1, Sec. V-B). Its numbers vary from run
+  # to run: it is the one output exempt from the byte-for-byte reproducibility check.
+  benchmark:
+    cmd: python -m stages.benchmark
+    deps:
+      - stages/benchmark.py
+      - src/timing.py
+      - src/models
+      - src/stage.py
+      - src/params.py
+      - src/errors.py
+      - src/atomic.py
+    params:
+      - seed
+      - benchmark
+    metrics:
+      - metrics/timing.json:
+          cache: false
+
+  # One self-contained HTML file (no network fetches) with the study's tables side by side.
+  # Sweeps (reports/sweeps/) are read when present; after a sweep: dvc repro -f report.
+  report:
+    cmd: python -m stages.report
+    deps:
+      - stages/report.py
+      - src/report
+      - src/stage.py
+      - src/params.py
+      - src/errors.py
+      - src/atomic.py
+      - data/terrain/stats.json
+      - metrics/segmentation.json
+      - metrics/roughness.json
+      - metrics/timing.json
+      - evaluation
+      - models/seg/segnet/history.tsv
+      - models/seg/enet/history.tsv
+      - models/rough/sgd-berhu/history.tsv
+      - models/rough/sgd-berhu/summary.json
+      - models/rough/sgd-euclidean/history.tsv
+      - models/rough/sgd-euclidean/summary.json
+      - models/rough/adam-berhu/history.tsv
+      - models/rough/adam-berhu/summary.json
+      - models/rough/adam-euclidean/history.tsv
+      - models/rough/adam-euclidean/summary.json
+      - models/rough/rmsprop-berhu/history.tsv
+      - models/rough/rmsprop-berhu/summary.json
+      - models/rough/rmsprop-euclidean/history.tsv
+      - models/rough/rmsprop-euclidean/summary.json
+    params:
+      - params.yaml:
+    outs:
+      - reports/index.html         # 1.8 MB of inline figures: in the DVC cache, not in git
+
+plots:
+  - segmentation_val_mean_iou:
+      title: "Fig. B.4 (ours): validation mean IoU per epoch"
+      template: linear
+      x: epoch
+      x_label: epoch
+      y_label: validation mean IoU
+      y:
+        models/seg/segnet/history.tsv: val_mean_iou
+        models/seg/enet/history.tsv: val_mean_iou
+  - roughness_val_rmse:
+      title: "Fig. B.6 (ours): roughness validation RMSE (cm) per epoch"
+      template: linear
+      x: epoch
+      x_label: epoch
+      y_label: validation RMSE (cm)
+      y:
+        models/rough/sgd-berhu/history.tsv: val_rmse
+        models/rough/sgd-euclidean/history.tsv: val_rmse
+        models/rough/adam-berhu/history.tsv: val_rmse
+        models/rough/adam-euclidean/history.tsv: val_rmse
+        models/rough/rmsprop-berhu/history.tsv: val_rmse
+        models/rough/rmsprop-euclidean/history.tsv: val_rmse

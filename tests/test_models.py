@@ -8,6 +8,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from src import timing
 from src.models import MODEL_NAMES, build_model
 from src.models.enet import ENet
 from src.models.fcn8s import FCN8s
@@ -26,17 +27,8 @@ def parameters(model: nn.Module) -> int:
 
 
 def randomise_batchnorm(model: nn.Module, seed: int = 0) -> nn.Module:
-    """Non-trivial BN statistics and affine parameters, so that folding is really exercised."""
-    generator = torch.Generator().manual_seed(seed)
-    with torch.no_grad():
-        for module in model.modules():
-            if isinstance(module, nn.BatchNorm2d):
-                size = module.num_features
-                module.running_mean.copy_(torch.rand(size, generator=generator) - 0.5)
-                module.running_var.copy_(torch.rand(size, generator=generator) + 0.5)
-                module.weight.copy_(torch.rand(size, generator=generator) + 0.5)
-                module.bias.copy_(torch.rand(size, generator=generator) - 0.5)
-    return model.eval()
+    """Non-trivial BN statistics and affine parameters (src.timing's), in eval mode."""
+    return timing.randomise_batchnorm(model, seed).eval()
 
 
 @pytest.mark.parametrize("size", SIZES)

@@ -1,5 +1,5 @@
-"""End to end: `dvc repro` on a copy of the repository (smoke profile) builds the data stages,
-and a second `dvc repro` has nothing to do."""
+"""End to end: `dvc repro` on a copy of the repository (smoke profile) runs every stage, a second
+`dvc repro` has nothing to do, and `dvc exp run -S optimizer=adam` only re-deploys and re-reports."""
 
 from __future__ import annotations
 
@@ -12,7 +12,8 @@ import pytest
 from tests.helpers import copy_repository, run
 
 STAGES = ("synthesize", "build_terrain", "build_roughness", "train_segmentation@segnet", "train_segmentation@enet",
-          *(f"train_roughness@{o}-{loss}" for o in ("sgd", "adam", "rmsprop") for loss in ("berhu", "euclidean")))
+          *(f"train_roughness@{o}-{loss}" for o in ("sgd", "adam", "rmsprop") for loss in ("berhu", "euclidean")),
+          "export_model", "evaluate", "benchmark", "report")
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +38,28 @@ def test_dvc_repro_builds_the_data_stages_then_does_nothing(repository_copy):
     assert not list((repository_copy / "data").glob(".*tmp-*")), "a staging directory was left behind"
     summary = json.loads((repository_copy / "models/rough/sgd-berhu/summary.json").read_text())
     assert summary["val_rmse"] > 0 and "mean_baseline" in summary
+    deployed = json.loads((repository_copy / "models/deployed/summary.json").read_text())
+    assert deployed["source"] == "models/rough/sgd-berhu/model.pt"
+    metrics = run([sys.executable, "-m", "dvc", "metrics", "show"], repository_copy)
+    assert "metrics/segmentation.json" in metrics and "metrics/roughness.json" in metrics
+    assert "<html" in (repository_copy / "reports/index.html").read_text(encoding="utf-8")
 
     second = run([sys.executable, "-m", "dvc", "repro"], repository_copy)
     assert "Running stage" not in second
     assert "up to date" in second
+
+
+@pytest.mark.slow
+def test_dvc_exp_run_selects_another_branch_without_retraining(repository_copy):
+    """`-S optimizer=adam -S loss=euclidean` changes the deployed model only (DVC recomposes params.yaml
+    from conf/ with the -S overrides, so the profile is named again)."""
+    run([sys.executable, "-m", "dvc", "repro"], repository_copy)
+    run(["git", "add", "-A"], repository_copy)
+    run(["git", "-c", "user.name=test", "-c", "user.email=test@example.invalid", "commit", "-qm", "smoke"],
+        repository_copy)
+    output = run([sys.executable, "-m", "dvc", "exp", "run", "-S", "profile=smoke", "-S", "optimizer=adam",
+                  "-S", "loss=euclidean"], repository_copy)
+    ran = {line.split("'")[1] for line in output.splitlines() if line.startswith("Running stage")}
+    assert ran == {"export_model", "evaluate", "report"}, output
+    deployed = json.loads((repository_copy / "models/deployed/summary.json").read_text())
+    assert deployed["source"] == "models/rough/adam-euclidean/model.pt"

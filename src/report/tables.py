@@ -216,7 +216,7 @@ def table_b4(inputs: ReportInputs) -> Table:
     rows = []
     for name in ordered(set(metrics["models"]) | set(thesis.ROUGHNESS_ERRORS), inputs.roughness_models):
         optimizer, loss = roughness_row_title(inputs, name)
-        marks = [text for text, yes in (("selected by evaluate", name == selected),
+        marks = [text for text, yes in (("selected: deployed by export_model", name == selected),
                                         ("the thesis's best", name == thesis.THESIS_SELECTED_ROUGHNESS)) if yes]
         row = [label(optimizer), label(loss, "; ".join(marks))]
         for key in ("rmse", "rmsle"):
@@ -235,8 +235,8 @@ def table_b4(inputs: ReportInputs) -> Table:
                  f"stage evaluate → {ROUGHNESS_METRICS} (models.<optimizer>-<loss>, baseline)",
                  ("optimizer", "loss", "RMSE: thesis", "RMSE: ours", "RMSE: ours − thesis",
                   "RMSLE: thesis", "RMSLE: ours", "RMSLE: ours − thesis"), rows,
-                 [f"Selected (lowest validation RMSE) by the evaluate stage: {selected}. A branch worse than the "
-                  "mean baseline has learnt nothing useful."])
+                 [f"Selected by the params optimizer and loss (what stage export_model deploys): {selected}. A branch "
+                  "worse than the mean baseline has learnt nothing useful."])
 
 
 def table_i(inputs: ReportInputs) -> Table:
