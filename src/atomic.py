@@ -33,6 +33,13 @@ def atomic_directory(target: str | Path) -> Iterator[Path]:
     staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=target.parent))
     try:
         yield staging
+    except OSError as error:      # name the output, not the staging folder (gone) or nothing (disk full)
+        shutil.rmtree(staging, ignore_errors=True)
+        if error.filename is None:
+            error.filename = str(target)
+        elif str(error.filename).startswith(str(staging)):
+            error.filename = str(target) + str(error.filename)[len(str(staging)):]
+        raise
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
@@ -54,9 +61,11 @@ def write_bytes(path: str | Path, data: bytes) -> None:
             handle.write(data)
         os.chmod(temporary, _FILE_MODE)
         os.replace(temporary, path)
-    except BaseException:
+    except BaseException as error:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(temporary)
+        if isinstance(error, OSError) and error.filename in (None, temporary):
+            error.filename = str(path)     # name the output, not the staging file or nothing (disk full)
         raise
 
 

@@ -19,6 +19,7 @@ def run_stage(name: str, stage: Callable[[dict], None], params_file: str = "para
         print(f"error: {name}: {error}", file=sys.stderr)
         raise SystemExit(1) from None
     except OSError as error:  # disk full, read-only output, permissions
-        print(f"error: {name}: {error.filename or ''}: {error.strerror or error}", file=sys.stderr)
+        where = f"{error.filename}: " if error.filename else ""
+        print(f"error: {name}: {where}{error.strerror or error}", file=sys.stderr)
         raise SystemExit(1) from None
     print(f"{name}: done in {time.perf_counter() - started:.1f} s")

@@ -200,7 +200,8 @@ def build_terrain_dataset(data: dict, terrain: dict, seed: int, out_dir: Path) -
     collected = collect(sources, settings, pending)
     if not collected.origin:
         reasons = dict(Counter(item["reason"] for item in collected.skipped))
-        raise DataError(out_dir, f"no usable images: {len(collected.skipped)} left out ({reasons})")
+        roots = f"{data['ade20k_root']}, {data['opensurfaces_root']}"     # the inputs, not the staging folder
+        raise DataError(roots, f"no usable images: {len(collected.skipped)} left out ({reasons})")
     train = set().union(*(train_subset(names, settings.train_fraction, seed) for names in collected.kept.values()))
     images, counts = distribute(collected, pending, out_dir, train)
     shutil.rmtree(pending)

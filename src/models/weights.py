@@ -15,13 +15,25 @@ from src.atomic import write_bytes
 from src.errors import DataError
 
 
+def _refusal(error: pickle.UnpicklingError) -> str:
+    """What torch's weights-only loader met, from its message (whose other lines advise
+    weights_only=False: exactly what must not be done with such a file)."""
+    lines = [line.strip() for line in str(error).splitlines() if line.strip()]
+    after = next((i + 1 for i, line in enumerate(lines) if "WeightsUnpickler error" in line), len(lines))
+    return lines[after] if after < len(lines) else type(error).__name__
+
+
 def read_checkpoint(path: str | Path) -> dict:
     """A checkpoint (or weights) file as a dict of tensors and plain values; DataError if it is
     not one (random bytes, a pickle that would run code, a truncated or missing file)."""
     try:
         checkpoint = torch.load(Path(path), map_location="cpu", weights_only=True)
-    except (pickle.UnpicklingError, RuntimeError, EOFError, OSError, ValueError) as error:
-        raise DataError(path, f"not a PyTorch checkpoint ({str(error).splitlines()[0]})") from error
+    except pickle.UnpicklingError as error:
+        raise DataError(path, f"not a PyTorch checkpoint: the safe loader refused it ({_refusal(error)}); a file "
+                              "that holds more than tensors and plain values is never loaded") from error
+    except (RuntimeError, EOFError, OSError, ValueError) as error:
+        detail = next(iter(str(error).splitlines()), "") or type(error).__name__   # EOFError of an empty file: ""
+        raise DataError(path, f"not a PyTorch checkpoint ({detail})") from error
     if not isinstance(checkpoint, dict):
         raise DataError(path, "not a checkpoint (expected a dict)")
     return checkpoint
