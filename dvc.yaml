@@ -220,6 +220,32 @@ stages:
       - metrics/timing.json:
           cache: false
 
+  # A synthetic drive flat -> rough -> flat (and sand / grass) through the deployed model and the CoM
+  # policy (Sec. V-C, Fig. 9 / 10): per-frame decisions and the switch latencies.
+  traverse:
+    cmd: python -m stages.traverse
+    deps:
+      - stages/traverse.py
+      - src/robot
+      - src/models
+      - src/data/textures.py
+      - src/data/labels.py
+      - src/stage.py
+      - src/params.py
+      - src/errors.py
+      - src/atomic.py
+      - models/deployed/model.pt
+    params:
+      - robot
+      - traverse
+      - seed
+      - inference
+    outs:
+      - traverse
+    metrics:
+      - metrics/traverse.json:
+          cache: false
+
   # One self-contained HTML file (no network fetches) with the study's tables side by side.
   # Sweeps (reports/sweeps/) are read when present; after a sweep: dvc repro -f report.
   report:
@@ -235,6 +261,8 @@ stages:
       - metrics/segmentation.json
       - metrics/roughness.json
       - metrics/timing.json
+      - metrics/traverse.json
+      - traverse/decisions.jsonl
       - evaluation
       - models/seg/segnet/history.tsv
       - models/seg/enet/history.tsv

@@ -140,6 +140,79 @@ benchmark:
   device: cpu
 report:
   sweeps_dir: reports/sweeps
+robot:
+  reference_frame:
+  - 256
+  - 512
+  roi:
+    top: 64
+    left: 64
+    height: 192
+    width: 384
+  roughness_threshold_cm: 0.1
+  majority_fraction: 0.5
+  deformable_classes:
+  - sand
+  - grass
+  deformable_fraction: 0.5
+  confirm_frames: 3
+  hold_distance_m: 1.0
+  speed_m_s: 0.5
+  frame_rate_hz: 30
+  states:
+    stretched:
+      com_height_m: 0.95
+      support_polygon_m2: 0.36
+    bent:
+      com_height_m: 0.75
+      support_polygon_m2: 0.63
+traverse:
+  frame_size:
+  - 128
+  - 256
+  mm_per_pixel: 6.0
+  albedo_contrast: 0.4
+  light:
+  - 0.4
+  - -0.5
+  - 1.0
+  batch_size: 16
+  segments:
+  - name: approach
+    terrain: flat
+    material: asphalt
+    length_m: 1.5
+    height_std_cm: 0.05
+  - name: rough patch
+    terrain: rough
+    material: stone
+    length_m: 1.5
+    height_std_cm: 3.7
+  - name: after rough
+    terrain: flat
+    material: asphalt
+    length_m: 2.0
+    height_std_cm: 0.05
+  - name: grass
+    terrain: deformable
+    material: grass
+    length_m: 1.0
+    height_std_cm: 1.0
+  - name: after grass
+    terrain: flat
+    material: asphalt
+    length_m: 1.5
+    height_std_cm: 0.05
+  - name: sand
+    terrain: deformable
+    material: sand
+    length_m: 1.0
+    height_std_cm: 0.3
+  - name: exit
+    terrain: flat
+    material: asphalt
+    length_m: 1.5
+    height_std_cm: 0.05
 data:
   source: synthetic
   ade20k_root: data/raw/ade20k/ADEChallengeData2016

@@ -135,3 +135,37 @@ benchmark:
 # Stage report -> reports/index.html (one self-contained file).
 report:
   sweeps_dir: reports/sweeps
+
+# The robot application (Sec. V): the region in front of the front wheels and the CoM rule (Sec. V-C).
+robot:
+  reference_frame: [256, 512]       # the camera frame the ROI is given in (height, width)
+  roi: {top: 64, left: 64, height: 192, width: 384}   # the bottom 192x384 crop (Sec. V-B); scaled for other sizes
+  roughness_threshold_cm: 0.3       # on the model's output, as the study (Sec. V-C, footnote 2)
+  majority_fraction: 0.5            # share of ROI pixels above the threshold that means "rough"
+  deformable_classes: [sand, grass] # roughness means little there: the class decides (Sec. V)
+  deformable_fraction: 0.5          # share of ROI pixels of those classes that means "rough" too
+  confirm_frames: 3                 # hysteresis: frames in a row before flat -> rough switches
+  hold_distance_m: 1.0              # after rough -> flat, stay bent while rolling this far ...
+  speed_m_s: 0.5                    # ... at this speed (hold time = distance / speed)
+  frame_rate_hz: 30                 # camera rate: converts the hold time to frames
+  states:
+    stretched: {com_height_m: 0.95, support_polygon_m2: 0.36}
+    bent: {com_height_m: 0.75, support_polygon_m2: 0.63}
+
+# Stage traverse: the CoM policy over a synthetic drive (Sec. V-C, Fig. 9), see src/robot/drive.py.
+traverse:
+  frame_size: [256, 512]            # camera frame (H, W): its scaled ROI must be terrain.height x width (the
+                                    #   segmentation's training size): 256x512 here, 128x256 default, 44x88 smoke
+  mm_per_pixel: 6.0                 # ground per pixel (top-down view): inside the roughness training patches'
+                                    #   4-8 mm (100 px over 400/800 mm crops)
+  albedo_contrast: 0.4              # texture contrast, as synthesize.geomat.albedo_contrast (roughness patches)
+  light: [0.4, -0.5, 1.0]           # direction towards the light (x right, y down the image, z up)
+  batch_size: 16                    # frames per forward pass (fixed: the same bytes on every run)
+  segments:                         # the drive, in order; terrain is the ground truth the policy should follow
+    - {name: approach, terrain: flat, material: asphalt, length_m: 1.5, height_std_cm: 0.05}
+    - {name: rough patch, terrain: rough, material: stone, length_m: 1.5, height_std_cm: 3.7}  # GeoMat rough end
+    - {name: after rough, terrain: flat, material: asphalt, length_m: 2.0, height_std_cm: 0.05}
+    - {name: grass, terrain: deformable, material: grass, length_m: 1.0, height_std_cm: 1.0}
+    - {name: after grass, terrain: flat, material: asphalt, length_m: 1.5, height_std_cm: 0.05}
+    - {name: sand, terrain: deformable, material: sand, length_m: 1.0, height_std_cm: 0.3}
+    - {name: exit, terrain: flat, material: asphalt, length_m: 1.5, height_std_cm: 0.05}

@@ -1,5 +1,5 @@
 """End to end: `dvc repro` on a copy of the repository (smoke profile) runs every stage, a second
-`dvc repro` has nothing to do, and `dvc exp run -S optimizer=adam` only re-deploys and re-reports."""
+`dvc repro` has nothing to do, and `dvc exp run -S optimizer=adam` only re-deploys, re-drives and re-reports."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from tests.helpers import copy_repository, run
 
 STAGES = ("synthesize", "build_terrain", "build_roughness", "train_segmentation@segnet", "train_segmentation@enet",
           *(f"train_roughness@{o}-{loss}" for o in ("sgd", "adam", "rmsprop") for loss in ("berhu", "euclidean")),
-          "export_model", "evaluate", "benchmark", "report")
+          "export_model", "evaluate", "benchmark", "traverse", "report")
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +51,7 @@ def test_dvc_repro_builds_the_data_stages_then_does_nothing(repository_copy):
 
 @pytest.mark.slow
 def test_dvc_exp_run_selects_another_branch_without_retraining(repository_copy):
-    """`-S optimizer=adam -S loss=euclidean` changes the deployed model only (DVC recomposes params.yaml
+    """`-S optimizer=adam -S loss=euclidean` changes the deployed model and what uses it (DVC recomposes params.yaml
     from conf/ with the -S overrides, so the profile is named again)."""
     run([sys.executable, "-m", "dvc", "repro"], repository_copy)
     run(["git", "add", "-A"], repository_copy)
@@ -60,6 +60,6 @@ def test_dvc_exp_run_selects_another_branch_without_retraining(repository_copy):
     output = run([sys.executable, "-m", "dvc", "exp", "run", "-S", "profile=smoke", "-S", "optimizer=adam",
                   "-S", "loss=euclidean"], repository_copy)
     ran = {line.split("'")[1] for line in output.splitlines() if line.startswith("Running stage")}
-    assert ran == {"export_model", "evaluate", "report"}, output
+    assert ran == {"export_model", "evaluate", "traverse", "report"}, output
     deployed = json.loads((repository_copy / "models/deployed/summary.json").read_text())
     assert deployed["source"] == "models/rough/adam-euclidean/model.pt"

@@ -144,6 +144,12 @@ def write_report_inputs(root: Path, sweeps: bool = True, data_source: str = "syn
                    {"optimizer": name.split("-")[0], "loss": name.split("-")[1], **rows[-1],
                     "mean_baseline": {"mean_cm": 0.1243, "val_rmse": 0.131377, "val_rmsle": 0.107347}})
 
+    traverse, decisions = traverse_outputs()
+    write_json(root / "metrics/traverse.json", traverse)
+    (root / "traverse").mkdir(parents=True, exist_ok=True)
+    (root / "traverse/decisions.jsonl").write_text("".join(json.dumps(line, sort_keys=True) + "\n"
+                                                           for line in decisions), encoding="utf-8")
+
     if sweeps:
         table = root / "reports/sweeps/optimizer=sgd,adam"
         table.mkdir(parents=True, exist_ok=True)
@@ -155,7 +161,53 @@ def write_report_inputs(root: Path, sweeps: bool = True, data_source: str = "syn
             "2,rmsprop,,,,,,1.0,ValueError: boom,optimizer=rmsprop\n", encoding="utf-8")
         (table / "results.html").write_text("<table></table>\n", encoding="utf-8")
     return {"data/terrain/stats.json": stats, "metrics/segmentation.json": segmentation,
-            "metrics/roughness.json": roughness, "metrics/timing.json": timing, "params": params}
+            "metrics/roughness.json": roughness, "metrics/timing.json": timing, "metrics/traverse.json": traverse,
+            "params": params}
+
+
+TRAVERSE_TRUTH = ["flat"] * 8 + ["rough"] * 6 + ["flat"] * 8 + ["deformable"] * 4 + ["flat"] * 4
+TRAVERSE_STATES = (["stretched"] * 10 + ["bent"] * 4 + ["bent"] * 5 + ["stretched"] * 5 + ["bent"] * 3
+                   + ["stretched"] * 3)
+
+
+def traverse_outputs() -> tuple[dict, list[dict]]:
+    """metrics/traverse.json and traverse/decisions.jsonl of a 30-frame drive, in stage traverse's schema."""
+    heights = {"stretched": 0.95, "bent": 0.75}
+    decisions = []
+    for frame, (truth, state) in enumerate(zip(TRAVERSE_TRUTH, TRAVERSE_STATES, strict=True)):
+        rough = truth == "rough"
+        decisions.append({
+            "frame": frame, "segment": {"flat": "road", "rough": "rough patch", "deformable": "grass"}[truth],
+            "truth": truth, "truth_coverage": 1.0,
+            "observation": {"rough_fraction": 0.9 if rough else 0.05, "deformable_fraction": 0.8 if truth ==
+                            "deformable" else 0.0, "mean_roughness_cm": 0.2 if rough else 0.04,
+                            "roughness_cm_p05": 0.1 if rough else 0.02, "roughness_cm_median": 0.2 if rough else 0.04,
+                            "roughness_cm_p95": 0.3 if rough else 0.07, "class_fractions": {"road_sidewalk": 1.0}},
+            "decision": {"state": state, "com_height_m": heights[state], "support_polygon_m2": 0.36,
+                         "terrain": truth, "reason": "fixture"},
+            "expected_state": state})
+    metrics = {"frames": len(decisions), "roughness_threshold_cm": 0.1, "majority_fraction": 0.5,
+               "deformable_fraction": 0.5, "confirm_frames": 3, "hold_frames": 5, "hold_distance_m": 0.083,
+               "speed_m_s": 0.5, "frame_rate_hz": 30.0,
+               "states": {"stretched": {"com_height_m": 0.95, "support_polygon_m2": 0.36},
+                          "bent": {"com_height_m": 0.75, "support_polygon_m2": 0.63}},
+               "wrong_state_frames": 3, "wrong_state": {"stretched_on_rough": 1, "stretched_in_hold": 0,
+                                                        "bent_on_flat": 2},
+               "toggles": 4, "expected_toggles": 4, "missed_switches": 1, "terrain_accuracy": 0.9667,
+               "switches": [{"frame": 8, "from": "flat", "to": "rough", "target_state": "bent", "latency_frames": 2,
+                             "expected_latency_frames": 2},
+                            {"frame": 14, "from": "rough", "to": "flat", "target_state": "stretched",
+                             "latency_frames": 5, "expected_latency_frames": 5},
+                            {"frame": 22, "from": "flat", "to": "deformable", "target_state": "bent",
+                             "latency_frames": None, "expected_latency_frames": 2}],
+               "roughness_by_terrain": {terrain: {"frames": TRAVERSE_TRUTH.count(terrain),
+                                                  "median_cm": {"min": 0.031, "median": 0.04 + index / 10,
+                                                                "max": 0.25},
+                                                  "p95_cm_median": 0.07, "seen_as": {"flat": 3, "rough": 1,
+                                                                                     "deformable": 0}}
+                                        for index, terrain in enumerate(("flat", "rough", "deformable"))},
+               "frame_size": [128, 256], "roi": [32, 32, 96, 192]}
+    return metrics, decisions
 
 
 def render(root: Path, **kwargs) -> str:
@@ -262,12 +314,15 @@ def test_the_report_holds_every_study_table_with_its_thesis_reference(rendered):
     _, _, html = rendered
     parsed = parse(html)
     for key in ("figure-2", "table-b3", "table-b4", "table-i", "table-b1", "table-a1", "section-vb", "sweeps",
-                "roughness-range", "datasets", "timing-records", "table-b2"):
+                "roughness-range", "datasets", "timing-records", "table-b2", "section-vc", "traverse-switches",
+                "traverse-roughness"):
         assert parsed.tables.get(key), f"table {key} missing or empty"
     for reference in ("thesis: Fig. 2", "thesis: Table B.3", "thesis: Table B.4", "thesis: Table I",
-                      "thesis: Table B.1", "thesis: Table A.1", "thesis: Sec. V-B", "thesis: Sec. IV-B.2"):
+                      "thesis: Table B.1", "thesis: Table A.1", "thesis: Sec. V-B", "thesis: Sec. IV-B.2",
+                      "thesis: Sec. V-C"):
         assert reference in html
-    for figure in ("figure-d1", "figure-3", "figure-5", "figure-b4", "figure-b6", "confusion-segnet", "confusion-enet"):
+    for figure in ("figure-d1", "figure-3", "figure-5", "figure-b4", "figure-b6", "confusion-segnet", "confusion-enet",
+                   "figure-9"):
         assert re.search(rf'<figure id="{figure}">\s*<img src="data:image/png;base64,', html), figure
     # each table says where its numbers come from
     assert html.count('<p class="source">Our numbers: stage ') >= 10
@@ -279,7 +334,7 @@ def test_every_number_of_ours_equals_the_metrics_json(rendered):
     parsed = parse(html)
     by_source = cells_by_source(parsed)
     checked = {file: 0 for file in ("metrics/segmentation.json", "metrics/roughness.json", "metrics/timing.json",
-                                    "data/terrain/stats.json")}
+                                    "data/terrain/stats.json", "metrics/traverse.json")}
     for source, cells in by_source.items():
         file, _, key = source.partition("#")
         if file not in payloads:
@@ -317,7 +372,8 @@ def test_thesis_values_are_quoted_from_the_study(rendered):
     thesis_texts = {cell["value_text"] for rows in parsed.tables.values() for row in rows for cell in row
                     if cell.get("class") in ("thesis", "quoted")}
     for quoted in ("0.4203", "0.5966", "0.3627", "0.5797", "0.6650", "0.4350", "0.1540", "6.4219", "5.9741", "71.4011",
-                   "18.54", "10.25", "97.56", "23.4988", "30.59", "0.05", "1.4", "3.7", "0.5718", "880"):
+                   "18.54", "10.25", "97.56", "23.4988", "30.59", "0.05", "1.4", "3.7", "0.5718", "880", "0.3",
+                   "0.95", "0.36", "0.75", "0.63"):
         assert quoted in thesis_texts, quoted
     assert thesis.MEAN_IOU["segnet"].value == pytest.approx(np.mean([0.4203, 0.6218, 0.5146, 0.4369, 0.2165, 0.5966]),
                                                             abs=5e-5)
@@ -417,7 +473,8 @@ def test_no_sweeps_is_said_so(tmp_path, figures_drawn_once):
                                       "metrics/timing.json", "evaluation/confusion_matrices.json",
                                       "evaluation/segmentation_samples.npz", "evaluation/roughness_samples.npz",
                                       "models/seg/enet/history.tsv", "models/rough/adam-euclidean/history.tsv",
-                                      "models/rough/sgd-berhu/summary.json"])
+                                      "models/rough/sgd-berhu/summary.json", "metrics/traverse.json",
+                                      "traverse/decisions.jsonl"])
 def test_a_missing_input_is_one_line_naming_it(report_root, relative):
     (report_root / relative).unlink()
     with pytest.raises(DataError) as raised:
@@ -433,6 +490,9 @@ def test_a_missing_input_is_one_line_naming_it(report_root, relative):
     ("metrics/timing.json", lambda d: d["records"][0].pop("ms_median"), "no key 'records.0.ms_median'"),
     ("evaluation/confusion_matrices.json", lambda d: d["models"]["enet"]["with_threshold"].pop(),
      "'models.enet.with_threshold' is not a 6x7 matrix"),
+    ("metrics/traverse.json", lambda d: d["wrong_state"].pop("bent_on_flat"), "no key 'wrong_state.bent_on_flat'"),
+    ("metrics/traverse.json", lambda d: d["switches"][0].update(latency_frames="soon"),
+     "'switches.0.latency_frames' is \"soon\", not a number or null"),
 ])
 def test_a_malformed_input_is_one_line_naming_file_and_key(report_root, relative, edit, expected):
     path = report_root / relative
@@ -535,3 +595,49 @@ def test_sweeps_outside_the_repository_are_found_and_linked(report_root, tmp_pat
     parsed = parse(build_report(report_root, params, report_root / "params.yaml", generated_at=GENERATED_AT))
     assert parsed.tables["sweeps"][0][0]["value_text"] == "optimizer=sgd,adam"
     assert "../../elsewhere/optimizer=sgd,adam/results.html" in parsed.urls
+
+
+# ------------------------------------------------------------------------------------ robot (Sec. V-C)
+
+def test_the_robot_section_shows_the_policy_and_the_drive(rendered):
+    _, payloads, html = rendered
+    parsed = parse(html)
+    traverse = payloads["metrics/traverse.json"]
+    rows = {row[0]["value_text"]: row for row in parsed.tables["section-vc"]}
+    threshold = rows["roughness threshold (cm, on the model's output)"]
+    assert threshold[1]["value_text"] == "0.3" and threshold[2]["value_text"] == "0.100"
+    assert threshold[2]["data-source"] == "metrics/traverse.json#roughness_threshold_cm"
+    assert rows["wrong-state frames"][2]["value_text"] == "3"
+    assert "The threshold is not the thesis&#39;s 0.3 cm" in html
+    switches = parsed.tables["traverse-switches"]
+    assert [row[3]["value_text"] for row in switches] == ["2", "5", "n/a"]
+    assert "never switched before the next change" in switches[2][3]["text"]
+    assert [row[0]["value_text"] for row in parsed.tables["traverse-roughness"]] == [
+        "flat", "rough", "deformable (sand/grass)"]
+    assert traverse["roughness_by_terrain"]["rough"]["median_cm"]["median"] == pytest.approx(0.14)
+    assert 'id="robot"' in html and "traverse/decisions.jsonl" in html
+
+
+def test_the_thesis_threshold_is_not_flagged(report_root, figures_drawn_once):
+    path = report_root / "metrics/traverse.json"
+    payload = json.loads(path.read_text())
+    payload["roughness_threshold_cm"] = 0.3
+    path.write_text(json.dumps(payload))
+    assert "The threshold is not the thesis" not in render(report_root)
+
+
+@pytest.mark.parametrize(("edit", "expected"), [
+    (lambda lines: lines.__setitem__(2, "{broken"), "traverse/decisions.jsonl: line 3: not valid JSON"),
+    (lambda lines: lines.pop(4), "traverse/decisions.jsonl: line 5: 'frame' is 5, not 4"),
+    (lambda lines: lines.__setitem__(0, lines[0].replace('"state": "stretched"', '"state": "crouched"')),
+     "traverse/decisions.jsonl: line 1: 'decision.state' is 'crouched'"),
+    (lambda lines: lines.pop(), "traverse/decisions.jsonl: 29 frames, but metrics/traverse.json counts 30"),
+])
+def test_a_malformed_decisions_file_is_one_line_naming_the_line(report_root, edit, expected):
+    path = report_root / "traverse/decisions.jsonl"
+    lines = path.read_text().splitlines()
+    edit(lines)
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(DataError) as raised:
+        render(report_root)
+    assert str(raised.value).startswith(expected) and "\n" not in str(raised.value)

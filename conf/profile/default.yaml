@@ -16,3 +16,11 @@ segmentation_training:
   learning_rate: 1.0e-2           # no pretrained weights here: from scratch, the higher rate of Fig. B.4
 roughness_training:
   epochs: 8
+traverse:
+  frame_size: [128, 256]            # ROI 96x192 = terrain 96x192
+robot:
+  # The study's 0.3 cm is on ITS model's output (0.05-1.4 cm predicted for 0-3.7 cm ground truth). The
+  # embedded model predicts 0.005-0.53 cm on GeoMat val (metrics/roughness.json) and at most ~0.2 cm median
+  # on the drive's rough patch, so 0.3 never fires. Same place in our output range as 0.3 in the study's
+  # ((0.3 - 0.05) / (1.4 - 0.05) = 0.185 -> 0.005 + 0.185 * 0.523 = 0.10); footnote 2 allows the rescaling.
+  roughness_threshold_cm: 0.1

@@ -26,3 +26,5 @@ benchmark:
   runs: 2
 evaluate:
   samples: 2
+traverse:
+  frame_size: [44, 88]              # ROI 33x66 ~ terrain 32x64

@@ -60,7 +60,7 @@ def load_deployed(path: str | Path) -> tuple[TerrainModel, dict]:
     missing = [key for key in REBUILD_KEYS if key not in metadata]
     if missing:
         raise DataError(path, f"not a deployed terrain model (no {', '.join(missing)}; "
-                              "stage export writes one: models/deployed/model.pt)")
+                              "stage export_model writes one: models/deployed/model.pt)")
     try:
         model = build_deployed(metadata)
     except (TypeError, ValueError) as error:

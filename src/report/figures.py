@@ -17,6 +17,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator
 
+from src.colours import CLASS_COLOURS, HEATMAP, overlay
 from src.report import thesis
 from src.report.inputs import (
     CONFUSION_MATRICES,
@@ -25,6 +26,8 @@ from src.report.inputs import (
     SEGMENTATION_MODELS,
     SEGMENTATION_SAMPLES,
     TERRAIN_STATS,
+    TRAVERSE_DECISIONS,
+    TRAVERSE_METRICS,
     ReportInputs,
     ordered,
 )
@@ -35,11 +38,7 @@ STYLE = {"font.family": "DejaVu Sans", "font.size": 9, "svg.hashsalt": "tsre-rep
                                                      "#8c564b", "#e377c2", "#7f7f7f"])}
 
 # Fig. 3 colours: the six classes of Table D.1 and label 6 (unlabelled / irrelevant)
-CLASS_COLOURS = {"sand": (237, 201, 120), "wood": (139, 90, 43), "stone": (150, 150, 150), "metal": (70, 130, 180),
-                 "road_sidewalk": (128, 64, 128), "grass": (60, 170, 60), "unlabelled": (0, 0, 0)}
 LABEL_ORDER = (*thesis.CLASSES, "unlabelled")
-OVERLAY_OPACITY = 0.55
-HEATMAP = "magma"
 
 
 @dataclass(frozen=True)
@@ -98,14 +97,6 @@ def class_pixel_counts(inputs: ReportInputs) -> FigureImage:
 
 
 # ---------------------------------------------------------------------------------------- Fig. 3
-
-def overlay(image: np.ndarray, labels: np.ndarray) -> np.ndarray:
-    """The image with each pixel tinted by the colour of its label (0..6)."""
-    palette = np.array([CLASS_COLOURS[name] for name in LABEL_ORDER], dtype=np.float64)
-    labels = np.clip(labels.astype(np.int64), 0, len(palette) - 1)
-    blended = (1 - OVERLAY_OPACITY) * image.astype(np.float64) + OVERLAY_OPACITY * palette[labels]
-    return np.clip(np.rint(blended), 0, 255).astype(np.uint8)
-
 
 def segmentation_examples(inputs: ReportInputs) -> FigureImage:
     """Fig. 3: validation images, ground truth and each network's prediction, as overlays."""
@@ -270,8 +261,88 @@ def confusion_figure(inputs: ReportInputs, network: str) -> FigureImage:
                        "counts pixels the confidence rule made unlabelled.", uri, f"confusion matrices of {name}")
 
 
+# ------------------------------------------------------------------------------------ Figs. 9/10
+
+TERRAIN_SHADES = {"rough": "#f4c7c3", "deformable": "#cfe8c6"}
+
+
+def terrain_runs(truths: list[str]) -> list[tuple[str, int, int]]:
+    """(terrain, first frame, frame after the last) of each run of equal ground truth."""
+    runs, start = [], 0
+    for index in range(1, len(truths) + 1):
+        if index == len(truths) or truths[index] != truths[start]:
+            runs.append((truths[start], start, index))
+            start = index
+    return runs
+
+
+def traverse_timeline(inputs: ReportInputs) -> FigureImage:
+    """Figs. 9/10 (our variant): ROI roughness vs the threshold, the rough share, and the CoM height per frame."""
+    records, metrics = inputs.traverse_decisions, inputs.traverse
+    frames = np.arange(len(records))
+
+    def series(key: str) -> np.ndarray:
+        group, name = key.split(".")
+        return np.array([record[group][name] for record in records], dtype=np.float64)
+
+    truths = [record["truth"] for record in records]
+    states = metrics["states"]
+    com = series("decision.com_height_m")
+    expected = np.array([states[record["expected_state"]]["com_height_m"] for record in records], dtype=np.float64)
+    threshold = float(metrics["roughness_threshold_cm"])
+    with matplotlib.rc_context(STYLE):
+        figure = new_figure(9.5, 6.4)
+        grid = figure.subplots(3, 1, sharex=True, height_ratios=(1.3, 1, 1))
+        for axes in grid:
+            for terrain, start, end in terrain_runs(truths):
+                if terrain in TERRAIN_SHADES:
+                    axes.axvspan(start - 0.5, end - 0.5, color=TERRAIN_SHADES[terrain], linewidth=0)
+            axes.grid(alpha=0.3)
+        top = grid[0]
+        top.fill_between(frames, series("observation.roughness_cm_p05"), series("observation.roughness_cm_p95"),
+                         color="#1f77b4", alpha=0.25, linewidth=0, label="ROI 5th–95th percentile")
+        top.plot(frames, series("observation.roughness_cm_median"), color="#1f77b4", linewidth=1.2,
+                 label="ROI median")
+        top.axhline(threshold, color="#d62728", linestyle="--", linewidth=1.2, label=f"threshold {threshold:g} cm")
+        top.set_ylabel("predicted\nroughness (cm)")
+        top.legend(loc="upper right", fontsize=7, ncols=3)
+        middle = grid[1]
+        middle.plot(frames, series("observation.rough_fraction"), color="#9467bd", linewidth=1.2,
+                    label="share above the threshold")
+        middle.plot(frames, series("observation.deformable_fraction"), color="#2ca02c", linewidth=1.2,
+                    label="share sand/grass")
+        middle.axhline(float(metrics["majority_fraction"]), color="black", linestyle=":", linewidth=1,
+                       label="majority")
+        middle.set_ylim(-0.05, 1.05)
+        middle.set_ylabel("share of\nROI pixels")
+        middle.legend(loc="upper right", fontsize=7, ncols=3)
+        bottom = grid[2]
+        bottom.step(frames, expected, where="mid", color="black", linestyle="--", linewidth=1,
+                    label="reference (policy on the ground truth)")
+        bottom.step(frames, com, where="mid", color="#ff7f0e", linewidth=1.6, label="ours")
+        heights = {name: float(states[name]["com_height_m"]) for name in ("stretched", "bent")}
+        bottom.set_yticks(list(heights.values()), [f"{name}\n{value:g} m" for name, value in heights.items()])
+        margin = 0.15 * abs(heights["stretched"] - heights["bent"]) or 0.05
+        bottom.set_ylim(min(heights.values()) - margin, max(heights.values()) + margin)
+        bottom.set_ylabel("CoM height")
+        bottom.set_xlabel(f"frame ({float(metrics['frame_rate_hz']):g} per second)")
+        bottom.legend(loc="lower right", fontsize=7, ncols=2)
+        figure.legend(handles=[Patch(facecolor=TERRAIN_SHADES["rough"], label="ground truth: rough"),
+                               Patch(facecolor=TERRAIN_SHADES["deformable"], label="ground truth: sand/grass"),
+                               Patch(facecolor="white", edgecolor="#999999", label="ground truth: flat")],
+                      loc="outside lower center", ncols=3, frameon=False)
+        uri = png_data_uri(figure)
+    return FigureImage("figure-9", "The CoM policy over the synthetic drive", "Figs. 9 and 10",
+                       f"stage traverse → {TRAVERSE_DECISIONS} (per frame), {TRAVERSE_METRICS} (states, threshold)",
+                       "Per camera frame: the roughness the deployed model predicts in the ROI against the threshold "
+                       "(top), the share of ROI pixels above it and of sand/grass against the majority (middle), and "
+                       "the CoM height the policy chose beside the reference (bottom); shading: the ground truth under "
+                       "the ROI. The thesis shows photographs (Fig. 9) and hip torques (Fig. 10) of the real robot.",
+                       uri, "timeline of predicted roughness, rough share and CoM height per frame")
+
+
 def all_figures(inputs: ReportInputs) -> dict[str, FigureImage]:
     figures = [class_pixel_counts(inputs), segmentation_examples(inputs),
                *(confusion_figure(inputs, network) for network in inputs.networks), segmentation_curves(inputs),
-               roughness_examples(inputs), roughness_curves(inputs)]
+               roughness_examples(inputs), roughness_curves(inputs), traverse_timeline(inputs)]
     return {figure.key: figure for figure in figures}

@@ -24,15 +24,19 @@ SEGMENTATION_SAMPLES = "evaluation/segmentation_samples.npz"
 ROUGHNESS_SAMPLES = "evaluation/roughness_samples.npz"
 SEGMENTATION_MODELS = "models/seg"
 ROUGHNESS_MODELS = "models/rough"
+TRAVERSE_METRICS = "metrics/traverse.json"
+TRAVERSE_DECISIONS = "traverse/decisions.jsonl"
 
 WRITTEN_BY = {TERRAIN_STATS: "build_terrain", SEGMENTATION_METRICS: "evaluate", ROUGHNESS_METRICS: "evaluate",
               TIMING: "benchmark", CONFUSION_MATRICES: "evaluate", SEGMENTATION_SAMPLES: "evaluate",
               ROUGHNESS_SAMPLES: "evaluate", SEGMENTATION_MODELS: "train_segmentation",
-              ROUGHNESS_MODELS: "train_roughness"}
+              ROUGHNESS_MODELS: "train_roughness", TRAVERSE_METRICS: "traverse", TRAVERSE_DECISIONS: "traverse"}
 VARIANTS = ("without_threshold", "with_threshold")
 SEGMENTATION_CURVE_COLUMNS = ("epoch", "train_loss", "val_mean_iou", "val_class_average_accuracy",
                               "val_mean_iou_thresholded")
 ROUGHNESS_CURVE_COLUMNS = ("epoch", "train_loss", "val_rmse", "val_rmsle")
+TERRAINS = ("flat", "rough", "deformable")
+ROBOT_STATES = ("stretched", "bent")
 SWEEP_FIXED_COLUMNS = ("job", "val_mean_iou", "val_class_average_accuracy", "val_rmse", "val_rmsle",
                        "baseline_val_rmse", "seconds", "error", "overrides")
 
@@ -176,6 +180,66 @@ def check_timing(timing: dict) -> None:
             number_at(timing, f"records.{index}.{key}", file)
 
 
+def check_traverse_metrics(metrics: dict) -> None:
+    file = TRAVERSE_METRICS
+    for key in ("frames", "roughness_threshold_cm", "majority_fraction", "deformable_fraction", "confirm_frames",
+                "hold_frames", "hold_distance_m", "speed_m_s", "frame_rate_hz", "wrong_state_frames",
+                "wrong_state.stretched_on_rough", "wrong_state.stretched_in_hold", "wrong_state.bent_on_flat",
+                "toggles", "expected_toggles", "missed_switches", "terrain_accuracy"):
+        number_at(metrics, key, file)
+    for state in ROBOT_STATES:
+        number_at(metrics, f"states.{state}.com_height_m", file)
+        number_at(metrics, f"states.{state}.support_polygon_m2", file)
+    switches = value_at(metrics, "switches", file)
+    if not isinstance(switches, list):
+        raise DataError(file, "'switches' is not a list")
+    for index in range(len(switches)):
+        for key in ("from", "to", "target_state"):
+            text_at(metrics, f"switches.{index}.{key}", file)
+        number_at(metrics, f"switches.{index}.frame", file)
+        number_at(metrics, f"switches.{index}.latency_frames", file, nullable=True)
+        number_at(metrics, f"switches.{index}.expected_latency_frames", file, nullable=True)
+    for terrain in table_at(metrics, "roughness_by_terrain", file):
+        prefix = f"roughness_by_terrain.{terrain}"
+        for key in ("frames", "median_cm.min", "median_cm.median", "median_cm.max", "p95_cm_median",
+                    *(f"seen_as.{seen}" for seen in TERRAINS)):
+            number_at(metrics, f"{prefix}.{key}", file)
+
+
+def load_decisions(root: Path, relative: str = TRAVERSE_DECISIONS) -> list[dict]:
+    """traverse/decisions.jsonl: one JSON object per frame, in frame order, with what the figure plots."""
+    path = root / relative
+    if not path.is_file():
+        raise missing_file(relative)
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except UnicodeDecodeError as error:
+        raise DataError(relative, f"not UTF-8 text ({one_line(error)})") from error
+    records = []
+    for number, line in enumerate(lines, start=1):
+        where = f"{relative}: line {number}"
+        try:
+            record = json.loads(line)
+        except json.JSONDecodeError as error:
+            raise DataError(where, f"not valid JSON ({error.msg})") from error
+        if not isinstance(record, dict):
+            raise DataError(where, "not a JSON object")
+        if value_at(record, "frame", where) != number - 1:
+            raise DataError(where, f"'frame' is {json.dumps(record['frame'])[:20]}, not {number - 1} (frame order)")
+        for key in ("observation.roughness_cm_p05", "observation.roughness_cm_median", "observation.roughness_cm_p95",
+                    "observation.rough_fraction", "observation.deformable_fraction", "decision.com_height_m"):
+            number_at(record, key, where)
+        for key, allowed in (("truth", TERRAINS), ("decision.terrain", TERRAINS), ("decision.state", ROBOT_STATES),
+                             ("expected_state", ROBOT_STATES)):
+            if text_at(record, key, where) not in allowed:
+                raise DataError(where, f"'{key}' is '{value_at(record, key, where)}', not one of {list(allowed)}")
+        text_at(record, "segment", where)
+        records.append(record)
+    if not records:
+        raise DataError(relative, "no frames")
+    return records
+
+
 # ----------------------------------------------------------------------------------- arrays, tables
 
 def load_npz(root: Path, relative: str, required: dict[str, int]) -> dict[str, np.ndarray]:
@@ -283,6 +347,8 @@ class ReportInputs:
     roughness_curves: dict = field(default_factory=dict)       # <optimizer>-<loss> -> DataFrame
     roughness_summaries: dict = field(default_factory=dict)    # <optimizer>-<loss> -> summary.json
     sweeps: list[Sweep] = field(default_factory=list)
+    traverse: dict = field(default_factory=dict)                # metrics/traverse.json
+    traverse_decisions: list[dict] = field(default_factory=list)   # traverse/decisions.jsonl, one per frame
     files: list[tuple[str, str]] = field(default_factory=list)   # (path, sha256) of every file read
 
     @property
@@ -335,10 +401,17 @@ def load_inputs(root: Path, params: dict, params_file: Path) -> ReportInputs:
         summary = load_json(root, summary_file)
         number_at(summary, "mean_baseline.val_rmse", summary_file)
         inputs.roughness_summaries[name] = summary
+    inputs.traverse = load_json(root, TRAVERSE_METRICS)
+    check_traverse_metrics(inputs.traverse)
+    inputs.traverse_decisions = load_decisions(root)
+    if len(inputs.traverse_decisions) != inputs.traverse["frames"]:
+        raise DataError(TRAVERSE_DECISIONS, f"{len(inputs.traverse_decisions)} frames, but {TRAVERSE_METRICS} "
+                                            f"counts {inputs.traverse['frames']:g} (written by different runs)")
     inputs.sweeps = load_sweeps(root, str(sweeps_dir))
     read = [TERRAIN_STATS, SEGMENTATION_METRICS, ROUGHNESS_METRICS, TIMING, CONFUSION_MATRICES, SEGMENTATION_SAMPLES,
             ROUGHNESS_SAMPLES, *(f"{SEGMENTATION_MODELS}/{network}/history.tsv" for network in inputs.networks),
             *(f"{ROUGHNESS_MODELS}/{name}/{file}" for name in inputs.roughness_models
-              for file in ("history.tsv", "summary.json")), *(sweep.csv for sweep in inputs.sweeps)]
+              for file in ("history.tsv", "summary.json")), TRAVERSE_METRICS, TRAVERSE_DECISIONS,
+            *(sweep.csv for sweep in inputs.sweeps)]
     inputs.files = [(relative, sha256_of(root / relative)) for relative in read]   # root / absolute = absolute
     return inputs

@@ -98,3 +98,14 @@ PUBLIC_BENCHMARK_MEAN_IOU = {
     "segnet": (printed("0.5718", "Table B.2"), printed("0.2746", "Table B.2"), printed("0.5610", "Table B.2")),
     "enet": (printed("0.5130", "Table B.2"), printed("0.1970", "Table B.2"), printed("0.5830", "Table B.2")),
 }
+
+# Sec. V-B, V-C: the robot application (Fig. 9, Fig. 10). The hold time ("allowed to roll for a certain
+# duration") and any switching latency are not given.
+ROBOT_THRESHOLD_CM = printed("0.3", "Sec. V-C (on the model's output, footnote 2)")
+ROBOT_FRAME_RATE_HZ = printed("30", "Sec. V-B (Kinect v1 frames fed at 30 fps)")
+ROBOT_STATES = {
+    "stretched": {"com_height_m": printed("0.95", "Sec. V-C"), "support_polygon_m2": printed("0.36", "Sec. V-C")},
+    "bent": {"com_height_m": printed("0.75", "Sec. V-C"), "support_polygon_m2": printed("0.63", "Sec. V-C")},
+}
+ROBOT_RULE = ("the majority of the ROI's pixels above the threshold → bent; after rough → flat, keep rolling bent "
+              "for a speed-dependent time (Sec. V-C)")

@@ -55,6 +55,8 @@ def train_epochs(run: Run, batch_loss: Callable[[nn.Module, tuple], torch.Tensor
     run.model.to(run.device)                     # before resuming: the optimizer state follows the parameters
     done, history = resume(run.checkpoint, run.model, run.optimizer, run.fingerprint)
     progress = progress and distributed.is_main_process()
+    if progress and done:
+        print(f"{run.label}: resumed from {run.checkpoint} after epoch {done}", flush=True)
     trained = distributed.wrap(run.trained, run.device)
     for epoch in range(done, run.epochs):
         started = time.perf_counter()

@@ -1,0 +1,187 @@
+"""Real time (thesis Sec. V-B): frames per second of the robot's whole path, frame read -> networks ->
+CoM policy, against the 30 fps of its Kinect v1 camera.
+
+    python benchmarks/realtime.py [--networks segnet_roughness,enet_roughness] [--paths eager,folded,onnx]
+        [--size 192x384] [--frame 256x512] [--runs 30] [--warmup 5] [--threads N]
+        [--out reports/benchmarks/realtime.json]
+
+Per network (the study's full width, 6 classes, untrained weights with seeded BN statistics: time
+does not depend on the weights) and path (eager PyTorch; BN folded into the convolutions, App. A;
+the folded network exported to ONNX as stage export_model does and run by onnxruntime), frames come
+from a synthetic MJPG video written to a temporary file, so reading and decoding are in the path.
+Each frame goes through src.inference.pipeline, the code `python -m src.infer` runs: ROI crop (the
+bottom 192x384 of a 256x512 frame), resize to --size (a no-op at the defaults), network + confidence
+rule, observe + CoMPolicy.step. Warm-up frames, then --runs timed frames (src.timing.time_runs): the
+median, min and max ms and the fps of the median, per stage and in total. Torch, onnxruntime
+(intra-op) and OpenCV threads are pinned to --threads and recorded, with the machine and its load
+average (other processes on the same cores slow every path down). Writes --out atomically."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+REPOSITORY = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPOSITORY))
+
+from src.atomic import write_json  # noqa: E402
+from src.inference.backends import OnnxBackend, PyTorchBackend  # noqa: E402
+from src.inference.pipeline import Pipeline  # noqa: E402
+from src.inference.sources import open_video  # noqa: E402
+from src.models import build_model  # noqa: E402
+from src.models.export import export_onnx  # noqa: E402
+from src.models.fold import fold_batchnorm  # noqa: E402
+from src.params import PARAMS_FILE, load_params  # noqa: E402
+from src.robot.policy import PolicySettings  # noqa: E402
+from src.timing import default_threads, device_name, randomise_batchnorm, summarise_times, time_runs  # noqa: E402
+
+NETWORKS = ("segnet_roughness", "enet_roughness")
+PATHS = ("eager", "folded", "onnx")
+STAGES = ("read", "network", "policy")
+CAMERA_FPS = 30.0            # Kinect v1 on CENTAURO (Sec. V-B)
+NUM_CLASSES = 6
+THRESHOLD = 0.4
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    try:
+        height, width = (int(value) for value in text.lower().split("x"))
+    except ValueError:
+        raise SystemExit(f"bad size '{text}': write HEIGHTxWIDTH, e.g. 192x384") from None
+    return height, width
+
+
+def write_video(path: Path, count: int, frame: tuple[int, int], seed: int = 0) -> Path:
+    """`count` smooth random RGB frames as an MJPG .avi at the camera's rate."""
+    rng = np.random.default_rng(seed)
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), CAMERA_FPS, frame[::-1])
+    if not writer.isOpened():
+        raise SystemExit(f"OpenCV cannot write an MJPG video to {path}")
+    for _ in range(count):
+        writer.write(cv2.GaussianBlur(rng.integers(0, 256, (*frame, 3), dtype=np.uint8), (9, 9), 3))
+    writer.release()
+    return path
+
+
+def backend_for(model: torch.nn.Module, network: str, path: str, size: tuple[int, int], threads: int,
+                scratch: Path):
+    metadata = {"network": network.removesuffix("_roughness"), "num_classes": NUM_CLASSES,
+                "confidence_threshold": THRESHOLD}
+    if path in ("eager", "folded"):
+        return PyTorchBackend(model, metadata, fold=path == "folded")
+    graph = export_onnx(fold_batchnorm(model), scratch / f"{network}.onnx", *size, dynamic=True)
+    return OnnxBackend(graph, threads, metadata)
+
+
+def measure_path(backend, settings: PolicySettings, video: Path, size: tuple[int, int], runs: int,
+                 warmup: int) -> dict:
+    """Time `runs` frames of `video` through the whole path after `warmup` frames."""
+    frames = iter(open_video(video))
+    pipeline = Pipeline(backend, settings, size)
+    latencies: list[dict] = []
+
+    def one_frame() -> None:
+        latencies.append(pipeline.process(next(frames)).record["latency_ms"])
+
+    with torch.inference_mode():
+        totals = time_runs(one_frame, runs, warmup)
+    timed = latencies[warmup:]
+    stages = {stage: summarise_times([entry[stage] for entry in timed]) for stage in STAGES}
+    return {"stages": stages, "total": summarise_times(totals)}
+
+
+def measure(args: argparse.Namespace, log: Callable[[str], None] = print) -> dict:
+    settings = PolicySettings.from_params(load_params(PARAMS_FILE)["robot"])
+    size, frame = parse_size(args.size), parse_size(args.frame)
+    records = []
+    header = (f"{'network':<18} {'path':<7} {'read':>7} {'network':>9} {'policy':>7} {'total ms':>9} "
+              f"{'min':>7} {'max':>7} {'fps':>6}  vs 30 fps")
+    log(header)
+    log("-" * len(header))
+    with tempfile.TemporaryDirectory(prefix="realtime-") as scratch:
+        scratch = Path(scratch)
+        video = write_video(scratch / "camera.avi", args.warmup + args.runs + 1, frame)
+        for network in args.networks.split(","):
+            torch.manual_seed(0)
+            model = randomise_batchnorm(build_model(network, NUM_CLASSES), seed=0).eval()
+            for path in args.paths.split(","):
+                record = {"network": network, "path": path}
+                try:
+                    backend = backend_for(model, network, path, size, args.threads, scratch)
+                    record.update(measure_path(backend, settings, video, size, args.runs, args.warmup))
+                except Exception as error:  # report a path that does not work and go on with the others
+                    record["error"] = f"{type(error).__name__}: {str(error).strip().splitlines()[0][:200]}"
+                    log(f"{network:<18} {path:<7} failed: {record['error']}")
+                    records.append(record)
+                    continue
+                fps = record["total"]["fps"]
+                record["camera_fps"] = CAMERA_FPS
+                record["share_of_camera_rate"] = round(fps / CAMERA_FPS, 3)
+                record["speedup_needed_for_camera_rate"] = round(max(1.0, CAMERA_FPS / fps), 2)
+                records.append(record)
+                stages, total = record["stages"], record["total"]
+                log(f"{network:<18} {path:<7} {stages['read']['ms_median']:>7.1f} "
+                    f"{stages['network']['ms_median']:>9.1f} {stages['policy']['ms_median']:>7.1f} "
+                    f"{total['ms_median']:>9.1f} {total['ms_min']:>7.1f} {total['ms_max']:>7.1f} {fps:>6.2f}  "
+                    + ("meets it" if fps >= CAMERA_FPS else
+                       f"{record['share_of_camera_rate']:.0%} of it, {record['speedup_needed_for_camera_rate']:.1f}x "
+                       "short"))
+    return {"records": records, "size": list(size), "frame": list(frame), "runs": args.runs, "warmup": args.warmup}
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--networks", default=",".join(NETWORKS))
+    parser.add_argument("--paths", default=",".join(PATHS))
+    parser.add_argument("--size", default="192x384", help="network input HEIGHTxWIDTH (the robot's ROI)")
+    parser.add_argument("--frame", default="256x512", help="camera frame HEIGHTxWIDTH in the video")
+    parser.add_argument("--runs", type=int, default=30)
+    parser.add_argument("--warmup", type=int, default=5)
+    parser.add_argument("--threads", type=int, default=default_threads())
+    parser.add_argument("--out", type=Path, default=REPOSITORY / "reports" / "benchmarks" / "realtime.json")
+    args = parser.parse_args(argv)
+    unknown = [name for name in args.networks.split(",") if name not in NETWORKS]
+    unknown += [name for name in args.paths.split(",") if name not in PATHS]
+    if unknown:
+        raise SystemExit(f"unknown network or path '{unknown[0]}': networks {', '.join(NETWORKS)}; "
+                         f"paths {', '.join(PATHS)}")
+    if args.runs < 1 or args.warmup < 0 or args.threads < 1:
+        raise SystemExit("--runs and --threads must be >= 1, --warmup >= 0")
+    import onnxruntime
+
+    previous_torch, previous_cv = torch.get_num_threads(), cv2.getNumThreads()
+    torch.set_num_threads(args.threads)
+    cv2.setNumThreads(args.threads)
+    load_before = os.getloadavg()
+    try:
+        result = measure(args)
+    finally:
+        torch.set_num_threads(previous_torch)
+        cv2.setNumThreads(previous_cv)
+    result.update({
+        "device": device_name(torch.device("cpu")),
+        "threads": {"torch": args.threads, "onnxruntime_intra_op": args.threads, "opencv": args.threads},
+        "load_average_1min": {"before": round(load_before[0], 2), "after": round(os.getloadavg()[0], 2)},
+        "versions": {"python": platform.python_version(), "torch": torch.__version__,
+                     "onnxruntime": onnxruntime.__version__, "opencv": cv2.__version__},
+        "note": "full path per frame: video read + decode, ROI crop + resize, network + confidence rule, "
+                "observe + CoMPolicy.step (src.inference.pipeline); untrained full-width networks; "
+                "times vary from run to run and machine to machine",
+    })
+    write_json(args.out, result)
+    print(f"wrote {args.out} ({result['device']}, {args.threads} threads, load average "
+          f"{result['load_average_1min']['before']} -> {result['load_average_1min']['after']})")
+    return result
+
+
+if __name__ == "__main__":
+    main()

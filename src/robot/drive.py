@@ -1,0 +1,310 @@
+"""A synthetic drive for the CoM policy (Sec. V-C, Fig. 9): the robot rolls over a ground strip of
+terrain segments (flat -> rough -> flat, then grass and sand stretches) and its camera sees one frame
+per 1/frame_rate_hz s; each frame's ground truth is the segment under the ROI.
+
+NOT the study's experiment (that is a real CENTAURO run on an artificial rough patch). The ground is
+rendered with the synthesizer's blocks as the GeoMat patches are (src/data/synthetic/geomat_writer.py):
+a multi-octave height field of the segment's height std, the material's texture at reduced contrast,
+Lambertian shading (src/data/textures.py). The view is top-down (no perspective), at
+traverse.mm_per_pixel, so the texture and relief have the scale of the roughness training patches
+(100 px over 400 or 800 mm: 4-8 mm per pixel); the frame is traverse.frame_size, chosen so that the
+ROI crop (the reference ROI scaled, Sec. V-B) has the size the segmentation trained at."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from src.data.textures import TERRAIN_MATERIALS, render_material, shade_height_field
+from src.errors import ConfigError
+from src.robot.policy import TERRAINS, CoMPolicy, Observation, PolicySettings, observe, roi_box
+
+# Feature sizes (px) and weights of the height-field octaves: those of a 100 px GeoMat patch
+# (geomat_writer.height_field: 4, 10, 25, 50 cells across 100 px).
+OCTAVES = ((25.0, 0.6), (10.0, 0.8), (4.0, 1.0), (2.0, 1.0))
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One stretch of ground: what it is (ground truth), what it looks like, how long it is."""
+
+    name: str
+    terrain: str            # flat | rough | deformable (the ground truth the policy should react to)
+    material: str           # a terrain texture of src/data/textures.py
+    length_m: float
+    height_std_cm: float    # standard deviation of the relief
+
+
+@dataclass(frozen=True)
+class DriveSettings:
+    """The `traverse:` config section (rendering part)."""
+
+    frame_size: tuple[int, int]
+    mm_per_pixel: float
+    albedo_contrast: float
+    light: tuple[float, float, float]
+    segments: tuple[Segment, ...]
+
+    @classmethod
+    def from_params(cls, traverse: dict) -> DriveSettings:
+        """Read and check `traverse:`; a bad value is a ConfigError naming traverse.<key>."""
+        if not isinstance(traverse, dict):
+            raise ConfigError("traverse", "must be a mapping")
+
+        def get(key: str):
+            if key not in traverse:
+                raise ConfigError(f"traverse.{key}", "missing")
+            return traverse[key]
+
+        size = get("frame_size")
+        if (not isinstance(size, list | tuple) or len(size) != 2
+                or not all(isinstance(v, int) and not isinstance(v, bool) and v >= 8 for v in size)):
+            raise ConfigError("traverse.frame_size", f"must be [height, width] integers >= 8, got {size!r}")
+        scale = get("mm_per_pixel")
+        if not isinstance(scale, int | float) or isinstance(scale, bool) or not scale > 0:
+            raise ConfigError("traverse.mm_per_pixel", f"must be a positive number, got {scale!r}")
+        contrast = get("albedo_contrast")
+        if not isinstance(contrast, int | float) or isinstance(contrast, bool) or not 0 <= contrast <= 1:
+            raise ConfigError("traverse.albedo_contrast", f"must be within 0..1, got {contrast!r}")
+        light = get("light")
+        if (not isinstance(light, list | tuple) or len(light) != 3 or not all(isinstance(v, int | float) for v in light)
+                or not light[2] > 0):
+            raise ConfigError("traverse.light", f"must be [x, y, z] with z > 0 (towards the light), got {light!r}")
+        entries = get("segments")
+        if not isinstance(entries, list) or not entries:
+            raise ConfigError("traverse.segments", "must be a non-empty list")
+        segments = []
+        for index, entry in enumerate(entries):
+            key = f"traverse.segments[{index}]"
+            if not isinstance(entry, dict) or set(entry) != {"name", "terrain", "material", "length_m",
+                                                             "height_std_cm"}:
+                raise ConfigError(key, f"needs name, terrain, material, length_m, height_std_cm; got {entry!r}")
+            if entry["terrain"] not in TERRAINS:
+                raise ConfigError(f"{key}.terrain", f"must be one of {list(TERRAINS)}, got {entry['terrain']!r}")
+            if entry["material"] not in TERRAIN_MATERIALS:
+                raise ConfigError(f"{key}.material",
+                                  f"must be one of {list(TERRAIN_MATERIALS)}, got {entry['material']!r}")
+            for number in ("length_m", "height_std_cm"):
+                value = entry[number]
+                if not isinstance(value, int | float) or isinstance(value, bool) or not value > 0:
+                    raise ConfigError(f"{key}.{number}", f"must be a positive number, got {value!r}")
+            segments.append(Segment(str(entry["name"]), entry["terrain"], entry["material"],
+                                    float(entry["length_m"]), float(entry["height_std_cm"])))
+        return cls(frame_size=(int(size[0]), int(size[1])), mm_per_pixel=float(scale),
+                   albedo_contrast=float(contrast), light=(float(light[0]), float(light[1]), float(light[2])),
+                   segments=tuple(segments))
+
+
+@dataclass(frozen=True)
+class FrameTruth:
+    """What is under one frame's ROI: the segment covering most of its rows."""
+
+    segment: str
+    terrain: str
+    coverage: float          # share of the ROI's rows on that segment (< 1 at a boundary)
+
+
+class Drive:
+    """The rendered ground strip and the camera's positions on it, one per frame.
+
+    Row d of `ground` (uint8, (L, W, 3)) lies d pixels ahead of the start; a frame at position p shows
+    rows p .. p+H-1, the nearest at the bottom of the image."""
+
+    def __init__(self, ground: np.ndarray, segment_of_row: np.ndarray, positions: np.ndarray,
+                 settings: DriveSettings, roi: tuple[int, int, int, int]):
+        self.ground, self.segment_of_row, self.positions = ground, segment_of_row, positions
+        self.settings, self.roi = settings, roi
+
+    def __len__(self) -> int:
+        return len(self.positions)
+
+    def frame(self, index: int) -> np.ndarray:
+        """Frame `index`: uint8 (H, W, 3) RGB, far ground at the top."""
+        height = self.settings.frame_size[0]
+        start = int(self.positions[index])
+        return np.ascontiguousarray(self.ground[start:start + height][::-1])
+
+    def truth(self, index: int) -> FrameTruth:
+        height = self.settings.frame_size[0]
+        top, _, roi_height, _ = self.roi
+        start = int(self.positions[index])
+        near = start + height - top - roi_height              # ground row at the ROI's bottom edge
+        rows = self.segment_of_row[near:near + roi_height]
+        counts = np.bincount(rows, minlength=len(self.settings.segments))
+        best = int(np.argmax(counts))                          # ties: the earlier segment
+        segment = self.settings.segments[best]
+        return FrameTruth(segment.name, segment.terrain, float(counts[best] / roi_height))
+
+    def frames(self) -> Iterator[tuple[int, np.ndarray, FrameTruth]]:
+        for index in range(len(self)):
+            yield index, self.frame(index), self.truth(index)
+
+
+def height_field(rng: np.random.Generator, rows: int, cols: int, std_m: float) -> np.ndarray:
+    """Multi-octave value noise, standard deviation `std_m`, with the GeoMat patches' feature sizes (px)."""
+    field = np.zeros((rows, cols), np.float64)
+    for feature_px, weight in OCTAVES:
+        cells = (max(2, math.ceil(rows / feature_px)), max(2, math.ceil(cols / feature_px)))
+        coarse = rng.standard_normal(cells)
+        field += cv2.resize(coarse, (cols, rows), interpolation=cv2.INTER_CUBIC) * weight
+    field -= field.mean()
+    return field * (std_m / max(field.std(), 1e-12))
+
+
+def render_segment(rng: np.random.Generator, segment: Segment, rows: int, cols: int,
+                   settings: DriveSettings) -> np.ndarray:
+    """One segment's ground, float32 (rows, cols, 3) in [0, 1], as geomat_writer.render_patch shades it."""
+    albedo = render_material(segment.material, rows, cols, rng)
+    mean_colour = albedo.reshape(-1, 3).mean(axis=0)
+    albedo = mean_colour + settings.albedo_contrast * (albedo - mean_colour)
+    relief = height_field(rng, rows, cols, segment.height_std_cm / 100.0)
+    return shade_height_field(relief, albedo, np.asarray(settings.light), pixel_size=settings.mm_per_pixel / 1000.0)
+
+
+def build_drive(settings: DriveSettings, robot: PolicySettings, seed: int) -> Drive:
+    """Render the strip and place one frame per 1/frame_rate_hz s at speed_m_s (robot settings)."""
+    height, width = settings.frame_size
+    lengths = [max(1, round(s.length_m * 1000.0 / settings.mm_per_pixel)) for s in settings.segments]
+    parts = []
+    for index, (segment, rows) in enumerate(zip(settings.segments, lengths, strict=True)):
+        rng = np.random.default_rng([int(seed), 70, index])
+        parts.append(render_segment(rng, segment, rows, width, settings))
+    ground = np.rint(np.clip(np.concatenate(parts), 0.0, 1.0) * 255.0).astype(np.uint8)
+    segment_of_row = np.repeat(np.arange(len(lengths)), lengths)
+    step_px = robot.speed_m_s / robot.frame_rate_hz * 1000.0 / settings.mm_per_pixel
+    count = math.floor((len(ground) - height) / step_px + 1e-9) + 1 if len(ground) >= height else 0
+    if count < 1:
+        raise ConfigError("traverse.segments", f"the drive ({sum(lengths)} px) is shorter than one frame ({height} px)")
+    positions = np.floor(np.arange(count) * step_px + 1e-9).astype(np.int64)
+    return Drive(ground, segment_of_row, positions, settings, roi_box(settings.frame_size, robot))
+
+
+# ------------------------------------------------------------------------------ running and scoring
+
+def rounded(value: float, digits: int = 6) -> float:
+    """A float cut to `digits` significant digits: stable, short JSON."""
+    return float(f"{value:.{digits}g}")
+
+
+def oracle_observation(terrain: str) -> Observation:
+    """What a perfect model would report for ground-truth `terrain` (the reference run)."""
+    return Observation(rough_fraction=1.0 if terrain == "rough" else 0.0,
+                       deformable_fraction=1.0 if terrain == "deformable" else 0.0,
+                       mean_roughness_cm=0.0, class_fractions={})
+
+
+def reference_states(truths: list[str], settings: PolicySettings) -> list[str]:
+    """The states of the policy fed the ground truth: what the robot should do, hysteresis and hold included."""
+    policy = CoMPolicy(settings)
+    return [policy.step(oracle_observation(terrain)).state for terrain in truths]
+
+
+def run_drive(drive: Drive, model, policy: CoMPolicy, confidence_threshold: float,
+              batch_size: int) -> list[dict]:
+    """Every frame's ROI through the model (src.models.terrain_model.predict) and the policy: one
+    record per frame (frame, segment, truth, observation, decision, expected state)."""
+    import torch
+
+    from src.models.terrain_model import predict
+
+    if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
+        raise ConfigError("traverse.batch_size", f"must be an integer >= 1, got {batch_size!r}")
+    top, left, height, width = drive.roi
+    truths = [drive.truth(index) for index in range(len(drive))]
+    expected = reference_states([truth.terrain for truth in truths], policy.settings)
+    policy.reset()
+    records = []
+    for start in range(0, len(drive), batch_size):
+        indices = range(start, min(start + batch_size, len(drive)))
+        crops = np.stack([drive.frame(i)[top:top + height, left:left + width] for i in indices])
+        images = torch.from_numpy(crops).permute(0, 3, 1, 2).float().div(255.0)
+        with torch.inference_mode():
+            labels, roughness = predict(model, images, confidence_threshold)
+        for offset, index in enumerate(indices):
+            rough_map, label_map = roughness[offset].numpy(), labels[offset].numpy()
+            observation = observe(rough_map, label_map, policy.settings)
+            decision = policy.step(observation)
+            low, median, high = np.percentile(rough_map, (5, 50, 95))
+            truth = truths[index]
+            records.append({
+                "frame": index, "segment": truth.segment, "truth": truth.terrain,
+                "truth_coverage": rounded(truth.coverage),
+                "observation": {"rough_fraction": rounded(observation.rough_fraction),
+                                "deformable_fraction": rounded(observation.deformable_fraction),
+                                "mean_roughness_cm": rounded(observation.mean_roughness_cm),
+                                "roughness_cm_p05": rounded(float(low)), "roughness_cm_median": rounded(float(median)),
+                                "roughness_cm_p95": rounded(float(high)),
+                                "class_fractions": {k: rounded(v) for k, v in observation.class_fractions.items()}},
+                "decision": {"state": decision.state, "com_height_m": decision.com_height_m,
+                             "support_polygon_m2": decision.support_polygon_m2, "terrain": decision.terrain,
+                             "reason": decision.reason},
+                "expected_state": expected[index]})
+    return records
+
+
+def wrong_state(state: str, expected: str, truth: str) -> str | None:
+    """Why `state` is wrong at a frame ("stretched_on_rough", "stretched_in_hold", "bent_on_flat"), or None.
+
+    Expected is the reference run's state. Bent on rough or deformable ground is never wrong (sooner
+    than the reference's confirm window is safe); stretched there after the window is unsafe,
+    stretched on flat ground inside the hold leaves the wheels on the patch (Sec. V-C), bent on flat
+    ground outside the hold costs energy (Fig. 10)."""
+    if state == expected or (state == "bent" and truth != "flat"):
+        return None
+    if state == "stretched":
+        return "stretched_on_rough" if truth != "flat" else "stretched_in_hold"
+    return "bent_on_flat"
+
+
+def score_drive(records: list[dict], settings: PolicySettings) -> dict:
+    """metrics/traverse.json: wrong-state frames, switch latency after each terrain change, toggles,
+    and what the model predicted on each ground-truth terrain."""
+    states = [record["decision"]["state"] for record in records]
+    expected = [record["expected_state"] for record in records]
+    truths = [record["truth"] for record in records]
+    kinds = {"stretched_on_rough": 0, "stretched_in_hold": 0, "bent_on_flat": 0}
+    for state, want, truth in zip(states, expected, truths, strict=True):
+        reason = wrong_state(state, want, truth)
+        if reason:
+            kinds[reason] += 1
+    changes = [i for i in range(1, len(truths)) if (truths[i] == "flat") != (truths[i - 1] == "flat")]
+    switches = []
+    for number, change in enumerate(changes):
+        end = changes[number + 1] if number + 1 < len(changes) else len(truths)
+        target = "stretched" if truths[change] == "flat" else "bent"
+
+        def first(sequence: list[str], change: int = change, end: int = end, target: str = target) -> int | None:
+            return next((i - change for i in range(change, end) if sequence[i] == target), None)
+
+        switches.append({"frame": change, "from": truths[change - 1], "to": truths[change], "target_state": target,
+                         "latency_frames": first(states), "expected_latency_frames": first(expected)})
+    toggles = sum(a != b for a, b in zip(states, states[1:], strict=False))
+    by_terrain = {}
+    for terrain in TERRAINS:
+        medians = [r["observation"]["roughness_cm_median"] for r in records if r["truth"] == terrain]
+        p95 = [r["observation"]["roughness_cm_p95"] for r in records if r["truth"] == terrain]
+        observed = [r["decision"]["terrain"] for r in records if r["truth"] == terrain]
+        if medians:
+            by_terrain[terrain] = {
+                "frames": len(medians),
+                "median_cm": {"min": rounded(min(medians)), "median": rounded(float(np.median(medians))),
+                              "max": rounded(max(medians))},
+                "p95_cm_median": rounded(float(np.median(p95))),
+                "seen_as": {name: observed.count(name) for name in TERRAINS}}
+    return {"frames": len(records), "roughness_threshold_cm": settings.roughness_threshold_cm,
+            "majority_fraction": settings.majority_fraction, "deformable_fraction": settings.deformable_fraction,
+            "confirm_frames": settings.confirm_frames, "hold_frames": settings.hold_frames,
+            "hold_distance_m": settings.hold_distance_m, "speed_m_s": settings.speed_m_s,
+            "frame_rate_hz": settings.frame_rate_hz,
+            "states": {name: {"com_height_m": com, "support_polygon_m2": polygon}
+                       for name, (com, polygon) in settings.states.items()},
+            "wrong_state_frames": sum(kinds.values()), "wrong_state": kinds,
+            "toggles": toggles, "expected_toggles": sum(a != b for a, b in zip(expected, expected[1:], strict=False)),
+            "missed_switches": sum(s["latency_frames"] is None for s in switches), "switches": switches,
+            "terrain_accuracy": rounded(sum(r["decision"]["terrain"] == r["truth"] for r in records) / len(records))
+            if records else 0.0,
+            "roughness_by_terrain": by_terrain}
