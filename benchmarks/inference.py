@@ -1,20 +1,36 @@
 """Inference time of the study's networks (Table B.1, Table A.1, Sec. V.B), measured side by side.
 
     python benchmarks/inference.py [--models segnet,enet,fcn8s,segnet_roughness,enet_roughness]
-        [--sizes 256x512,192x384] [--paths eager,folded,folded_channels_last] [--runs 10] [--warmup 3]
-        [--threads N] [--device cpu|cuda] [--out reports/benchmarks/inference.json]
+        [--sizes 256x512,192x384]
+        [--paths eager,folded,folded_channels_last,compiled,onnxruntime,onnxruntime_int8]
+        [--runs 10] [--warmup 3] [--threads N] [--device cpu|cuda] [--compile-timeout 300]
+        [--out reports/benchmarks/inference.json]
 
 Batch 1, eval mode, torch.inference_mode; warm-up runs, then the median, min and max of the timed
-runs (CUDA synchronised). Untrained weights with the study's width (1.0) and 6 terrain classes:
-time does not depend on the weights. One record per model x size x path, plus a "reference"
-record with this run's fp32 GEMM and 3x3-conv throughput, so the numbers can be put in context.
+runs (CUDA synchronised). Untrained weights with the study's width (1.0) and 6 terrain classes, BN
+statistics randomised (seeded) so that folding is really exercised: time does not depend on the
+weights. One record per model x size x path, plus a "reference" record with this run's fp32 GEMM
+and 3x3-conv throughput, so the numbers can be put in context. Every path but eager records
+"max_abs_diff_vs_eager" (its output against the eager network's on the same input).
+
+Paths (issue 7): eager, folded, folded_channels_last (src/timing.py); compiled: torch.compile of the
+folded network (compile time recorded as "compile_s"); onnxruntime: the folded network exported with
+src.models.export.export_onnx, run by onnxruntime's CPUExecutionProvider with all graph optimisations
+and intra-op threads = the torch thread count; onnxruntime_int8: that graph statically quantised
+(QDQ, per-channel, calibrated on seeded random inputs). A path that fails (or whose compilation runs
+past --compile-timeout) becomes a record with "skipped": "<reason>" and no times.
 The measuring code is src/timing.py, shared with the `benchmark` stage (metrics/timing.json)."""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
+import signal
 import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import torch
@@ -24,18 +40,33 @@ sys.path.insert(0, str(REPOSITORY))
 
 from src.atomic import write_json  # noqa: E402
 from src.models import MODEL_NAMES, build_model  # noqa: E402
+from src.models.fold import fold_batchnorm  # noqa: E402
 from src.timing import (  # noqa: E402
-    PATHS,
+    PATHS as TORCH_PATHS,
+)
+from src.timing import (  # noqa: E402
     count_gflops,
     count_parameters,
     device_name,
+    max_abs_difference,
+    prepare_path,
+    randomise_batchnorm,
     reference_throughput,
     select_device,
-    time_paths,
+    summarise_times,
+    time_runs,
     torch_threads,
 )
 
 NUM_CLASSES = 6
+PATHS = (*TORCH_PATHS, "compiled", "onnxruntime", "onnxruntime_int8")
+ONNX_PATHS = ("onnxruntime", "onnxruntime_int8")
+CALIBRATION_INPUTS = 4
+INT8_ACCURACY = "not measured (untrained weights): the val mIoU loss must be measured on the trained model"
+
+
+class CompileTimeout(Exception):
+    """torch.compile's first call ran past the allowed time."""
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -50,11 +81,17 @@ def main(argv: list[str] | None = None) -> list[dict]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--models", default=",".join(MODEL_NAMES))
     parser.add_argument("--sizes", default="256x512,192x384")
-    parser.add_argument("--paths", default="eager,folded,folded_channels_last")
+    parser.add_argument("--paths", default=",".join(TORCH_PATHS))
     parser.add_argument("--runs", type=int, default=10)
     parser.add_argument("--warmup", type=int, default=3)
     parser.add_argument("--threads", type=int, default=os.cpu_count())
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    parser.add_argument(
+        "--compile-timeout",
+        type=float,
+        default=300.0,
+        help="seconds torch.compile's first call may take before `compiled` is skipped",
+    )
     parser.add_argument("--out", type=Path, default=REPOSITORY / "reports" / "benchmarks" / "inference.json")
     args = parser.parse_args(argv)
     unknown = [path for path in args.paths.split(",") if path not in PATHS]
@@ -65,31 +102,201 @@ def main(argv: list[str] | None = None) -> list[dict]:
     except ValueError as error:
         raise SystemExit(str(error)) from None
     with torch_threads(args.threads) as threads:
-        records = measure(args, device, {"threads": threads, "device": device_name(device),
-                                         "torch": torch.__version__})
+        records = measure(args, device, {"threads": threads, "device": device_name(device), "torch": torch.__version__})
     write_json(args.out, records)
     common = records[0]
     print(f"wrote {args.out} ({common['device']}, {common['threads']} threads, torch {common['torch']})")
     return records
 
 
+@contextlib.contextmanager
+def deadline(seconds: float) -> Iterator[None]:
+    """Raise CompileTimeout in the block after `seconds` (SIGALRM; main thread on POSIX only, else no limit)."""
+    usable = seconds > 0 and hasattr(signal, "setitimer") and _in_main_thread()
+    if not usable:
+        yield
+        return
+
+    def expire(signum, frame):  # noqa: ARG001
+        raise CompileTimeout(f"torch.compile took longer than {seconds:g} s")
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def _in_main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+def onnx_session(path: Path, threads: int):
+    import onnxruntime
+
+    options = onnxruntime.SessionOptions()
+    options.graph_optimization_level = onnxruntime.GraphOptimizationLevel.ORT_ENABLE_ALL
+    options.intra_op_num_threads = threads
+    options.inter_op_num_threads = 1
+    options.execution_mode = onnxruntime.ExecutionMode.ORT_SEQUENTIAL
+    return onnxruntime.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+
+
+def quantize_int8(source: Path, target: Path, example: torch.Tensor, seed: int = 0) -> Path:
+    """Static int8 quantisation of the ONNX graph `source` (QDQ, per-channel weights, MinMax calibration on
+    CALIBRATION_INPUTS seeded random inputs shaped like `example`) written to `target`."""
+    from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantType, quantize_static
+
+    from src.models.export import INPUT_NAME
+
+    generator = torch.Generator().manual_seed(seed)
+    images = [torch.randn(example.shape, generator=generator).numpy() for _ in range(CALIBRATION_INPUTS)]
+
+    class Reader(CalibrationDataReader):
+        def __init__(self) -> None:
+            self.remaining = iter(images)
+
+        def get_next(self):
+            image = next(self.remaining, None)
+            return None if image is None else {INPUT_NAME: image}
+
+    quantize_static(
+        str(source),
+        str(target),
+        Reader(),
+        quant_format=QuantFormat.QDQ,
+        per_channel=True,
+        activation_type=QuantType.QUInt8,
+        weight_type=QuantType.QInt8,
+    )
+    return target
+
+
+def prepare(
+    base: torch.nn.Module, path: str, example: torch.Tensor, threads: int, workdir: Path, compile_timeout: float
+) -> tuple[Callable[[], object], dict]:
+    """A no-argument forward for `path` (returning the output as a tensor or tuple of tensors) and the
+    path's extra fields; raises on failure (the caller turns that into a "skipped" record)."""
+    extra: dict = {}
+    if path in TORCH_PATHS:
+        network, memory_format = prepare_path(base, path)
+        x = example.contiguous(memory_format=memory_format)
+        return (lambda: network(x)), extra
+    if path == "compiled":
+        network = torch.compile(fold_batchnorm(base))
+        started = time.perf_counter()
+        with deadline(compile_timeout), torch.inference_mode():
+            network(example)  # compiles
+        extra["compile_s"] = round(time.perf_counter() - started, 1)
+        return (lambda: network(example)), extra
+    if path in ONNX_PATHS:
+        if example.device.type != "cpu":
+            raise RuntimeError("the onnxruntime paths run on the CPU only")
+        from src.models.export import INPUT_NAME, export_onnx
+
+        fp32 = workdir / "folded.onnx"
+        if not fp32.exists():
+            export_onnx(fold_batchnorm(base), fp32, example.shape[2], example.shape[3])
+        graph = fp32
+        if path == "onnxruntime_int8":
+            started = time.perf_counter()
+            graph = quantize_int8(fp32, workdir / "folded_int8.onnx", example)
+            extra.update(
+                {
+                    "quantization": "static QDQ, per-channel, U8S8, MinMax",
+                    "calibration_inputs": CALIBRATION_INPUTS,
+                    "quantize_s": round(time.perf_counter() - started, 1),
+                    "accuracy": INT8_ACCURACY,
+                }
+            )
+        session = onnx_session(graph, threads)
+        feed = {INPUT_NAME: example.cpu().numpy()}
+
+        def forward() -> tuple[torch.Tensor, ...]:
+            return tuple(torch.from_numpy(output) for output in session.run(None, feed))
+
+        extra["onnxruntime"] = __import__("onnxruntime").__version__
+        return forward, extra
+    raise ValueError(f"unknown path '{path}': choose {', '.join(PATHS)}")
+
+
+def measure_path(
+    base: torch.nn.Module,
+    path: str,
+    example: torch.Tensor,
+    eager_output,
+    args: argparse.Namespace,
+    device: torch.device,
+    threads: int,
+    workdir: Path,
+) -> dict:
+    """One record body for `path`: times and max_abs_diff_vs_eager, or {"path", "skipped": reason}."""
+    try:
+        forward, extra = prepare(base, path, example, threads, workdir, args.compile_timeout)
+        outputs: list = []
+
+        def call() -> None:
+            outputs[:] = [forward()]
+
+        with torch.inference_mode():
+            times = time_runs(call, args.runs, args.warmup, device)
+        result = {"path": path, **summarise_times(times), **extra}
+        if path != "eager":
+            result["max_abs_diff_vs_eager"] = max_abs_difference(outputs[0], eager_output)
+        return result
+    except Exception as error:  # a path that cannot run here is recorded, not fatal
+        reason = f"{type(error).__name__}: {error}".strip().splitlines()[0][:300]
+        return {"path": path, "skipped": reason}
+    finally:
+        if path == "compiled":
+            torch._dynamo.reset()
+
+
 def measure(args: argparse.Namespace, device: torch.device, common: dict) -> list[dict]:
     records = [{"model": "reference", **reference_throughput(args.runs, device), **common}]
-    print(f"{'model':<18} {'size':<8} {'path':<22} {'ms median':>10} {'min':>8} {'max':>8} {'fps':>7} {'GFLOPs':>8}")
+    print(
+        f"{'model':<18} {'size':<8} {'path':<22} {'ms median':>10} {'min':>8} {'max':>8} {'fps':>7} {'GFLOPs':>8}"
+        f" {'max|diff|':>9}"
+    )
     for name in args.models.split(","):
-        base = build_model(name, NUM_CLASSES).eval().to(device)
+        base = randomise_batchnorm(build_model(name, NUM_CLASSES).eval(), seed=0).to(device)
         for size in args.sizes.split(","):
-            example = torch.randn(1, 3, *parse_size(size), device=device)
+            example = torch.randn(1, 3, *parse_size(size), generator=torch.Generator().manual_seed(1)).to(device)
             flops = count_gflops(base, example)
-            for result in time_paths(base, example, args.paths.split(","), args.runs, args.warmup, device):
-                result.pop("max_abs_diff_vs_eager", None)
-                record = {"model": name, "size": size, **result, "gflops": round(flops, 2),
-                          "params": count_parameters(base), **common}
-                records.append(record)
-                print(f"{name:<18} {size:<8} {result['path']:<22} {result['ms_median']:>10.1f} "
-                      f"{result['ms_min']:>8.1f} {result['ms_max']:>8.1f} {result['fps']:>7.2f} {flops:>8.1f}",
-                      flush=True)
+            with torch.inference_mode():
+                eager_output = base(example)
+            with tempfile.TemporaryDirectory(prefix="tsre-bench-") as workdir:
+                for path in args.paths.split(","):
+                    result = measure_path(
+                        base, path, example, eager_output, args, device, common["threads"], Path(workdir)
+                    )
+                    record = {
+                        "model": name,
+                        "size": size,
+                        **result,
+                        "gflops": round(flops, 2),
+                        "params": count_parameters(base),
+                        **common,
+                    }
+                    records.append(record)
+                    print_row(name, size, result, flops)
     return records
+
+
+def print_row(name: str, size: str, result: dict, flops: float) -> None:
+    if "skipped" in result:
+        print(f"{name:<18} {size:<8} {result['path']:<22} skipped: {result['skipped']}", flush=True)
+        return
+    diff = result.get("max_abs_diff_vs_eager")
+    print(
+        f"{name:<18} {size:<8} {result['path']:<22} {result['ms_median']:>10.1f} {result['ms_min']:>8.1f} "
+        f"{result['ms_max']:>8.1f} {result['fps']:>7.2f} {flops:>8.1f} {'' if diff is None else f'{diff:9.1e}'}",
+        flush=True,
+    )
 
 
 if __name__ == "__main__":

@@ -122,5 +122,57 @@ def test_the_script_still_writes_its_records(tmp_path):
                                                                          ("enet", "32x64", "folded")]
     keys = {"model", "size", "path", "ms_median", "ms_min", "ms_max", "fps", "gflops", "params", "threads",
             "device", "torch"}
-    assert all(set(r) == keys for r in records[1:])
+    # every path but eager also records its agreement with eager (issue 7)
+    assert set(records[1]) == keys and set(records[2]) == keys | {"max_abs_diff_vs_eager"}
+    assert records[2]["max_abs_diff_vs_eager"] < 1e-4
     assert records[1]["threads"] == 1
+
+
+def _load_inference_script():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("benchmark_inference", REPOSITORY / "benchmarks" / "inference.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_onnxruntime_paths_are_timed_and_compared_and_a_failing_path_is_skipped(tmp_path, monkeypatch):
+    pytest.importorskip("onnxruntime")
+    script = _load_inference_script()
+    output = tmp_path / "inference.json"
+    original = script.prepare
+
+    def prepare(base, path, *args, **kwargs):
+        if path == "folded_channels_last":
+            raise RuntimeError("no channels-last kernels here")
+        return original(base, path, *args, **kwargs)
+
+    monkeypatch.setattr(script, "prepare", prepare)
+    records = script.main(["--models", "enet", "--sizes", "32x64", "--paths",
+                           "eager,onnxruntime,onnxruntime_int8,folded_channels_last", "--runs", "2", "--warmup", "1",
+                           "--threads", "1", "--out", str(output)])
+    assert json.loads(output.read_text()) == json.loads(json.dumps(records))
+    by_path = {r["path"]: r for r in records[1:]}
+    assert list(by_path) == ["eager", "onnxruntime", "onnxruntime_int8", "folded_channels_last"]
+    for path in ("onnxruntime", "onnxruntime_int8"):
+        record = by_path[path]
+        assert record["ms_min"] <= record["ms_median"] <= record["ms_max"] and record["fps"] > 0
+        assert record["max_abs_diff_vs_eager"] >= 0 and record["threads"] == 1
+    assert by_path["onnxruntime"]["max_abs_diff_vs_eager"] < 1e-3
+    assert "not measured" in by_path["onnxruntime_int8"]["accuracy"]
+    skipped = by_path["folded_channels_last"]
+    assert skipped["skipped"] == "RuntimeError: no channels-last kernels here"
+    assert not {"ms_median", "ms_min", "ms_max", "fps", "max_abs_diff_vs_eager"} & set(skipped)
+    assert {"model", "size", "gflops", "threads", "device", "torch"} <= set(skipped)
+
+
+def test_a_compile_past_its_deadline_raises():
+    script = _load_inference_script()
+    import time
+
+    with pytest.raises(script.CompileTimeout), script.deadline(0.05):
+        time.sleep(1)
+    with script.deadline(5):
+        pass  # no alarm left behind
+    time.sleep(0.01)
