@@ -41,6 +41,7 @@ sys.path.insert(0, str(REPOSITORY))
 from src.atomic import write_json  # noqa: E402
 from src.models import MODEL_NAMES, build_model  # noqa: E402
 from src.models.fold import fold_batchnorm  # noqa: E402
+from src.sizes import parse_size  # noqa: E402
 from src.timing import (  # noqa: E402
     PATHS as TORCH_PATHS,
 )
@@ -69,14 +70,6 @@ class CompileTimeout(Exception):
     """torch.compile's first call ran past the allowed time."""
 
 
-def parse_size(text: str) -> tuple[int, int]:
-    try:
-        height, width = (int(value) for value in text.split("x"))
-    except ValueError:
-        raise SystemExit(f"bad size '{text}': write HEIGHTxWIDTH, e.g. 256x512") from None
-    return height, width
-
-
 def main(argv: list[str] | None = None) -> list[dict]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--models", default=",".join(MODEL_NAMES))
@@ -97,6 +90,11 @@ def main(argv: list[str] | None = None) -> list[dict]:
     unknown = [path for path in args.paths.split(",") if path not in PATHS]
     if unknown:
         raise SystemExit(f"unknown path '{unknown[0]}': choose {', '.join(PATHS)}")
+    try:
+        for size in args.sizes.split(","):
+            parse_size(size)
+    except argparse.ArgumentTypeError as error:
+        raise SystemExit(str(error)) from None
     try:
         device = select_device(args.device)
     except ValueError as error:

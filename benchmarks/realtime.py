@@ -42,6 +42,7 @@ from src.models.export import export_onnx  # noqa: E402
 from src.models.fold import fold_batchnorm  # noqa: E402
 from src.params import PARAMS_FILE, load_params  # noqa: E402
 from src.robot.policy import PolicySettings  # noqa: E402
+from src.sizes import parse_size  # noqa: E402
 from src.timing import default_threads, device_name, randomise_batchnorm, summarise_times, time_runs  # noqa: E402
 
 NETWORKS = ("segnet_roughness", "enet_roughness")
@@ -50,14 +51,6 @@ STAGES = ("read", "network", "policy")
 CAMERA_FPS = 30.0            # Kinect v1 on CENTAURO (Sec. V-B)
 NUM_CLASSES = 6
 THRESHOLD = 0.4
-
-
-def parse_size(text: str) -> tuple[int, int]:
-    try:
-        height, width = (int(value) for value in text.lower().split("x"))
-    except ValueError:
-        raise SystemExit(f"bad size '{text}': write HEIGHTxWIDTH, e.g. 192x384") from None
-    return height, width
 
 
 def write_video(path: Path, count: int, frame: tuple[int, int], seed: int = 0) -> Path:
@@ -101,7 +94,7 @@ def measure_path(backend, settings: PolicySettings, video: Path, size: tuple[int
 
 def measure(args: argparse.Namespace, log: Callable[[str], None] = print) -> dict:
     settings = PolicySettings.from_params(load_params(PARAMS_FILE)["robot"])
-    size, frame = parse_size(args.size), parse_size(args.frame)
+    size, frame = args.size, args.frame
     records = []
     header = (f"{'network':<18} {'path':<7} {'read':>7} {'network':>9} {'policy':>7} {'total ms':>9} "
               f"{'min':>7} {'max':>7} {'fps':>6}  vs 30 fps")
@@ -142,8 +135,9 @@ def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--networks", default=",".join(NETWORKS))
     parser.add_argument("--paths", default=",".join(PATHS))
-    parser.add_argument("--size", default="192x384", help="network input HEIGHTxWIDTH (the robot's ROI)")
-    parser.add_argument("--frame", default="256x512", help="camera frame HEIGHTxWIDTH in the video")
+    parser.add_argument("--size", type=parse_size, default="192x384",
+                        help="network input HEIGHTxWIDTH (the robot's ROI)")
+    parser.add_argument("--frame", type=parse_size, default="256x512", help="camera frame HEIGHTxWIDTH in the video")
     parser.add_argument("--runs", type=int, default=30)
     parser.add_argument("--warmup", type=int, default=5)
     parser.add_argument("--threads", type=int, default=default_threads())

@@ -32,19 +32,10 @@ from pathlib import Path
 
 from src.errors import ConfigError, DataError
 from src.params import PARAMS_FILE, load_params, require
+from src.sizes import parse_size
 
 OUTPUT_ROOT = Path("outputs/infer")
 VIDEO_RATE_RANGE_HZ = (1.0, 240.0)   # a container rate outside this is taken as unknown
-
-
-def parse_size(text: str) -> tuple[int, int]:
-    try:
-        height, width = (int(part) for part in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"size must be HEIGHTxWIDTH, e.g. 192x384, got {text!r}") from None
-    if height < 1 or width < 1:
-        raise argparse.ArgumentTypeError(f"size must be positive, got {text!r}")
-    return height, width
 
 
 def parser() -> argparse.ArgumentParser:

@@ -45,6 +45,7 @@ from src.errors import DataError
 from src.models.fold import fold_batchnorm
 from src.models.terrain_model import TerrainModel
 from src.models.weights import load_weights
+from src.sizes import parse_size
 
 INPUT_NAME = "image"
 DEFAULT_SIZE = (256, 512)  # the study's input size (Table B.1); the robot feeds a 192x384 bottom crop (Sec. V.B)
@@ -173,16 +174,6 @@ def onnx_max_abs_diff(model: nn.Module, path: str | Path, images: torch.Tensor) 
     return {name: float(difference.max()) for name, difference in onnx_differences(model, path, images).items()}
 
 
-def _parse_size(text: str) -> tuple[int, int]:
-    try:
-        height, width = (int(part) for part in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"size must be HEIGHTxWIDTH, e.g. 256x512, got {text!r}") from None
-    if height < 1 or width < 1:
-        raise argparse.ArgumentTypeError(f"size must be positive, got {text!r}")
-    return height, width
-
-
 def _parser() -> argparse.ArgumentParser:
     from src.models import MODEL_NAMES
 
@@ -191,7 +182,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", required=True, type=Path, help="the .onnx file to write")
     parser.add_argument("--num-classes", type=int, default=6, help="terrain classes (Table D.1: 6 + unlabelled)")
     parser.add_argument("--width", type=float, default=None, help="channel width multiplier (segnet, fcn8s)")
-    parser.add_argument("--size", type=_parse_size, default=None, help="HEIGHTxWIDTH of the example input")
+    parser.add_argument("--size", type=parse_size, default=None, help="HEIGHTxWIDTH of the example input")
     parser.add_argument("--height", type=int, default=None, help="example height (with --width-px)")
     parser.add_argument("--width-px", type=int, default=None, help="example width in pixels (with --height)")
     parser.add_argument("--checkpoint", type=Path, default=None, help="state dict or {'model': state dict}")

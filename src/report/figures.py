@@ -98,6 +98,16 @@ def class_pixel_counts(inputs: ReportInputs) -> FigureImage:
 
 # ---------------------------------------------------------------------------------------- Fig. 3
 
+def draw_panel(axes, picture: np.ndarray, title: str | None, **imshow):
+    """One picture of a figure grid: no ticks, pixels as they are, the column title on the first row."""
+    shown = axes.imshow(picture, interpolation="nearest", **imshow)
+    axes.set_xticks([])
+    axes.set_yticks([])
+    if title is not None:
+        axes.set_title(title, parse_math=False)
+    return shown
+
+
 def segmentation_examples(inputs: ReportInputs) -> FigureImage:
     """Fig. 3: validation images, ground truth and each network's prediction, as overlays."""
     samples, networks = inputs.segmentation_samples, inputs.networks
@@ -113,12 +123,7 @@ def segmentation_examples(inputs: ReportInputs) -> FigureImage:
             panels = [image, overlay(image, samples["truth"][row]),
                       *(overlay(image, samples[f"predicted_{network}"][row]) for network in networks)]
             for column, picture in enumerate(panels):
-                axes = grid[row][column]
-                axes.imshow(picture, interpolation="nearest")
-                axes.set_xticks([])
-                axes.set_yticks([])
-                if row == 0:
-                    axes.set_title(columns[column])
+                draw_panel(grid[row][column], picture, columns[column] if row == 0 else None)
             grid[row][0].set_ylabel(f"#{row + 1}")   # the names are listed under the figure
         class_legend(figure)
         uri = png_data_uri(figure)
@@ -145,20 +150,16 @@ def roughness_examples(inputs: ReportInputs) -> FigureImage:
         figure = new_figure(7.2, max(1, count) * 2.2 + 0.6)
         grid = figure.subplots(max(1, count), 3, squeeze=False)
         heat = None
+        titles = ("image", "ground truth", f"prediction ({selected})")
         for row in range(count):
             mask = valid[row] & np.isfinite(truth[row])
             panels = [(samples["images"][row], None), (np.ma.masked_where(~mask, truth[row]), colours),
                       (np.ma.masked_where(~np.isfinite(predicted[row]), predicted[row]), colours)]
             for column, (picture, cmap) in enumerate(panels):
-                axes = grid[row][column]
-                if cmap is None:
-                    axes.imshow(picture, interpolation="nearest")
-                else:
-                    heat = axes.imshow(picture, cmap=cmap, vmin=0.0, vmax=top, interpolation="nearest")
-                axes.set_xticks([])
-                axes.set_yticks([])
-                if row == 0:
-                    axes.set_title(("image", "ground truth", f"prediction ({selected})")[column], parse_math=False)
+                scale = {} if cmap is None else {"cmap": cmap, "vmin": 0.0, "vmax": top}
+                shown = draw_panel(grid[row][column], picture, titles[column] if row == 0 else None, **scale)
+                if cmap is not None:
+                    heat = shown
             grid[row][0].set_ylabel(f"#{row + 1}")
         if heat is not None:
             figure.colorbar(heat, ax=grid[:, 1:].ravel().tolist(), label="roughness (cm), one scale for all")

@@ -27,9 +27,11 @@ from src.train.validation import roughness_predictions
 
 def mean_baseline(train_set: RoughnessDataset, val_set: RoughnessDataset) -> dict[str, float]:
     """RMSE / RMSLE of predicting the mean training roughness everywhere (the bar to beat)."""
-    train_values = np.concatenate([train_set[i][1].numpy()[train_set[i][2].numpy()] for i in range(len(train_set))])
-    truth = np.stack([val_set[i][1].numpy() for i in range(len(val_set))])
-    valid = np.stack([val_set[i][2].numpy() for i in range(len(val_set))])
+    train_items = (train_set[i] for i in range(len(train_set)))
+    train_values = np.concatenate([roughness.numpy()[valid.numpy()] for _, roughness, valid in train_items])
+    val_items = [val_set[i] for i in range(len(val_set))]
+    truth = np.stack([roughness.numpy() for _, roughness, _ in val_items])
+    valid = np.stack([mask.numpy() for _, _, mask in val_items])
     constant = np.full_like(truth, float(train_values.mean()))
     return {"mean_cm": float(train_values.mean()), "val_rmse": rmse(constant, truth, valid),
             "val_rmsle": rmsle(constant, truth, valid)}
