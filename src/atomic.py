@@ -1,5 +1,11 @@
 """Atomic outputs: a stage writes into a temporary sibling and renames it into place on success,
-so a crash or a failed write never leaves a half-written output behind."""
+so a crash or a failed write never leaves a half-written output behind.
+
+A process killed mid-write (SIGKILL, power loss) cannot clean up: it leaves its staging sibling
+`.{name}.tmp-XXXX` and, if it died while replacing a folder, the previous one `.{name}.old-PID`.
+The next write of the same target removes them before it stages. This assumes one writer per target
+at a time (DVC locks the repository while a stage runs; sweep jobs write folders of their own): a
+second, concurrent writer of the same target would lose its staging file."""
 
 from __future__ import annotations
 
@@ -21,16 +27,40 @@ def _umask() -> int:
 # tempfile creates private files (0600) and folders (0700); outputs get the usual modes instead
 _FILE_MODE, _DIRECTORY_MODE = 0o666 & ~_umask(), 0o777 & ~_umask()
 
+# The staging folders this process is filling. Each was new and empty when made, so nothing stale is
+# inside; writes under them skip the sweep (else writing N images into one folder costs N listings).
+_STAGING: set[Path] = set()
+
+
+def _remove_stale_siblings(target: Path) -> None:
+    """Remove `.{target.name}.tmp-*` and `.{target.name}.old-*` beside `target`: what a killed write of
+    `target` left (one writer per target, see the module's docstring). Best effort: a leftover that
+    cannot be removed does not stop the write."""
+    if any(parent in _STAGING for parent in target.absolute().parents):
+        return
+    prefixes = (f".{target.name}.tmp-", f".{target.name}.old-")
+    with os.scandir(target.parent) as entries:
+        stale = [entry for entry in entries if entry.name.startswith(prefixes)]
+    for entry in stale:
+        if entry.is_dir(follow_symlinks=False):
+            shutil.rmtree(entry.path, ignore_errors=True)
+        else:
+            with contextlib.suppress(OSError):
+                os.unlink(entry.path)
+
 
 @contextlib.contextmanager
 def atomic_directory(target: str | Path) -> Iterator[Path]:
     """Yield an empty temporary directory next to `target`; on a clean exit it replaces `target`.
 
-    On an exception the temporary directory is removed and `target` is left as it was.
+    First removes what a killed earlier write of `target` left beside it. On an exception the
+    temporary directory is removed and `target` is left as it was.
     """
     target = Path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale_siblings(target)
     staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=target.parent))
+    _STAGING.add(staging.absolute())
     try:
         yield staging
     except OSError as error:      # name the output, not the staging folder (gone) or nothing (disk full)
@@ -43,6 +73,8 @@ def atomic_directory(target: str | Path) -> Iterator[Path]:
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
+    finally:
+        _STAGING.discard(staging.absolute())
     os.chmod(staging, _DIRECTORY_MODE)
     previous = target.with_name(f".{target.name}.old-{os.getpid()}")
     if target.exists():
@@ -52,9 +84,11 @@ def atomic_directory(target: str | Path) -> Iterator[Path]:
 
 
 def write_bytes(path: str | Path, data: bytes) -> None:
-    """Write `data` to `path` through a temporary file in the same directory and one rename."""
+    """Write `data` to `path` through a temporary file in the same directory and one rename (after
+    removing what a killed earlier write of `path` left beside it)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale_siblings(path)
     descriptor, temporary = tempfile.mkstemp(prefix=f".{path.name}.tmp-", dir=path.parent)
     try:
         with os.fdopen(descriptor, "wb") as handle:
