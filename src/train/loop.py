@@ -45,6 +45,12 @@ class Run:
     device: torch.device = torch.device("cpu")   # where the model and the batches go (distributed.training_device)
 
 
+def epoch_loader(run: Run, epoch: int) -> DataLoader:
+    """The training batches of `epoch`: the split's augmentation draw of that epoch, in its shuffle."""
+    run.train_set.set_epoch(epoch)
+    return DataLoader(run.train_set, batch_size=run.batch_size, sampler=epoch_sampler(run.train_set, run.seed, epoch))
+
+
 def train_epochs(run: Run, batch_loss: Callable[[nn.Module, tuple], torch.Tensor], validate: Callable[[], dict],
                  describe: Callable[[dict], str], progress: bool = True) -> list[dict]:
     """Train `run` to its last epoch, resuming from its checkpoint; returns one record per epoch:
@@ -60,9 +66,7 @@ def train_epochs(run: Run, batch_loss: Callable[[nn.Module, tuple], torch.Tensor
     trained = distributed.wrap(run.trained, run.device)
     for epoch in range(done, run.epochs):
         started = time.perf_counter()
-        run.train_set.set_epoch(epoch)
-        sampler = epoch_sampler(run.train_set, run.seed, epoch)
-        loader = DataLoader(run.train_set, batch_size=run.batch_size, sampler=sampler)
+        loader = epoch_loader(run, epoch)
         run.model.train()
         losses = []
         for batch in tqdm(loader, desc=f"{run.label} epoch {epoch + 1}", leave=False, disable=not progress or None):

@@ -6,6 +6,7 @@ beside the predict-the-training-mean baseline; checkpoints and resume as for seg
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -37,11 +38,12 @@ def mean_baseline(train_set: RoughnessDataset, val_set: RoughnessDataset) -> dic
             "val_rmsle": rmsle(constant, truth, valid)}
 
 
-def train_roughness(optimizer_name: str, loss_name: str, params: dict, roughness_dir: Path,
-                    segmentation_weights: Path, checkpoint_path: Path, progress: bool = True
-                    ) -> tuple[TerrainModel, list[dict], dict]:
-    """Train the branch with `optimizer_name` x `loss_name`; returns the combined model, the
-    per-epoch history and the mean baseline."""
+def roughness_run(optimizer_name: str, loss_name: str, params: dict, roughness_dir: Path, segmentation_weights: Path,
+                  checkpoint_path: Path
+                  ) -> tuple[Run, Callable[[torch.nn.Module, tuple], torch.Tensor], Callable[[], dict], dict]:
+    """What training the branch with `optimizer_name` x `loss_name` steps through: the run (combined
+    model, optimizer, augmented train split, checkpoint), the batch loss, the validation pass and the
+    mean baseline the head starts at."""
     if loss_name not in LOSSES:
         raise ConfigError("loss", f"unknown loss '{loss_name}': choose {', '.join(LOSSES)}")
     settings, seed = params["roughness_training"], int(params["seed"])
@@ -75,12 +77,21 @@ def train_roughness(optimizer_name: str, loss_name: str, params: dict, roughness
         predicted, truth, valid = roughness_predictions(model, val_set)
         return {"val_rmse": rmse(predicted, truth, valid), "val_rmsle": rmsle(predicted, truth, valid)}
 
+    return (Run(f"{optimizer_name}-{loss_name}", model, model.roughness, optimizer, train_set, int(settings["epochs"]),
+                int(settings["batch_size"]), seed, checkpoint_path, run, settings.get("clip_grad_norm"), device),
+            batch_loss, validate, baseline)
+
+
+def train_roughness(optimizer_name: str, loss_name: str, params: dict, roughness_dir: Path,
+                    segmentation_weights: Path, checkpoint_path: Path, progress: bool = True
+                    ) -> tuple[TerrainModel, list[dict], dict]:
+    """Train the branch with `optimizer_name` x `loss_name`; returns the combined model, the
+    per-epoch history and the mean baseline."""
+    run, batch_loss, validate, baseline = roughness_run(optimizer_name, loss_name, params, roughness_dir,
+                                                        segmentation_weights, checkpoint_path)
     history = train_epochs(
-        Run(f"{optimizer_name}-{loss_name}", model, model.roughness, optimizer, train_set, int(settings["epochs"]),
-            int(settings["batch_size"]), seed, checkpoint_path, run, settings.get("clip_grad_norm"),
-            device),
-        batch_loss=batch_loss, validate=validate,
+        run, batch_loss=batch_loss, validate=validate,
         describe=lambda r: (f"val RMSE {r['val_rmse']:.4f} cm (mean baseline {baseline['val_rmse']:.4f}), "
                             f"RMSLE {r['val_rmsle']:.4f}"),
         progress=progress)
-    return model, history, baseline
+    return run.model, history, baseline

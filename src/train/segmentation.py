@@ -5,6 +5,7 @@ after every epoch, and a checkpoint after every epoch from which a killed run re
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
@@ -38,9 +39,10 @@ def build_segmentation_network(name: str, params: dict) -> nn.Module:
     return model
 
 
-def train_segmentation(name: str, params: dict, terrain_dir: Path, checkpoint_path: Path,
-                       progress: bool = True) -> tuple[nn.Module, list[dict]]:
-    """Train `name` (segnet, enet) on terrain_dir/{train,val}; returns the model and the per-epoch history."""
+def segmentation_run(name: str, params: dict, terrain_dir: Path, checkpoint_path: Path
+                     ) -> tuple[Run, Callable[[nn.Module, tuple], torch.Tensor], Callable[[], dict]]:
+    """What training `name` (segnet, enet) on terrain_dir/{train,val} steps through: the run (network,
+    optimizer, augmented train split, checkpoint), the batch loss and the validation pass."""
     settings, seed = params["segmentation_training"], int(params["seed"])
     device = distributed.training_device(params["device"])
     distributed.start(device)
@@ -63,10 +65,17 @@ def train_segmentation(name: str, params: dict, terrain_dir: Path, checkpoint_pa
         return {"val_mean_iou": mean_iou(plain), "val_class_average_accuracy": class_average_accuracy(plain),
                 "val_mean_iou_thresholded": mean_iou(confusion["with_threshold"])}
 
+    return (Run(name, model, model, optimizer, train_set, int(settings["epochs"]), int(settings["batch_size"]), seed,
+                checkpoint_path, run, device=device),
+            lambda trained, batch: criterion(trained(batch[0]), batch[1]), validate)
+
+
+def train_segmentation(name: str, params: dict, terrain_dir: Path, checkpoint_path: Path,
+                       progress: bool = True) -> tuple[nn.Module, list[dict]]:
+    """Train `name` (segnet, enet) on terrain_dir/{train,val}; returns the model and the per-epoch history."""
+    run, batch_loss, validate = segmentation_run(name, params, terrain_dir, checkpoint_path)
     history = train_epochs(
-        Run(name, model, model, optimizer, train_set, int(settings["epochs"]), int(settings["batch_size"]), seed,
-            checkpoint_path, run, device=device),
-        batch_loss=lambda trained, batch: criterion(trained(batch[0]), batch[1]), validate=validate,
+        run, batch_loss=batch_loss, validate=validate,
         describe=lambda r: f"val mIoU {r['val_mean_iou']:.4f}, class accuracy {r['val_class_average_accuracy']:.4f}",
         progress=progress)
-    return model, history
+    return run.model, history

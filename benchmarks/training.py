@@ -1,0 +1,188 @@
+"""Training steps split into their parts (issue 7): data loading should stay under 10 % of a step.
+
+    python benchmarks/training.py [--profile default] [--trainings segnet,enet,roughness] [--steps 20]
+        [--warmup 2] [--threads N] [--data data] [--models models]
+        [--out reports/benchmarks/training.json] [override ...]
+
+Each training the pipeline runs is built by the training's own code (src/train/segmentation.py's
+segmentation_run, src/train/roughness.py's roughness_run) from the profile's composed params
+(src.params; overrides such as device=cuda are applied on top): segnet and enet as in
+train_segmentation, and roughness as train_roughness runs the selected branch (`optimizer`-`loss`
+on `roughness_training.network`, on the weights models/seg/<network>/model.pt). So the DataLoader
+(src/train/loop.py's epoch_loader: sampler, batch size, workers), model, loss and optimizer are the
+stage's. --warmup untimed steps, then --steps timed steps in train_epochs' order (epochs follow one
+another when the split runs out), each split into:
+
+    data          waiting on the DataLoader iterator (__getitem__: augmentation, tensors; collate)
+    to_device     the host -> device copy of the batch
+    forward_loss  the forward pass and the loss
+    backward      loss.backward()
+    optimizer     zero_grad, gradient clipping, the optimizer step, loss.item()
+
+(CUDA is synchronised after each part). Per training: ms per step of each part and its share of the
+step, samples/s, and data_loading_share against the target 0.10. Torch threads default to torch's
+own count, as the training stages run; the load average is recorded (other processes on the same
+cores slow every part down, unevenly). Prints a table; writes --out atomically."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import torch
+import yaml
+from torch import nn
+
+REPOSITORY = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPOSITORY))
+
+from src.atomic import write_json  # noqa: E402
+from src.errors import ConfigError, DataError  # noqa: E402
+from src.evaluation.models import require_file  # noqa: E402
+from src.params import compose_params  # noqa: E402
+from src.timing import device_name, synchronise, torch_threads  # noqa: E402
+from src.train import distributed  # noqa: E402
+from src.train.loop import Run, epoch_loader  # noqa: E402
+from src.train.roughness import roughness_run  # noqa: E402
+from src.train.segmentation import segmentation_run  # noqa: E402
+
+TRAININGS = ("segnet", "enet", "roughness")
+PARTS = ("data", "to_device", "forward_loss", "backward", "optimizer")
+TARGET = 0.10                # data loading's largest share of a training step (issue 7)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--profile", default="default")
+    parser.add_argument("--trainings", default=",".join(TRAININGS))
+    parser.add_argument("--steps", type=int, default=20)
+    parser.add_argument("--warmup", type=int, default=2)
+    parser.add_argument("--threads", type=int, help="torch threads (default: torch's own, as the stages run)")
+    parser.add_argument("--data", type=Path, default=REPOSITORY / "data", help="holds terrain/ and roughness/")
+    parser.add_argument("--models", type=Path, default=REPOSITORY / "models", help="holds seg/<network>/model.pt")
+    parser.add_argument("--out", type=Path, default=REPOSITORY / "reports" / "benchmarks" / "training.json")
+    parser.add_argument("overrides", nargs="*", help="params overrides, e.g. device=cuda")
+    args = parser.parse_args(argv)
+    trainings = args.trainings.split(",")
+    unknown = [name for name in trainings if name not in TRAININGS]
+    if unknown:
+        raise SystemExit(f"unknown training '{unknown[0]}': choose {', '.join(TRAININGS)}")
+    if args.steps < 1 or args.warmup < 0:
+        raise SystemExit("--steps must be >= 1 and --warmup >= 0")
+    params = yaml.safe_load(compose_params([f"profile={args.profile}", *args.overrides]))
+    with torch_threads(args.threads or torch.get_num_threads()) as threads:
+        try:
+            records = [measure(name, params, args) for name in trainings]
+        except (DataError, ConfigError) as error:
+            raise SystemExit(f"error: {error}") from None
+    report = {"profile": args.profile, "overrides": args.overrides, "device": records[0]["device"],
+              "threads": threads, "torch": torch.__version__, "steps": args.steps, "warmup": args.warmup,
+              "load_average": [round(load, 2) for load in os.getloadavg()], "target": TARGET,
+              "meets_target": all(r["meets_target"] for r in records), "records": records}
+    print_table(report)
+    write_json(args.out, report)
+    print(f"wrote {args.out}")
+    return report
+
+
+def build(name: str, params: dict, args: argparse.Namespace) -> tuple[Run, Callable, dict]:
+    """The run and batch loss of training `name`, as its stage builds them, and what identifies it.
+    Checkpoint paths are the stages'; nothing is written to them here."""
+    if name in ("segnet", "enet"):
+        terrain = args.data / "terrain"
+        require_file(terrain / "stats.json", "build_terrain")
+        run, batch_loss, _ = segmentation_run(name, params, terrain, Path("checkpoints/seg") / name / "last.pt")
+        return run, batch_loss, {"stage": f"train_segmentation@{name}"}
+    roughness, network = args.data / "roughness", params["roughness_training"]["network"]
+    optimizer, loss = params["optimizer"], params["loss"]
+    weights = args.models / "seg" / network / "model.pt"
+    require_file(roughness / "stats.json", "build_roughness")
+    require_file(weights, f"train_segmentation@{network}")
+    run, batch_loss, _, _ = roughness_run(optimizer, loss, params, roughness, weights,
+                                          Path("checkpoints/rough") / f"{optimizer}-{loss}" / "last.pt")
+    return run, batch_loss, {"stage": f"train_roughness@{optimizer}-{loss}", "network": network}
+
+
+def batches(run: Run) -> Iterator[list[torch.Tensor]]:
+    """The run's training batches, epoch after epoch, each epoch's loader built as train_epochs does."""
+    epoch = 0
+    while True:
+        yield from epoch_loader(run, epoch)
+        epoch += 1
+
+
+class Laps:
+    """Seconds per part, added up over steps; lap(part) charges the time since the last lap to `part`."""
+
+    def __init__(self, device: torch.device):
+        self.device, self.seconds, self.last = device, dict.fromkeys(PARTS, 0.0), time.perf_counter()
+
+    def lap(self, part: str) -> None:
+        synchronise(self.device)
+        now = time.perf_counter()
+        self.seconds[part] += now - self.last
+        self.last = now
+
+
+def step(run: Run, trained: nn.Module, batch_loss: Callable, source: Iterator, laps: Laps) -> int:
+    """One optimizer step of train_epochs, part by part; returns the batch's sample count."""
+    batch = next(source)
+    laps.lap("data")
+    run.optimizer.zero_grad(set_to_none=True)
+    laps.lap("optimizer")
+    batch = [tensor.to(run.device, non_blocking=True) for tensor in batch]
+    laps.lap("to_device")
+    loss = batch_loss(trained, batch)
+    laps.lap("forward_loss")
+    loss.backward()
+    laps.lap("backward")
+    if run.clip_grad_norm:
+        nn.utils.clip_grad_norm_(run.trained.parameters(), run.clip_grad_norm)
+    run.optimizer.step()
+    loss.item()
+    laps.lap("optimizer")
+    return len(batch[0])
+
+
+def measure(name: str, params: dict, args: argparse.Namespace) -> dict:
+    run, batch_loss, identity = build(name, params, args)
+    run.model.to(run.device)
+    run.model.train()
+    trained = distributed.wrap(run.trained, run.device)
+    source = batches(run)
+    for _ in range(args.warmup):
+        step(run, trained, batch_loss, source, Laps(run.device))
+    laps = Laps(run.device)
+    samples = sum(step(run, trained, batch_loss, source, laps) for _ in range(args.steps))
+    total = sum(laps.seconds.values())
+    loader = epoch_loader(run, 0)
+    height, width = run.train_set[0][0].shape[1:]
+    share = laps.seconds["data"] / total
+    return {"training": name, **identity, "device": device_name(run.device), "batch_size": run.batch_size,
+            "num_workers": loader.num_workers, "pin_memory": loader.pin_memory, "input_size": f"{height}x{width}",
+            "samples": samples, "ms_per_step": round(1e3 * total / args.steps, 3),
+            "parts": {part: {"ms": round(1e3 * seconds / args.steps, 3), "share": round(seconds / total, 4)}
+                      for part, seconds in laps.seconds.items()},
+            "samples_per_s": round(samples / total, 2), "data_loading_share": round(share, 4), "target": TARGET,
+            "meets_target": bool(share < TARGET)}
+
+
+def print_table(report: dict) -> None:
+    print(f"profile {report['profile']}, {report['device']}, {report['threads']} threads, torch {report['torch']}, "
+          f"{report['steps']} steps after {report['warmup']} warm-up, load average {report['load_average'][0]}")
+    print(f"{'training':<10} {'batch':>5} {'input':>8} {'workers':>7} {'ms/step':>8}"
+          + "".join(f" {part:>18}" for part in PARTS) + f" {'samples/s':>9} {'data share':>10}")
+    for record in report["records"]:
+        parts = "".join(f" {p['ms']:>9.1f} ({100 * p['share']:>4.1f} %)" for p in record["parts"].values())
+        verdict = "ok" if record["meets_target"] else f">= {100 * TARGET:.0f} %"
+        print(f"{record['training']:<10} {record['batch_size']:>5} {record['input_size']:>8} "
+              f"{record['num_workers']:>7} {record['ms_per_step']:>8.1f}{parts} {record['samples_per_s']:>9.1f} "
+              f"{100 * record['data_loading_share']:>8.1f} % {verdict}")
+
+
+if __name__ == "__main__":
+    main()
