@@ -6,18 +6,22 @@
         [--runs 10] [--warmup 3] [--threads N] [--device cpu|cuda] [--compile-timeout 300]
         [--out reports/benchmarks/inference.json]
 
-Batch 1, eval mode, torch.inference_mode; warm-up runs, then the median, min and max of the timed
-runs (CUDA synchronised). Untrained weights with the study's width (1.0) and 6 terrain classes, BN
-statistics randomised (seeded) so that folding is really exercised: time does not depend on the
-weights. One record per model x size x path, plus a "reference" record with this run's fp32 GEMM
-and 3x3-conv throughput, so the numbers can be put in context. Every path but eager records
-"max_abs_diff_vs_eager" (its output against the eager network's on the same input).
+Batch 1, eval mode, torch.inference_mode; warm-up runs, then timed rounds that run every path once in
+turn (interleaved, so a slow spell of the machine hits all paths alike): the median, min and max per
+path (CUDA synchronised) and "speedup_vs_eager", the median of the same-round eager / path ratios.
+Untrained weights with the study's width (1.0) and 6 terrain classes, BN statistics randomised (seeded)
+so that folding is really exercised: time does not depend on the weights. One record per model x size x
+path, plus a "reference" record with this run's fp32 GEMM and 3x3-conv throughput, so the numbers can be
+put in context. Every path but eager records "max_abs_diff_vs_eager" (its output against the eager
+network's on the same input) and "label_agreement_vs_eager" (the share of pixels whose class is eager's).
 
-Paths (issue 7): eager, folded, folded_channels_last (src/timing.py); compiled: torch.compile of the
-folded network (compile time recorded as "compile_s"); onnxruntime: the folded network exported with
+Paths (issue 7): eager, folded, folded_channels_last (src/timing.py); compiled: torch.compile (inductor,
+with freezing: weights as constants, prepacked for oneDNN) of the folded network in channels_last
+(compile time recorded as "compile_s"); onnxruntime: the folded network exported with
 src.models.export.export_onnx, run by onnxruntime's CPUExecutionProvider with all graph optimisations
 and intra-op threads = the torch thread count; onnxruntime_int8: that graph statically quantised
-(QDQ, per-channel, calibrated on seeded random inputs). A path that fails (or whose compilation runs
+(src/models/quantize.py, calibrated on seeded random inputs; its accuracy on the trained networks:
+benchmarks/quantization.py). A path that fails (or whose compilation runs
 past --compile-timeout) becomes a record with "skipped": "<reason>" and no times.
 The measuring code is src/timing.py, shared with the `benchmark` stage (metrics/timing.json)."""
 
@@ -41,6 +45,8 @@ sys.path.insert(0, str(REPOSITORY))
 from src.atomic import write_json  # noqa: E402
 from src.models import MODEL_NAMES, build_model  # noqa: E402
 from src.models.fold import fold_batchnorm  # noqa: E402
+from src.models.quantize import METHOD as QUANTIZATION_METHOD  # noqa: E402
+from src.models.quantize import quantize_int8  # noqa: E402
 from src.sizes import parse_size  # noqa: E402
 from src.timing import (  # noqa: E402
     PATHS as TORCH_PATHS,
@@ -49,13 +55,16 @@ from src.timing import (  # noqa: E402
     count_gflops,
     count_parameters,
     device_name,
+    label_agreement,
     max_abs_difference,
+    onnxruntime_session,
     prepare_path,
     randomise_batchnorm,
     reference_throughput,
     select_device,
+    speedup,
     summarise_times,
-    time_runs,
+    time_interleaved,
     torch_threads,
 )
 
@@ -63,7 +72,8 @@ NUM_CLASSES = 6
 PATHS = (*TORCH_PATHS, "compiled", "onnxruntime", "onnxruntime_int8")
 ONNX_PATHS = ("onnxruntime", "onnxruntime_int8")
 CALIBRATION_INPUTS = 4
-INT8_ACCURACY = "not measured (untrained weights): the val mIoU loss must be measured on the trained model"
+INT8_ACCURACY = ("untrained weights here (calibrated on random inputs): the val mIoU loss of int8 on the trained "
+                 "networks is measured by benchmarks/quantization.py (reports/benchmarks/quantization.json)")
 
 
 class CompileTimeout(Exception):
@@ -108,6 +118,16 @@ def main(argv: list[str] | None = None) -> list[dict]:
 
 
 @contextlib.contextmanager
+def inductor_freezing() -> Iterator[None]:
+    """Inductor's CPU inference mode while compiling: weights become constants (prepacked for oneDNN,
+    convolution + activation fused)."""
+    import torch._inductor.config as inductor
+
+    with inductor.patch(freezing=True):
+        yield
+
+
+@contextlib.contextmanager
 def deadline(seconds: float) -> Iterator[None]:
     """Raise CompileTimeout in the block after `seconds` (SIGALRM; main thread on POSIX only, else no limit)."""
     usable = seconds > 0 and hasattr(signal, "setitimer") and _in_main_thread()
@@ -133,47 +153,6 @@ def _in_main_thread() -> bool:
     return threading.current_thread() is threading.main_thread()
 
 
-def onnx_session(path: Path, threads: int):
-    import onnxruntime
-
-    options = onnxruntime.SessionOptions()
-    options.graph_optimization_level = onnxruntime.GraphOptimizationLevel.ORT_ENABLE_ALL
-    options.intra_op_num_threads = threads
-    options.inter_op_num_threads = 1
-    options.execution_mode = onnxruntime.ExecutionMode.ORT_SEQUENTIAL
-    return onnxruntime.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
-
-
-def quantize_int8(source: Path, target: Path, example: torch.Tensor, seed: int = 0) -> Path:
-    """Static int8 quantisation of the ONNX graph `source` (QDQ, per-channel weights, MinMax calibration on
-    CALIBRATION_INPUTS seeded random inputs shaped like `example`) written to `target`."""
-    from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantType, quantize_static
-
-    from src.models.export import INPUT_NAME
-
-    generator = torch.Generator().manual_seed(seed)
-    images = [torch.randn(example.shape, generator=generator).numpy() for _ in range(CALIBRATION_INPUTS)]
-
-    class Reader(CalibrationDataReader):
-        def __init__(self) -> None:
-            self.remaining = iter(images)
-
-        def get_next(self):
-            image = next(self.remaining, None)
-            return None if image is None else {INPUT_NAME: image}
-
-    quantize_static(
-        str(source),
-        str(target),
-        Reader(),
-        quant_format=QuantFormat.QDQ,
-        per_channel=True,
-        activation_type=QuantType.QUInt8,
-        weight_type=QuantType.QInt8,
-    )
-    return target
-
-
 def prepare(
     base: torch.nn.Module, path: str, example: torch.Tensor, threads: int, workdir: Path, compile_timeout: float
 ) -> tuple[Callable[[], object], dict]:
@@ -185,12 +164,14 @@ def prepare(
         x = example.contiguous(memory_format=memory_format)
         return (lambda: network(x)), extra
     if path == "compiled":
-        network = torch.compile(fold_batchnorm(base))
+        network = torch.compile(fold_batchnorm(base).to(memory_format=torch.channels_last))
+        x = example.contiguous(memory_format=torch.channels_last)
         started = time.perf_counter()
-        with deadline(compile_timeout), torch.inference_mode():
-            network(example)  # compiles
+        with deadline(compile_timeout), torch.inference_mode(), inductor_freezing():
+            network(x)  # compiles
         extra["compile_s"] = round(time.perf_counter() - started, 1)
-        return (lambda: network(example)), extra
+        extra["compiler"] = "inductor, freezing, channels_last"
+        return (lambda: network(x)), extra
     if path in ONNX_PATHS:
         if example.device.type != "cpu":
             raise RuntimeError("the onnxruntime paths run on the CPU only")
@@ -202,16 +183,18 @@ def prepare(
         graph = fp32
         if path == "onnxruntime_int8":
             started = time.perf_counter()
-            graph = quantize_int8(fp32, workdir / "folded_int8.onnx", example)
+            generator = torch.Generator().manual_seed(0)
+            calibration = [torch.randn(example.shape, generator=generator).numpy() for _ in range(CALIBRATION_INPUTS)]
+            graph = quantize_int8(fp32, workdir / "folded_int8.onnx", calibration)
             extra.update(
                 {
-                    "quantization": "static QDQ, per-channel, U8S8, MinMax",
+                    "quantization": QUANTIZATION_METHOD,
                     "calibration_inputs": CALIBRATION_INPUTS,
                     "quantize_s": round(time.perf_counter() - started, 1),
                     "accuracy": INT8_ACCURACY,
                 }
             )
-        session = onnx_session(graph, threads)
+        session = onnxruntime_session(graph, threads)
         feed = {INPUT_NAME: example.cpu().numpy()}
 
         def forward() -> tuple[torch.Tensor, ...]:
@@ -222,66 +205,64 @@ def prepare(
     raise ValueError(f"unknown path '{path}': choose {', '.join(PATHS)}")
 
 
-def measure_path(
-    base: torch.nn.Module,
-    path: str,
-    example: torch.Tensor,
-    eager_output,
-    args: argparse.Namespace,
-    device: torch.device,
-    threads: int,
-    workdir: Path,
-) -> dict:
-    """One record body for `path`: times and max_abs_diff_vs_eager, or {"path", "skipped": reason}."""
-    try:
-        forward, extra = prepare(base, path, example, threads, workdir, args.compile_timeout)
-        outputs: list = []
-
-        def call() -> None:
-            outputs[:] = [forward()]
-
+def measure_case(base: torch.nn.Module, example: torch.Tensor, args: argparse.Namespace, device: torch.device,
+                 threads: int) -> list[dict]:
+    """One record body per path for one network and input: the paths that could be prepared are timed
+    interleaved (src.timing.time_interleaved), with max_abs_diff_vs_eager and speedup_vs_eager; a path
+    that fails to prepare or run is {"path", "skipped": reason}."""
+    forwards, extras, skipped = {}, {}, {}
+    outputs: dict[str, object] = {}
+    with tempfile.TemporaryDirectory(prefix="tsre-bench-") as workdir:
+        for path in args.paths.split(","):
+            try:
+                forward, extras[path] = prepare(base, path, example, threads, Path(workdir), args.compile_timeout)
+                with torch.inference_mode():
+                    outputs[path] = forward()       # a path that cannot run fails here, before timing
+            except Exception as error:  # recorded, not fatal
+                skipped[path] = f"{type(error).__name__}: {error}".strip().splitlines()[0][:300]
+                continue
+            forwards[path] = _keeping(forward, outputs, path)
         with torch.inference_mode():
-            times = time_runs(call, args.runs, args.warmup, device)
-        result = {"path": path, **summarise_times(times), **extra}
+            times = time_interleaved(forwards, args.runs, args.warmup, device)
+            eager_output = outputs["eager"] if "eager" in outputs else base(example)   # its last timed output
+    torch._dynamo.reset()
+    results = []
+    for path in args.paths.split(","):
+        if path in skipped:
+            results.append({"path": path, "skipped": skipped[path]})
+            continue
+        result = {"path": path, **summarise_times(times[path]), **extras[path]}
         if path != "eager":
-            result["max_abs_diff_vs_eager"] = max_abs_difference(outputs[0], eager_output)
-        return result
-    except Exception as error:  # a path that cannot run here is recorded, not fatal
-        reason = f"{type(error).__name__}: {error}".strip().splitlines()[0][:300]
-        return {"path": path, "skipped": reason}
-    finally:
-        if path == "compiled":
-            torch._dynamo.reset()
+            result["max_abs_diff_vs_eager"] = max_abs_difference(outputs[path], eager_output)
+            result["label_agreement_vs_eager"] = label_agreement(outputs[path], eager_output)
+            if "eager" in times:
+                result["speedup_vs_eager"] = speedup(times[path], times["eager"])
+        results.append(result)
+    return results
+
+
+def _keeping(forward: Callable[[], object], outputs: dict, path: str) -> Callable[[], None]:
+    """`forward`, storing its latest output in outputs[path] (compared with eager's after timing)."""
+    def call() -> None:
+        outputs[path] = forward()
+    return call
 
 
 def measure(args: argparse.Namespace, device: torch.device, common: dict) -> list[dict]:
     records = [{"model": "reference", **reference_throughput(args.runs, device), **common}]
     print(
         f"{'model':<18} {'size':<8} {'path':<22} {'ms median':>10} {'min':>8} {'max':>8} {'fps':>7} {'GFLOPs':>8}"
-        f" {'max|diff|':>9}"
+        f" {'max|diff|':>9} {'speedup':>7}"
     )
     for name in args.models.split(","):
         base = randomise_batchnorm(build_model(name, NUM_CLASSES).eval(), seed=0).to(device)
         for size in args.sizes.split(","):
             example = torch.randn(1, 3, *parse_size(size), generator=torch.Generator().manual_seed(1)).to(device)
             flops = count_gflops(base, example)
-            with torch.inference_mode():
-                eager_output = base(example)
-            with tempfile.TemporaryDirectory(prefix="tsre-bench-") as workdir:
-                for path in args.paths.split(","):
-                    result = measure_path(
-                        base, path, example, eager_output, args, device, common["threads"], Path(workdir)
-                    )
-                    record = {
-                        "model": name,
-                        "size": size,
-                        **result,
-                        "gflops": round(flops, 2),
-                        "params": count_parameters(base),
-                        **common,
-                    }
-                    records.append(record)
-                    print_row(name, size, result, flops)
+            for result in measure_case(base, example, args, device, common["threads"]):
+                records.append({"model": name, "size": size, **result, "gflops": round(flops, 2),
+                                "params": count_parameters(base), **common})
+                print_row(name, size, result, flops)
     return records
 
 
@@ -289,10 +270,11 @@ def print_row(name: str, size: str, result: dict, flops: float) -> None:
     if "skipped" in result:
         print(f"{name:<18} {size:<8} {result['path']:<22} skipped: {result['skipped']}", flush=True)
         return
-    diff = result.get("max_abs_diff_vs_eager")
+    diff, ratio = result.get("max_abs_diff_vs_eager"), result.get("speedup_vs_eager")
     print(
         f"{name:<18} {size:<8} {result['path']:<22} {result['ms_median']:>10.1f} {result['ms_min']:>8.1f} "
-        f"{result['ms_max']:>8.1f} {result['fps']:>7.2f} {flops:>8.1f} {'' if diff is None else f'{diff:9.1e}'}",
+        f"{result['ms_max']:>8.1f} {result['fps']:>7.2f} {flops:>8.1f} {'' if diff is None else f'{diff:9.1e}'}"
+        f" {'' if ratio is None else f'{ratio:7.2f}x'}",
         flush=True,
     )
 

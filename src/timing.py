@@ -8,6 +8,7 @@ Times depend on the machine and vary from run to run; nothing else here does."""
 from __future__ import annotations
 
 import contextlib
+import copy
 import os
 import platform
 import statistics
@@ -36,17 +37,7 @@ def synchronise(device: torch.device) -> None:
 def time_runs(function: Callable[[], object], runs: int, warmup: int,
               device: torch.device | None = None) -> list[float]:
     """Call `function()` `warmup` times untimed, then `runs` times timed: the milliseconds of each timed call."""
-    device = device or torch.device("cpu")
-    for _ in range(warmup):
-        function()
-    synchronise(device)
-    times = []
-    for _ in range(runs):
-        started = time.perf_counter()
-        function()
-        synchronise(device)
-        times.append((time.perf_counter() - started) * 1e3)
-    return times
+    return time_interleaved({"function": function}, runs, warmup, device)["function"]
 
 
 def summarise_times(times: list[float]) -> dict:
@@ -87,8 +78,8 @@ def randomise_batchnorm(model: nn.Module, seed: int) -> nn.Module:
 
 def prepare_path(model: nn.Module, path: str) -> tuple[nn.Module, torch.memory_format]:
     """The network to time for `path` (see PATHS) and the memory format of its input; ValueError if unknown."""
-    if path == "eager":
-        return model, torch.contiguous_format
+    if path == "eager":   # a copy too: weights allocated alongside the other paths' (measured: else up to 1.17x slower)
+        return copy.deepcopy(model), torch.contiguous_format
     if path == "folded":
         return fold_batchnorm(model), torch.contiguous_format
     if path == "folded_channels_last":
@@ -103,32 +94,87 @@ def max_abs_difference(first: torch.Tensor | tuple, second: torch.Tensor | tuple
     return max(float((a.float() - b.float()).abs().max()) for a, b in zip(first, second, strict=True))
 
 
+def time_interleaved(functions: dict[str, Callable[[], object]], runs: int, warmup: int,
+                     device: torch.device | None = None) -> dict[str, list[float]]:
+    """Warm each function up `warmup` times, then `runs` rounds that call each once, the order rotated
+    by one each round: the ms of every timed call, by name. Interleaving spreads a slow spell of the
+    machine (another process, a clock change) over all of them, and the rotation keeps any one from
+    always following the same other (whose caches or threads it would inherit), so the ratios between
+    paths stay honest (Table A.1)."""
+    device = device or torch.device("cpu")
+    for function in functions.values():
+        for _ in range(warmup):
+            function()
+    synchronise(device)
+    names = list(functions)
+    times: dict[str, list[float]] = {name: [] for name in names}
+    for round_ in range(runs):
+        shift = round_ % len(names)
+        for name in names[shift:] + names[:shift]:
+            started = time.perf_counter()
+            functions[name]()
+            synchronise(device)
+            times[name].append((time.perf_counter() - started) * 1e3)
+    return times
+
+
+def speedup(times: list[float], baseline: list[float]) -> float:
+    """The median over rounds of baseline / times (same-round pairs of time_interleaved): > 1 is faster."""
+    return round(statistics.median(b / t for b, t in zip(baseline, times, strict=True)), 3)
+
+
+def label_agreement(first: torch.Tensor | tuple, second: torch.Tensor | tuple) -> float:
+    """Share of pixels whose class (argmax of the logits, the first output) is the same in both outputs:
+    what a segmentation user sees of a numerical difference (SegNet's max-unpooling turns a near-tie in
+    a pooling window into a moved value, a large but local difference)."""
+    first = first[0] if isinstance(first, tuple) else first
+    second = second[0] if isinstance(second, tuple) else second
+    return round(float((first.argmax(dim=1) == second.argmax(dim=1)).float().mean()), 6)
+
+
 def time_paths(model: nn.Module, example: torch.Tensor, paths: list[str], runs: int, warmup: int,
                device: torch.device) -> Iterator[dict]:
-    """Time `model` (eval mode, already on `device`) on `example` for each path; yield, path by path,
-    {"path", "ms_median", "ms_min", "ms_max", "fps"} and, for a folded path, "max_abs_diff_vs_eager":
-    the largest difference of its output from the eager network's on the same input (Table A.1)."""
+    """Time `model` (eval mode, already on `device`) on `example` for each path, interleaved
+    (time_interleaved); yield, path by path, {"path", "ms_median", "ms_min", "ms_max", "fps"} and, for
+    a path other than eager, "max_abs_diff_vs_eager" (its output against the eager network's on the
+    same input) and, when eager is timed too, "speedup_vs_eager" (Table A.1's ratio)."""
     example = example.to(device)
-    eager_output = None
+    networks = {path: prepare_path(model, path) for path in paths}
+    outputs: dict[str, object] = {}
+
+    def forward(path: str) -> Callable[[], None]:
+        network, memory_format = networks[path]
+        network, x = network.to(device), example.contiguous(memory_format=memory_format)
+
+        def call() -> None:
+            outputs[path] = network(x)
+        return call
+
+    with torch.inference_mode():
+        times = time_interleaved({path: forward(path) for path in paths}, runs, warmup, device)
+        eager_output = outputs["eager"] if "eager" in outputs else model(example)
     for path in paths:
-        network, memory_format = prepare_path(model, path)
-        network = network.to(device)
-        x = example.contiguous(memory_format=memory_format)
-        outputs = []
-
-        def forward(network=network, x=x, outputs=outputs) -> None:
-            outputs[:] = [network(x)]
-
-        with torch.inference_mode():
-            times = time_runs(forward, runs, warmup, device)
-            result = {"path": path, **summarise_times(times)}
-            if path == "eager":
-                eager_output = outputs[0]
-            else:
-                if eager_output is None:
-                    eager_output = model(example)
-                result["max_abs_diff_vs_eager"] = max_abs_difference(outputs[0], eager_output)
+        result = {"path": path, **summarise_times(times[path])}
+        if path != "eager":
+            result["max_abs_diff_vs_eager"] = max_abs_difference(outputs[path], eager_output)
+            if "eager" in times:
+                result["speedup_vs_eager"] = speedup(times[path], times["eager"])
         yield result
+
+
+def onnxruntime_session(path: str | Path, threads: int):
+    """An ONNX Runtime CPU session set up for timing: all graph optimisations, `threads` intra-op threads,
+    sequential, and no spinning: an idle thread pool that spins after a run would steal the cores from
+    whatever is timed next (time_interleaved runs the paths in turn)."""
+    import onnxruntime
+
+    options = onnxruntime.SessionOptions()
+    options.graph_optimization_level = onnxruntime.GraphOptimizationLevel.ORT_ENABLE_ALL
+    options.intra_op_num_threads, options.inter_op_num_threads = threads, 1
+    options.execution_mode = onnxruntime.ExecutionMode.ORT_SEQUENTIAL
+    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
+    options.log_severity_level = 3
+    return onnxruntime.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
 
 
 def select_device(name: str) -> torch.device:

@@ -14,7 +14,16 @@ import torch
 
 from src.errors import ConfigError
 from src.models import build_model
-from src.timing import count_gflops, max_abs_difference, select_device, time_paths, time_runs, torch_threads
+from src.timing import (
+    count_gflops,
+    max_abs_difference,
+    select_device,
+    speedup,
+    time_interleaved,
+    time_paths,
+    time_runs,
+    torch_threads,
+)
 from stages.benchmark import benchmark
 
 REPOSITORY = Path(__file__).resolve().parents[1]
@@ -39,6 +48,20 @@ def test_time_runs_calls_warmup_plus_runs_times_and_returns_runs_values():
     assert len(time_runs(lambda: None, runs=1, warmup=0)) == 1
 
 
+def test_time_interleaved_warms_each_up_then_calls_them_in_turn_rotating_the_order():
+    calls = []
+    functions = {name: (lambda name=name: calls.append(name)) for name in "abc"}
+    times = time_interleaved(functions, runs=4, warmup=2)
+    assert calls == ["a", "a", "b", "b", "c", "c"] + list("abc" "bca" "cab" "abc")
+    assert {name: len(values) for name, values in times.items()} == {"a": 4, "b": 4, "c": 4}
+
+
+def test_speedup_is_the_median_of_same_round_ratios():
+    # round 2 was a slow spell for both paths: the per-round ratio is still 2
+    assert speedup([10.0, 50.0, 10.0], baseline=[20.0, 100.0, 20.0]) == 2.0
+    assert speedup([20.0, 20.0, 40.0], baseline=[10.0, 10.0, 10.0]) == 0.5
+
+
 def test_time_paths_yields_one_result_per_path_and_folded_agrees():
     torch.manual_seed(0)
     model = build_model("enet", 6).eval()
@@ -47,6 +70,7 @@ def test_time_paths_yields_one_result_per_path_and_folded_agrees():
     assert [r["path"] for r in results] == ["folded", "eager", "folded_channels_last"]
     assert "max_abs_diff_vs_eager" not in results[1]
     assert results[0]["max_abs_diff_vs_eager"] < 1e-4 and results[2]["max_abs_diff_vs_eager"] < 1e-4
+    assert results[0]["speedup_vs_eager"] > 0 and "speedup_vs_eager" not in results[1]
     with pytest.raises(ValueError, match="unknown path"):
         list(time_paths(model, torch.randn(1, 3, 8, 8), ["compiled"], 1, 0, torch.device("cpu")))
 
@@ -76,7 +100,7 @@ def test_the_stage_writes_one_record_per_model_size_and_path(benchmark_params, t
     assert [(r["model"], r["size"], r["path"]) for r in timing["records"]] == expected
     for record in timing["records"]:
         folded = record["path"] == "folded"
-        assert set(record) == RECORD_KEYS | ({"max_abs_diff_vs_eager"} if folded else set())
+        assert set(record) == RECORD_KEYS | ({"max_abs_diff_vs_eager", "speedup_vs_eager"} if folded else set())
         assert record["ms_min"] <= record["ms_median"] <= record["ms_max"] and record["fps"] > 0
         assert record["params"] > 0 and record["gflops"] >= 0
         if folded:
@@ -122,8 +146,10 @@ def test_the_script_still_writes_its_records(tmp_path):
                                                                          ("enet", "32x64", "folded")]
     keys = {"model", "size", "path", "ms_median", "ms_min", "ms_max", "fps", "gflops", "params", "threads",
             "device", "torch"}
-    # every path but eager also records its agreement with eager (issue 7)
-    assert set(records[1]) == keys and set(records[2]) == keys | {"max_abs_diff_vs_eager"}
+    # every path but eager also records its agreement with eager and its speed-up over it (issue 7)
+    assert set(records[1]) == keys
+    assert set(records[2]) == keys | {"max_abs_diff_vs_eager", "label_agreement_vs_eager", "speedup_vs_eager"}
+    assert records[2]["label_agreement_vs_eager"] == 1.0
     assert records[2]["max_abs_diff_vs_eager"] < 1e-4
     assert records[1]["threads"] == 1
 
@@ -160,7 +186,7 @@ def test_the_onnxruntime_paths_are_timed_and_compared_and_a_failing_path_is_skip
         assert record["ms_min"] <= record["ms_median"] <= record["ms_max"] and record["fps"] > 0
         assert record["max_abs_diff_vs_eager"] >= 0 and record["threads"] == 1
     assert by_path["onnxruntime"]["max_abs_diff_vs_eager"] < 1e-3
-    assert "not measured" in by_path["onnxruntime_int8"]["accuracy"]
+    assert "benchmarks/quantization.py" in by_path["onnxruntime_int8"]["accuracy"]
     skipped = by_path["folded_channels_last"]
     assert skipped["skipped"] == "RuntimeError: no channels-last kernels here"
     assert not {"ms_median", "ms_min", "ms_max", "fps", "max_abs_diff_vs_eager"} & set(skipped)
@@ -176,3 +202,25 @@ def test_a_compile_past_its_deadline_raises():
     with script.deadline(5):
         pass  # no alarm left behind
     time.sleep(0.01)
+
+
+def test_the_operators_script_splits_a_pass_into_operators(tmp_path):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("benchmark_operators", REPOSITORY / "benchmarks" / "operators.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    output = tmp_path / "operators.json"
+    records = script.main(["--models", "enet", "--sizes", "32x64", "--paths", "eager,folded", "--runs", "1",
+                           "--top", "3", "--threads", "1", "--out", str(output)])
+    assert json.loads(output.read_text()) == json.loads(json.dumps(records))
+    assert [(r["model"], r["size"], r["path"]) for r in records] == [("enet", "32x64", "eager"),
+                                                                     ("enet", "32x64", "folded")]
+    for record in records:
+        operators = record["operators"]
+        times = [o["ms"] for o in operators]
+        assert len(operators) == 3 and times == sorted(times, reverse=True)
+        assert all(0 < o["share"] <= 1 and o["calls"] >= 1 for o in operators)
+        assert 0 < record["convolution_ms"] <= record["self_cpu_ms"] and 0 < record["convolution_share"] <= 1
+    with pytest.raises(SystemExit, match="unknown path 'fast'"):
+        script.main(["--paths", "fast", "--out", str(output)])
