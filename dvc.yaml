@@ -278,6 +278,7 @@ stages:
       - models/rough/rmsprop-berhu/summary.json
       - models/rough/rmsprop-euclidean/history.tsv
       - models/rough/rmsprop-euclidean/summary.json
+      - reports/benchmarks         # benchmarks/*.py results (in git, run by hand): the performance section
     params:
       - params.yaml:
     outs:

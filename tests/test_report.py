@@ -112,6 +112,7 @@ def write_report_inputs(root: Path, sweeps: bool = True, data_source: str = "syn
                           "ms_max": median + 9, "fps": round(1000 / median, 2), "gflops": 12.5, "params": 29446470}
                 if path == "folded":
                     record["max_abs_diff_vs_eager"] = 3.1e-6
+                    record["speedup_vs_eager"] = round(float(rng.uniform(0.97, 1.3)), 3)
                 records.append(record)
     timing = {"device": "x86_64 CPU (2 cores)", "threads": 2, "torch": "2.13.0+cpu", "warmup": 1, "runs": 3,
               "width": 1.0, "note": "batch 1, median of the runs", "records": records}

@@ -53,7 +53,8 @@ def missing_file(relative: str) -> DataError:
 
 # -------------------------------------------------------------------------------------- JSON values
 
-def load_json(root: Path, relative: str) -> dict:
+def load_json(root: Path, relative: str, kind: type = dict) -> dict | list:
+    """The JSON file at root/relative, which must hold a `kind` (an object, or a list of records)."""
     path = root / relative
     if not path.is_file():
         raise missing_file(relative)
@@ -63,8 +64,8 @@ def load_json(root: Path, relative: str) -> dict:
         raise DataError(relative, f"not UTF-8 text ({one_line(error)})") from error
     except json.JSONDecodeError as error:
         raise DataError(relative, f"not valid JSON ({error.msg} at line {error.lineno})") from error
-    if not isinstance(data, dict):
-        raise DataError(relative, "not a JSON object")
+    if not isinstance(data, kind):
+        raise DataError(relative, "not a JSON object" if kind is dict else "not a JSON list")
     return data
 
 
@@ -178,6 +179,82 @@ def check_timing(timing: dict) -> None:
             text_at(timing, f"records.{index}.{key}", file)
         for key in ("ms_median", "ms_min", "ms_max", "fps"):
             number_at(timing, f"records.{index}.{key}", file)
+
+
+# benchmarks/<name>.py -> reports/benchmarks/<name>.json: run by hand, not by dvc repro (issue 7)
+BENCHMARKS_DIR = "reports/benchmarks"
+BENCHMARK_FILES = {name: f"{BENCHMARKS_DIR}/{name}.json"
+                   for name in ("inference", "quantization", "training", "roughness", "realtime")}
+QUANTIZED_VARIANTS = ("eager", "onnxruntime", "onnxruntime_int8")
+TRAINING_STEP_PARTS = ("data", "to_device", "forward_loss", "backward", "optimizer")
+
+
+def check_records(records: list, file: str, texts: tuple[str, ...], numbers: tuple[str, ...]) -> None:
+    for index, record in enumerate(records):
+        if not isinstance(record, dict):
+            raise DataError(file, f"record {index} is not a JSON object")
+        for key in texts:
+            text_at(records, f"{index}.{key}", file)
+        for key in numbers:
+            number_at(records, f"{index}.{key}", file)
+
+
+def check_inference_benchmark(records: list) -> None:
+    file = BENCHMARK_FILES["inference"]
+    check_records(records, file, ("model",), ())
+    measured = [record for record in records if record["model"] != "reference"]
+    check_records(measured, file, ("size", "path"), ())
+    check_records([r for r in measured if "skipped" not in r], file, (), ("ms_median", "ms_min", "ms_max", "fps"))
+
+
+def check_quantization_benchmark(records: list) -> None:
+    file = BENCHMARK_FILES["quantization"]
+    check_records(records, file, ("model", "size"), ("int8_mean_iou_loss_points", "max_loss_points",
+                  *(f"scores.{v}.without_threshold.mean_iou" for v in QUANTIZED_VARIANTS),
+                  *(f"times.{v}.ms_median" for v in QUANTIZED_VARIANTS)))
+    for index, record in enumerate(records):
+        if not isinstance(record.get("int8_kept"), bool):
+            raise DataError(file, f"'{index}.int8_kept' is not true or false")
+
+
+def check_training_benchmark(benchmark: dict) -> None:
+    file = BENCHMARK_FILES["training"]
+    records = value_at(benchmark, "records", file)
+    if not isinstance(records, list):
+        raise DataError(file, "'records' is not a list")
+    check_records(records, file, ("training", "stage"), ("data_loading_share", "ms_per_step", "samples_per_s",
+                                                        *(f"parts.{part}.share" for part in TRAINING_STEP_PARTS)))
+
+
+def check_roughness_benchmark(benchmark: dict) -> None:
+    file = BENCHMARK_FILES["roughness"]
+    for key in ("patches", "points_per_s", "seconds", "projected_2255_s", "target_s"):
+        number_at(benchmark, key, file)
+
+
+def check_realtime_benchmark(benchmark: dict) -> None:
+    file = BENCHMARK_FILES["realtime"]
+    records = value_at(benchmark, "records", file)
+    if not isinstance(records, list):
+        raise DataError(file, "'records' is not a list")
+    check_records(records, file, ("network", "path"), ("total.ms_median", "total.fps", "camera_fps"))
+
+
+BENCHMARK_CHECKS = {"inference": (list, check_inference_benchmark),
+                    "quantization": (list, check_quantization_benchmark),
+                    "training": (dict, check_training_benchmark), "roughness": (dict, check_roughness_benchmark),
+                    "realtime": (dict, check_realtime_benchmark)}
+
+
+def load_benchmarks(root: Path) -> dict[str, dict | list]:
+    """The benchmark results that are there, by name, each checked; a file not there is left out."""
+    results = {}
+    for name, file in BENCHMARK_FILES.items():
+        if (root / file).is_file():
+            kind, check = BENCHMARK_CHECKS[name]
+            results[name] = load_json(root, file, kind)
+            check(results[name])
+    return results
 
 
 def check_traverse_metrics(metrics: dict) -> None:
@@ -349,6 +426,7 @@ class ReportInputs:
     sweeps: list[Sweep] = field(default_factory=list)
     traverse: dict = field(default_factory=dict)                # metrics/traverse.json
     traverse_decisions: list[dict] = field(default_factory=list)   # traverse/decisions.jsonl, one per frame
+    benchmarks: dict = field(default_factory=dict)              # name -> reports/benchmarks/<name>.json
     files: list[tuple[str, str]] = field(default_factory=list)   # (path, sha256) of every file read
 
     @property
@@ -408,10 +486,11 @@ def load_inputs(root: Path, params: dict, params_file: Path) -> ReportInputs:
         raise DataError(TRAVERSE_DECISIONS, f"{len(inputs.traverse_decisions)} frames, but {TRAVERSE_METRICS} "
                                             f"counts {inputs.traverse['frames']:g} (written by different runs)")
     inputs.sweeps = load_sweeps(root, str(sweeps_dir))
+    inputs.benchmarks = load_benchmarks(root)
     read = [TERRAIN_STATS, SEGMENTATION_METRICS, ROUGHNESS_METRICS, TIMING, CONFUSION_MATRICES, SEGMENTATION_SAMPLES,
             ROUGHNESS_SAMPLES, *(f"{SEGMENTATION_MODELS}/{network}/history.tsv" for network in inputs.networks),
             *(f"{ROUGHNESS_MODELS}/{name}/{file}" for name in inputs.roughness_models
               for file in ("history.tsv", "summary.json")), TRAVERSE_METRICS, TRAVERSE_DECISIONS,
-            *(sweep.csv for sweep in inputs.sweeps)]
+            *(sweep.csv for sweep in inputs.sweeps), *(BENCHMARK_FILES[name] for name in inputs.benchmarks)]
     inputs.files = [(relative, sha256_of(root / relative)) for relative in read]   # root / absolute = absolute
     return inputs

@@ -10,6 +10,8 @@ from jinja2 import Environment, FileSystemLoader, StrictUndefined
 
 from src.report.figures import all_figures
 from src.report.inputs import load_inputs
+from src.report.lineage import load_lineage
+from src.report.performance import performance_tables
 from src.report.provenance import RERUN, provenance
 from src.report.tables import all_tables
 
@@ -40,7 +42,8 @@ def build_report(root: Path, params: dict, params_file: Path, report: str = REPO
         provenance=provenance(root, params, inputs.params_sha256),
         generated_at=generated_at or generation_time(),
         rerun=RERUN,
-        tables=all_tables(inputs, report_dir),
+        tables={**all_tables(inputs, report_dir), **performance_tables(inputs)},
+        lineage=load_lineage(root),
         figures=all_figures(inputs),
         inputs=inputs.files,
         skipped_by_reason=sorted((skipped.get("by_reason") or {}).items()),

@@ -347,19 +347,23 @@ def table_a1(inputs: ReportInputs) -> Table:
     before_cell, after_cell = (ours(timing, TIMING, f"records.{index}.ms_median", digits=2) if index is not None
                                else not_measured(f"not measured at {size}") for index in (before, after))
     quoted = thesis.BATCHNORM_MERGE
-    our_ratio = (before_cell.value / after_cell.value
-                 if before_cell.value is not None and after_cell.value else None)
+    if after is not None and "speedup_vs_eager" in timing["records"][after]:
+        our_ratio = ours(timing, TIMING, f"records.{after}.speedup_vs_eager", digits=3)
+    else:   # an older timing.json: the ratio of the medians
+        our_ratio = derived(before_cell.value / after_cell.value if before_cell.value is not None and after_cell.value
+                            else None, 3, "our before ÷ after")
     rows = [[label("before merge (eager)"), thesis_cell(quoted["before"]), before_cell],
             [label("after merge (folded)"), thesis_cell(quoted["after"]), after_cell],
             [label("speed-up (before ÷ after)"), derived(quoted["before"].value / quoted["after"].value, 3,
-                                                         "thesis before ÷ after"),
-             derived(our_ratio, 3, "our before ÷ after")]]
+                                                         "thesis before ÷ after"), our_ratio]]
     if after is not None and "max_abs_diff_vs_eager" in timing["records"][after]:
         rows.append([label("max |folded − eager| output"), Cell("not given", "thesis"),
                      ours(timing, TIMING, f"records.{after}.max_abs_diff_vs_eager", digits=2, scientific=True)])
     return Table("table-a1", f"SegNet inference time before and after merging batch normalization ({size}, ms)",
                  "Table A.1", f"stage benchmark → {TIMING} (records: segnet, {size}, eager / folded)",
-                 ("SegNet", "thesis (GPU)", f"ours ({timing['device']})"), rows, [device_statement(timing)])
+                 ("SegNet", "thesis (GPU)", f"ours ({timing['device']})"), rows,
+                 [device_statement(timing), "Our speed-up: the median over rounds of eager ÷ folded, the two timed in "
+                  "turn (src.timing.time_interleaved), so a slow spell of the machine hits both alike."])
 
 
 def section_vb(inputs: ReportInputs) -> Table:

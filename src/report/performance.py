@@ -1,0 +1,233 @@
+"""The performance section (issue 7): what the scripts in benchmarks/ measured, read from their JSON
+under reports/benchmarks/, and the targets they are held to. These scripts are run by hand
+(`python benchmarks/<name>.py`), not by `dvc repro`: every table names its script, file and machine,
+and a file that is not there is said so."""
+
+from __future__ import annotations
+
+from src.report.formatting import NOT_COMPARABLE
+from src.report.inputs import BENCHMARK_FILES, QUANTIZED_VARIANTS, TIMING, TRAINING_STEP_PARTS, ReportInputs
+from src.report.tables import Cell, Table, label, not_measured, ours
+
+FP32_PATHS = ("folded", "folded_channels_last", "compiled", "onnxruntime")
+INT8_PATH = "onnxruntime_int8"
+CAMERA_FPS = 30.0
+ROBOT_MODEL, ROBOT_SIZE = "enet_roughness", "192x384"
+SEGNET_SIZE = "256x512"
+SEGNET_FP32_SPEEDUP, SEGNET_INT8_SPEEDUP, INT8_MAX_LOSS_POINTS = 1.3, 1.8, 1.0
+FP32_TOLERANCE = 1e-4
+DATA_LOADING_SHARE = 0.10
+
+
+def source(name: str, data: object) -> str:
+    device = data.get("device") if isinstance(data, dict) else next(
+        (record.get("device") for record in data if isinstance(record, dict) and record.get("device")), None)
+    return (f"python benchmarks/{name}.py → {BENCHMARK_FILES[name]} (run by hand, not by dvc repro"
+            f"{f'; measured on {device}' if device else ''})")
+
+
+def not_run(key: str, title: str, name: str, columns: tuple[str, ...]) -> Table:
+    return Table(key, title, "issue 7", f"python benchmarks/{name}.py → {BENCHMARK_FILES[name]}", columns, [],
+                 [f"Not run yet: `python benchmarks/{name}.py` writes {BENCHMARK_FILES[name]}."])
+
+
+def yes_no(met: bool | None) -> Cell:
+    return label(NOT_COMPARABLE if met is None else ("yes" if met else "no"))
+
+
+# ------------------------------------------------------------------------------ benchmarks/inference.py
+
+def measured_paths(records: list) -> dict[tuple[str, str], dict[str, int]]:
+    """{(model, size): {path: index in the file}} of the records with times, in the file's order."""
+    groups: dict[tuple[str, str], dict[str, int]] = {}
+    for index, record in enumerate(records):
+        if record["model"] != "reference" and "skipped" not in record:
+            groups.setdefault((record["model"], record["size"]), {})[record["path"]] = index
+    return groups
+
+
+def best_fp32(records: list, paths: dict[str, int]) -> int | None:
+    """The index of the fastest fp32 path other than eager (by median), or None."""
+    candidates = [paths[path] for path in FP32_PATHS if path in paths]
+    return min(candidates, key=lambda index: records[index]["ms_median"], default=None)
+
+
+def path_cells(records: list, index: int | None, fields: tuple[tuple[str, int], ...]) -> list[Cell]:
+    """The (key, digits) `fields` of record `index` of inference.json; "—" where absent."""
+    return [ours(records, BENCHMARK_FILES["inference"], f"{index}.{key}", digits, scientific=key.startswith("max"))
+            if index is not None and key in records[index] else not_measured() for key, digits in fields]
+
+
+def inference_table(inputs: ReportInputs) -> Table:
+    """Per network and input: eager, the best fp32 path and int8, from benchmarks/inference.py."""
+    columns = ("network", "input", "eager ms", "best fp32 path", "ms", "fps", "speed-up vs eager",
+               "max |Δ| vs eager", "pixels labelled as eager", "int8 ms", "int8 speed-up", "int8 pixels as eager")
+    records = inputs.benchmarks.get("inference")
+    if records is None:
+        return not_run("inference-paths", "Inference paths on the CPU", "inference", columns)
+    rows = []
+    for (model, size), paths in measured_paths(records).items():
+        eager, best, int8 = paths.get("eager"), best_fp32(records, paths), paths.get(INT8_PATH)
+        rows.append([label(model), label(size), *path_cells(records, eager, (("ms_median", 1),)),
+                     label(records[best]["path"] if best is not None else NOT_COMPARABLE),
+                     *path_cells(records, best, (("ms_median", 1), ("fps", 2), ("speedup_vs_eager", 2),
+                                                 ("max_abs_diff_vs_eager", 1), ("label_agreement_vs_eager", 4))),
+                     *path_cells(records, int8, (("ms_median", 1), ("speedup_vs_eager", 2),
+                                                 ("label_agreement_vs_eager", 4)))])
+    skipped = sorted({f"{r['model']} {r['size']} {r['path']}: {r['skipped']}" for r in records if "skipped" in r})
+    reference = next((r for r in records if r["model"] == "reference"), {})
+    notes = ["Study-width networks, untrained (time does not depend on the weights), batch 1; the paths are timed "
+             "interleaved, the speed-up is the median of same-round eager ÷ path ratios. Paths: folded (BN merged, "
+             "App. A), folded_channels_last, compiled (torch.compile, inductor with freezing), onnxruntime, and "
+             "onnxruntime_int8 (static quantisation; its accuracy: the quantisation table). Untrained networks with "
+             "randomised BN are a hard case for agreement: SegNet's max-unpooling moves a value where a pooling "
+             "window nearly ties, so its max |Δ| is large but local; the share of pixels labelled as eager says "
+             "what it costs. FCN-8s has no batch norm: its folded path is the eager network, so its folded speed-up "
+             "shows how far apart two timings of the same work land on this machine."]
+    if reference:
+        notes.append(f"This machine in the same run: fp32 GEMM {reference.get('gemm_gflops_per_s')} GFLOP/s, 3x3 "
+                     f"convolution {reference.get('conv3x3_gflops_per_s')} GFLOP/s, {reference.get('threads')} "
+                     "threads.")
+    notes += [f"Skipped: {entry}" for entry in skipped]
+    return Table("inference-paths", "Inference paths on the CPU: eager, best fp32, int8", "Table B.1, App. A, issue 7",
+                 source("inference", records), columns, rows, notes)
+
+
+# ------------------------------------------------------------------------------ targets
+
+def record_index(records: list, model: str, size: str, path: str) -> int | None:
+    return measured_paths(records).get((model, size), {}).get(path)
+
+
+def inference_targets(inputs: ReportInputs) -> list[list[Cell]]:
+    records = inputs.benchmarks.get("inference")
+    if records is None:
+        return []
+    file, rows = BENCHMARK_FILES["inference"], []
+    robot = measured_paths(records).get((ROBOT_MODEL, ROBOT_SIZE), {})
+    best = best_fp32(records, robot)
+    if best is not None:
+        fps = records[best]["fps"]
+        rows.append([label(f"ENet + roughness at {ROBOT_SIZE}, best fp32 path ≥ {CAMERA_FPS:g} fps (the camera)"),
+                     ours(records, file, f"{best}.fps", 2), label(records[best]["path"]), yes_no(fps >= CAMERA_FPS)])
+    segnet = measured_paths(records).get(("segnet", SEGNET_SIZE), {})
+    best = best_fp32(records, segnet)
+    if best is not None and "speedup_vs_eager" in records[best]:
+        record = records[best]
+        met = record["speedup_vs_eager"] >= SEGNET_FP32_SPEEDUP and record["max_abs_diff_vs_eager"] <= FP32_TOLERANCE
+        rows.append([label(f"SegNet at {SEGNET_SIZE}, best fp32 path ≥ {SEGNET_FP32_SPEEDUP:g}x eager, outputs within "
+                           f"{FP32_TOLERANCE:g}"), ours(records, file, f"{best}.speedup_vs_eager", 2),
+                     label(f"{record['path']}; max |Δ| {record['max_abs_diff_vs_eager']:.1e}"), yes_no(met)])
+    int8 = segnet.get(INT8_PATH)
+    if int8 is not None and "speedup_vs_eager" in records[int8]:
+        loss = next((q for q in inputs.benchmarks.get("quantization", []) if q["model"] == "segnet"), None)
+        met = records[int8]["speedup_vs_eager"] >= SEGNET_INT8_SPEEDUP and loss is not None and loss["int8_kept"]
+        accuracy = ("val mIoU loss not measured (benchmarks/quantization.py)" if loss is None else
+                    f"val mIoU loss {loss['int8_mean_iou_loss_points']:.2f} points (limit {INT8_MAX_LOSS_POINTS:g})")
+        rows.append([label(f"SegNet at {SEGNET_SIZE}, int8 ≥ {SEGNET_INT8_SPEEDUP:g}x eager, losing ≤ "
+                           f"{INT8_MAX_LOSS_POINTS:g} mIoU point"), ours(records, file, f"{int8}.speedup_vs_eager", 2),
+                     label(accuracy), yes_no(met)])
+    return rows
+
+
+def folding_target(inputs: ReportInputs) -> list[list[Cell]]:
+    """Folding never slows a network: the smallest folded ÷ eager speed-up of the benchmark stage's
+    networks with batch norm, beside the noise floor: the same ratio for a network without BN (FCN-8s:
+    folding leaves it unchanged, its outputs equal eager's exactly), i.e. two timings of identical work."""
+    records = inputs.timing["records"]
+    folded = [index for index, record in enumerate(records) if "speedup_vs_eager" in record]
+    identical = [index for index in folded if records[index].get("max_abs_diff_vs_eager") == 0.0]
+    with_bn = [index for index in folded if index not in identical]
+    if not with_bn:
+        return []
+    slowest = min(with_bn, key=lambda index: records[index]["speedup_vs_eager"])
+    ratio, where = records[slowest]["speedup_vs_eager"], f"{records[slowest]['model']} {records[slowest]['size']}"
+    floor = min((records[index]["speedup_vs_eager"] for index in identical), default=None)
+    if floor is not None:
+        where += f"; noise floor (a network without BN, folded = eager): {floor:.3f}"
+    met = "yes" if ratio >= 1.0 else ("within the noise floor" if floor is not None and ratio >= floor else "no")
+    return [[label("BN folding never slows a network (smallest folded ÷ eager speed-up, stage benchmark)"),
+             ours(inputs.timing, TIMING, f"records.{slowest}.speedup_vs_eager", 3), label(where), label(met)]]
+
+
+def other_targets(inputs: ReportInputs) -> list[list[Cell]]:
+    rows = []
+    roughness = inputs.benchmarks.get("roughness")
+    if roughness is not None:
+        rows.append([label(f"roughness ground truth for 2,255 patches ≤ {roughness['target_s']:g} s"),
+                     ours(roughness, BENCHMARK_FILES["roughness"], "projected_2255_s", 1),
+                     label(f"{roughness['points_per_s']:,.0f} points/s"),
+                     yes_no(roughness["projected_2255_s"] <= roughness["target_s"])])
+    training = inputs.benchmarks.get("training")
+    if training is not None:
+        records = training["records"]
+        worst = max(range(len(records)), key=lambda index: records[index]["data_loading_share"])
+        rows.append([label(f"training: data loading < {DATA_LOADING_SHARE:.0%} of a step (largest share)"),
+                     ours(training, BENCHMARK_FILES["training"], f"records.{worst}.data_loading_share", 3),
+                     label(records[worst]["training"]),
+                     yes_no(records[worst]["data_loading_share"] < DATA_LOADING_SHARE)])
+    return rows
+
+
+def targets_table(inputs: ReportInputs) -> Table:
+    rows = [*inference_targets(inputs), *folding_target(inputs), *other_targets(inputs)]
+    return Table("performance-targets", "Performance targets", "issue 7", "the benchmark files below and stage "
+                 f"benchmark → {TIMING}", ("target", "measured", "where", "met"), rows,
+                 [] if rows else ["No benchmark results yet: run the scripts in benchmarks/."])
+
+
+# ------------------------------------------------------------------------------ the other scripts
+
+def quantization_table(inputs: ReportInputs) -> Table:
+    columns = ("network", "input", *(f"val mIoU: {v}" for v in QUANTIZED_VARIANTS), "int8 loss (points)",
+               "kept (≤ 1 point)", "int8 speed-up vs eager")
+    records = inputs.benchmarks.get("quantization")
+    if records is None:
+        return not_run("quantization", "int8 quantisation of the trained networks", "quantization", columns)
+    file = BENCHMARK_FILES["quantization"]
+    rows = [[label(record["model"]), label(record["size"]),
+             *(ours(records, file, f"{index}.scores.{v}.without_threshold.mean_iou", 4) for v in QUANTIZED_VARIANTS),
+             ours(records, file, f"{index}.int8_mean_iou_loss_points", 2), yes_no(record["int8_kept"]),
+             ours(records, file, f"{index}.times.onnxruntime_int8.speedup_vs_eager", 2)]
+            for index, record in enumerate(records)]
+    return Table("quantization", "int8 quantisation of the trained networks (val split)", "Fig. 2's metric, issue 7",
+                 source("quantization", records), columns, rows,
+                 ["The networks the pipeline trained (models/seg/<network>/model.pt, at their trained width), "
+                  "calibrated on train images, scored on the whole val split with the evaluate stage's code; eager "
+                  "equals metrics/segmentation.json. An int8 path is kept only where it loses ≤ 1 mIoU point."])
+
+
+def training_table(inputs: ReportInputs) -> Table:
+    columns = ("training", "stage", "ms per step", *(f"{part} share" for part in TRAINING_STEP_PARTS), "samples/s")
+    training = inputs.benchmarks.get("training")
+    if training is None:
+        return not_run("training-steps", "Where a training step's time goes", "training", columns)
+    file = BENCHMARK_FILES["training"]
+    rows = [[label(record["training"]), label(record["stage"]), ours(training, file, f"records.{index}.ms_per_step", 1),
+             *(ours(training, file, f"records.{index}.parts.{part}.share", 3) for part in TRAINING_STEP_PARTS),
+             ours(training, file, f"records.{index}.samples_per_s", 1)]
+            for index, record in enumerate(training["records"])]
+    return Table("training-steps", "Where a training step's time goes", "issue 7", source("training", training),
+                 columns, rows, ["The training stages' own loaders, networks, losses and optimizers (default profile "
+                                 "unless the file says otherwise); data = waiting on the DataLoader."])
+
+
+def realtime_table(inputs: ReportInputs) -> Table:
+    columns = ("network", "path", "frame ms (median)", "fps", "camera fps")
+    realtime = inputs.benchmarks.get("realtime")
+    if realtime is None:
+        return not_run("realtime", "The robot's per-frame path", "realtime", columns)
+    file = BENCHMARK_FILES["realtime"]
+    rows = [[label(record["network"]), label(record["path"]),
+             ours(realtime, file, f"records.{index}.total.ms_median", 1),
+             ours(realtime, file, f"records.{index}.total.fps", 2),
+             ours(realtime, file, f"records.{index}.camera_fps", 0)]
+            for index, record in enumerate(realtime["records"])]
+    return Table("realtime", "The robot's per-frame path: read, ROI, network, policy", "Sec. V-B, issue 6",
+                 source("realtime", realtime), columns, rows, [str(realtime["note"])] if realtime.get("note") else [])
+
+
+def performance_tables(inputs: ReportInputs) -> dict[str, Table]:
+    tables = [targets_table(inputs), inference_table(inputs), quantization_table(inputs), training_table(inputs),
+              realtime_table(inputs)]
+    return {table.key: table for table in tables}
