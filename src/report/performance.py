@@ -31,8 +31,8 @@ def not_run(key: str, title: str, name: str, columns: tuple[str, ...]) -> Table:
                  [f"Not run yet: `python benchmarks/{name}.py` writes {BENCHMARK_FILES[name]}."])
 
 
-def yes_no(met: bool | None) -> Cell:
-    return label(NOT_COMPARABLE if met is None else ("yes" if met else "no"))
+def yes_no(met: bool) -> Cell:
+    return label("yes" if met else "no")
 
 
 # ------------------------------------------------------------------------------ benchmarks/inference.py
@@ -94,10 +94,6 @@ def inference_table(inputs: ReportInputs) -> Table:
 
 
 # ------------------------------------------------------------------------------ targets
-
-def record_index(records: list, model: str, size: str, path: str) -> int | None:
-    return measured_paths(records).get((model, size), {}).get(path)
-
 
 def inference_targets(inputs: ReportInputs) -> list[list[Cell]]:
     records = inputs.benchmarks.get("inference")
