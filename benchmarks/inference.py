@@ -44,6 +44,7 @@ sys.path.insert(0, str(REPOSITORY))
 
 from src.atomic import write_json  # noqa: E402
 from src.models import MODEL_NAMES, build_model  # noqa: E402
+from src.models.compiled import CompiledNetwork  # noqa: E402
 from src.models.fold import fold_batchnorm  # noqa: E402
 from src.models.quantize import METHOD as QUANTIZATION_METHOD  # noqa: E402
 from src.models.quantize import quantize_int8  # noqa: E402
@@ -118,16 +119,6 @@ def main(argv: list[str] | None = None) -> list[dict]:
 
 
 @contextlib.contextmanager
-def inductor_freezing() -> Iterator[None]:
-    """Inductor's CPU inference mode while compiling: weights become constants (prepacked for oneDNN,
-    convolution + activation fused)."""
-    import torch._inductor.config as inductor
-
-    with inductor.patch(freezing=True):
-        yield
-
-
-@contextlib.contextmanager
 def deadline(seconds: float) -> Iterator[None]:
     """Raise CompileTimeout in the block after `seconds` (SIGALRM; main thread on POSIX only, else no limit)."""
     usable = seconds > 0 and hasattr(signal, "setitimer") and _in_main_thread()
@@ -164,14 +155,13 @@ def prepare(
         x = example.contiguous(memory_format=memory_format)
         return (lambda: network(x)), extra
     if path == "compiled":
-        network = torch.compile(fold_batchnorm(base).to(memory_format=torch.channels_last))
-        x = example.contiguous(memory_format=torch.channels_last)
+        network = CompiledNetwork(base)
         started = time.perf_counter()
-        with deadline(compile_timeout), torch.inference_mode(), inductor_freezing():
-            network(x)  # compiles
+        with deadline(compile_timeout), torch.inference_mode():
+            network(example)  # compiles
         extra["compile_s"] = round(time.perf_counter() - started, 1)
-        extra["compiler"] = "inductor, freezing, channels_last"
-        return (lambda: network(x)), extra
+        extra["compiler"] = "inductor, freezing, channels_last (src/models/compiled.py)"
+        return (lambda: network(example)), extra
     if path in ONNX_PATHS:
         if example.device.type != "cpu":
             raise RuntimeError("the onnxruntime paths run on the CPU only")

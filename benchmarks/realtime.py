@@ -1,12 +1,13 @@
 """Real time (thesis Sec. V-B): frames per second of the robot's whole path, frame read -> networks ->
 CoM policy, against the 30 fps of its Kinect v1 camera.
 
-    python benchmarks/realtime.py [--networks segnet_roughness,enet_roughness] [--paths eager,folded,onnx]
+    python benchmarks/realtime.py [--networks segnet_roughness,enet_roughness] [--paths eager,folded,compiled,onnx]
         [--size 192x384] [--frame 256x512] [--runs 30] [--warmup 5] [--threads N]
         [--out reports/benchmarks/realtime.json]
 
 Per network (the study's full width, 6 classes, untrained weights with seeded BN statistics: time
 does not depend on the weights) and path (eager PyTorch; BN folded into the convolutions, App. A;
+the folded network compiled by torch.compile, src.models.compiled, compiling in the warm-up frames;
 the folded network exported to ONNX as stage export_model does and run by onnxruntime), frames come
 from a synthetic MJPG video written to a temporary file, so reading and decoding are in the path.
 Each frame goes through src.inference.pipeline, the code `python -m src.infer` runs: ROI crop (the
@@ -34,7 +35,7 @@ REPOSITORY = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPOSITORY))
 
 from src.atomic import write_json  # noqa: E402
-from src.inference.backends import OnnxBackend, PyTorchBackend  # noqa: E402
+from src.inference.backends import CompiledBackend, OnnxBackend, PyTorchBackend  # noqa: E402
 from src.inference.pipeline import Pipeline  # noqa: E402
 from src.inference.sources import open_video  # noqa: E402
 from src.models import build_model  # noqa: E402
@@ -46,7 +47,7 @@ from src.sizes import parse_size  # noqa: E402
 from src.timing import default_threads, device_name, randomise_batchnorm, summarise_times, time_runs  # noqa: E402
 
 NETWORKS = ("segnet_roughness", "enet_roughness")
-PATHS = ("eager", "folded", "onnx")
+PATHS = ("eager", "folded", "compiled", "onnx")
 STAGES = ("read", "network", "policy")
 CAMERA_FPS = 30.0            # Kinect v1 on CENTAURO (Sec. V-B)
 NUM_CLASSES = 6
@@ -71,6 +72,8 @@ def backend_for(model: torch.nn.Module, network: str, path: str, size: tuple[int
                 "confidence_threshold": THRESHOLD}
     if path in ("eager", "folded"):
         return PyTorchBackend(model, metadata, fold=path == "folded")
+    if path == "compiled":
+        return CompiledBackend(model, metadata)
     graph = export_onnx(fold_batchnorm(model), scratch / f"{network}.onnx", *size, dynamic=True)
     return OnnxBackend(graph, threads, metadata)
 

@@ -179,6 +179,23 @@ def test_onnx_and_pytorch_give_the_same_decisions(deployed, tmp_path, capfd):
             assert onnx_line["roughness_cm"][key] == pytest.approx(torch_line["roughness_cm"][key], abs=1e-4)
 
 
+def test_the_compiled_backend_gives_the_pytorch_decisions(deployed, tmp_path, capfd):
+    clip = video(tmp_path / "drive.avi", count=3)
+    results = {}
+    for backend in ("pytorch", "compiled"):
+        out = tmp_path / backend
+        code, _, stderr = infer(capfd, clip, "--model", deployed / "model.onnx", "--backend", backend, "--out", out,
+                                "--size", SMALL)
+        assert code == 0, stderr
+        run = json.loads((out / "run.json").read_text())
+        assert run["backend"] == backend and run["model"].endswith("model.pt")
+        results[backend] = records(out)
+    for eager_line, compiled_line in zip(results["pytorch"], results["compiled"], strict=True):
+        assert compiled_line["decision"] == eager_line["decision"]
+        for key in ("mean", "p50", "p90", "max"):
+            assert compiled_line["roughness_cm"][key] == pytest.approx(eager_line["roughness_cm"][key], abs=1e-4)
+
+
 def test_both_backends_agree_pixel_for_pixel_up_to_rounding(deployed):
     images = np.random.default_rng(3).random((1, 3, 40, 72), dtype=np.float32)
     torch_labels, torch_roughness = PyTorchBackend.load(deployed / "model.pt").predict(images)

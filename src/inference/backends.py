@@ -5,6 +5,8 @@ roughness (N, H, W) in cm. Any H x W: the networks are fully convolutional.
 
 - `PyTorchBackend`: models/deployed/model.pt (src.models.deployed.load_deployed), BN folded into the
   convolutions as on the robot (App. A), run through src.models.terrain_model.predict.
+- `CompiledBackend`: the same, the folded network compiled by torch.compile (src.models.compiled:
+  inductor with freezing, channels_last); the first frame of each size compiles.
 - `OnnxBackend`: models/deployed/model.onnx (written beside model.pt by stage export_model, BN
   folded, dynamic sizes) through onnxruntime on the CPU; the same confidence rule
   (labels_from_logits) on its logits. An ONNX graph carries no threshold or class count, so they are
@@ -24,13 +26,14 @@ import torch
 
 from src.data.labels import NUM_TERRAIN_CLASSES
 from src.errors import DataError
+from src.models.compiled import CompiledNetwork
 from src.models.deployed import load_deployed
 from src.models.export import INPUT_NAME
 from src.models.fold import fold_batchnorm
 from src.models.terrain_model import labels_from_logits, predict
 from src.models.weights import read_checkpoint
 
-BACKENDS = ("auto", "pytorch", "onnx")
+BACKENDS = ("auto", "pytorch", "compiled", "onnx")
 OUTPUT_NAMES = ("logits", "roughness")
 METADATA_KEYS = ("network", "num_classes", "confidence_threshold")
 
@@ -60,7 +63,11 @@ class PyTorchBackend:
         self.network, self.num_classes = str(metadata["network"]), int(metadata["num_classes"])
         self.threshold = confidence_threshold(path or Path("<model>"), metadata)
         check_class_count(path or Path("<model>"), self.num_classes)
-        self.model = fold_batchnorm(model) if fold else model.eval()
+        self.model = self.prepare(model, fold)
+
+    @staticmethod
+    def prepare(model: torch.nn.Module, fold: bool) -> torch.nn.Module:
+        return fold_batchnorm(model) if fold else model.eval()
 
     @classmethod
     def load(cls, path: Path, fold: bool = True) -> PyTorchBackend:
@@ -73,6 +80,17 @@ class PyTorchBackend:
     def predict(self, images: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         labels, roughness = predict(self.model, torch.from_numpy(images), self.threshold)
         return labels.numpy(), roughness.numpy()
+
+
+class CompiledBackend(PyTorchBackend):
+    """The PyTorch backend with the folded network compiled (src.models.compiled): the fastest fp32
+    path on the CPU; the first frame of each size compiles."""
+
+    name = "compiled"
+
+    @staticmethod
+    def prepare(model: torch.nn.Module, fold: bool) -> torch.nn.Module:   # noqa: ARG004 (always folded)
+        return CompiledNetwork(model)
 
 
 def onnx_metadata(path: Path) -> dict:
@@ -151,4 +169,6 @@ def open_backend(path: str | Path, backend: str = "auto", threads: int | None = 
     """The backend for --model `path` / --backend `backend`; one-line DataError for a file that is not
     a deployed model (not a checkpoint, another network or class count, a graph onnxruntime refuses)."""
     path, backend = model_file(Path(path), backend)
-    return OnnxBackend(path, threads) if backend == "onnx" else PyTorchBackend.load(path)
+    if backend == "onnx":
+        return OnnxBackend(path, threads)
+    return (CompiledBackend if backend == "compiled" else PyTorchBackend).load(path)
