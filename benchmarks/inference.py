@@ -43,8 +43,8 @@ REPOSITORY = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPOSITORY))
 
 from src.atomic import write_json  # noqa: E402
+from src.inference.compiled import CompiledNetwork  # noqa: E402
 from src.models import MODEL_NAMES, build_model  # noqa: E402
-from src.models.compiled import CompiledNetwork  # noqa: E402
 from src.models.fold import fold_batchnorm  # noqa: E402
 from src.models.quantize import METHOD as QUANTIZATION_METHOD  # noqa: E402
 from src.models.quantize import quantize_int8  # noqa: E402
@@ -160,7 +160,7 @@ def prepare(
         with deadline(compile_timeout), torch.inference_mode():
             network(example)  # compiles
         extra["compile_s"] = round(time.perf_counter() - started, 1)
-        extra["compiler"] = "inductor, freezing, channels_last (src/models/compiled.py)"
+        extra["compiler"] = "inductor, freezing, channels_last (src/inference/compiled.py)"
         return (lambda: network(example)), extra
     if path in ONNX_PATHS:
         if example.device.type != "cpu":

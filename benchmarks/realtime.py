@@ -7,7 +7,7 @@ CoM policy, against the 30 fps of its Kinect v1 camera.
 
 Per network (the study's full width, 6 classes, untrained weights with seeded BN statistics: time
 does not depend on the weights) and path (eager PyTorch; BN folded into the convolutions, App. A;
-the folded network compiled by torch.compile, src.models.compiled, compiling in the warm-up frames;
+the folded network compiled by torch.compile, src.inference.compiled, compiling in the warm-up frames;
 the folded network exported to ONNX as stage export_model does and run by onnxruntime), frames come
 from a synthetic MJPG video written to a temporary file, so reading and decoding are in the path.
 Each frame goes through src.inference.pipeline, the code `python -m src.infer` runs: ROI crop (the

@@ -5,7 +5,7 @@ roughness (N, H, W) in cm. Any H x W: the networks are fully convolutional.
 
 - `PyTorchBackend`: models/deployed/model.pt (src.models.deployed.load_deployed), BN folded into the
   convolutions as on the robot (App. A), run through src.models.terrain_model.predict.
-- `CompiledBackend`: the same, the folded network compiled by torch.compile (src.models.compiled:
+- `CompiledBackend`: the same, the folded network compiled by torch.compile (src.inference.compiled:
   inductor with freezing, channels_last); the first frame of each size compiles.
 - `OnnxBackend`: models/deployed/model.onnx (written beside model.pt by stage export_model, BN
   folded, dynamic sizes) through onnxruntime on the CPU; the same confidence rule
@@ -26,7 +26,7 @@ import torch
 
 from src.data.labels import NUM_TERRAIN_CLASSES
 from src.errors import DataError
-from src.models.compiled import CompiledNetwork
+from src.inference.compiled import CompiledNetwork
 from src.models.deployed import load_deployed
 from src.models.export import INPUT_NAME
 from src.models.fold import fold_batchnorm
@@ -83,7 +83,7 @@ class PyTorchBackend:
 
 
 class CompiledBackend(PyTorchBackend):
-    """The PyTorch backend with the folded network compiled (src.models.compiled): the fastest fp32
+    """The PyTorch backend with the folded network compiled (src.inference.compiled): the fastest fp32
     path on the CPU; the first frame of each size compiles."""
 
     name = "compiled"
