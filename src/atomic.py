@@ -2,7 +2,7 @@
 so a crash or a failed write never leaves a half-written output behind.
 
 A process killed mid-write (SIGKILL, power loss) cannot clean up: it leaves its staging sibling
-`.{name}.tmp-XXXX` and, if it died while replacing a folder, the previous one `.{name}.old-PID`.
+`.{name}.tmp-<random suffix>` and, if it died while replacing a folder, the previous one `.{name}.old-PID`.
 The next write of the same target removes them before it stages. This assumes one writer per target
 at a time (DVC locks the repository while a stage runs; sweep jobs write folders of their own): a
 second, concurrent writer of the same target would lose its staging file."""

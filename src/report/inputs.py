@@ -99,6 +99,13 @@ def table_at(data: object, dotted: str, file: str) -> dict:
     return value
 
 
+def list_at(data: object, dotted: str, file: str) -> list:
+    value = value_at(data, dotted, file)
+    if not isinstance(value, list):
+        raise DataError(file, f"'{dotted}' is not a list")
+    return value
+
+
 def text_at(data: object, dotted: str, file: str) -> str:
     value = value_at(data, dotted, file)
     if not isinstance(value, str):
@@ -171,9 +178,7 @@ def check_confusion_matrices(confusion: dict, networks: list[str]) -> None:
 def check_timing(timing: dict) -> None:
     file = TIMING
     text_at(timing, "device", file)
-    records = value_at(timing, "records", file)
-    if not isinstance(records, list):
-        raise DataError(file, "'records' is not a list")
+    records = list_at(timing, "records", file)
     for index in range(len(records)):
         for key in ("model", "size", "path"):
             text_at(timing, f"records.{index}.{key}", file)
@@ -190,21 +195,27 @@ TRAINING_STEP_PARTS = ("data", "to_device", "forward_loss", "backward", "optimiz
 
 
 def check_records(records: list, file: str, texts: tuple[str, ...], numbers: tuple[str, ...]) -> None:
-    for index, record in enumerate(records):
-        if not isinstance(record, dict):
-            raise DataError(file, f"record {index} is not a JSON object")
-        for key in texts:
-            text_at(records, f"{index}.{key}", file)
-        for key in numbers:
-            number_at(records, f"{index}.{key}", file)
+    for index in range(len(records)):
+        check_record(records, index, file, texts, numbers)
+
+
+def check_record(records: list, index: int, file: str, texts: tuple[str, ...], numbers: tuple[str, ...]) -> None:
+    if not isinstance(records[index], dict):
+        raise DataError(file, f"record {index} is not a JSON object")
+    for key in texts:
+        text_at(records, f"{index}.{key}", file)
+    for key in numbers:
+        number_at(records, f"{index}.{key}", file)
 
 
 def check_inference_benchmark(records: list) -> None:
+    """The reference record names the machine; a skipped path has no times (errors name the file's index)."""
     file = BENCHMARK_FILES["inference"]
-    check_records(records, file, ("model",), ())
-    measured = [record for record in records if record["model"] != "reference"]
-    check_records(measured, file, ("size", "path"), ())
-    check_records([r for r in measured if "skipped" not in r], file, (), ("ms_median", "ms_min", "ms_max", "fps"))
+    for index, record in enumerate(records):
+        check_record(records, index, file, ("model",), ())
+        if record["model"] != "reference":
+            check_record(records, index, file, ("size", "path"),
+                         () if "skipped" in record else ("ms_median", "ms_min", "ms_max", "fps"))
 
 
 def check_quantization_benchmark(records: list) -> None:
@@ -219,11 +230,9 @@ def check_quantization_benchmark(records: list) -> None:
 
 def check_training_benchmark(benchmark: dict) -> None:
     file = BENCHMARK_FILES["training"]
-    records = value_at(benchmark, "records", file)
-    if not isinstance(records, list):
-        raise DataError(file, "'records' is not a list")
-    check_records(records, file, ("training", "stage"), ("data_loading_share", "ms_per_step", "samples_per_s",
-                                                        *(f"parts.{part}.share" for part in TRAINING_STEP_PARTS)))
+    numbers = ("data_loading_share", "ms_per_step", "samples_per_s",
+               *(f"parts.{part}.share" for part in TRAINING_STEP_PARTS))
+    check_records(list_at(benchmark, "records", file), file, ("training", "stage"), numbers)
 
 
 def check_roughness_benchmark(benchmark: dict) -> None:
@@ -234,10 +243,8 @@ def check_roughness_benchmark(benchmark: dict) -> None:
 
 def check_realtime_benchmark(benchmark: dict) -> None:
     file = BENCHMARK_FILES["realtime"]
-    records = value_at(benchmark, "records", file)
-    if not isinstance(records, list):
-        raise DataError(file, "'records' is not a list")
-    check_records(records, file, ("network", "path"), ("total.ms_median", "total.fps", "camera_fps"))
+    check_records(list_at(benchmark, "records", file), file, ("network", "path"),
+                  ("total.ms_median", "total.fps", "camera_fps"))
 
 
 BENCHMARK_CHECKS = {"inference": (list, check_inference_benchmark),
@@ -267,9 +274,7 @@ def check_traverse_metrics(metrics: dict) -> None:
     for state in ROBOT_STATES:
         number_at(metrics, f"states.{state}.com_height_m", file)
         number_at(metrics, f"states.{state}.support_polygon_m2", file)
-    switches = value_at(metrics, "switches", file)
-    if not isinstance(switches, list):
-        raise DataError(file, "'switches' is not a list")
+    switches = list_at(metrics, "switches", file)
     for index in range(len(switches)):
         for key in ("from", "to", "target_state"):
             text_at(metrics, f"switches.{index}.{key}", file)
