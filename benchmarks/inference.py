@@ -2,7 +2,8 @@
 
     python benchmarks/inference.py [--models segnet,enet,fcn8s,segnet_roughness,enet_roughness]
         [--sizes 256x512,192x384]
-        [--paths eager,folded,folded_channels_last,compiled,onnxruntime,onnxruntime_int8]
+        [--paths eager,folded,folded_channels_last,compiled,compiled_winograd,onnxruntime,
+                 onnxruntime_int8]
         [--runs 10] [--warmup 3] [--threads N] [--device cpu|cuda] [--compile-timeout 300]
         [--out reports/benchmarks/inference.json]
 
@@ -17,8 +18,11 @@ network's on the same input) and "label_agreement_vs_eager" (the share of pixels
 
 Paths (issue 7): eager, folded, folded_channels_last (src/timing.py); compiled: torch.compile (inductor,
 with freezing: weights as constants, prepacked for oneDNN) of the folded network in channels_last
-(compile time recorded as "compile_s"); onnxruntime: the folded network exported with
-src.models.export.export_onnx, run by onnxruntime's CPUExecutionProvider with all graph optimisations
+(compile time recorded as "compile_s"); compiled_winograd: the same with the wide convolutions (>= 256
+channels on one side, >= 128 on the other) computed as Winograd F(2x2, 3x3) GEMMs
+(src/inference/winograd.py; where that pays and what it costs in accuracy on the trained network:
+benchmarks/winograd.py); onnxruntime: the folded network exported with src.models.export.export_onnx,
+run by onnxruntime's CPUExecutionProvider with all graph optimisations
 and intra-op threads = the torch thread count; onnxruntime_int8: that graph statically quantised
 (src/models/quantize.py, calibrated on seeded random inputs; its accuracy on the trained networks:
 benchmarks/quantization.py). A path that fails (or whose compilation runs
@@ -44,6 +48,7 @@ sys.path.insert(0, str(REPOSITORY))
 
 from src.atomic import write_json  # noqa: E402
 from src.inference.compiled import CompiledNetwork  # noqa: E402
+from src.inference.winograd import NARROW_CHANNELS, WIDE_CHANNELS  # noqa: E402
 from src.models import MODEL_NAMES, build_model  # noqa: E402
 from src.models.fold import fold_batchnorm  # noqa: E402
 from src.models.quantize import METHOD as QUANTIZATION_METHOD  # noqa: E402
@@ -70,7 +75,8 @@ from src.timing import (  # noqa: E402
 )
 
 NUM_CLASSES = 6
-PATHS = (*TORCH_PATHS, "compiled", "onnxruntime", "onnxruntime_int8")
+COMPILED_PATHS = ("compiled", "compiled_winograd")
+PATHS = (*TORCH_PATHS, *COMPILED_PATHS, "onnxruntime", "onnxruntime_int8")
 ONNX_PATHS = ("onnxruntime", "onnxruntime_int8")
 CALIBRATION_INPUTS = 4
 INT8_ACCURACY = ("untrained weights here (calibrated on random inputs): the val mIoU loss of int8 on the trained "
@@ -94,7 +100,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
         "--compile-timeout",
         type=float,
         default=300.0,
-        help="seconds torch.compile's first call may take before `compiled` is skipped",
+        help="seconds torch.compile's first call may take before a compiled path is skipped",
     )
     parser.add_argument("--out", type=Path, default=REPOSITORY / "reports" / "benchmarks" / "inference.json")
     args = parser.parse_args(argv)
@@ -154,13 +160,16 @@ def prepare(
         network, memory_format = prepare_path(base, path)
         x = example.contiguous(memory_format=memory_format)
         return (lambda: network(x)), extra
-    if path == "compiled":
-        network = CompiledNetwork(base)
+    if path in COMPILED_PATHS:
+        network = CompiledNetwork(base, winograd="wide" if path == "compiled_winograd" else "none")
         started = time.perf_counter()
         with deadline(compile_timeout), torch.inference_mode():
             network(example)  # compiles
         extra["compile_s"] = round(time.perf_counter() - started, 1)
         extra["compiler"] = "inductor, freezing, channels_last (src/inference/compiled.py)"
+        if path == "compiled_winograd":
+            extra["winograd"] = (f"F(2x2, 3x3) for 3x3 convolutions with >= {WIDE_CHANNELS} channels on one side "
+                                 f"and >= {NARROW_CHANNELS} on the other")
         return (lambda: network(example)), extra
     if path in ONNX_PATHS:
         if example.device.type != "cpu":

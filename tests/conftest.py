@@ -55,3 +55,33 @@ def build_terrain(smoke_params):
 
     return build
 
+
+
+@pytest.fixture(scope="session")
+def tiny_segmentation_workspace(tmp_path_factory, smoke_params) -> Path:
+    """params.yaml (smoke), data/terrain/{train,val} of three 32x64 images each and untrained SegNet / ENet
+    weights under models/seg/: what the benchmarks on trained networks read. Tests must not modify it."""
+    import copy
+
+    import numpy as np
+    import torch
+
+    from src.data.images import write_png
+    from src.train.checkpoint import save_weights
+    from src.train.segmentation import build_segmentation_network
+
+    root = tmp_path_factory.mktemp("segmentation-workspace")
+    rng = np.random.default_rng(0)
+    for split in ("train", "val"):
+        for name in ("a", "b", "c"):
+            write_png(root / "terrain" / split / "images" / f"{name}.png",
+                      rng.integers(0, 256, (32, 64, 3), dtype=np.uint8))
+            write_png(root / "terrain" / split / "labels" / f"{name}.png",
+                      rng.integers(0, 7, (32, 64)).astype(np.uint8))
+    params = copy.deepcopy(smoke_params)
+    (root / "params.yaml").write_text(yaml.safe_dump(params))
+    torch.manual_seed(0)
+    for network in ("segnet", "enet"):
+        model = build_segmentation_network(network, {**params, "segmentation_training": {}})
+        save_weights(root / "models" / "seg" / network / "model.pt", model, network=network, num_classes=6)
+    return root

@@ -4,7 +4,6 @@ Tiny untrained networks on a tiny terrain split in tmp_path; no assertion on tim
 
 from __future__ import annotations
 
-import copy
 import importlib.util
 import json
 from pathlib import Path
@@ -13,15 +12,12 @@ import numpy as np
 import onnx
 import pytest
 import torch
-import yaml
 
-from src.data.images import write_png
 from src.data.torch_datasets import TerrainSegmentationDataset
 from src.evaluation.segmentation import scores
 from src.models import build_model
 from src.models.export import export_onnx
 from src.models.quantize import quantize_int8
-from src.train.checkpoint import save_weights
 from src.train.segmentation import build_segmentation_network
 from src.train.validation import segmentation_confusions
 
@@ -34,26 +30,6 @@ def _script():
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
-
-
-@pytest.fixture(scope="module")
-def workspace(tmp_path_factory, smoke_params) -> Path:
-    """params.yaml (smoke), data/terrain/{train,val} of 32x64 images and untrained SegNet / ENet weights."""
-    root = tmp_path_factory.mktemp("quantization")
-    rng = np.random.default_rng(0)
-    for split in ("train", "val"):
-        for name in ("a", "b", "c"):
-            write_png(root / "terrain" / split / "images" / f"{name}.png",
-                      rng.integers(0, 256, (32, 64, 3), dtype=np.uint8))
-            write_png(root / "terrain" / split / "labels" / f"{name}.png",
-                      rng.integers(0, 7, (32, 64)).astype(np.uint8))
-    params = copy.deepcopy(smoke_params)
-    (root / "params.yaml").write_text(yaml.safe_dump(params))
-    torch.manual_seed(0)
-    for network in ("segnet", "enet"):
-        model = build_segmentation_network(network, {**params, "segmentation_training": {}})
-        save_weights(root / "models" / "seg" / network / "model.pt", model, network=network, num_classes=6)
-    return root
 
 
 def _arguments(workspace: Path, *extra: str) -> list[str]:
@@ -85,7 +61,9 @@ def test_quantize_int8_writes_a_quantised_graph_that_stays_close(tmp_path, monke
     assert 0 < np.abs(quantised - reference).max() < 0.5 * np.abs(reference).max()   # changed, but not noise
 
 
-def test_the_script_scores_three_variants_and_applies_the_one_point_rule(workspace, smoke_params, tmp_path):
+def test_the_script_scores_three_variants_and_applies_the_one_point_rule(tiny_segmentation_workspace, smoke_params,
+                                                                        tmp_path):
+    workspace = tiny_segmentation_workspace
     output = tmp_path / "quantization.json"
     records = _script().main(_arguments(workspace, "--out", str(output)))
     assert json.loads(output.read_text()) == json.loads(json.dumps(records))
@@ -110,7 +88,8 @@ def test_the_script_scores_three_variants_and_applies_the_one_point_rule(workspa
         assert "speedup_vs_eager" in record["times"]["onnxruntime_int8"]
 
 
-def test_missing_weights_are_one_line_naming_the_file(workspace, tmp_path):
+def test_missing_weights_are_one_line_naming_the_file(tiny_segmentation_workspace, tmp_path):
+    workspace = tiny_segmentation_workspace
     with pytest.raises(SystemExit, match=r"none/seg/enet/model.pt: missing .*train_segmentation"):
         _script().main(_arguments(workspace, "--models", "enet", "--models-dir", str(tmp_path / "none"),
                                   "--out", str(tmp_path / "q.json")))

@@ -32,6 +32,9 @@ INFERENCE = [
      "fps": 1.56, "speedup_vs_eager": 1.03, "max_abs_diff_vs_eager": 3e-5},
     {"model": "segnet", "size": "256x512", "path": "compiled", "ms_median": 600.0, "ms_min": 590.0, "ms_max": 610.0,
      "fps": 1.67, "speedup_vs_eager": 1.1, "max_abs_diff_vs_eager": 4e-5},
+    {"model": "segnet", "size": "256x512", "path": "compiled_winograd", "ms_median": 470.0, "ms_min": 460.0,
+     "ms_max": 480.0, "fps": 2.13, "speedup_vs_eager": 1.41, "max_abs_diff_vs_eager": 1e-3,
+     "label_agreement_vs_eager": 1.0},
     {"model": "segnet", "size": "256x512", "path": "onnxruntime_int8", "ms_median": 350.0, "ms_min": 340.0,
      "ms_max": 360.0, "fps": 2.86, "speedup_vs_eager": 1.9, "max_abs_diff_vs_eager": 0.2,
      "label_agreement_vs_eager": 0.9812},
@@ -52,8 +55,22 @@ TRAINING = {"device": "test CPU", "records": [
 ROUGHNESS = {"patches": 2255, "points_per_s": 986034, "seconds": 22.4, "projected_2255_s": 22.4, "target_s": 30.0}
 REALTIME = {"device": "test CPU", "note": "per frame", "records": [
     {"network": "enet_roughness", "path": "onnx", "camera_fps": 30.0, "total": {"ms_median": 44.2, "fps": 22.6}}]}
+WINOGRAD = {"size": "256x512", "wide_channels": 256, "device": "test CPU", "layers": [
+    {"in_channels": c, "out_channels": k, "size": size, "layers": n, "replaced": c >= 256 and k >= 256,
+     "direct_ms": d, "winograd_ms": w, "winograd_speedup": round(d / w, 2), "direct_max_error": 3e-6,
+     "winograd_max_error": 1e-6} for c, k, size, n, d, w in ((64, 64, "256x512", 2, 40.0, 130.0),
+                                                            (512, 512, "32x64", 5, 30.0, 16.5))],
+    "trained": {"val_images": 137, "size": "96x192", "tolerance": 1e-4,
+                "eager_val_mean_iou": {"without_threshold": 0.4967},
+                "paths": {path: {"max_abs_diff_vs_eager": diff, "logits_within_tolerance": within,
+                                 "label_agreement_vs_eager": 0.9999, "images_pooling_as_eager": agree,
+                                 "max_abs_diff_where_pooling_as_eager": there,
+                                 "val_mean_iou": {"without_threshold": 0.4967}}
+                          for path, diff, within, agree, there in (
+                              ("folded", 0.4, 0.99998, 119, 1.1e-5), ("compiled", 0.5, 0.99997, 120, 2e-5),
+                              ("compiled_winograd_everywhere", 0.3, 0.99996, 121, 9e-6))}}}
 BENCHMARKS = {"inference": INFERENCE, "quantization": QUANTIZATION, "training": TRAINING, "roughness": ROUGHNESS,
-              "realtime": REALTIME}
+              "realtime": REALTIME, "winograd": WINOGRAD}
 
 
 def write_benchmarks(root) -> dict:
@@ -97,10 +114,15 @@ def test_the_targets_are_judged_from_the_measured_numbers(with_benchmarks):
     root, payloads, html = with_benchmarks
     rows = {row[0]: row[1:] for row in _rows(parse(html), "performance-targets")}
     by_start = {start: next(v for k, v in rows.items() if k.startswith(start)) for start in
-                ("ENet + roughness", "SegNet at 256x512, best fp32", "SegNet at 256x512, int8", "BN folding",
-                 "roughness ground truth", "training")}
+                ("ENet + roughness", "SegNet at 256x512, best fp32", "SegNet, that path", "SegNet at 256x512, int8",
+                 "BN folding", "roughness ground truth", "training")}
     assert by_start["ENet + roughness"] == ["32.26", "compiled", "yes"]
-    assert by_start["SegNet at 256x512, best fp32"][0] == "1.10" and by_start["SegNet at 256x512, best fp32"][2] == "no"
+    assert by_start["SegNet at 256x512, best fp32"] == ["1.41", "compiled_winograd", "yes"]
+    tolerance = by_start["SegNet, that path"]       # judged on the trained network's stand-in for that path
+    assert tolerance[0] == "9.0e-06" and tolerance[2] == "yes, where the pooling agrees"
+    assert tolerance[1].startswith("trained SegNet, compiled_winograd_everywhere: max |Δ| on the 121 of 137 val")
+    assert "on the other 16, a near-tie picked a neighbour: max |Δ| 3.0e-01, 99.9960% of all logits" in tolerance[1]
+    assert "(folding alone: 18 such images, max |Δ| 4.0e-01)" in tolerance[1]
     assert by_start["SegNet at 256x512, int8"] == ["1.90", "val mIoU loss 0.73 points (limit 1)", "yes"]
     folded = [r["speedup_vs_eager"] for r in payloads["metrics/timing.json"]["records"] if "speedup_vs_eager" in r]
     assert by_start["BN folding"][0] == format_number(min(folded), 3)   # the fixture's networks all have BN
@@ -130,10 +152,33 @@ def test_folding_is_judged_against_the_noise_floor_of_a_network_without_bn(tmp_p
 def test_the_paths_table_picks_the_fastest_fp32_path_and_lists_what_was_skipped(with_benchmarks):
     _, _, html = with_benchmarks
     rows = {(row[0], row[1]): row[2:] for row in _rows(parse(html), "inference-paths")}
-    assert rows[("segnet", "256x512")][:2] == ["660.0", "compiled"]          # compiled beats folded; int8 is not fp32
+    assert rows[("segnet", "256x512")][:2] == ["660.0", "compiled_winograd"]   # the fastest; int8 is not fp32
     assert rows[("segnet", "256x512")][-3:] == ["350.0", "1.90", "0.9812"]
     assert rows[("enet_roughness", "192x384")][1] == "compiled"
     assert "Skipped: enet_roughness 192x384 onnxruntime: RuntimeError: no &lt;b&gt;ORT&lt;/b&gt;" in html
+
+
+def test_without_the_trained_comparison_the_tolerance_is_judged_on_the_benchmark_network(tmp_path):
+    write_report_inputs(tmp_path)
+    write_benchmarks(tmp_path)
+    (tmp_path / "reports/benchmarks/winograd.json").unlink()
+    records = [r for r in INFERENCE if r.get("path") != "compiled_winograd"]
+    write_json(tmp_path / "reports/benchmarks/inference.json", records)
+    rows = [row for row in _rows(parse(render(tmp_path)), "performance-targets") if row[0].startswith("SegNet, that")]
+    assert rows == [[rows[0][0], "4.0e-05", "max |Δ|, untrained network (reports/benchmarks/inference.json)", "yes"]]
+
+
+def test_the_winograd_tables_show_each_layer_and_the_trained_paths(with_benchmarks):
+    _, _, html = with_benchmarks
+    parsed = parse(html)
+    assert _rows(parsed, "winograd-layers") == [
+        ["64", "64", "256x512", "2", "40.00", "130.00", "0.31", "3.0e-06", "1.0e-06", "no"],
+        ["512", "512", "32x64", "5", "30.00", "16.50", "1.82", "3.0e-06", "1.0e-06", "yes"]]
+    assert _rows(parsed, "winograd-trained") == [
+        ["eager", "0.4967", "—", "—", "—", "—", "—"],
+        ["folded", "0.4967", "4.0e-01", "0.999980", "0.999900", "119", "1.1e-05"],
+        ["compiled", "0.4967", "5.0e-01", "0.999970", "0.999900", "120", "2.0e-05"],
+        ["compiled_winograd_everywhere", "0.4967", "3.0e-01", "0.999960", "0.999900", "121", "9.0e-06"]]
 
 
 def test_benchmarks_not_run_are_said_so(tmp_path):

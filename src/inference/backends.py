@@ -6,7 +6,8 @@ roughness (N, H, W) in cm. Any H x W: the networks are fully convolutional.
 - `PyTorchBackend`: models/deployed/model.pt (src.models.deployed.load_deployed), BN folded into the
   convolutions as on the robot (App. A), run through src.models.terrain_model.predict.
 - `CompiledBackend`: the same, the folded network compiled by torch.compile (src.inference.compiled:
-  inductor with freezing, channels_last); the first frame of each size compiles.
+  inductor with freezing, channels_last, Winograd for the wide convolutions); the first frame
+  of each size compiles.
 - `OnnxBackend`: models/deployed/model.onnx (written beside model.pt by stage export_model, BN
   folded, dynamic sizes) through onnxruntime on the CPU; the same confidence rule
   (labels_from_logits) on its logits. An ONNX graph carries no threshold or class count, so they are
@@ -90,7 +91,7 @@ class CompiledBackend(PyTorchBackend):
 
     @staticmethod
     def prepare(model: torch.nn.Module, fold: bool) -> torch.nn.Module:   # noqa: ARG004 (always folded)
-        return CompiledNetwork(model)
+        return CompiledNetwork(model, winograd="wide")
 
 
 def onnx_metadata(path: Path) -> dict:

@@ -189,9 +189,10 @@ def check_timing(timing: dict) -> None:
 # benchmarks/<name>.py -> reports/benchmarks/<name>.json: run by hand, not by dvc repro (issue 7)
 BENCHMARKS_DIR = "reports/benchmarks"
 BENCHMARK_FILES = {name: f"{BENCHMARKS_DIR}/{name}.json"
-                   for name in ("inference", "quantization", "training", "roughness", "realtime")}
+                   for name in ("inference", "quantization", "training", "roughness", "realtime", "winograd")}
 QUANTIZED_VARIANTS = ("eager", "onnxruntime", "onnxruntime_int8")
 TRAINING_STEP_PARTS = ("data", "to_device", "forward_loss", "backward", "optimizer")
+WINOGRAD_TRAINED_PATHS = ("folded", "compiled", "compiled_winograd_everywhere")
 
 
 def check_records(records: list, file: str, texts: tuple[str, ...], numbers: tuple[str, ...]) -> None:
@@ -247,10 +248,24 @@ def check_realtime_benchmark(benchmark: dict) -> None:
                   ("total.ms_median", "total.fps", "camera_fps"))
 
 
+def check_winograd_benchmark(benchmark: dict) -> None:
+    file = BENCHMARK_FILES["winograd"]
+    check_records(list_at(benchmark, "layers", file), file, ("size",),
+                  ("in_channels", "out_channels", "layers", "direct_ms", "winograd_ms", "winograd_speedup",
+                   "direct_max_error", "winograd_max_error"))
+    number_at(benchmark, "wide_channels", file)
+    for key in ("val_images", "tolerance", "eager_val_mean_iou.without_threshold"):
+        number_at(benchmark, f"trained.{key}", file)
+    for path in WINOGRAD_TRAINED_PATHS:
+        for key in ("max_abs_diff_vs_eager", "logits_within_tolerance", "label_agreement_vs_eager",
+                    "images_pooling_as_eager", "max_abs_diff_where_pooling_as_eager", "val_mean_iou.without_threshold"):
+            number_at(benchmark, f"trained.paths.{path}.{key}", file)
+
+
 BENCHMARK_CHECKS = {"inference": (list, check_inference_benchmark),
                     "quantization": (list, check_quantization_benchmark),
                     "training": (dict, check_training_benchmark), "roughness": (dict, check_roughness_benchmark),
-                    "realtime": (dict, check_realtime_benchmark)}
+                    "realtime": (dict, check_realtime_benchmark), "winograd": (dict, check_winograd_benchmark)}
 
 
 def load_benchmarks(root: Path) -> dict[str, dict | list]:

@@ -1,0 +1,232 @@
+"""Where Winograd F(2x2, 3x3) pays, and what it costs in accuracy (issue 7; src/inference/winograd.py).
+
+    python benchmarks/winograd.py [--size 256x512] [--runs 10] [--warmup 2] [--threads N]
+        [--params params.yaml] [--terrain data/terrain] [--models-dir models]
+        [--out reports/benchmarks/winograd.json]
+
+Layers: every distinct 3x3 convolution of the study-width SegNet (App. B.1.2) at --size, as
+(in, out channels, height, width) with its count, timed as a compiled conv + ReLU (inductor, freezing,
+channels_last: the `compiled` path) and as its Winograd version compiled the same way, interleaved
+(src/timing.py). Each also records both outputs' max |error| against a float64 convolution. This is
+where src.inference.winograd.pays_off comes from: the layers that win are the wide ones.
+
+Trained: the pipeline's trained SegNet (models/seg/segnet/model.pt, params.yaml's width) with EVERY
+supported convolution made a Winograd one (a stricter case than the deployed rule), compiled, against
+the eager network over the whole val split: max |Δ| of the logits, the share of pixels given eager's
+class, and the val scores with the evaluate stage's code; the plain compiled network beside it."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import sys
+from collections import Counter
+from collections.abc import Iterator
+from pathlib import Path
+
+import torch
+from torch import nn
+from torch.nn import functional
+
+REPOSITORY = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPOSITORY))
+
+import src.models.segnet as segnet_module  # noqa: E402
+from src.atomic import write_json  # noqa: E402
+from src.data.torch_datasets import TerrainSegmentationDataset  # noqa: E402
+from src.errors import DataError  # noqa: E402
+from src.evaluation.models import load_segmentation, require_file, segmentation_weights  # noqa: E402
+from src.evaluation.segmentation import scores  # noqa: E402
+from src.inference.compiled import CompiledNetwork  # noqa: E402
+from src.inference.winograd import (  # noqa: E402
+    NARROW_CHANNELS,
+    WIDE_CHANNELS,
+    WinogradConv2d,
+    pays_off,
+    supports,
+)
+from src.models import build_model  # noqa: E402
+from src.models.fold import fold_batchnorm  # noqa: E402
+from src.params import load_params, require  # noqa: E402
+from src.sizes import parse_size  # noqa: E402
+from src.timing import (  # noqa: E402
+    default_threads,
+    device_name,
+    max_abs_difference,
+    speedup,
+    summarise_times,
+    time_interleaved,
+    torch_threads,
+)
+from src.train.validation import MODES, segmentation_confusions  # noqa: E402
+
+NETWORK = "segnet"
+NUM_CLASSES = 6
+TOLERANCE = 1e-4            # issue 7: fp32 paths give eager's outputs within this
+
+
+def layer_shapes(model: nn.Module, height: int, width: int) -> Counter:
+    """(in channels, out channels, height, width) of each supported convolution, run on one image."""
+    shapes: Counter = Counter()
+    hooks = [module.register_forward_hook(lambda conv, inputs, _: shapes.update([(
+        conv.in_channels, conv.out_channels, *inputs[0].shape[2:])]))
+        for module in model.modules() if supports(module)]
+    with torch.inference_mode():
+        model(torch.zeros(1, 3, height, width))
+    for hook in hooks:
+        hook.remove()
+    return shapes
+
+
+def measure_layer(shape: tuple[int, int, int, int], count: int, runs: int, warmup: int) -> dict:
+    """One layer shape: compiled direct vs compiled Winograd, times and float32 errors."""
+    channels, out, height, width = shape
+    generator = torch.Generator().manual_seed(0)
+    conv = nn.Conv2d(channels, out, 3, padding=1).eval()
+    image = torch.randn(1, channels, height, width, generator=generator).contiguous(memory_format=torch.channels_last)
+    with torch.no_grad():
+        exact = functional.conv2d(image.double(), conv.weight.double(), conv.bias.double(), padding=1).relu()
+    variants = {"direct": CompiledNetwork(nn.Sequential(conv, nn.ReLU())),
+                "winograd": CompiledNetwork(nn.Sequential(WinogradConv2d(conv), nn.ReLU()))}
+    with torch.inference_mode():
+        errors = {name: max_abs_difference(network(image).double(), exact) for name, network in variants.items()}
+        times = time_interleaved({name: (lambda n=network: n(image)) for name, network in variants.items()},
+                                 runs, warmup)
+    torch._dynamo.reset()
+    return {"in_channels": channels, "out_channels": out, "size": f"{height}x{width}", "layers": count,
+            "replaced": pays_off(conv),
+            **{f"{name}_ms": summarise_times(times[name])["ms_median"] for name in variants},
+            "winograd_speedup": speedup(times["winograd"], times["direct"]),
+            **{f"{name}_max_error": errors[name] for name in variants}}
+
+
+@contextlib.contextmanager
+def recorded_pooling() -> Iterator[list[torch.Tensor]]:
+    """Within the block, every SegNet max-pooling appends its indices to the yielded list. The recorder is
+    excluded from torch.compile (a graph break at each pooling): the arithmetic between poolings is compiled
+    as in the timed path, the pooling itself runs eagerly, so its choice can be compared with eager's."""
+    indices: list[torch.Tensor] = []
+    original = segnet_module.max_pool_with_indices
+
+    @torch.compiler.disable
+    def recording(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        pooled, chosen = original(x)
+        indices.append(chosen)
+        return pooled, chosen
+
+    segnet_module.max_pool_with_indices = recording
+    try:
+        yield indices
+    finally:
+        segnet_module.max_pool_with_indices = original
+
+
+def measure_trained(params: dict, args: argparse.Namespace) -> dict:
+    """The trained SegNet against eager over the val split: folded (the study's deployment step), compiled,
+    and compiled with all its supported convolutions Winograd. Per path also the images on which every
+    max-pooling picked eager's pixels, and the largest difference on those."""
+    weights = segmentation_weights(args.models_dir, NETWORK)
+    require_file(weights, "train_segmentation")
+    eager = load_segmentation(NETWORK, params, weights)
+    val = TerrainSegmentationDataset(args.terrain, "val")
+    threshold = float(require(params, "inference.confidence_threshold"))
+    compared = {"folded": fold_batchnorm(eager), "compiled": CompiledNetwork(eager),
+                "compiled_winograd_everywhere": CompiledNetwork(eager, winograd="everywhere")}
+    largest, largest_where_pooling_agrees = dict.fromkeys(compared, 0.0), dict.fromkeys(compared, 0.0)
+    within, same, pooling_agrees = Counter(), Counter(), Counter()
+    logits = pixels = 0
+    print(f"{NETWORK}: comparing {len(val)} val images", flush=True)
+    with torch.inference_mode(), recorded_pooling() as indices:
+        for index in range(len(val)):
+            image = val[index][0].unsqueeze(0)
+            indices.clear()
+            reference, reference_indices = eager(image), list(indices)
+            logits, pixels = logits + reference.numel(), pixels + reference[:, 0].numel()
+            for name, network in compared.items():
+                indices.clear()
+                output = network(image)
+                difference = (output - reference).abs()
+                largest[name] = max(largest[name], difference.max().item())
+                within[name] += int((difference <= TOLERANCE).sum())
+                same[name] += int((output.argmax(1) == reference.argmax(1)).sum())
+                if all(torch.equal(ours, theirs) for ours, theirs in zip(indices, reference_indices, strict=True)):
+                    pooling_agrees[name] += 1
+                    largest_where_pooling_agrees[name] = max(largest_where_pooling_agrees[name],
+                                                             difference.max().item())
+        val_scores = {}
+        for name, network in {"eager": eager, **compared}.items():
+            matrices, _ = segmentation_confusions(network, val, threshold, batch_size=1)
+            val_scores[name] = {mode: round(scores(matrices[mode])["mean_iou"], 6) for mode in MODES}
+    torch._dynamo.reset()
+    return {"model": NETWORK, "weights": weights.as_posix(), "settings": require(params, f"models.{NETWORK}"),
+            "val_images": len(val), "size": "x".join(map(str, val[0][0].shape[1:])),
+            "winograd_layers": sum(layer_shapes(eager, *val[0][0].shape[1:]).values()), "tolerance": TOLERANCE,
+            "paths": {name: {"max_abs_diff_vs_eager": largest[name],
+                             "logits_within_tolerance": round(within[name] / logits, 8),
+                             "label_agreement_vs_eager": round(same[name] / pixels, 8),
+                             "images_pooling_as_eager": pooling_agrees[name],
+                             "max_abs_diff_where_pooling_as_eager": largest_where_pooling_agrees[name],
+                             "val_mean_iou": val_scores[name]} for name in compared},
+            "eager_val_mean_iou": val_scores["eager"]}
+
+
+def format_tables(result: dict) -> str:
+    lines = [f"{'in':>4} {'out':>4} {'size':<9} {'layers':>6} {'direct ms':>10} {'winograd ms':>12} {'speed-up':>9}"
+             f" {'direct err':>10} {'wino err':>9}  replaced"]
+    for layer in result["layers"]:
+        lines.append(f"{layer['in_channels']:>4} {layer['out_channels']:>4} {layer['size']:<9} {layer['layers']:>6} "
+                     f"{layer['direct_ms']:>10.2f} {layer['winograd_ms']:>12.2f} {layer['winograd_speedup']:>8.2f}x "
+                     f"{layer['direct_max_error']:>10.1e} {layer['winograd_max_error']:>9.1e}  "
+                     f"{'yes' if layer['replaced'] else 'no'}")
+    trained = result["trained"]
+    lines.append(f"trained {trained['model']} ({trained['val_images']} val images, {trained['size']}), eager val mIoU "
+                 f"{trained['eager_val_mean_iou']['without_threshold']:.4f}:")
+    lines.append(f"  {'path':<30} {'val mIoU':>8} {'max |Δ|':>8} {'logits within ' + format(TOLERANCE, 'g'):>20}"
+                 f" {'pixels as eager':>16} {'pooling as eager':>17} {'max |Δ| there':>13}")
+    for name, path in trained["paths"].items():
+        lines.append(f"  {name:<30} {path['val_mean_iou']['without_threshold']:>8.4f} "
+                     f"{path['max_abs_diff_vs_eager']:>8.1e} {path['logits_within_tolerance']:>20.6%} "
+                     f"{path['label_agreement_vs_eager']:>16.6%} "
+                     f"{path['images_pooling_as_eager']:>10} images "
+                     f"{path['max_abs_diff_where_pooling_as_eager']:>13.1e}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--size", default="256x512", help="input size of the layer timings")
+    parser.add_argument("--runs", type=int, default=10)
+    parser.add_argument("--warmup", type=int, default=2)
+    parser.add_argument("--threads", type=int, default=default_threads())
+    parser.add_argument("--params", type=Path, default=Path("params.yaml"))
+    parser.add_argument("--terrain", type=Path, default=Path("data/terrain"))
+    parser.add_argument("--models-dir", type=Path, default=Path("models"))
+    parser.add_argument("--out", type=Path, default=REPOSITORY / "reports" / "benchmarks" / "winograd.json")
+    args = parser.parse_args(argv)
+    if args.runs < 1 or args.warmup < 0:
+        raise SystemExit("--runs must be >= 1, --warmup >= 0")
+    try:
+        height, width = parse_size(args.size)
+        params = load_params(args.params)
+        with torch_threads(args.threads) as threads:
+            shapes = layer_shapes(build_model(NETWORK, NUM_CLASSES).eval(), height, width)
+            layers = []
+            for shape, count in shapes.items():
+                layers.append(measure_layer(shape, count, args.runs, args.warmup))
+                print(f"layer {shape}: {layers[-1]['winograd_speedup']:.2f}x", flush=True)
+            result = {"size": args.size, "wide_channels": WIDE_CHANNELS, "narrow_channels": NARROW_CHANNELS,
+                      "layers": layers,
+                      "trained": measure_trained(params, args),
+                      "device": device_name(torch.device("cpu")), "threads": threads, "torch": torch.__version__}
+    except argparse.ArgumentTypeError as error:
+        raise SystemExit(str(error)) from None
+    except DataError as error:
+        raise SystemExit(f"error: {error}") from None
+    write_json(args.out, result)
+    print(format_tables(result))
+    print(f"wrote {args.out}")
+    return result
+
+
+if __name__ == "__main__":
+    main()
