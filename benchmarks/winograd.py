@@ -68,9 +68,11 @@ TOLERANCE = 1e-4            # issue 7: fp32 paths give eager's outputs within th
 def layer_shapes(model: nn.Module, height: int, width: int) -> Counter:
     """(in channels, out channels, height, width) of each supported convolution, run on one image."""
     shapes: Counter = Counter()
-    hooks = [module.register_forward_hook(lambda conv, inputs, _: shapes.update([(
-        conv.in_channels, conv.out_channels, *inputs[0].shape[2:])]))
-        for module in model.modules() if supports(module)]
+
+    def record(conv: nn.Conv2d, inputs: tuple[torch.Tensor, ...], _output: torch.Tensor) -> None:
+        shapes[(conv.in_channels, conv.out_channels, *inputs[0].shape[2:])] += 1
+
+    hooks = [module.register_forward_hook(record) for module in model.modules() if supports(module)]
     with torch.inference_mode():
         model(torch.zeros(1, 3, height, width))
     for hook in hooks:

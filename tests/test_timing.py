@@ -193,6 +193,14 @@ def test_the_onnxruntime_paths_are_timed_and_compared_and_a_failing_path_is_skip
     assert {"model", "size", "gflops", "threads", "device", "torch"} <= set(skipped)
 
 
+def test_compiled_winograd_is_skipped_for_a_network_without_a_wide_convolution(tmp_path):
+    arguments = ["--models", "enet", "--sizes", "32x64", "--paths", "eager,compiled_winograd", "--runs", "1",
+                 "--warmup", "0", "--threads", "1", "--out", str(tmp_path / "inference.json")]
+    records = _load_inference_script().main(arguments)
+    assert [record.get("path") for record in records] == [None, "eager", "compiled_winograd"]
+    assert records[2]["skipped"].startswith("ValueError: no convolution wide enough for Winograd")
+
+
 def test_a_compile_past_its_deadline_raises():
     script = _load_inference_script()
     import time
