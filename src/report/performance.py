@@ -89,7 +89,8 @@ def inference_table(inputs: ReportInputs) -> Table:
     notes = ["Study-width networks, untrained (time does not depend on the weights), batch 1; the paths are timed "
              "interleaved, the speed-up is the median of same-round eager ÷ path ratios. Paths: folded (BN merged, "
              "App. A), folded_channels_last, compiled (torch.compile, inductor with freezing), compiled_winograd "
-             "(the same with the convolutions of ≥ 256 channels as Winograd F(2x2, 3x3) GEMMs), onnxruntime, and "
+             "(the same with the wide convolutions, ≥ 256 channels on one side and ≥ 128 on the other, as Winograd "
+             "F(2x2, 3x3) GEMMs), onnxruntime, and "
              "onnxruntime_int8 (static quantisation; its accuracy: the quantisation table). Untrained networks with "
              "randomised BN are a hard case for agreement: SegNet's max-unpooling moves a value where a pooling "
              "window nearly ties, so its max |Δ| is large but local; the share of pixels labelled as eager says "
@@ -124,7 +125,7 @@ def inference_targets(inputs: ReportInputs) -> list[list[Cell]]:
         rows.append([label(f"SegNet at {SEGNET_SIZE}, best fp32 path ≥ {SEGNET_FP32_SPEEDUP:g}x eager"),
                      ours(records, file, f"{best}.speedup_vs_eager", 2), label(record["path"]),
                      yes_no(record["speedup_vs_eager"] >= SEGNET_FP32_SPEEDUP)])
-        rows.append(tolerance_target(inputs, record))
+        rows.append(tolerance_target(inputs, records, best))
     int8 = segnet.get(INT8_PATH)
     if int8 is not None and "speedup_vs_eager" in records[int8]:
         loss = next((q for q in inputs.benchmarks.get("quantization", []) if q["model"] == "segnet"), None)
@@ -137,15 +138,16 @@ def inference_targets(inputs: ReportInputs) -> list[list[Cell]]:
     return rows
 
 
-def tolerance_target(inputs: ReportInputs, record: dict) -> list[Cell]:
+def tolerance_target(inputs: ReportInputs, records: list, best: int) -> list[Cell]:
     """SegNet's best fp32 path gives eager's outputs within 1e-4: judged on the trained network over the val
     split (benchmarks/winograd.py) where that path has a stand-in there, else on the untrained benchmark
     network. On the trained network, on the images where every max-pooling picked eager's pixels; the
     others (a near-tie, which any reordering of the arithmetic can flip, folding included) are counted."""
     target = label(f"SegNet, that path's outputs within {FP32_TOLERANCE:g} of eager's")
+    record = records[best]
     winograd, stand_in = inputs.benchmarks.get("winograd"), TRAINED_STAND_IN.get(record["path"])
     if winograd is None or stand_in is None:
-        return [target, label(f"{record['max_abs_diff_vs_eager']:.1e}"),
+        return [target, *path_cells(records, best, (("max_abs_diff_vs_eager", 1),)),
                 label(f"max |Δ|, untrained network ({BENCHMARK_FILES['inference']})"),
                 yes_no(record["max_abs_diff_vs_eager"] <= FP32_TOLERANCE)]
     trained, file = winograd["trained"], BENCHMARK_FILES["winograd"]
