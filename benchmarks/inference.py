@@ -48,7 +48,7 @@ sys.path.insert(0, str(REPOSITORY))
 
 from src.atomic import write_json  # noqa: E402
 from src.inference.compiled import CompiledNetwork  # noqa: E402
-from src.inference.winograd import NARROW_CHANNELS, WIDE_CHANNELS, pays_off, supports  # noqa: E402
+from src.inference.winograd import NARROW_CHANNELS, WIDE_CHANNELS, WinogradConv2d  # noqa: E402
 from src.models import MODEL_NAMES, build_model  # noqa: E402
 from src.models.fold import fold_batchnorm  # noqa: E402
 from src.models.quantize import METHOD as QUANTIZATION_METHOD  # noqa: E402
@@ -161,10 +161,10 @@ def prepare(
         x = example.contiguous(memory_format=memory_format)
         return (lambda: network(x)), extra
     if path in COMPILED_PATHS:
-        if path == "compiled_winograd" and not any(supports(conv) and pays_off(conv) for conv in base.modules()):
+        network = CompiledNetwork(base, winograd="wide" if path == "compiled_winograd" else "none")
+        if path == "compiled_winograd" and not any(isinstance(m, WinogradConv2d) for m in network.modules()):
             raise ValueError("no convolution wide enough for Winograd (src.inference.winograd.pays_off): it would "
                              "be the compiled path")
-        network = CompiledNetwork(base, winograd="wide" if path == "compiled_winograd" else "none")
         started = time.perf_counter()
         with deadline(compile_timeout), torch.inference_mode():
             network(example)  # compiles

@@ -148,13 +148,13 @@ def measure_trained(params: dict, args: argparse.Namespace) -> dict:
                 indices.clear()
                 output = network(image)
                 difference = (output - reference).abs()
-                largest[name] = max(largest[name], difference.max().item())
+                image_largest = difference.max().item()
+                largest[name] = max(largest[name], image_largest)
                 within[name] += int((difference <= TOLERANCE).sum())
                 same[name] += int((output.argmax(1) == reference.argmax(1)).sum())
                 if all(torch.equal(ours, theirs) for ours, theirs in zip(indices, reference_indices, strict=True)):
                     pooling_agrees[name] += 1
-                    largest_where_pooling_agrees[name] = max(largest_where_pooling_agrees[name],
-                                                             difference.max().item())
+                    largest_where_pooling_agrees[name] = max(largest_where_pooling_agrees[name], image_largest)
         val_scores = {}
         for name, network in {"eager": eager, **compared}.items():
             matrices, _ = segmentation_confusions(network, val, threshold, batch_size=1)
@@ -162,7 +162,7 @@ def measure_trained(params: dict, args: argparse.Namespace) -> dict:
     torch._dynamo.reset()
     return {"model": NETWORK, "weights": weights.as_posix(), "settings": require(params, f"models.{NETWORK}"),
             "val_images": len(val), "size": "x".join(map(str, val[0][0].shape[1:])),
-            "winograd_layers": sum(layer_shapes(eager, *val[0][0].shape[1:]).values()), "tolerance": TOLERANCE,
+            "winograd_layers": sum(map(supports, eager.modules())), "tolerance": TOLERANCE,
             "paths": {name: {"max_abs_diff_vs_eager": largest[name],
                              "logits_within_tolerance": round(within[name] / logits, 8),
                              "label_agreement_vs_eager": round(same[name] / pixels, 8),
