@@ -1,10 +1,19 @@
-# The pipeline (shared/DESIGN.md). Each stage: its script, the code it runs, the exact params it
-# reads from params.yaml (composed from conf/), and its outputs. `dvc repro` rebuilds what changed.
+# The pipeline (docs/architecture.md). Each stage: its script, the code it runs, the exact params it
+# reads from params.yaml (composed from conf/, typed by src/config), and its outputs, at the paths of
+# src/paths.py (tests/pipeline/test_dvc_yaml.py checks both lists). `dvc repro` rebuilds what changed.
+# Every stage also runs src/config (the settings' schema), src/stage.py, src/errors.py, src/atomic.py,
+# src/paths.py and src/terrain_classes.py; those whose outputs the report reads, src/outputs.py (their shape).
 stages:
   synthesize:
     cmd: python -m stages.synthesize
     deps:
       - stages/synthesize.py
+      - src/config
+      - src/stage.py
+      - src/errors.py
+      - src/atomic.py
+      - src/paths.py
+      - src/terrain_classes.py
       - src/data/synthetic
       - src/data/textures.py
       - src/data/images.py
@@ -12,10 +21,6 @@ stages:
       - src/data/class_lists.py
       - src/data/geomat.py
       - src/data/inventory.py
-      - src/stage.py
-      - src/params.py
-      - src/errors.py
-      - src/atomic.py
     params:
       - seed
       - synthesize
@@ -26,6 +31,13 @@ stages:
     cmd: python -m stages.build_terrain
     deps:
       - stages/build_terrain.py
+      - src/config
+      - src/stage.py
+      - src/errors.py
+      - src/atomic.py
+      - src/paths.py
+      - src/terrain_classes.py
+      - src/outputs.py
       - src/data/terrain_dataset.py
       - src/data/ade20k.py
       - src/data/opensurfaces.py
@@ -34,11 +46,6 @@ stages:
       - src/data/images.py
       - src/data/inventory.py
       - src/data/class_lists.py
-      - src/stage.py
-      - src/params.py
-      - src/errors.py
-      - src/atomic.py
-      - ${terrain.mapping}
       - ${data.ade20k_root}
       - ${data.opensurfaces_root}
     params:
@@ -54,14 +61,16 @@ stages:
     cmd: python -m stages.build_roughness
     deps:
       - stages/build_roughness.py
+      - src/config
+      - src/stage.py
+      - src/errors.py
+      - src/atomic.py
+      - src/paths.py
+      - src/terrain_classes.py
       - src/data/roughness_dataset.py
       - src/data/roughness.py
       - src/data/geomat.py
       - src/data/inventory.py
-      - src/stage.py
-      - src/params.py
-      - src/errors.py
-      - src/atomic.py
       - ${data.geomat_root}
     params:
       - roughness
@@ -77,13 +86,23 @@ stages:
       cmd: python -m stages.train_segmentation --network ${item}
       deps:
         - stages/train_segmentation.py
+        - src/config
+        - src/stage.py
+        - src/errors.py
+        - src/atomic.py
+        - src/paths.py
+        - src/terrain_classes.py
+        - src/outputs.py
         - src/train
         - src/models
-        - src/metrics.py
+        - src/evaluation/metrics.py
+        - src/evaluation/predictions.py
+        - src/evaluation/baseline.py
         - src/data/torch_datasets.py
         - src/data/augmentation.py
-        - src/stage.py
-        - src/atomic.py
+        - src/data/labels.py
+        - src/data/class_lists.py
+        - src/data/images.py
         - data/terrain
       params:
         - seed
@@ -105,13 +124,23 @@ stages:
     cmd: python -m stages.train_roughness --optimizer ${item.optimizer} --loss ${item.loss}
     deps:
       - stages/train_roughness.py
+      - src/config
+      - src/stage.py
+      - src/errors.py
+      - src/atomic.py
+      - src/paths.py
+      - src/terrain_classes.py
+      - src/outputs.py
       - src/train
       - src/models
-      - src/metrics.py
+      - src/evaluation/metrics.py
+      - src/evaluation/predictions.py
+      - src/evaluation/baseline.py
       - src/data/torch_datasets.py
       - src/data/augmentation.py
-      - src/stage.py
-      - src/atomic.py
+      - src/data/labels.py
+      - src/data/class_lists.py
+      - src/data/images.py
       - data/roughness
       - models/seg/${model}/model.pt
     params:
@@ -134,11 +163,14 @@ stages:
     cmd: python -m stages.export_model
     deps:
       - stages/export_model.py
-      - src/models
-      - src/data/labels.py
-      - src/errors.py
+      - src/config
       - src/stage.py
+      - src/errors.py
       - src/atomic.py
+      - src/paths.py
+      - src/terrain_classes.py
+      - src/models
+      - src/sizes.py
       - models/rough/${optimizer}-${loss}/model.pt
     params:
       - seed
@@ -161,18 +193,20 @@ stages:
     cmd: python -m stages.evaluate
     deps:
       - stages/evaluate.py
+      - src/config
+      - src/stage.py
+      - src/errors.py
+      - src/atomic.py
+      - src/paths.py
+      - src/terrain_classes.py
+      - src/outputs.py
       - src/evaluation
-      - src/metrics.py
-      - src/train
       - src/models
       - src/data/torch_datasets.py
       - src/data/augmentation.py
       - src/data/labels.py
+      - src/data/class_lists.py
       - src/data/images.py
-      - src/stage.py
-      - src/params.py
-      - src/errors.py
-      - src/atomic.py
       - data/terrain
       - data/roughness
       - models/seg/segnet/model.pt
@@ -207,12 +241,15 @@ stages:
     cmd: python -m stages.benchmark
     deps:
       - stages/benchmark.py
-      - src/timing.py
-      - src/models
+      - src/config
       - src/stage.py
-      - src/params.py
       - src/errors.py
       - src/atomic.py
+      - src/paths.py
+      - src/terrain_classes.py
+      - src/outputs.py
+      - src/inference/timing.py
+      - src/models
     params:
       - seed
       - benchmark
@@ -226,14 +263,16 @@ stages:
     cmd: python -m stages.traverse
     deps:
       - stages/traverse.py
+      - src/config
+      - src/stage.py
+      - src/errors.py
+      - src/atomic.py
+      - src/paths.py
+      - src/terrain_classes.py
+      - src/outputs.py
       - src/robot
       - src/models
       - src/data/textures.py
-      - src/data/labels.py
-      - src/stage.py
-      - src/params.py
-      - src/errors.py
-      - src/atomic.py
       - models/deployed/model.pt
     params:
       - robot
@@ -252,11 +291,15 @@ stages:
     cmd: python -m stages.report
     deps:
       - stages/report.py
-      - src/report
+      - src/config
       - src/stage.py
-      - src/params.py
       - src/errors.py
       - src/atomic.py
+      - src/paths.py
+      - src/terrain_classes.py
+      - src/outputs.py
+      - src/report
+      - src/colours.py
       - data/terrain/stats.json
       - metrics/segmentation.json
       - metrics/roughness.json

@@ -9,16 +9,6 @@ models:
   enet: {}
   fcn8s:
     width: 0.25
-sweep:
-  name: null
-  terrain_dir: data/terrain
-  roughness_dir: data/roughness
-  reports_dir: reports/sweeps
-  stages:
-  - segmentation
-  - roughness
-  segmentation_weights: null
-  threads: null
 roughness_branch:
   main_kernel: 5
   skip: true
@@ -90,13 +80,39 @@ synthesize:
     - 3.7
     albedo_contrast: 0.4
 terrain:
-  mapping: conf/mapping/terrain.yaml
   path_class: unlabelled
   min_terrain_fraction: 0.1
   height: 96
   width: 192
   train_fraction: 0.65
   on_bad_file: skip
+  mapping:
+    labels:
+    - sand
+    - wood
+    - stone
+    - metal
+    - road_sidewalk
+    - grass
+    - unlabelled
+    ade20k:
+      sand: sand
+      rock, stone: stone
+      road, route: road_sidewalk
+      sidewalk, pavement: road_sidewalk
+      grass: grass
+    ade20k_full:
+      sand: sand
+      rock, stone: stone
+      road, route: road_sidewalk
+      sidewalk, pavement: road_sidewalk
+      grass: grass
+    opensurfaces:
+      Metal: metal
+      Stone: stone
+      Wood: wood
+      Wood - natural color: wood
+      Wood - painted: wood
 roughness:
   scales:
   - 400

@@ -1,6 +1,6 @@
 """Inference time of the study's networks (Table B.1, Table A.1, Sec. V.B), measured side by side.
 
-    python benchmarks/inference.py [--models segnet,enet,fcn8s,segnet_roughness,enet_roughness]
+    python -m benchmarks.inference [--models segnet,enet,fcn8s,segnet_roughness,enet_roughness]
         [--sizes 256x512,192x384]
         [--paths eager,folded,folded_channels_last,compiled,compiled_winograd,onnxruntime,
                  onnxruntime_int8]
@@ -16,26 +16,24 @@ path, plus a "reference" record with this run's fp32 GEMM and 3x3-conv throughpu
 put in context. Every path but eager records "max_abs_diff_vs_eager" (its output against the eager
 network's on the same input) and "label_agreement_vs_eager" (the share of pixels whose class is eager's).
 
-Paths (issue 7): eager, folded, folded_channels_last (src/timing.py); compiled: torch.compile (inductor,
+Paths: eager, folded, folded_channels_last (src/inference/timing.py); compiled: torch.compile (inductor,
 with freezing: weights as constants, prepacked for oneDNN) of the folded network in channels_last
 (compile time recorded as "compile_s"); compiled_winograd: the same with the wide convolutions (>= 256
 channels on one side, >= 128 on the other) computed as Winograd F(2x2, 3x3) GEMMs
 (src/inference/winograd.py; where that pays and what it costs in accuracy on the trained network:
-benchmarks/winograd.py); onnxruntime: the folded network exported with src.models.export.export_onnx,
-run by onnxruntime's CPUExecutionProvider with all graph optimisations
+`python -m benchmarks.winograd`); onnxruntime: the folded network exported with
+src.models.export.export_onnx, run by onnxruntime's CPUExecutionProvider with all graph optimisations
 and intra-op threads = the torch thread count; onnxruntime_int8: that graph statically quantised
 (src/models/quantize.py, calibrated on seeded random inputs; its accuracy on the trained networks:
-benchmarks/quantization.py). A path that fails (or whose compilation runs
+`python -m benchmarks.quantization`). A path that fails (or whose compilation runs
 past --compile-timeout) becomes a record with "skipped": "<reason>" and no times.
-The measuring code is src/timing.py, shared with the `benchmark` stage (metrics/timing.json)."""
+The measuring code is src/inference/timing.py, shared with the `benchmark` stage (metrics/timing.json)."""
 
 from __future__ import annotations
 
 import argparse
 import contextlib
-import os
 import signal
-import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterator
@@ -43,24 +41,13 @@ from pathlib import Path
 
 import torch
 
-REPOSITORY = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPOSITORY))
-
-from src.atomic import write_json  # noqa: E402
-from src.inference.compiled import CompiledNetwork  # noqa: E402
-from src.inference.winograd import NARROW_CHANNELS, WIDE_CHANNELS, WinogradConv2d  # noqa: E402
-from src.models import MODEL_NAMES, build_model  # noqa: E402
-from src.models.fold import fold_batchnorm  # noqa: E402
-from src.models.quantize import METHOD as QUANTIZATION_METHOD  # noqa: E402
-from src.models.quantize import quantize_int8  # noqa: E402
-from src.sizes import parse_size  # noqa: E402
-from src.timing import (  # noqa: E402
-    PATHS as TORCH_PATHS,
-)
-from src.timing import (  # noqa: E402
+from benchmarks.common import add_out_option, add_threads_option, argument_parser, machine, parse_sizes
+from src.config.evaluation import TIMED_PATHS
+from src.config.models import MODEL_NAMES
+from src.inference.compiled import CompiledNetwork
+from src.inference.timing import (
     count_gflops,
     count_parameters,
-    device_name,
     label_agreement,
     max_abs_difference,
     onnxruntime_session,
@@ -73,14 +60,20 @@ from src.timing import (  # noqa: E402
     time_interleaved,
     torch_threads,
 )
+from src.inference.winograd import NARROW_CHANNELS, WIDE_CHANNELS, WinogradConv2d
+from src.models import build_model
+from src.models.fold import fold_batchnorm
+from src.models.quantize import METHOD as QUANTIZATION_METHOD
+from src.models.quantize import quantize_int8
+from src.outputs import BENCHMARK_SCHEMAS, write_output
+from src.terrain_classes import NUM_TERRAIN_CLASSES
 
-NUM_CLASSES = 6
 COMPILED_PATHS = ("compiled", "compiled_winograd")
-PATHS = (*TORCH_PATHS, *COMPILED_PATHS, "onnxruntime", "onnxruntime_int8")
+PATHS = (*TIMED_PATHS, *COMPILED_PATHS, "onnxruntime", "onnxruntime_int8")
 ONNX_PATHS = ("onnxruntime", "onnxruntime_int8")
 CALIBRATION_INPUTS = 4
 INT8_ACCURACY = ("untrained weights here (calibrated on random inputs): the val mIoU loss of int8 on the trained "
-                 "networks is measured by benchmarks/quantization.py (reports/benchmarks/quantization.json)")
+                 "networks is measured by `python -m benchmarks.quantization` (reports/benchmarks/quantization.json)")
 
 
 class CompileTimeout(Exception):
@@ -88,13 +81,13 @@ class CompileTimeout(Exception):
 
 
 def main(argv: list[str] | None = None) -> list[dict]:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argument_parser("inference", __doc__)
     parser.add_argument("--models", default=",".join(MODEL_NAMES))
     parser.add_argument("--sizes", default="256x512,192x384")
-    parser.add_argument("--paths", default=",".join(TORCH_PATHS))
+    parser.add_argument("--paths", default=",".join(TIMED_PATHS))
     parser.add_argument("--runs", type=int, default=10)
     parser.add_argument("--warmup", type=int, default=3)
-    parser.add_argument("--threads", type=int, default=os.cpu_count())
+    add_threads_option(parser)
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     parser.add_argument(
         "--compile-timeout",
@@ -102,23 +95,19 @@ def main(argv: list[str] | None = None) -> list[dict]:
         default=300.0,
         help="seconds torch.compile's first call may take before a compiled path is skipped",
     )
-    parser.add_argument("--out", type=Path, default=REPOSITORY / "reports" / "benchmarks" / "inference.json")
+    add_out_option(parser, "inference")
     args = parser.parse_args(argv)
     unknown = [path for path in args.paths.split(",") if path not in PATHS]
     if unknown:
         raise SystemExit(f"unknown path '{unknown[0]}': choose {', '.join(PATHS)}")
-    try:
-        for size in args.sizes.split(","):
-            parse_size(size)
-    except argparse.ArgumentTypeError as error:
-        raise SystemExit(str(error)) from None
+    parse_sizes(args.sizes)
     try:
         device = select_device(args.device)
     except ValueError as error:
         raise SystemExit(str(error)) from None
     with torch_threads(args.threads) as threads:
-        records = measure(args, device, {"threads": threads, "device": device_name(device), "torch": torch.__version__})
-    write_json(args.out, records)
+        records = measure(args, device, machine(threads, device))
+    write_output(args.out, BENCHMARK_SCHEMAS["inference"], records)
     common = records[0]
     print(f"wrote {args.out} ({common['device']}, {common['threads']} threads, torch {common['torch']})")
     return records
@@ -156,7 +145,7 @@ def prepare(
     """A no-argument forward for `path` (returning the output as a tensor or tuple of tensors) and the
     path's extra fields; raises on failure (the caller turns that into a "skipped" record)."""
     extra: dict = {}
-    if path in TORCH_PATHS:
+    if path in TIMED_PATHS:
         network, memory_format = prepare_path(base, path)
         x = example.contiguous(memory_format=memory_format)
         return (lambda: network(x)), extra
@@ -210,7 +199,7 @@ def prepare(
 def measure_case(base: torch.nn.Module, example: torch.Tensor, args: argparse.Namespace, device: torch.device,
                  threads: int) -> list[dict]:
     """One record body per path for one network and input: the paths that could be prepared are timed
-    interleaved (src.timing.time_interleaved), with max_abs_diff_vs_eager and speedup_vs_eager; a path
+    interleaved (src.inference.timing.time_interleaved), with max_abs_diff_vs_eager and speedup_vs_eager; a path
     that fails to prepare or run is {"path", "skipped": reason}."""
     forwards, extras, skipped = {}, {}, {}
     outputs: dict[str, object] = {}
@@ -257,9 +246,9 @@ def measure(args: argparse.Namespace, device: torch.device, common: dict) -> lis
         f" {'max|diff|':>9} {'speedup':>7}"
     )
     for name in args.models.split(","):
-        base = randomise_batchnorm(build_model(name, NUM_CLASSES).eval(), seed=0).to(device)
-        for size in args.sizes.split(","):
-            example = torch.randn(1, 3, *parse_size(size), generator=torch.Generator().manual_seed(1)).to(device)
+        base = randomise_batchnorm(build_model(name, NUM_TERRAIN_CLASSES).eval(), seed=0).to(device)
+        for size, shape in zip(args.sizes.split(","), parse_sizes(args.sizes), strict=True):
+            example = torch.randn(1, 3, *shape, generator=torch.Generator().manual_seed(1)).to(device)
             flops = count_gflops(base, example)
             for result in measure_case(base, example, args, device, common["threads"]):
                 records.append({"model": name, "size": size, **result, "gflops": round(flops, 2),

@@ -1,11 +1,11 @@
-"""Where a forward pass spends its time (issue 7): torch.profiler's operator table for each network,
-path and input, so a speed-up can be aimed at what costs.
+"""Where a forward pass spends its time: torch.profiler's operator table for each network, path and
+input, so a speed-up can be aimed at what costs.
 
-    python benchmarks/operators.py [--models segnet,enet_roughness] [--sizes 256x512,192x384]
+    python -m benchmarks.operators [--models segnet,enet_roughness] [--sizes 256x512,192x384]
         [--paths eager,folded_channels_last] [--runs 3] [--top 8] [--threads N]
         [--out reports/benchmarks/operators.json]
 
-Study-width networks, untrained (BN statistics randomised, as in benchmarks/inference.py), batch 1,
+Study-width networks, untrained (BN statistics randomised, as in `python -m benchmarks.inference`), batch 1,
 eval mode, torch.inference_mode; one warm-up pass, then --runs profiled passes. Per case: the total
 self CPU time per pass, each of the --top operators by self time (ms per pass, share, calls per
 pass) and, for the convolutions, the GFLOP/s they ran at (the network's GFLOPs over their time:
@@ -13,33 +13,25 @@ the convolutions are all the counted FLOPs), beside this machine's 3x3-convoluti
 
 from __future__ import annotations
 
-import argparse
-import os
-import sys
-from pathlib import Path
-
 import torch
 from torch.profiler import ProfilerActivity, profile
 
-REPOSITORY = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPOSITORY))
-
-from src.atomic import write_json  # noqa: E402
-from src.models import MODEL_NAMES, build_model  # noqa: E402
-from src.sizes import parse_size  # noqa: E402
-from src.timing import (  # noqa: E402
-    PATHS,
+from benchmarks.common import add_out_option, add_threads_option, argument_parser, machine, parse_sizes
+from src.atomic import write_json
+from src.config.evaluation import TIMED_PATHS
+from src.config.models import MODEL_NAMES
+from src.inference.timing import (
     count_gflops,
-    device_name,
     prepare_path,
     randomise_batchnorm,
     reference_throughput,
     torch_threads,
 )
+from src.models import build_model
+from src.terrain_classes import NUM_TERRAIN_CLASSES
 
 CONVOLUTIONS = ("aten::mkldnn_convolution", "aten::convolution_overrideable", "aten::slow_conv_transpose2d",
                 "aten::_slow_conv2d_forward", "aten::thnn_conv2d")
-NUM_CLASSES = 6
 
 
 def profile_case(network: torch.nn.Module, x: torch.Tensor, runs: int, top: int) -> dict:
@@ -60,30 +52,27 @@ def profile_case(network: torch.nn.Module, x: torch.Tensor, runs: int, top: int)
 
 
 def main(argv: list[str] | None = None) -> list[dict]:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argument_parser("operators", __doc__)
     parser.add_argument("--models", default="segnet,enet_roughness")
     parser.add_argument("--sizes", default="256x512,192x384")
     parser.add_argument("--paths", default="eager,folded_channels_last")
     parser.add_argument("--runs", type=int, default=3)
     parser.add_argument("--top", type=int, default=8)
-    parser.add_argument("--threads", type=int, default=os.cpu_count())
-    parser.add_argument("--out", type=Path, default=REPOSITORY / "reports" / "benchmarks" / "operators.json")
+    add_threads_option(parser)
+    add_out_option(parser, "operators")
     args = parser.parse_args(argv)
-    for key, known in (("models", MODEL_NAMES), ("paths", PATHS)):
+    for key, known in (("models", MODEL_NAMES), ("paths", TIMED_PATHS)):
         unknown = [name for name in getattr(args, key).split(",") if name not in known]
         if unknown:
             raise SystemExit(f"unknown {key[:-1]} '{unknown[0]}': choose {', '.join(known)}")
     if args.runs < 1 or args.top < 1:
         raise SystemExit("--runs and --top must be >= 1")
-    try:
-        sizes = [parse_size(size) for size in args.sizes.split(",")]
-    except argparse.ArgumentTypeError as error:
-        raise SystemExit(str(error)) from None
+    sizes = parse_sizes(args.sizes)
     records = []
     with torch_threads(args.threads) as threads:
         reference = reference_throughput(5, torch.device("cpu"))["conv3x3_gflops_per_s"]
         for name in args.models.split(","):
-            base = randomise_batchnorm(build_model(name, NUM_CLASSES).eval(), seed=0)
+            base = randomise_batchnorm(build_model(name, NUM_TERRAIN_CLASSES).eval(), seed=0)
             for height, width in sizes:
                 example = torch.randn(1, 3, height, width, generator=torch.Generator().manual_seed(1))
                 gflops = count_gflops(base, example)
@@ -93,8 +82,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
                     case["convolution_gflops_per_s"] = round(gflops / case["convolution_ms"] * 1e3, 1)
                     records.append({"model": name, "size": f"{height}x{width}", "path": path,
                                     "gflops": round(gflops, 2), **case, "conv3x3_reference_gflops_per_s": reference,
-                                    "threads": threads, "device": device_name(torch.device("cpu")),
-                                    "torch": torch.__version__})
+                                    **machine(threads)})
                     print_case(records[-1])
     write_json(args.out, records)
     print(f"wrote {args.out}")

@@ -1,7 +1,7 @@
-"""What int8 costs in accuracy and gains in time on the trained segmentation networks (issue 7's rule:
-keep an int8 path only where it loses <= 1 point of val mean IoU; Fig. 2 / Table B.3's metric).
+"""What int8 costs in accuracy and gains in time on the trained segmentation networks (the rule: an
+int8 path is kept only where val mean IoU drops by <= 1 point; Fig. 2 / Table B.3's metric).
 
-    python benchmarks/quantization.py [--models segnet,enet] [--calibration 16] [--runs 10] [--warmup 2]
+    python -m benchmarks.quantization [--models segnet,enet] [--calibration 16] [--runs 10] [--warmup 2]
         [--threads N] [--params params.yaml] [--terrain data/terrain] [--models-dir models]
         [--out reports/benchmarks/quantization.json]
 
@@ -10,14 +10,13 @@ stage's loader): BN folded, exported to ONNX, quantised to int8 by src/models/qu
 activation ranges calibrated on the first --calibration images of the TRAIN split (never val). The
 whole val split is then scored three ways with the evaluate stage's code (one confusion matrix, with
 and without the confidence threshold): eager PyTorch (the evaluate stage's numbers), ONNX Runtime
-fp32 and ONNX Runtime int8. Last, the three are timed interleaved (src/timing.py) on the first val
-image. Accuracy depends on the weights, so this is measured at the width the pipeline trained
-(models.<network>.width); benchmarks/inference.py times the study-width networks."""
+fp32 and ONNX Runtime int8. Last, the three are timed interleaved (src/inference/timing.py) on the
+first val image. Accuracy depends on the weights, so this is measured at the width the pipeline trained
+(models.<network>.width); `python -m benchmarks.inference` times the study-width networks."""
 
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
 from pathlib import Path
 
@@ -25,35 +24,27 @@ import numpy as np
 import torch
 from torch import nn
 
-REPOSITORY = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPOSITORY))
-
-from src.atomic import write_json  # noqa: E402
-from src.data.torch_datasets import TerrainSegmentationDataset  # noqa: E402
-from src.errors import DataError  # noqa: E402
-from src.evaluation.models import (  # noqa: E402
-    SEGMENTATION_NETWORKS,
-    load_segmentation,
-    require_file,
-    segmentation_weights,  # noqa: E402
-)
-from src.evaluation.segmentation import scores  # noqa: E402
-from src.models.export import INPUT_NAME, export_onnx  # noqa: E402
-from src.models.fold import fold_batchnorm  # noqa: E402
-from src.models.quantize import METHOD, quantize_int8  # noqa: E402
-from src.params import load_params, require  # noqa: E402
-from src.timing import (  # noqa: E402
-    default_threads,
-    device_name,
+from benchmarks.common import add_out_option, add_threads_option, argument_parser, machine, one_line
+from src import paths
+from src.config import PARAMS_FILE, Params, load_params
+from src.config.models import TRAINED_NETWORKS
+from src.data.torch_datasets import TerrainSegmentationDataset
+from src.evaluation.predictions import MODES, segmentation_confusions
+from src.evaluation.segmentation import scores
+from src.inference.timing import (
     onnxruntime_session,
     speedup,
     summarise_times,
     time_interleaved,
     torch_threads,
 )
-from src.train.validation import MODES, segmentation_confusions  # noqa: E402
+from src.models.export import INPUT_NAME, export_onnx
+from src.models.fold import fold_batchnorm
+from src.models.quantize import METHOD, quantize_int8
+from src.models.trained import load_segmentation, require_file, segmentation_weights
+from src.outputs import BENCHMARK_SCHEMAS, write_output
 
-MAX_LOSS_POINTS = 1.0           # issue 7: an int8 path is kept only where val mIoU drops by <= 1 point
+MAX_LOSS_POINTS = 1.0           # an int8 path is kept only where val mIoU drops by <= 1 point
 VARIANTS = ("eager", "onnxruntime", "onnxruntime_int8")
 
 
@@ -81,13 +72,13 @@ def score(network: nn.Module, val: TerrainSegmentationDataset, threshold: float)
                    for key in ("mean_iou", "class_average_accuracy", "pixel_accuracy")} for mode in MODES}
 
 
-def measure(name: str, params: dict, args: argparse.Namespace, threads: int) -> dict:
+def measure(name: str, params: Params, args: argparse.Namespace, threads: int) -> dict:
     """One record: the three variants' val scores and times, and the int8 verdict."""
     weights = segmentation_weights(args.models_dir, name)
     require_file(weights, "train_segmentation")
-    eager = load_segmentation(name, params, weights)
+    eager = load_segmentation(name, params.models, weights)
     train, val = (TerrainSegmentationDataset(args.terrain, split) for split in ("train", "val"))
-    threshold = float(require(params, "inference.confidence_threshold"))
+    threshold = float(params.inference.confidence_threshold)
     example = val[0][0].unsqueeze(0)
     height, width = example.shape[2:]
     with tempfile.TemporaryDirectory(prefix="tsre-quantization-") as workdir:
@@ -102,7 +93,7 @@ def measure(name: str, params: dict, args: argparse.Namespace, threads: int) -> 
                                      args.runs, args.warmup)
     loss = 100 * (scored["onnxruntime"]["without_threshold"]["mean_iou"]
                   - scored["onnxruntime_int8"]["without_threshold"]["mean_iou"])
-    return {"model": name, "weights": weights.as_posix(), "settings": require(params, f"models.{name}"),
+    return {"model": name, "weights": weights.as_posix(), "settings": params.models.of(name),
             "size": f"{height}x{width}", "val_images": len(val),
             "calibration_images": min(args.calibration, len(train)),
             "quantization": METHOD, "threshold": threshold, "scores": scored,
@@ -130,32 +121,29 @@ def format_table(records: list[dict]) -> str:
 
 
 def main(argv: list[str] | None = None) -> list[dict]:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--models", default=",".join(SEGMENTATION_NETWORKS))
+    parser = argument_parser("quantization", __doc__)
+    parser.add_argument("--models", default=",".join(TRAINED_NETWORKS))
     parser.add_argument("--calibration", type=int, default=16, help="train images that calibrate the int8 ranges")
     parser.add_argument("--runs", type=int, default=10)
     parser.add_argument("--warmup", type=int, default=2)
-    parser.add_argument("--threads", type=int, default=default_threads())
-    parser.add_argument("--params", type=Path, default=Path("params.yaml"))
-    parser.add_argument("--terrain", type=Path, default=Path("data/terrain"))
-    parser.add_argument("--models-dir", type=Path, default=Path("models"))
-    parser.add_argument("--out", type=Path, default=REPOSITORY / "reports" / "benchmarks" / "quantization.json")
+    add_threads_option(parser)
+    parser.add_argument("--params", type=Path, default=PARAMS_FILE)
+    parser.add_argument("--terrain", type=Path, default=paths.TERRAIN)
+    parser.add_argument("--models-dir", type=Path, default=paths.MODELS)
+    add_out_option(parser, "quantization")
     args = parser.parse_args(argv)
-    unknown = [name for name in args.models.split(",") if name not in SEGMENTATION_NETWORKS]
+    unknown = [name for name in args.models.split(",") if name not in TRAINED_NETWORKS]
     if unknown:
-        raise SystemExit(f"unknown model '{unknown[0]}': choose {', '.join(SEGMENTATION_NETWORKS)}")
+        raise SystemExit(f"unknown model '{unknown[0]}': choose {', '.join(TRAINED_NETWORKS)}")
     if args.calibration < 1 or args.runs < 1 or args.warmup < 0:
         raise SystemExit("--calibration and --runs must be >= 1, --warmup >= 0")
-    try:
+    with one_line("quantization"):
         params = load_params(args.params)
         with torch_threads(args.threads) as threads:
             records = [measure(name, params, args, threads) for name in args.models.split(",")]
-    except DataError as error:
-        raise SystemExit(f"error: {error}") from None
-    common = {"device": device_name(torch.device("cpu")), "threads": threads, "torch": torch.__version__,
-              "onnxruntime": __import__("onnxruntime").__version__}
-    records = [{**record, **common} for record in records]
-    write_json(args.out, records)
+        common = {**machine(threads), "onnxruntime": __import__("onnxruntime").__version__}
+        records = [{**record, **common} for record in records]
+        write_output(args.out, BENCHMARK_SCHEMAS["quantization"], records)
     print(format_table(records))
     print(f"wrote {args.out}")
     return records

@@ -1,7 +1,7 @@
 """Real time (thesis Sec. V-B): frames per second of the robot's whole path, frame read -> networks ->
 CoM policy, against the 30 fps of its Kinect v1 camera.
 
-    python benchmarks/realtime.py [--networks segnet_roughness,enet_roughness] [--paths eager,folded,compiled,onnx]
+    python -m benchmarks.realtime [--networks segnet_roughness,enet_roughness] [--paths eager,folded,compiled,onnx]
         [--size 192x384] [--frame 256x512] [--runs 30] [--warmup 5] [--threads N]
         [--out reports/benchmarks/realtime.json]
 
@@ -10,10 +10,10 @@ does not depend on the weights) and path (eager PyTorch; BN folded into the conv
 the folded network compiled by torch.compile, src.inference.compiled, compiling in the warm-up frames;
 the folded network exported to ONNX as stage export_model does and run by onnxruntime), frames come
 from a synthetic MJPG video written to a temporary file, so reading and decoding are in the path.
-Each frame goes through src.inference.pipeline, the code `python -m src.infer` runs: ROI crop (the
+Each frame goes through src.inference.pipeline, the code `python -m src.inference` runs: ROI crop (the
 bottom 192x384 of a 256x512 frame), resize to --size (a no-op at the defaults), network + confidence
-rule, observe + CoMPolicy.step. Warm-up frames, then --runs timed frames (src.timing.time_runs): the
-median, min and max ms and the fps of the median, per stage and in total. Torch, onnxruntime
+rule, observe + CoMPolicy.step. Warm-up frames, then --runs timed frames (src.inference.timing.time_runs):
+the median, min and max ms and the fps of the median, per stage and in total. Torch, onnxruntime
 (intra-op) and OpenCV threads are pinned to --threads and recorded, with the machine and its load
 average (other processes on the same cores slow every path down). Writes --out atomically."""
 
@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import sys
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -31,26 +30,24 @@ import cv2
 import numpy as np
 import torch
 
-REPOSITORY = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPOSITORY))
+from benchmarks.common import add_out_option, add_threads_option, argument_parser, one_line
+from src.config import load_params
+from src.config.models import WITH_ROUGHNESS
+from src.config.robot import PolicySettings
+from src.inference.backends import CompiledBackend, OnnxBackend, PyTorchBackend
+from src.inference.pipeline import Pipeline
+from src.inference.sources import open_video
+from src.inference.timing import device_name, randomise_batchnorm, summarise_times, time_runs
+from src.models import build_model
+from src.models.export import export_onnx
+from src.models.fold import fold_batchnorm
+from src.outputs import BENCHMARK_SCHEMAS, write_output
+from src.sizes import parse_size
+from src.terrain_classes import NUM_TERRAIN_CLASSES
 
-from src.atomic import write_json  # noqa: E402
-from src.inference.backends import CompiledBackend, OnnxBackend, PyTorchBackend  # noqa: E402
-from src.inference.pipeline import Pipeline  # noqa: E402
-from src.inference.sources import open_video  # noqa: E402
-from src.models import build_model  # noqa: E402
-from src.models.export import export_onnx  # noqa: E402
-from src.models.fold import fold_batchnorm  # noqa: E402
-from src.params import PARAMS_FILE, load_params  # noqa: E402
-from src.robot.policy import PolicySettings  # noqa: E402
-from src.sizes import parse_size  # noqa: E402
-from src.timing import default_threads, device_name, randomise_batchnorm, summarise_times, time_runs  # noqa: E402
-
-NETWORKS = ("segnet_roughness", "enet_roughness")
 PATHS = ("eager", "folded", "compiled", "onnx")
 STAGES = ("read", "network", "policy")
 CAMERA_FPS = 30.0            # Kinect v1 on CENTAURO (Sec. V-B)
-NUM_CLASSES = 6
 THRESHOLD = 0.4
 
 
@@ -68,7 +65,7 @@ def write_video(path: Path, count: int, frame: tuple[int, int], seed: int = 0) -
 
 def backend_for(model: torch.nn.Module, network: str, path: str, size: tuple[int, int], threads: int,
                 scratch: Path):
-    metadata = {"network": network.removesuffix("_roughness"), "num_classes": NUM_CLASSES,
+    metadata = {"network": network.removesuffix("_roughness"), "num_classes": NUM_TERRAIN_CLASSES,
                 "confidence_threshold": THRESHOLD}
     if path in ("eager", "folded"):
         return PyTorchBackend(model, metadata, fold=path == "folded")
@@ -95,8 +92,7 @@ def measure_path(backend, settings: PolicySettings, video: Path, size: tuple[int
     return {"stages": stages, "total": summarise_times(totals)}
 
 
-def measure(args: argparse.Namespace, log: Callable[[str], None] = print) -> dict:
-    settings = PolicySettings.from_params(load_params(PARAMS_FILE)["robot"])
+def measure(args: argparse.Namespace, settings: PolicySettings, log: Callable[[str], None] = print) -> dict:
     size, frame = args.size, args.frame
     records = []
     header = (f"{'network':<18} {'path':<7} {'read':>7} {'network':>9} {'policy':>7} {'total ms':>9} "
@@ -108,7 +104,7 @@ def measure(args: argparse.Namespace, log: Callable[[str], None] = print) -> dic
         video = write_video(scratch / "camera.avi", args.warmup + args.runs + 1, frame)
         for network in args.networks.split(","):
             torch.manual_seed(0)
-            model = randomise_batchnorm(build_model(network, NUM_CLASSES), seed=0).eval()
+            model = randomise_batchnorm(build_model(network, NUM_TERRAIN_CLASSES), seed=0).eval()
             for path in args.paths.split(","):
                 record = {"network": network, "path": path}
                 try:
@@ -135,46 +131,48 @@ def measure(args: argparse.Namespace, log: Callable[[str], None] = print) -> dic
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--networks", default=",".join(NETWORKS))
+    parser = argument_parser("realtime", __doc__)
+    parser.add_argument("--networks", default=",".join(WITH_ROUGHNESS))
     parser.add_argument("--paths", default=",".join(PATHS))
     parser.add_argument("--size", type=parse_size, default="192x384",
                         help="network input HEIGHTxWIDTH (the robot's ROI)")
     parser.add_argument("--frame", type=parse_size, default="256x512", help="camera frame HEIGHTxWIDTH in the video")
     parser.add_argument("--runs", type=int, default=30)
     parser.add_argument("--warmup", type=int, default=5)
-    parser.add_argument("--threads", type=int, default=default_threads())
-    parser.add_argument("--out", type=Path, default=REPOSITORY / "reports" / "benchmarks" / "realtime.json")
+    add_threads_option(parser)
+    add_out_option(parser, "realtime")
     args = parser.parse_args(argv)
-    unknown = [name for name in args.networks.split(",") if name not in NETWORKS]
+    unknown = [name for name in args.networks.split(",") if name not in WITH_ROUGHNESS]
     unknown += [name for name in args.paths.split(",") if name not in PATHS]
     if unknown:
-        raise SystemExit(f"unknown network or path '{unknown[0]}': networks {', '.join(NETWORKS)}; "
+        raise SystemExit(f"unknown network or path '{unknown[0]}': networks {', '.join(WITH_ROUGHNESS)}; "
                          f"paths {', '.join(PATHS)}")
     if args.runs < 1 or args.warmup < 0 or args.threads < 1:
         raise SystemExit("--runs and --threads must be >= 1, --warmup >= 0")
     import onnxruntime
 
-    previous_torch, previous_cv = torch.get_num_threads(), cv2.getNumThreads()
-    torch.set_num_threads(args.threads)
-    cv2.setNumThreads(args.threads)
-    load_before = os.getloadavg()
-    try:
-        result = measure(args)
-    finally:
-        torch.set_num_threads(previous_torch)
-        cv2.setNumThreads(previous_cv)
-    result.update({
-        "device": device_name(torch.device("cpu")),
-        "threads": {"torch": args.threads, "onnxruntime_intra_op": args.threads, "opencv": args.threads},
-        "load_average_1min": {"before": round(load_before[0], 2), "after": round(os.getloadavg()[0], 2)},
-        "versions": {"python": platform.python_version(), "torch": torch.__version__,
-                     "onnxruntime": onnxruntime.__version__, "opencv": cv2.__version__},
-        "note": "full path per frame: video read + decode, ROI crop + resize, network + confidence rule, "
-                "observe + CoMPolicy.step (src.inference.pipeline); untrained full-width networks; "
-                "times vary from run to run and machine to machine",
-    })
-    write_json(args.out, result)
+    with one_line("realtime"):
+        settings = load_params().robot
+        previous_torch, previous_cv = torch.get_num_threads(), cv2.getNumThreads()
+        torch.set_num_threads(args.threads)
+        cv2.setNumThreads(args.threads)
+        load_before = os.getloadavg()
+        try:
+            result = measure(args, settings)
+        finally:
+            torch.set_num_threads(previous_torch)
+            cv2.setNumThreads(previous_cv)
+        result.update({
+            "device": device_name(torch.device("cpu")),
+            "threads": {"torch": args.threads, "onnxruntime_intra_op": args.threads, "opencv": args.threads},
+            "load_average_1min": {"before": round(load_before[0], 2), "after": round(os.getloadavg()[0], 2)},
+            "versions": {"python": platform.python_version(), "torch": torch.__version__,
+                         "onnxruntime": onnxruntime.__version__, "opencv": cv2.__version__},
+            "note": "full path per frame: video read + decode, ROI crop + resize, network + confidence rule, "
+                    "observe + CoMPolicy.step (src.inference.pipeline); untrained full-width networks; "
+                    "times vary from run to run and machine to machine",
+        })
+        write_output(args.out, BENCHMARK_SCHEMAS["realtime"], result)
     print(f"wrote {args.out} ({result['device']}, {args.threads} threads, load average "
           f"{result['load_average_1min']['before']} -> {result['load_average_1min']['after']})")
     return result

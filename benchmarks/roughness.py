@@ -1,6 +1,6 @@
 """Time the roughness ground truth (src/data/roughness.py) on synthetic depth patches.
 
-    python benchmarks/roughness.py [--patches 2255] [--size 100] [--k 9]
+    python -m benchmarks.roughness [--patches 2255] [--size 100] [--k 9]
                                    [--out reports/benchmarks/roughness.json]
 
 The patches imitate the GeoMat crops resized to 100x100 (thesis Sec. IV-A.2):
@@ -12,21 +12,16 @@ fit (same work, timed through the module's private steps).
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import platform
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
+import open3d as o3d
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-import open3d as o3d  # noqa: E402
-
-from src.data.roughness import _knn_indices, _plane_distances, back_project, roughness_map  # noqa: E402
+from benchmarks.common import add_out_option, argument_parser
+from src.data.roughness import _knn_indices, _plane_distances, back_project, roughness_map
+from src.outputs import BENCHMARK_SCHEMAS, write_output
 
 TARGET_S = 30.0
 TARGET_PATCHES = 2255
@@ -54,11 +49,11 @@ def crop_intrinsics(size: int) -> np.ndarray:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argument_parser("roughness", __doc__)
     ap.add_argument("--patches", type=int, default=TARGET_PATCHES)
     ap.add_argument("--size", type=int, default=100)
     ap.add_argument("--k", type=int, default=9)
-    ap.add_argument("--out", type=Path, default=Path("reports/benchmarks/roughness.json"))
+    add_out_option(ap, "roughness")
     args = ap.parse_args(argv)
 
     patches = make_patches(args.patches, args.size)
@@ -107,10 +102,7 @@ def main(argv: list[str] | None = None) -> dict:
     for key, value in report.items():
         print(f"{key:<{width}}  {value}")
 
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_name(args.out.name + ".tmp")
-    tmp.write_text(json.dumps(report, indent=2) + "\n")
-    os.replace(tmp, args.out)
+    write_output(args.out, BENCHMARK_SCHEMAS["roughness"], report)
     return report
 
 

@@ -1,7 +1,7 @@
 """How much of the roughness ground truth an image can explain: the bar the roughness branch is
 measured against, beside the mean baseline (README, "The embedded GeoMat patches").
 
-    python benchmarks/roughness_signal.py [--data data/roughness] [--out reports/benchmarks/roughness_signal.json]
+    python -m benchmarks.roughness_signal [--data data/roughness] [--out reports/benchmarks/roughness_signal.json]
 
 Per-pixel val RMSE (cm) of three predictors, each constant within a patch: the training mean (the
 baseline), a least-squares fit of the patch mean on three image statistics of the patch (log of mean
@@ -10,17 +10,14 @@ patch's own true mean (an oracle: no per-patch constant does better)."""
 
 from __future__ import annotations
 
-import argparse
-import sys
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-REPOSITORY = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPOSITORY))
-
-from src.atomic import write_json  # noqa: E402
+from benchmarks.common import REPOSITORY, add_out_option, argument_parser
+from src import paths
+from src.atomic import write_json
 
 
 def image_statistics(image: np.ndarray) -> np.ndarray:
@@ -45,9 +42,9 @@ def per_pixel_rmse(patches: list[tuple[np.ndarray, np.ndarray]], constants: np.n
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, default=REPOSITORY / "data/roughness")
-    parser.add_argument("--out", type=Path, default=REPOSITORY / "reports/benchmarks/roughness_signal.json")
+    parser = argument_parser("roughness_signal", __doc__)
+    parser.add_argument("--data", type=Path, default=REPOSITORY / paths.ROUGHNESS)
+    add_out_option(parser, "roughness_signal")
     args = parser.parse_args(argv)
     train, val = load(args.data / "train"), load(args.data / "val")
     train_mean = float(np.concatenate([values for _, values in train]).mean())

@@ -1,13 +1,12 @@
 """Wall time of each data stage for one profile, run as `dvc repro` runs it (one process per stage).
 
-    python benchmarks/stages.py [--profile default] [--out reports/benchmarks/stages-<profile>.json]
+    python -m benchmarks.stages [--profile default] [--out reports/benchmarks/stages-<profile>.json]
 
 Runs in a temporary directory (params composed from conf/ for the profile), so the repository's
 data/ is left alone. Prints a table and writes JSON."""
 
 from __future__ import annotations
 
-import argparse
 import os
 import platform
 import subprocess
@@ -16,21 +15,23 @@ import tempfile
 import time
 from pathlib import Path
 
-REPOSITORY = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPOSITORY))
-
-from src.atomic import write_json  # noqa: E402
-from src.params import compose_params  # noqa: E402
+from benchmarks.common import REPOSITORY, argument_parser, result_file
+from src.atomic import write_json
+from src.params import compose_params
 
 STAGES = ("synthesize", "build_terrain", "build_roughness")
+# What `python -m stages.<stage>` runs, but with the working folder's params.yaml (run_stage's default
+# is the repository's): one process per stage, as dvc repro runs them.
+STAGE_COMMAND = ("from pathlib import Path; from src.stage import run_stage; from stages.{0} import {0}; "
+                 "run_stage('{0}', {0}, Path('params.yaml'))")
 
 
 def main(argv: list[str] | None = None) -> list[dict]:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argument_parser("stages", __doc__)
     parser.add_argument("--profile", default="default")
     parser.add_argument("--out", type=Path)
     args = parser.parse_args(argv)
-    out = args.out or REPOSITORY / "reports" / "benchmarks" / f"stages-{args.profile}.json"
+    out = args.out or result_file(f"stages-{args.profile}")
     records = []
     with tempfile.TemporaryDirectory(prefix="tsre-stages-") as work:
         work = Path(work)
@@ -39,7 +40,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
         environment = {**os.environ, "PYTHONPATH": str(REPOSITORY)}
         for stage in STAGES:
             started = time.perf_counter()
-            result = subprocess.run([sys.executable, "-m", f"stages.{stage}"], cwd=work, env=environment,
+            result = subprocess.run([sys.executable, "-c", STAGE_COMMAND.format(stage)], cwd=work, env=environment,
                                     capture_output=True, text=True, check=False)
             seconds = time.perf_counter() - started
             if result.returncode != 0:

@@ -1,17 +1,17 @@
-"""Training steps split into their parts (issue 7): data loading should stay under 10 % of a step.
+"""Training steps split into their parts: data loading should stay under 10 % of a training step.
 
-    python benchmarks/training.py [--profile default] [--trainings segnet,enet,roughness] [--steps 20]
+    python -m benchmarks.training [--profile default] [--trainings segnet,enet,roughness] [--steps 20]
         [--warmup 2] [--threads N] [--data data] [--models models]
         [--out reports/benchmarks/training.json] [override ...]
 
 Each training the pipeline runs is built by the training's own code (src/train/segmentation.py's
 segmentation_run, src/train/roughness.py's roughness_run) from the profile's composed params
-(src.params; overrides such as device=cuda are applied on top): segnet and enet as in
-train_segmentation, and roughness as train_roughness runs the selected branch (`optimizer`-`loss`
-on `roughness_training.network`, on the weights models/seg/<network>/model.pt). So the DataLoader
-(src/train/loop.py's epoch_loader: sampler, batch size, workers), model, loss and optimizer are the
-stage's. --warmup untimed steps, then --steps timed steps in train_epochs' order (epochs follow one
-another when the split runs out), each split into:
+(src.params, checked as src.config.Params; overrides such as device=cuda are applied on top):
+segnet and enet as in train_segmentation, and roughness as train_roughness runs the selected branch
+(`optimizer`-`loss` on `roughness_training.network`, on the weights models/seg/<network>/model.pt).
+So the DataLoader (src/train/loop.py's epoch_loader: sampler, batch size, workers), model, loss and
+optimizer are the stage's. --warmup untimed steps, then --steps timed steps in train_epochs' order
+(epochs follow one another when the split runs out), each split into:
 
     data          waiting on the DataLoader iterator (__getitem__: augmentation, tensors; collate)
     to_device     the host -> device copy of the batch
@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -37,34 +36,35 @@ import torch
 import yaml
 from torch import nn
 
-REPOSITORY = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPOSITORY))
+from benchmarks.common import REPOSITORY, add_out_option, argument_parser, one_line
+from src import paths
+from src.config import Params, as_params
+from src.config.models import TRAINED_NETWORKS
+from src.inference.timing import device_name, synchronise, torch_threads
+from src.models.trained import require_file, segmentation_weights
+from src.outputs import BENCHMARK_SCHEMAS, write_output
+from src.params import compose_params
+from src.train import distributed
+from src.train.loop import Run, epoch_loader
+from src.train.roughness import roughness_run
+from src.train.segmentation import segmentation_run
 
-from src.atomic import write_json  # noqa: E402
-from src.errors import ConfigError, DataError  # noqa: E402
-from src.evaluation.models import require_file  # noqa: E402
-from src.params import compose_params  # noqa: E402
-from src.timing import device_name, synchronise, torch_threads  # noqa: E402
-from src.train import distributed  # noqa: E402
-from src.train.loop import Run, epoch_loader  # noqa: E402
-from src.train.roughness import roughness_run  # noqa: E402
-from src.train.segmentation import segmentation_run  # noqa: E402
-
-TRAININGS = ("segnet", "enet", "roughness")
+TRAININGS = (*TRAINED_NETWORKS, "roughness")
 PARTS = ("data", "to_device", "forward_loss", "backward", "optimizer")
-TARGET = 0.10                # data loading's largest share of a training step (issue 7)
+TARGET = 0.10                # data loading's largest share of a training step
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argument_parser("training", __doc__)
     parser.add_argument("--profile", default="default")
     parser.add_argument("--trainings", default=",".join(TRAININGS))
     parser.add_argument("--steps", type=int, default=20)
     parser.add_argument("--warmup", type=int, default=2)
     parser.add_argument("--threads", type=int, help="torch threads (default: torch's own, as the stages run)")
-    parser.add_argument("--data", type=Path, default=REPOSITORY / "data", help="holds terrain/ and roughness/")
-    parser.add_argument("--models", type=Path, default=REPOSITORY / "models", help="holds seg/<network>/model.pt")
-    parser.add_argument("--out", type=Path, default=REPOSITORY / "reports" / "benchmarks" / "training.json")
+    parser.add_argument("--data", type=Path, default=REPOSITORY / paths.TERRAIN.parent,
+                        help="holds terrain/ and roughness/")
+    parser.add_argument("--models", type=Path, default=REPOSITORY / paths.MODELS, help="holds seg/<network>/model.pt")
+    add_out_option(parser, "training")
     parser.add_argument("overrides", nargs="*", help="params overrides, e.g. device=cuda")
     args = parser.parse_args(argv)
     trainings = args.trainings.split(",")
@@ -73,37 +73,36 @@ def main(argv: list[str] | None = None) -> dict:
         raise SystemExit(f"unknown training '{unknown[0]}': choose {', '.join(TRAININGS)}")
     if args.steps < 1 or args.warmup < 0:
         raise SystemExit("--steps must be >= 1 and --warmup >= 0")
-    params = yaml.safe_load(compose_params([f"profile={args.profile}", *args.overrides]))
-    with torch_threads(args.threads or torch.get_num_threads()) as threads:
-        try:
+    with one_line("training"):
+        params = as_params(yaml.safe_load(compose_params([f"profile={args.profile}", *args.overrides])))
+        with torch_threads(args.threads or torch.get_num_threads()) as threads:
             records = [measure(name, params, args) for name in trainings]
-        except (DataError, ConfigError) as error:
-            raise SystemExit(f"error: {error}") from None
-    report = {"profile": args.profile, "overrides": args.overrides, "device": records[0]["device"],
-              "threads": threads, "torch": torch.__version__, "steps": args.steps, "warmup": args.warmup,
-              "load_average": [round(load, 2) for load in os.getloadavg()], "target": TARGET,
-              "meets_target": all(r["meets_target"] for r in records), "records": records}
-    print_table(report)
-    write_json(args.out, report)
+        report = {"profile": args.profile, "overrides": args.overrides, "device": records[0]["device"],
+                  "threads": threads, "torch": torch.__version__, "steps": args.steps, "warmup": args.warmup,
+                  "load_average": [round(load, 2) for load in os.getloadavg()], "target": TARGET,
+                  "meets_target": all(r["meets_target"] for r in records), "records": records}
+        print_table(report)
+        write_output(args.out, BENCHMARK_SCHEMAS["training"], report)
     print(f"wrote {args.out}")
     return report
 
 
-def build(name: str, params: dict, args: argparse.Namespace) -> tuple[Run, Callable, dict]:
+def build(name: str, params: Params, args: argparse.Namespace) -> tuple[Run, Callable, dict]:
     """The run and batch loss of training `name`, as its stage builds them, and what identifies it.
     Checkpoint paths are the stages'; nothing is written to them here."""
-    if name in ("segnet", "enet"):
-        terrain = args.data / "terrain"
+    if name in TRAINED_NETWORKS:
+        terrain = args.data / paths.TERRAIN.name
         require_file(terrain / "stats.json", "build_terrain")
-        run, batch_loss, _ = segmentation_run(name, params, terrain, Path("checkpoints/seg") / name / "last.pt")
+        checkpoint = paths.training_checkpoint(paths.segmentation_model(name))
+        run, batch_loss, _ = segmentation_run(name, params, terrain, checkpoint)
         return run, batch_loss, {"stage": f"train_segmentation@{name}"}
-    roughness, network = args.data / "roughness", params["roughness_training"]["network"]
-    optimizer, loss = params["optimizer"], params["loss"]
-    weights = args.models / "seg" / network / "model.pt"
+    roughness, network = args.data / paths.ROUGHNESS.name, params.roughness_training.network
+    optimizer, loss = params.optimizer, params.loss
+    weights = segmentation_weights(args.models, network)
     require_file(roughness / "stats.json", "build_roughness")
     require_file(weights, f"train_segmentation@{network}")
-    run, batch_loss, _, _ = roughness_run(optimizer, loss, params, roughness, weights,
-                                          Path("checkpoints/rough") / f"{optimizer}-{loss}" / "last.pt")
+    checkpoint = paths.training_checkpoint(paths.roughness_model(optimizer, loss))
+    run, batch_loss, _, _ = roughness_run(optimizer, loss, params, roughness, weights, checkpoint)
     return run, batch_loss, {"stage": f"train_roughness@{optimizer}-{loss}", "network": network}
 
 
@@ -148,7 +147,7 @@ def step(run: Run, trained: nn.Module, batch_loss: Callable, source: Iterator, l
     return len(batch[0])
 
 
-def measure(name: str, params: dict, args: argparse.Namespace) -> dict:
+def measure(name: str, params: Params, args: argparse.Namespace) -> dict:
     run, batch_loss, identity = build(name, params, args)
     run.model.to(run.device)
     run.model.train()

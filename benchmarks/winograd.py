@@ -1,14 +1,15 @@
-"""Where Winograd F(2x2, 3x3) pays, and what it costs in accuracy (issue 7; src/inference/winograd.py).
+"""Where Winograd F(2x2, 3x3) pays, and what it costs in accuracy (src/inference/winograd.py).
 
-    python benchmarks/winograd.py [--size 256x512] [--runs 10] [--warmup 2] [--threads N]
+    python -m benchmarks.winograd [--size 256x512] [--runs 10] [--warmup 2] [--threads N]
         [--params params.yaml] [--terrain data/terrain] [--models-dir models]
         [--out reports/benchmarks/winograd.json]
 
 Layers: every distinct 3x3 convolution of the study-width SegNet (App. B.1.2) at --size, as
 (in, out channels, height, width) with its count, timed as a compiled conv + ReLU (inductor, freezing,
 channels_last: the `compiled` path) and as its Winograd version compiled the same way, interleaved
-(src/timing.py). Each also records both outputs' max |error| against a float64 convolution. This is
-where src.inference.winograd.pays_off comes from: the layers that win are the wide ones.
+(src/inference/timing.py). Each also records both outputs' max |error| against a float64
+convolution. This is where src.inference.winograd.pays_off comes from: the layers that win are the
+wide ones.
 
 Trained: the pipeline's trained SegNet (models/seg/segnet/model.pt, params.yaml's width) with EVERY
 supported convolution made a Winograd one (a stricter case than the deployed rule), compiled, against
@@ -19,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import sys
 from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
@@ -28,41 +28,36 @@ import torch
 from torch import nn
 from torch.nn import functional
 
-REPOSITORY = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPOSITORY))
-
-import src.models.segnet as segnet_module  # noqa: E402
-from src.atomic import write_json  # noqa: E402
-from src.data.torch_datasets import TerrainSegmentationDataset  # noqa: E402
-from src.errors import DataError  # noqa: E402
-from src.evaluation.models import load_segmentation, require_file, segmentation_weights  # noqa: E402
-from src.evaluation.segmentation import scores  # noqa: E402
-from src.inference.compiled import CompiledNetwork  # noqa: E402
-from src.inference.winograd import (  # noqa: E402
-    NARROW_CHANNELS,
-    WIDE_CHANNELS,
-    WinogradConv2d,
-    pays_off,
-    supports,
-)
-from src.models import build_model  # noqa: E402
-from src.models.fold import fold_batchnorm  # noqa: E402
-from src.params import load_params, require  # noqa: E402
-from src.sizes import parse_size  # noqa: E402
-from src.timing import (  # noqa: E402
-    default_threads,
-    device_name,
+import src.models.segnet as segnet_module
+from benchmarks.common import add_out_option, add_threads_option, argument_parser, machine, one_line, parse_sizes
+from src import paths
+from src.config import PARAMS_FILE, Params, load_params
+from src.data.torch_datasets import TerrainSegmentationDataset
+from src.evaluation.predictions import MODES, segmentation_confusions
+from src.evaluation.segmentation import scores
+from src.inference.compiled import CompiledNetwork
+from src.inference.timing import (
     max_abs_difference,
     speedup,
     summarise_times,
     time_interleaved,
     torch_threads,
 )
-from src.train.validation import MODES, segmentation_confusions  # noqa: E402
+from src.inference.winograd import (
+    NARROW_CHANNELS,
+    WIDE_CHANNELS,
+    WinogradConv2d,
+    pays_off,
+    supports,
+)
+from src.models import build_model
+from src.models.fold import fold_batchnorm
+from src.models.trained import load_segmentation, require_file, segmentation_weights
+from src.outputs import BENCHMARK_SCHEMAS, write_output
+from src.terrain_classes import NUM_TERRAIN_CLASSES
 
 NETWORK = "segnet"
-NUM_CLASSES = 6
-TOLERANCE = 1e-4            # issue 7: fp32 paths give eager's outputs within this
+TOLERANCE = 1e-4            # fp32 paths must give eager's outputs within this
 
 
 def layer_shapes(model: nn.Module, height: int, width: int) -> Counter:
@@ -123,15 +118,15 @@ def recorded_pooling() -> Iterator[list[torch.Tensor]]:
         segnet_module.max_pool_with_indices = original
 
 
-def measure_trained(params: dict, args: argparse.Namespace) -> dict:
+def measure_trained(params: Params, args: argparse.Namespace) -> dict:
     """The trained SegNet against eager over the val split: folded (the study's deployment step), compiled,
     and compiled with all its supported convolutions Winograd. Per path also the images on which every
     max-pooling picked eager's pixels, and the largest difference on those."""
     weights = segmentation_weights(args.models_dir, NETWORK)
     require_file(weights, "train_segmentation")
-    eager = load_segmentation(NETWORK, params, weights)
+    eager = load_segmentation(NETWORK, params.models, weights)
     val = TerrainSegmentationDataset(args.terrain, "val")
-    threshold = float(require(params, "inference.confidence_threshold"))
+    threshold = float(params.inference.confidence_threshold)
     compared = {"folded": fold_batchnorm(eager), "compiled": CompiledNetwork(eager),
                 "compiled_winograd_everywhere": CompiledNetwork(eager, winograd="everywhere")}
     largest, largest_where_pooling_agrees = dict.fromkeys(compared, 0.0), dict.fromkeys(compared, 0.0)
@@ -160,7 +155,7 @@ def measure_trained(params: dict, args: argparse.Namespace) -> dict:
             matrices, _ = segmentation_confusions(network, val, threshold, batch_size=1)
             val_scores[name] = {mode: round(scores(matrices[mode])["mean_iou"], 6) for mode in MODES}
     torch._dynamo.reset()
-    return {"model": NETWORK, "weights": weights.as_posix(), "settings": require(params, f"models.{NETWORK}"),
+    return {"model": NETWORK, "weights": weights.as_posix(), "settings": params.models.of(NETWORK),
             "val_images": len(val), "size": "x".join(map(str, val[0][0].shape[1:])),
             "winograd_layers": sum(map(supports, eager.modules())), "tolerance": TOLERANCE,
             "paths": {name: {"max_abs_diff_vs_eager": largest[name],
@@ -195,36 +190,33 @@ def format_tables(result: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argument_parser("winograd", __doc__)
     parser.add_argument("--size", default="256x512", help="input size of the layer timings")
     parser.add_argument("--runs", type=int, default=10)
     parser.add_argument("--warmup", type=int, default=2)
-    parser.add_argument("--threads", type=int, default=default_threads())
-    parser.add_argument("--params", type=Path, default=Path("params.yaml"))
-    parser.add_argument("--terrain", type=Path, default=Path("data/terrain"))
-    parser.add_argument("--models-dir", type=Path, default=Path("models"))
-    parser.add_argument("--out", type=Path, default=REPOSITORY / "reports" / "benchmarks" / "winograd.json")
+    add_threads_option(parser)
+    parser.add_argument("--params", type=Path, default=PARAMS_FILE)
+    parser.add_argument("--terrain", type=Path, default=paths.TERRAIN)
+    parser.add_argument("--models-dir", type=Path, default=paths.MODELS)
+    add_out_option(parser, "winograd")
     args = parser.parse_args(argv)
     if args.runs < 1 or args.warmup < 0:
         raise SystemExit("--runs must be >= 1, --warmup >= 0")
-    try:
-        height, width = parse_size(args.size)
+    sizes = parse_sizes(args.size)
+    if len(sizes) != 1:
+        raise SystemExit(f"--size takes one HEIGHTxWIDTH, got {args.size!r}")
+    height, width = sizes[0]
+    with one_line("winograd"):
         params = load_params(args.params)
         with torch_threads(args.threads) as threads:
-            shapes = layer_shapes(build_model(NETWORK, NUM_CLASSES).eval(), height, width)
+            shapes = layer_shapes(build_model(NETWORK, NUM_TERRAIN_CLASSES).eval(), height, width)
             layers = []
             for shape, count in shapes.items():
                 layers.append(measure_layer(shape, count, args.runs, args.warmup))
                 print(f"layer {shape}: {layers[-1]['winograd_speedup']:.2f}x", flush=True)
             result = {"size": args.size, "wide_channels": WIDE_CHANNELS, "narrow_channels": NARROW_CHANNELS,
-                      "layers": layers,
-                      "trained": measure_trained(params, args),
-                      "device": device_name(torch.device("cpu")), "threads": threads, "torch": torch.__version__}
-    except argparse.ArgumentTypeError as error:
-        raise SystemExit(str(error)) from None
-    except DataError as error:
-        raise SystemExit(f"error: {error}") from None
-    write_json(args.out, result)
+                      "layers": layers, "trained": measure_trained(params, args), **machine(threads)}
+        write_output(args.out, BENCHMARK_SCHEMAS["winograd"], result)
     print(format_tables(result))
     print(f"wrote {args.out}")
     return result

@@ -1,10 +1,12 @@
-# TSRE configuration: the single source of truth (shared/STUDY.md lists every setting).
+# TSRE configuration: the single source of truth (docs/study.md maps each study setting to its key;
+# src/config/ holds each section's schema: types and range rules).
 # params.yaml, which `dvc repro` reads, is composed from this tree:
 #   python -m src.params            (rewrite params.yaml after editing conf/)
 #   dvc exp run -S profile=smoke    (DVC's Hydra composition does the same)
 # Values here are the study's; profile/ scales sizes and counts for the machine at hand.
 defaults:
   - _self_
+  - mapping@terrain.mapping: terrain     # conf/mapping/: source classes -> terrain labels (Table D.1)
   - data: synthetic
   - profile: default
 
@@ -23,16 +25,6 @@ models:
   segnet: {width: 1.0}
   enet: {}
   fcn8s: {width: 1.0}
-
-# Sweeps (python -m src.sweep; see its docstring): where jobs read their data and where the table goes.
-sweep:
-  name: null                      # table reports/sweeps/<name>/; null = made from the overrides
-  terrain_dir: data/terrain       # build_terrain's output
-  roughness_dir: data/roughness   # build_roughness's output
-  reports_dir: reports/sweeps
-  stages: [segmentation, roughness]   # [roughness]: train branches on segmentation_weights only
-  segmentation_weights: null      # model.pt for a roughness-only sweep, e.g. models/seg/segnet/model.pt
-  threads: null                   # torch threads per job; null = torch's default (one per core)
 
 # The roughness branch (Sec. III-B, App. B.2) and the inference rule (Sec. III-A).
 roughness_branch:
@@ -57,19 +49,19 @@ roughness_training:
   network: ${model}               # the network whose weights (models/seg/<network>) the branch reads
   epochs: 50
   batch_size: 25
-  clip_grad_norm: 1.0             # a large early step can push the ReLU head off for good (see README)
+  clip_grad_norm: 1.0             # a large early step can push the ReLU head off for good (docs/training.md)
   augmentation: {enabled: true, flip_probability: 0.25, photometric_probability: 0.25}
 
 # The study's roughness lr, 1e-7, is for Caffe's loss summed over 25 x 100 x 100 pixels; the losses
 # here are means over valid pixels, so SGD's equivalent would be 1e-7 x 250,000 = 0.025, but on the
 # embedded default that drives the ReLU head to zero output within an epoch. Of 0.025, 0.005, 0.003
-# and 0.001, only 0.005 beat the mean baseline with both losses in 8 epochs (README, "Roughness lr").
+# and 0.001, only 0.005 beat the mean baseline with both losses in 8 epochs (docs/training.md, "Roughness lr").
 optimizers:
   sgd: {learning_rate: 0.005, momentum: 0.9, weight_decay: 5.0e-4}
   adam: {learning_rate: 1.0e-3, weight_decay: 0.0}
   rmsprop: {learning_rate: 1.0e-4, momentum: 0.0, weight_decay: 0.0}
 
-# Stage synthesize: the embedded default, written in the public on-disk formats (shared/FORMATS.md).
+# Stage synthesize: the embedded default, written in the public on-disk formats (docs/data.md).
 synthesize:
   ade20k:
     train_images: 1000
@@ -87,11 +79,10 @@ synthesize:
     scales: [100, 200, 400, 800]
     patch_size: 100
     height_std_cm: [0.05, 3.7]      # std of the height fields: log-uniform in this range, times a per-class factor
-    albedo_contrast: 0.4            # texture contrast of the material colour; 1 = as in the scenes (see README)
+    albedo_contrast: 0.4            # texture contrast of the material colour; 1 = as in the scenes (docs/data.md)
 
 # Stage build_terrain (Sec. IV-A.1, App. D.1, Table D.1, App. C.3).
 terrain:
-  mapping: conf/mapping/terrain.yaml
   path_class: unlabelled          # ADE "path" holds sand and road alike: unlabelled | sand | road_sidewalk
   min_terrain_fraction: 0.10      # keep an image when this share of its pixels is terrain (labels 0..5)
   height: 256
@@ -104,7 +95,7 @@ roughness:
   scales: [400, 800]              # the study keeps the 400x400 and 800x800 crops only
   patch_size: 100
   neighbours: 9                   # K nearest neighbours of the plane fit
-  depth_sign: -1.0                # GeoMat stores depth negative (see README, "GeoMat depth")
+  depth_sign: -1.0                # GeoMat stores depth negative (docs/data.md, "GeoMat depth")
   depth_to_cm: 100.0              # depth unit -> cm (GeoMat depth is in metres)
   split_folders: {train: train, val: test}
   histogram_bins: 37

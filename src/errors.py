@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 
@@ -21,3 +24,19 @@ class ConfigError(Exception):
         super().__init__(f"config key {key}: {problem}")
         self.key = key
         self.problem = problem
+
+
+@contextmanager
+def one_line_errors(name: str = "") -> Iterator[None]:
+    """Inside it, a DataError, ConfigError or OSError (disk full, read-only output, permissions) ends
+    the program as one line on stderr, `error: <name>: <what>`, with exit status 1 and no traceback."""
+    prefix = f"error: {name}: " if name else "error: "
+    try:
+        yield
+    except (DataError, ConfigError) as error:
+        print(f"{prefix}{error}", file=sys.stderr)
+        raise SystemExit(1) from None
+    except OSError as error:
+        where = f"{error.filename}: " if error.filename else ""
+        print(f"{prefix}{where}{error.strerror or error}", file=sys.stderr)
+        raise SystemExit(1) from None

@@ -1,26 +1,27 @@
 """The composed configuration: `conf/` (Hydra) -> `params.yaml` (what `dvc repro` reads).
 
 `python -m src.params [override ...]` rewrites params.yaml exactly as DVC's Hydra composition
-(`dvc exp run -S ...`) does: compose, resolve interpolations, dump with OmegaConf."""
+(`dvc exp run -S ...`) does: compose, resolve interpolations, dump with OmegaConf; then checks the
+result against the schema (src/config), so a wrong type, unknown key or value out of range is
+refused before params.yaml changes."""
 
 from __future__ import annotations
 
 import sys
 from pathlib import Path
 
-import yaml
 from hydra import compose, initialize_config_dir
 from hydra.errors import HydraException
 from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from src.atomic import write_text
-from src.errors import ConfigError
+from src.config import as_params
+from src.errors import one_line_errors
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 CONFIG_DIR = REPOSITORY / "conf"
 PARAMS_FILE = REPOSITORY / "params.yaml"
-MISSING = "???"
 
 
 def compose_params(overrides: list[str] | None = None) -> str:
@@ -31,7 +32,7 @@ def compose_params(overrides: list[str] | None = None) -> str:
     return OmegaConf.to_yaml(config)
 
 
-def _one_line(error: Exception) -> str:
+def hydra_problem(error: Exception) -> str:
     """Hydra's message on one line: its first line, and the options it lists for a missing group option."""
     lines = [line.strip() for line in str(error).splitlines() if line.strip()]
     if not lines:
@@ -46,74 +47,18 @@ def _one_line(error: Exception) -> str:
     return " ".join([lines[0], *hint, *([f"(available: {', '.join(options)})"] if options else [])])
 
 
-def _number(params: dict, dotted_key: str):
-    value = params
-    for part in dotted_key.split("."):
-        if not isinstance(value, dict) or part not in value:
-            return None
-        value = value[part]
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ConfigError(dotted_key, f"{value!r} must be a number")
-    return value
-
-
-def check_ranges(params: dict) -> dict:
-    """The values whose range a stage would otherwise find late (or never): learning rates > 0,
-    inference.confidence_threshold within 0..1, roughness.neighbours >= 3. Absent keys are not checked."""
-    rates = ["segmentation_training.learning_rate",
-             *(f"optimizers.{name}.learning_rate" for name in (params.get("optimizers") or {}))]
-    for key in rates:
-        value = _number(params, key)
-        if value is not None and not value > 0:
-            raise ConfigError(key, f"{value} must be positive")
-    value = _number(params, "inference.confidence_threshold")
-    if value is not None and not 0.0 <= value <= 1.0:
-        raise ConfigError("inference.confidence_threshold", f"{value} must be within 0..1")
-    value = _number(params, "roughness.neighbours")
-    if value is not None and not (value >= 3 and float(value).is_integer()):
-        raise ConfigError("roughness.neighbours", f"{value}: a plane fit needs a whole number >= 3")
-    return params
-
-
-def load_params(path: str | Path = "params.yaml") -> dict:
-    """params.yaml as plain dicts and lists, its ranges checked (check_ranges: every stage reads it here)."""
-    path = Path(path)
-    try:
-        params = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError) as error:
-        raise ConfigError(str(path), f"cannot read the parameters ({error})") from error
-    if not isinstance(params, dict):
-        raise ConfigError(str(path), "the parameters file is not a mapping")
-    return check_ranges(params)
-
-
-def require(params: dict, dotted_key: str):
-    """The value at `dotted_key` ("data.ade20k_root"); ConfigError if absent or left as ???."""
-    value = params
-    for part in dotted_key.split("."):
-        if not isinstance(value, dict) or part not in value:
-            raise ConfigError(dotted_key, "missing from params.yaml")
-        value = value[part]
-    if value == MISSING:
-        raise ConfigError(dotted_key, "is not set (??? in conf/): pass it as an override, "
-                                      f"e.g. python -m src.params {dotted_key}=/path")
-    return value
-
-
 def main(argv: list[str]) -> None:
-    """Compose and write params.yaml; an unknown key or group option, or a value out of range, is one
-    line on stderr (exit 1) and params.yaml is left as it was."""
+    """Compose, check and write params.yaml; a problem is one line on stderr (exit 1) and params.yaml
+    is left as it was."""
     try:
         text = compose_params(argv)
-        check_ranges(yaml.safe_load(text))
     except (HydraException, OmegaConfBaseException) as error:
-        print(f"error: params: {_one_line(error)}", file=sys.stderr)
+        print(f"error: params: {hydra_problem(error)}", file=sys.stderr)
         raise SystemExit(1) from None
-    except ConfigError as error:
-        print(f"error: params: {error}", file=sys.stderr)
-        raise SystemExit(1) from None
-    write_text(PARAMS_FILE, text)
-    print(f"wrote {PARAMS_FILE.relative_to(REPOSITORY)} from conf/ {' '.join(argv)}".rstrip())
+    with one_line_errors("params"):
+        as_params(OmegaConf.create(text))
+        write_text(PARAMS_FILE, text)
+    print(f"wrote {PARAMS_FILE.name} from conf/ {' '.join(argv)}".rstrip())
 
 
 if __name__ == "__main__":

@@ -17,13 +17,11 @@ from pathlib import Path
 
 import torch
 
-from src.atomic import write_json
+from src import paths
+from src.config import Params, as_params
+from src.config.evaluation import BenchmarkSettings
 from src.errors import ConfigError
-from src.models import MODEL_NAMES, build_model
-from src.params import require
-from src.stage import run_stage
-from src.timing import (
-    PATHS,
+from src.inference.timing import (
     count_gflops,
     count_parameters,
     default_threads,
@@ -33,77 +31,36 @@ from src.timing import (
     time_paths,
     torch_threads,
 )
+from src.models import build_model
+from src.outputs import Timing, write_output
+from src.stage import run_stage
+from src.terrain_classes import NUM_TERRAIN_CLASSES
 
-OUTPUT = Path("metrics/timing.json")
-NUM_CLASSES = 6
-WIDTH_SCALED = ("segnet", "fcn8s", "segnet_roughness")   # build_model's `width` applies to SegNet and FCN-8s
 NOTE = ("untrained weights (seeded; BN statistics randomised): inference time does not depend on the weights; "
         "batch 1, eval mode, torch.inference_mode; times vary from run to run and machine to machine")
 
 
-def _is_integer(value) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
+def build_network(name: str, settings: BenchmarkSettings, seed: int, device: torch.device) -> torch.nn.Module:
+    """Untrained, seeded, eval-mode network `name` at the benchmark's width (SegNet's and FCN-8s's
+    channels scale with it), on `device`."""
+    torch.manual_seed(seed)
+    base = name.removesuffix("_roughness")
+    keywords = {"width": float(settings.width)} if base in ("segnet", "fcn8s") else {}
+    network = build_model(name, NUM_TERRAIN_CLASSES, **keywords)
+    return randomise_batchnorm(network, seed).eval().to(device)
 
 
-def read_settings(params: dict) -> dict:
-    """The `benchmark` section, checked: a bad value is a one-line ConfigError naming its key."""
-    if not isinstance(require(params, "benchmark"), dict):
-        raise ConfigError("benchmark", "must be a mapping")
-    settings = {key: require(params, f"benchmark.{key}")
-                for key in ("models", "sizes", "paths", "width", "warmup", "runs", "threads", "device")}
-    settings["seed"] = require(params, "seed")
-    for key, known in (("models", MODEL_NAMES), ("paths", PATHS)):
-        names = settings[key]
-        if not isinstance(names, list) or not names:
-            raise ConfigError(f"benchmark.{key}", f"must be a non-empty list of {', '.join(known)}")
-        for name in names:
-            if name not in known:
-                raise ConfigError(f"benchmark.{key}", f"unknown '{name}': choose from {', '.join(known)}")
-    sizes = settings["sizes"]
-    if not isinstance(sizes, list) or not sizes:
-        raise ConfigError("benchmark.sizes", "must be a non-empty list of [height, width]")
-    for size in sizes:
-        if not (isinstance(size, list) and len(size) == 2 and all(_is_integer(v) and v > 0 for v in size)):
-            raise ConfigError("benchmark.sizes", f"{size!r} is not [height, width] in positive whole pixels")
-    width = settings["width"]
-    if not isinstance(width, int | float) or isinstance(width, bool) or width <= 0:
-        raise ConfigError("benchmark.width", f"must be a positive number, got {width!r}")
-    if not _is_integer(settings["runs"]) or settings["runs"] < 1:
-        raise ConfigError("benchmark.runs", f"must be a whole number >= 1, got {settings['runs']!r}")
-    if not _is_integer(settings["warmup"]) or settings["warmup"] < 0:
-        raise ConfigError("benchmark.warmup", f"must be a whole number >= 0, got {settings['warmup']!r}")
-    threads = settings["threads"]
-    if threads is not None and (not _is_integer(threads) or threads < 1):
-        raise ConfigError("benchmark.threads", f"must be null (one per core) or a whole number >= 1, got {threads!r}")
-    if not _is_integer(settings["seed"]):
-        raise ConfigError("seed", f"must be a whole number, got {settings['seed']!r}")
-    try:
-        settings["device"] = select_device(settings["device"])
-    except ValueError as error:
-        raise ConfigError("benchmark.device", str(error)) from None
-    return settings
-
-
-def build_network(name: str, settings: dict, device: torch.device) -> torch.nn.Module:
-    """Untrained, seeded, eval-mode network `name` at the benchmark's width, on `device`."""
-    torch.manual_seed(settings["seed"])
-    keywords = {"width": float(settings["width"])} if name in WIDTH_SCALED else {}
-    network = build_model(name, NUM_CLASSES, **keywords)
-    return randomise_batchnorm(network, settings["seed"]).eval().to(device)
-
-
-def measure(settings: dict) -> list[dict]:
+def measure(settings: BenchmarkSettings, seed: int, device: torch.device) -> list[dict]:
     """One record per model x size x path (Table B.1 / Table A.1 / Sec. V.B), in the config's order."""
-    device, records = settings["device"], []
-    for name in settings["models"]:
-        network = build_network(name, settings, device)
+    records = []
+    for name in settings.models:
+        network = build_network(name, settings, seed, device)
         parameters = count_parameters(network)
-        for height, width in settings["sizes"]:
-            generator = torch.Generator().manual_seed(settings["seed"])
+        for height, width in settings.sizes:
+            generator = torch.Generator().manual_seed(seed)
             example = torch.randn(1, 3, height, width, generator=generator).to(device)
             gflops = round(count_gflops(network, example), 3)
-            for result in time_paths(network, example, settings["paths"], settings["runs"], settings["warmup"],
-                                     device):
+            for result in time_paths(network, example, settings.paths, settings.runs, settings.warmup, device):
                 records.append({"model": name, "size": f"{height}x{width}", **result, "gflops": gflops,
                                 "params": parameters})
         del network
@@ -117,19 +74,23 @@ def format_table(records: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def benchmark(params: dict, output: Path = OUTPUT) -> dict:
+def benchmark(params: Params | dict, output: Path = paths.TIMING) -> dict:
     """Time every configured network and write `output` (metrics/timing.json); returns what it wrote."""
-    settings = read_settings(params)
-    device = settings["device"]
-    with torch_threads(settings["threads"] or default_threads()) as threads:
-        print(f"benchmark: {len(settings['models'])} networks x {len(settings['sizes'])} sizes x "
-              f"{len(settings['paths'])} paths, {settings['warmup']} warm-up + {settings['runs']} timed runs, "
+    params = as_params(params)
+    settings = params.benchmark
+    try:
+        device = select_device(settings.device)
+    except ValueError as error:          # cuda asked for on a machine without one
+        raise ConfigError("benchmark.device", str(error)) from None
+    with torch_threads(settings.threads or default_threads()) as threads:
+        print(f"benchmark: {len(settings.models)} networks x {len(settings.sizes)} sizes x "
+              f"{len(settings.paths)} paths, {settings.warmup} warm-up + {settings.runs} timed runs, "
               f"{device_name(device)}, {threads} threads", flush=True)
-        records = measure(settings)
+        records = measure(settings, params.seed, device)
     timing = {"device": device_name(device), "threads": threads, "torch": torch.__version__,
-              "warmup": settings["warmup"], "runs": settings["runs"], "width": settings["width"],
+              "warmup": settings.warmup, "runs": settings.runs, "width": settings.width,
               "note": NOTE, "records": records}
-    write_json(output, timing)
+    write_output(output, Timing, timing)
     print(format_table(records))
     folded = [r["max_abs_diff_vs_eager"] for r in records if "max_abs_diff_vs_eager" in r]
     if folded:

@@ -2,24 +2,22 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
-from src.atomic import atomic_directory, write_json
+from src import paths
+from src.atomic import atomic_directory
+from src.config import Params
 from src.data.terrain_dataset import build_terrain_dataset
-from src.params import require
+from src.outputs import TerrainStats, write_output
 from src.stage import run_stage
 
-OUTPUT = Path("data/terrain")
 
-
-def build_terrain(params: dict) -> None:
-    data = {key: require(params, f"data.{key}") for key in ("ade20k_root", "ade20k_layout", "opensurfaces_root")}
-    with atomic_directory(OUTPUT) as staging:
-        stats = build_terrain_dataset(data, params["terrain"], int(params["seed"]), staging)
-        write_json(staging / "stats.json", stats)
+def build_terrain(params: Params) -> None:
+    output = paths.TERRAIN
+    with atomic_directory(output) as staging:
+        stats = build_terrain_dataset(params.data, params.terrain, params.seed, staging)
+        write_output(staging / "stats.json", TerrainStats, stats)
     images, skipped = stats["images"], stats["skipped"]
-    print(f"build_terrain: wrote {OUTPUT}/train ({images['train']} images), {OUTPUT}/val "
-          f"({images['val']} images), {OUTPUT}/stats.json; skipped {skipped['total']} "
+    print(f"build_terrain: wrote {output}/train ({images['train']} images), {output}/val "
+          f"({images['val']} images), {output}/stats.json; skipped {skipped['total']} "
           f"{skipped['by_reason'] or ''}".rstrip())
 
 

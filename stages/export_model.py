@@ -6,29 +6,26 @@ PyTorch on an input of export.check_size (the robot's 192x384 crop)."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import torch
 
+from src import paths
 from src.atomic import atomic_directory, write_json
-from src.errors import ConfigError
+from src.config import Params
 from src.models import fold_batchnorm
 from src.models.deployed import assemble, save_deployed
 from src.models.export import export_onnx, onnx_max_abs_diff
 from src.stage import run_stage
 
-OUTPUT = Path("models/deployed")
+OUTPUT = paths.DEPLOYED
 
 
-def export_model(params: dict) -> None:
-    settings = params["export"]
-    height, width = settings["check_size"]
-    if min(height, width) < 1:
-        raise ConfigError("export.check_size", f"must be a positive [height, width], got {settings['check_size']}")
-    source = Path("models/rough") / f"{params['optimizer']}-{params['loss']}" / "model.pt"
+def export_model(params: Params) -> None:
+    settings = params.export
+    height, width = settings.check_size
+    source = paths.roughness_model(params.optimizer, params.loss) / "model.pt"
     model, metadata = assemble(params, source)
-    graph_model = fold_batchnorm(model) if settings["fold_batchnorm"] else model
-    example = torch.rand(1, 3, height, width, generator=torch.Generator().manual_seed(int(params["seed"])))
+    graph_model = fold_batchnorm(model) if settings.fold_batchnorm else model
+    example = torch.rand(1, 3, height, width, generator=torch.Generator().manual_seed(params.seed))
     with torch.inference_mode():
         eager, graph_eager = model(example), graph_model(example)
     with atomic_directory(OUTPUT) as staging:
@@ -38,12 +35,12 @@ def export_model(params: dict) -> None:
         fold_error = {name: float((a - b).abs().max()) for name, a, b in
                       zip(("logits", "roughness"), eager, graph_eager, strict=True)}
         write_json(staging / "summary.json", {
-            **metadata, "source": source.as_posix(), "onnx": {"fold_batchnorm": settings["fold_batchnorm"],
+            **metadata, "source": source.as_posix(), "onnx": {"fold_batchnorm": settings.fold_batchnorm,
                                                               "check_size": [height, width]},
             "max_abs_diff_onnx_vs_pytorch": {k: float(f"{v:.3g}") for k, v in onnx_error.items()},
             "max_abs_diff_folded_vs_eager": {k: float(f"{v:.3g}") for k, v in fold_error.items()}})
     print(f"export_model: wrote {OUTPUT}/model.pt and model.onnx ({metadata['network']} + {source.parent.name} "
-          f"branch{', BN folded' if settings['fold_batchnorm'] else ''}); ONNX vs PyTorch at {height}x{width}: "
+          f"branch{', BN folded' if settings.fold_batchnorm else ''}); ONNX vs PyTorch at {height}x{width}: "
           + ", ".join(f"{k} {v:.1e}" for k, v in onnx_error.items()))
 
 

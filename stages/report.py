@@ -5,19 +5,18 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from src import paths
 from src.atomic import write_text
+from src.config import PARAMS_FILE, Params
 from src.report import build_report
 from src.stage import run_stage
 
-PARAMS = Path("params.yaml")
-REPORT = Path("reports/index.html")
 
-
-def stage(params: dict) -> None:
-    html = build_report(Path("."), params, PARAMS, report=REPORT.as_posix())   # all of it, before any write
-    write_text(REPORT, html)
-    print(f"report: wrote {REPORT} ({len(html.encode('utf-8')) / 1e6:.1f} MB)")
+def stage(params: Params) -> None:
+    html = build_report(Path("."), params, PARAMS_FILE, report=paths.REPORT.as_posix())   # all of it, then write
+    write_text(paths.REPORT, html)
+    print(f"report: wrote {paths.REPORT} ({len(html.encode('utf-8')) / 1e6:.1f} MB)")
 
 
 if __name__ == "__main__":
-    run_stage("report", stage, str(PARAMS))
+    run_stage("report", stage)

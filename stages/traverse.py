@@ -7,36 +7,35 @@ predicted per ground-truth terrain). The timeline figure is the report's, made f
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
-from src.atomic import atomic_directory, write_json, write_text
+from src import paths
+from src.atomic import atomic_directory
+from src.config import Params, as_params
 from src.models.deployed import load_deployed
-from src.robot.drive import DriveSettings, build_drive, run_drive, score_drive
-from src.robot.policy import CoMPolicy, PolicySettings
+from src.outputs import FrameRecord, TraverseMetrics, write_lines, write_output
+from src.robot.drive import build_drive, run_drive, score_drive
+from src.robot.policy import CoMPolicy
 
-MODEL = Path("models/deployed/model.pt")
-OUTPUT = Path("traverse")
-METRICS = Path("metrics/traverse.json")
+MODEL = paths.DEPLOYED / "model.pt"
 
 
-def traverse(params: dict, model_path: Path = MODEL, output: Path = OUTPUT, metrics: Path = METRICS,
-             policy: CoMPolicy | None = None) -> dict:
+def traverse(params: Params | dict, model_path: Path = MODEL, output: Path = paths.TRAVERSE,
+             metrics: Path = paths.TRAVERSE_METRICS, policy: CoMPolicy | None = None) -> dict:
     import torch
 
-    settings = PolicySettings.from_params(params["robot"])
-    drive_settings = DriveSettings.from_params(params["traverse"])
-    drive = build_drive(drive_settings, settings, int(params["seed"]))
+    params = as_params(params)
+    settings, drive_settings = params.robot, params.traverse
+    drive = build_drive(drive_settings, settings, params.seed)
     model, _ = load_deployed(model_path)
-    torch.manual_seed(int(params["seed"]))
-    records = run_drive(drive, model, policy or CoMPolicy(settings), params["inference"]["confidence_threshold"],
-                        params["traverse"].get("batch_size", 16))
-    lines = "".join(json.dumps(record, sort_keys=True, separators=(",", ":")) + "\n" for record in records)
+    torch.manual_seed(params.seed)
+    records = run_drive(drive, model, policy or CoMPolicy(settings), params.inference.confidence_threshold,
+                        drive_settings.batch_size)
     scores = score_drive(records, settings)
     scores["frame_size"], scores["roi"] = list(drive_settings.frame_size), list(drive.roi)
     with atomic_directory(output) as staging:
-        write_text(staging / "decisions.jsonl", lines)
-    write_json(metrics, scores)
+        write_lines(staging / "decisions.jsonl", FrameRecord, records)
+    write_output(metrics, TraverseMetrics, scores)
     flat = scores["roughness_by_terrain"].get("flat", {}).get("median_cm", {})
     rough = scores["roughness_by_terrain"].get("rough", {}).get("median_cm", {})
     print(f"traverse: {len(records)} frames of {drive_settings.frame_size[0]}x{drive_settings.frame_size[1]} "

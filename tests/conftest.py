@@ -44,14 +44,12 @@ def build_terrain(smoke_params):
     """build_terrain_dataset on a raw root, with the smoke params and `terrain` overrides."""
     from src.data.terrain_dataset import build_terrain_dataset
 
-    mapping = str(Path(__file__).resolve().parents[1] / "conf" / "mapping" / "terrain.yaml")
-
     def build(raw: Path, out: Path, seed: int = 0, layout: str = "sceneparsing", ade_root: Path | None = None,
               **overrides) -> dict:
-        data = {"ade20k_root": str(ade_root or raw / "ade20k" / "ADEChallengeData2016"), "ade20k_layout": layout,
-                "opensurfaces_root": str(raw / "opensurfaces")}
+        data = {**smoke_params["data"], "ade20k_root": str(ade_root or raw / "ade20k" / "ADEChallengeData2016"),
+                "ade20k_layout": layout, "opensurfaces_root": str(raw / "opensurfaces")}
         out.mkdir(parents=True)
-        return build_terrain_dataset(data, {**smoke_params["terrain"], "mapping": mapping, **overrides}, seed, out)
+        return build_terrain_dataset(data, {**smoke_params["terrain"], **overrides}, seed, out)
 
     return build
 
@@ -66,9 +64,10 @@ def tiny_segmentation_workspace(tmp_path_factory, smoke_params) -> Path:
     import numpy as np
     import torch
 
+    from src.config import as_params
     from src.data.images import write_png
+    from src.models.trained import build_segmentation_network
     from src.train.checkpoint import save_weights
-    from src.train.segmentation import build_segmentation_network
 
     root = tmp_path_factory.mktemp("segmentation-workspace")
     rng = np.random.default_rng(0)
@@ -82,6 +81,6 @@ def tiny_segmentation_workspace(tmp_path_factory, smoke_params) -> Path:
     (root / "params.yaml").write_text(yaml.safe_dump(params))
     torch.manual_seed(0)
     for network in ("segnet", "enet"):
-        model = build_segmentation_network(network, {**params, "segmentation_training": {}})
+        model = build_segmentation_network(network, as_params(params).models)
         save_weights(root / "models" / "seg" / network / "model.pt", model, network=network, num_classes=6)
     return root

@@ -7,7 +7,11 @@ import os
 import shutil
 import subprocess
 import sys
+import types
+import typing
 from pathlib import Path
+
+from typing_extensions import NotRequired, is_typeddict
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 
@@ -45,3 +49,30 @@ def copy_repository(target: Path, source: Path = REPOSITORY) -> Path:
     (target / "dvc.lock").unlink(missing_ok=True)
     run(["git", "init", "-q"], target)
     return target
+
+
+def example(schema: object, values: object = None) -> object:
+    """A value of `schema` (a TypedDict of src/outputs.py, or a type inside one): the given `values`
+    where they are given, the type's plainest value (0, "", False, [], {}, the first Literal, None)
+    where not; optional keys only when given. Fixtures write their files from it, so a file a fixture
+    writes has every key its schema asks for."""
+    if is_typeddict(schema):
+        given = values or {}
+        hints = typing.get_type_hints(schema, include_extras=True)   # NotRequired[...] kept: optional keys
+        required = [key for key, hint in hints.items() if key in schema.__required_keys__
+                    and typing.get_origin(hint) is not NotRequired]
+        return {key: example(hints[key], given.get(key)) for key in hints if key in required or key in given}
+    origin, arguments = typing.get_origin(schema), typing.get_args(schema)
+    if origin in (typing.Annotated, NotRequired):
+        return example(arguments[0], values)
+    if values is not None:
+        if origin is list and isinstance(values, list):
+            return [example(arguments[0], value) for value in values]
+        if origin is dict and isinstance(values, dict):
+            return {key: example(arguments[1], value) for key, value in values.items()}
+        return values
+    if origin is typing.Literal:
+        return arguments[0]
+    if origin in (typing.Union, types.UnionType):
+        return None if type(None) in arguments else example(arguments[0])
+    return {list: [], dict: {}}.get(origin, {float: 0.0, int: 0, str: "", bool: False}.get(schema))

@@ -1,4 +1,4 @@
-"""src/atomic.py (issue 8): the next write of a target removes what a killed write of that same
+"""src/atomic.py: the next write of a target removes what a killed write of that same
 target left beside it (`.{name}.tmp-*`, `.{name}.old-*`), and nothing else."""
 
 from __future__ import annotations

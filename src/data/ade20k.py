@@ -1,4 +1,4 @@
-"""ADE20K on disk (shared/FORMATS.md): the SceneParsing release (ADEChallengeData2016) and the
+"""ADE20K on disk (docs/data.md): the SceneParsing release (ADEChallengeData2016) and the
 full release's `*_seg.png` masks. The study takes most terrain classes from ADE20K (Sec. IV-A.1)."""
 
 from __future__ import annotations

@@ -9,73 +9,25 @@ a sample's augmentation is fixed by the generator's state."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from collections.abc import Mapping
 
 import cv2
 import numpy as np
+
+from src.config import as_settings
+from src.config.data import AugmentationSettings
+
+__all__ = ["AugmentationSettings", "adjust", "augment", "draw", "flip"]
 
 # dtypes cv2.flip handles directly; bool goes through a uint8 view, anything else through NumPy
 _CV_DTYPES = {np.dtype(t) for t in (np.uint8, np.int8, np.uint16, np.int16, np.int32, np.float32, np.float64)}
 
 
-@dataclass(frozen=True)
-class AugmentationSettings:
-    """The study's augmentation (App. C.2); `enabled=False` is the Fig. 4 "without" ablation."""
-
-    enabled: bool = True
-    flip_probability: float = 0.25          # horizontal and vertical, each drawn on its own
-    photometric_probability: float = 0.25
-    contrast_values: tuple[float, ...] = (0.8, 0.9, 1.0, 1.1, 1.2)
-    brightness_values: tuple[int, ...] = tuple(range(-6, 7))
-
-    def __post_init__(self) -> None:
-        self.check()
-
-    @classmethod
-    def from_params(cls, params: dict) -> AugmentationSettings:
-        """Settings from a params dict (e.g. the `augmentation` section); missing keys keep the study's values."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(params) - known)
-        if unknown:
-            raise ValueError(f"augmentation.{unknown[0]}: unknown key (known: {', '.join(sorted(known))})")
-        values: dict = {}
-        for key, value in params.items():
-            try:
-                if key == "enabled":
-                    if not isinstance(value, bool):
-                        raise TypeError
-                    values[key] = value
-                elif key.endswith("_probability"):
-                    values[key] = float(value)
-                elif key == "contrast_values":
-                    values[key] = tuple(float(v) for v in value)
-                else:
-                    values[key] = tuple(_as_int(v) for v in value)
-            except (TypeError, ValueError) as error:
-                raise ValueError(f"augmentation.{key}: cannot use {value!r}") from error
-        return cls(**values)
-
-    def check(self) -> None:
-        for key in ("flip_probability", "photometric_probability"):
-            value = getattr(self, key)
-            if not 0.0 <= value <= 1.0:       # also false for NaN
-                raise ValueError(f"augmentation.{key}: {value} is outside 0..1")
-        if not self.contrast_values or not all(np.isfinite(a) and a > 0 for a in self.contrast_values):
-            raise ValueError(f"augmentation.contrast_values: {self.contrast_values} must be positive numbers")
-        if not self.brightness_values:
-            raise ValueError("augmentation.brightness_values: must not be empty")
-
-
-def _as_int(value) -> int:
-    if isinstance(value, bool) or int(value) != value:
-        raise ValueError(f"{value!r} is not an integer")
-    return int(value)
-
-
-def draw(rng: np.random.Generator, settings: AugmentationSettings) -> dict:
+def draw(rng: np.random.Generator, settings: AugmentationSettings | Mapping) -> dict:
     """One sample's random choices: {hflip, vflip, photometric, a, b} (a, b are None without photometric).
 
     Five values are taken from `rng` every time, whatever comes out, so draws stay aligned."""
+    settings = as_settings(AugmentationSettings, settings, "augmentation")
     u_h, u_v, u_p = rng.random(3)
     i_a = int(rng.integers(len(settings.contrast_values)))
     i_b = int(rng.integers(len(settings.brightness_values)))
@@ -109,7 +61,7 @@ def adjust(image: np.ndarray, a: float, b: float) -> np.ndarray:
 
 
 def augment(image: np.ndarray, targets: list[np.ndarray], rng: np.random.Generator,
-            settings: AugmentationSettings) -> tuple[np.ndarray, list[np.ndarray]]:
+            settings: AugmentationSettings | Mapping) -> tuple[np.ndarray, list[np.ndarray]]:
     """Augment one sample (App. C.2): image HxWx3 uint8, targets any HxW(xC) per-pixel maps.
 
     The same flips go to the image and every target; a*I+b goes to the image only. Returns
@@ -119,6 +71,7 @@ def augment(image: np.ndarray, targets: list[np.ndarray], rng: np.random.Generat
     for target in targets:
         if target.shape[:2] != image.shape[:2]:
             raise ValueError(f"target of shape {target.shape} does not match the image's {image.shape[:2]}")
+    settings = as_settings(AugmentationSettings, settings, "augmentation")
     if not settings.enabled:
         return np.ascontiguousarray(image), [np.ascontiguousarray(t) for t in targets]
     choice = draw(rng, settings)

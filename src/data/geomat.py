@@ -4,7 +4,7 @@
 (100/200/400/800 px) is in the file name, e.g. `..._400x400_...`.
 
 Depth is stored negative (a camera looking down -z): public GeoMat loaders negate it before
-back-projecting, so `depth_sign` (config) defaults to -1. See README, "GeoMat depth"."""
+back-projecting, so `depth_sign` (config) defaults to -1. See docs/data.md, "GeoMat depth"."""
 
 from __future__ import annotations
 

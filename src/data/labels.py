@@ -1,8 +1,9 @@
 """Source classes -> the study's seven terrain labels (Table D.1):
 0 sand, 1 wood, 2 stone, 3 metal, 4 road/sidewalk, 5 grass, 6 unlabelled (ignored by the loss).
 
-The mapping is a YAML file in conf/ (conf/mapping/terrain.yaml); each source's class list comes
-from the dataset itself, so a mapping entry that names no class of the dataset is an error."""
+The mapping is the config group conf/mapping/ (params.yaml's `terrain.mapping`, a LabelMapping);
+each source's class list comes from the dataset itself, so a mapping entry that names no class of
+the dataset is an error."""
 
 from __future__ import annotations
 
@@ -10,47 +11,37 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
-import yaml
 
+from src.config import as_settings, read_settings
+from src.config.data import PATH_CLASSES, LabelMapping
 from src.data.class_lists import ade20k_150_names, opensurfaces_substances
-from src.errors import DataError
+from src.errors import ConfigError
+from src.terrain_classes import NUM_TERRAIN_CLASSES, TERRAIN_LABELS, UNLABELLED
 
-TERRAIN_LABELS = ("sand", "wood", "stone", "metal", "road_sidewalk", "grass", "unlabelled")
-UNLABELLED = TERRAIN_LABELS.index("unlabelled")
-NUM_TERRAIN_CLASSES = UNLABELLED          # the six classes a network predicts
+__all__ = ["NUM_TERRAIN_CLASSES", "PATH_CLASSES", "TERRAIN_LABELS", "UNLABELLED", "ade150_table", "apply_table",
+           "load_mapping", "lookup_table", "map_ade150", "map_opensurfaces", "with_path_class"]
+
 ADE_PATH_CLASS = "path"                   # ADE "path": sand or road, decided by terrain.path_class
-
 DEFAULT_MAPPING = Path(__file__).resolve().parents[2] / "conf" / "mapping" / "terrain.yaml"
-PATH_CLASSES = ("unlabelled", "sand", "road_sidewalk")
+MAPPING_KEY = "terrain.mapping"
 
 
-def load_mapping(path: str | Path) -> dict[str, dict[str, str]]:
-    """Read and check the mapping file: {source: {source class name: terrain label name}}."""
-    path = Path(path)
-    try:
-        mapping = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError) as error:
-        raise DataError(path, f"cannot read the label mapping ({error})") from error
-    if not isinstance(mapping, dict) or list(mapping.get("labels", [])) != list(TERRAIN_LABELS):
-        raise DataError(path, f"'labels' must list {list(TERRAIN_LABELS)} in this order")
-    sections = {key: value or {} for key, value in mapping.items() if key != "labels"}
-    for source, entries in sections.items():
-        for name, label in entries.items():
-            if label not in TERRAIN_LABELS:
-                raise DataError(path, f"{source}: class '{name}' maps to unknown label '{label}'")
-    return sections
+def load_mapping(source: str | Path | object) -> LabelMapping:
+    """A label mapping: a conf/mapping/*.yaml file, or the `terrain.mapping` settings themselves."""
+    if isinstance(source, str | Path):
+        return read_settings(LabelMapping, source, MAPPING_KEY)
+    return as_settings(LabelMapping, source, MAPPING_KEY)
 
 
-def lookup_table(class_names: dict[int, str], class_to_label: dict[str, str], mapping_path: str | Path,
-                 section: str) -> np.ndarray:
+def lookup_table(class_names: dict[int, str], class_to_label: dict[str, str], section: str) -> np.ndarray:
     """A uint8 table from source class value to terrain label; unlisted classes -> unlabelled.
 
-    `class_names` is the dataset's own {value: name}; a mapped name it lacks is a DataError."""
+    `class_names` is the dataset's own {value: name}; a mapped name it lacks is a ConfigError
+    naming terrain.mapping.<section>."""
     by_name = {name: value for value, name in class_names.items()}
     unknown = sorted(set(class_to_label) - set(by_name))
     if unknown:
-        raise DataError(mapping_path, f"{section}: unknown class '{unknown[0]}' "
-                                      f"(not in the dataset's class list)")
+        raise ConfigError(f"{MAPPING_KEY}.{section}", f"unknown class '{unknown[0]}' (not in the dataset's class list)")
     table = np.full(max(class_names) + 1, UNLABELLED, dtype=np.uint8)
     for name, label in class_to_label.items():
         table[by_name[name]] = TERRAIN_LABELS.index(label)
@@ -59,16 +50,13 @@ def lookup_table(class_names: dict[int, str], class_to_label: dict[str, str], ma
 
 def with_path_class(entries: dict[str, str], path_class: str) -> dict[str, str]:
     """A mapping section with ADE "path" set to `path_class` (sand and road share that class)."""
-    if path_class not in PATH_CLASSES:
-        raise ValueError(f"path class '{path_class}' must be one of {', '.join(PATH_CLASSES)}")
     return {**entries, ADE_PATH_CLASS: path_class}
 
 
-def ade150_table(object_info: dict[int, str], mapping: dict[str, dict[str, str]],
-                 mapping_path: str | Path, path_class: str = "unlabelled") -> np.ndarray:
+def ade150_table(object_info: dict[int, str], mapping: LabelMapping, path_class: str = "unlabelled") -> np.ndarray:
     """Lookup table for SceneParsing annotations (0..150), with ADE "path" -> `path_class`."""
-    entries = with_path_class(mapping.get("ade20k", {}), path_class)
-    return lookup_table({0: "other objects", **object_info}, entries, mapping_path, "ade20k")
+    entries = with_path_class(load_mapping(mapping).ade20k, path_class)
+    return lookup_table({0: "other objects", **object_info}, entries, "ade20k")
 
 
 def apply_table(values: np.ndarray, table: np.ndarray) -> np.ndarray:
@@ -82,10 +70,10 @@ def apply_table(values: np.ndarray, table: np.ndarray) -> np.ndarray:
 @lru_cache(maxsize=1)
 def _default_tables() -> tuple[np.ndarray, np.ndarray]:
     mapping = load_mapping(DEFAULT_MAPPING)
-    ade = ade150_table(dict(enumerate(ade20k_150_names(), start=1)), mapping, DEFAULT_MAPPING)
+    ade = ade150_table(dict(enumerate(ade20k_150_names(), start=1)), mapping)
     substances = opensurfaces_substances()
-    surfaces = lookup_table({0: "unlabelled", **dict(enumerate(substances, start=1))},
-                            mapping.get("opensurfaces", {}), DEFAULT_MAPPING, "opensurfaces")
+    surfaces = lookup_table({0: "unlabelled", **dict(enumerate(substances, start=1))}, mapping.opensurfaces,
+                            "opensurfaces")
     return ade, surfaces
 
 

@@ -1,4 +1,4 @@
-"""OpenSurfaces release on disk (Bell et al. 2013; shared/FORMATS.md). The study takes wood and
+"""OpenSurfaces release on disk (Bell et al. 2013; docs/data.md). The study takes wood and
 metal from here, where ADE20K is sparse (Sec. IV-A.1).
 
 `photos/<id>.jpg`, `photos-labels/<id>.png` (RGB: R = substance id, G = object-name id,

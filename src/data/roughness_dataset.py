@@ -4,54 +4,23 @@ resized to 100x100, with per-pixel ground-truth roughness in cm and a validity m
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import dataclass
+from collections.abc import Mapping
 from pathlib import Path
 
 import cv2
 import numpy as np
 from tqdm import tqdm
 
+from src.config import as_plain, as_settings
+from src.config.data import RoughnessSettings
 from src.data.geomat import CLASSES, list_patches, read_patch
 from src.data.roughness import roughness_map
-from src.errors import ConfigError, DataError
+from src.errors import DataError
 
 
-@dataclass(frozen=True)
-class RoughnessSettings:
-    """The `roughness` params: see conf/config.yaml."""
-
-    scales: list[int]
-    patch_size: int
-    neighbours: int
-    depth_sign: float
-    depth_to_cm: float
-    split_folders: dict[str, str]
-    histogram_bins: int
-    histogram_max_cm: float
-    on_bad_file: str
-
-    @classmethod
-    def from_params(cls, roughness: dict) -> RoughnessSettings:
-        settings = cls([int(s) for s in roughness["scales"]], int(roughness["patch_size"]),
-                       int(roughness["neighbours"]), float(roughness["depth_sign"]),
-                       float(roughness["depth_to_cm"]), dict(roughness["split_folders"]),
-                       int(roughness["histogram_bins"]), float(roughness["histogram_max_cm"]),
-                       roughness["on_bad_file"])
-        if settings.neighbours < 3:
-            raise ConfigError("roughness.neighbours", f"{settings.neighbours}: a plane needs k >= 3")
-        if settings.depth_sign not in (1.0, -1.0):
-            raise ConfigError("roughness.depth_sign", f"{settings.depth_sign} must be 1 or -1")
-        if settings.depth_to_cm <= 0 or settings.patch_size < 3:
-            raise ConfigError("roughness.depth_to_cm/patch_size", "must be positive (patch_size >= 3)")
-        if set(settings.split_folders) != {"train", "val"}:
-            raise ConfigError("roughness.split_folders", "must name the folders of train and val")
-        if settings.on_bad_file not in ("skip", "error"):
-            raise ConfigError("roughness.on_bad_file", f"'{settings.on_bad_file}' must be skip or error")
-        return settings
-
-
-def ground_truth(path: Path, settings: RoughnessSettings) -> dict[str, np.ndarray]:
+def ground_truth(path: Path, settings: RoughnessSettings | Mapping) -> dict[str, np.ndarray]:
     """One patch -> image (uint8 HxWx3), roughness (float32 cm, 0 where invalid), valid (bool)."""
+    settings = as_settings(RoughnessSettings, settings, "roughness")
     patch = read_patch(path, settings.depth_sign)
     depth, image, intrinsics = patch.depth, patch.image, patch.intrinsics.copy()
     size = settings.patch_size
@@ -70,10 +39,10 @@ def ground_truth(path: Path, settings: RoughnessSettings) -> dict[str, np.ndarra
             "valid": valid, "class_index": np.int64(patch.class_index)}
 
 
-def build_roughness_dataset(geomat_root: str, roughness: dict, out_dir: Path) -> dict:
+def build_roughness_dataset(geomat_root: str, roughness: RoughnessSettings | Mapping, out_dir: Path) -> dict:
     """Write `out_dir/{train,val}/<patch>.npz` and return the statistics."""
-    settings = RoughnessSettings.from_params(roughness)
-    files, left_out = list_patches(geomat_root, settings.scales, settings.split_folders)
+    settings = as_settings(RoughnessSettings, roughness, "roughness")
+    files, left_out = list_patches(geomat_root, settings.scales, as_plain(settings.split_folders))
     skipped: list[dict] = []
     values: dict[str, list[np.ndarray]] = {"train": [], "val": []}
     classes: dict[str, Counter] = {"train": Counter(), "val": Counter()}

@@ -9,7 +9,7 @@ import io
 import os
 import shutil
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -17,57 +17,17 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
+from src.config import as_settings
+from src.config.data import DataSettings, TerrainSettings
 from src.data import ade20k, opensurfaces
 from src.data.images import read_color_image, write_png
 from src.data.inventory import AnnotatedImage
-from src.data.labels import (
-    ADE_PATH_CLASS,
-    NUM_TERRAIN_CLASSES,
-    PATH_CLASSES,
-    TERRAIN_LABELS,
-    ade150_table,
-    apply_table,
-    load_mapping,
-    lookup_table,
-    with_path_class,
-)
+from src.data.labels import ADE_PATH_CLASS, ade150_table, apply_table, lookup_table, with_path_class
 from src.data.weights import median_frequency_weights
-from src.errors import ConfigError, DataError
+from src.errors import DataError
+from src.terrain_classes import NUM_TERRAIN_CLASSES, TERRAIN_CLASSES, TERRAIN_LABELS
 
 SPLITS = ("train", "val")
-
-
-@dataclass(frozen=True)
-class TerrainSettings:
-    """The `terrain` params: see conf/config.yaml."""
-
-    mapping: Path
-    path_class: str
-    min_terrain_fraction: float
-    height: int
-    width: int
-    train_fraction: float
-    on_bad_file: str
-
-    @classmethod
-    def from_params(cls, terrain: dict) -> TerrainSettings:
-        settings = cls(Path(terrain["mapping"]), terrain["path_class"], float(terrain["min_terrain_fraction"]),
-                       int(terrain["height"]), int(terrain["width"]), float(terrain["train_fraction"]),
-                       terrain["on_bad_file"])
-        settings.check()
-        return settings
-
-    def check(self) -> None:
-        if self.path_class not in PATH_CLASSES:
-            raise ConfigError("terrain.path_class", f"'{self.path_class}' must be one of {', '.join(PATH_CLASSES)}")
-        if not 0.0 <= self.min_terrain_fraction <= 1.0:
-            raise ConfigError("terrain.min_terrain_fraction", f"{self.min_terrain_fraction} is outside 0..1")
-        if not 0.0 < self.train_fraction < 1.0:
-            raise ConfigError("terrain.train_fraction", f"{self.train_fraction} must be inside (0, 1)")
-        if self.height < 8 or self.width < 8:
-            raise ConfigError("terrain.height/width", f"{self.height}x{self.width} is too small")
-        if self.on_bad_file not in ("skip", "error"):
-            raise ConfigError("terrain.on_bad_file", f"'{self.on_bad_file}' must be skip or error")
 
 
 @dataclass
@@ -81,32 +41,28 @@ class Source:
     read_labels: Callable[[Path, tuple[int, int]], np.ndarray]
 
 
-def ade20k_source(root: str, layout: str, mapping: dict, settings: TerrainSettings) -> Source:
+def ade20k_source(root: str, layout: str, settings: TerrainSettings) -> Source:
     """ADE20K in its SceneParsing layout or the full release, with the mapping applied."""
     if layout == "sceneparsing":
         samples, problems = ade20k.list_sceneparsing(root)
-        table = ade150_table(ade20k.read_object_info(Path(root) / "objectInfo150.txt"), mapping,
-                             settings.mapping, settings.path_class)
+        table = ade150_table(ade20k.read_object_info(Path(root) / "objectInfo150.txt"), settings.mapping,
+                             settings.path_class)
         return Source("ade20k", samples, problems, lambda path, shape: apply_table(
             ade20k.read_sceneparsing_annotation(path, shape), table))
-    if layout == "full":
-        samples, problems = ade20k.list_full_release(root)
-        names = ade20k.read_full_object_names(root)
-        entries = with_path_class(mapping.get("ade20k_full", {}), settings.path_class)
-        if ADE_PATH_CLASS not in names:          # a release without "path" needs no entry
-            entries.pop(ADE_PATH_CLASS)
-        table = lookup_table({0: "nothing", **dict(enumerate(names, start=1))}, entries,
-                             settings.mapping, "ade20k_full")
-        return Source("ade20k", samples, problems, lambda path, shape: apply_table(
-            ade20k.read_full_annotation(path, shape, len(names)), table))
-    raise ConfigError("data.ade20k_layout", f"'{layout}' must be sceneparsing or full")
+    samples, problems = ade20k.list_full_release(root)      # layout "full"
+    names = ade20k.read_full_object_names(root)
+    entries = with_path_class(settings.mapping.ade20k_full, settings.path_class)
+    if ADE_PATH_CLASS not in names:          # a release without "path" needs no entry
+        entries.pop(ADE_PATH_CLASS)
+    table = lookup_table({0: "nothing", **dict(enumerate(names, start=1))}, entries, "ade20k_full")
+    return Source("ade20k", samples, problems, lambda path, shape: apply_table(
+        ade20k.read_full_annotation(path, shape, len(names)), table))
 
 
-def opensurfaces_source(root: str, mapping: dict, settings: TerrainSettings) -> Source:
+def opensurfaces_source(root: str, settings: TerrainSettings) -> Source:
     samples, problems = opensurfaces.list_photos(root)
     substances = opensurfaces.read_substances(root)
-    table = lookup_table({0: "unlabelled", **substances}, mapping.get("opensurfaces", {}),
-                         settings.mapping, "opensurfaces")
+    table = lookup_table({0: "unlabelled", **substances}, settings.mapping.opensurfaces, "opensurfaces")
     return Source("opensurfaces", samples, problems, lambda path, shape: apply_table(
         opensurfaces.read_substance_labels(path, shape, substances), table))
 
@@ -190,17 +146,17 @@ def distribute(collected: Collected, pending: Path, out_dir: Path, train: set[st
     return {split: len(rows[split]) for split in SPLITS}, counts
 
 
-def build_terrain_dataset(data: dict, terrain: dict, seed: int, out_dir: Path) -> dict:
+def build_terrain_dataset(data: DataSettings | Mapping, terrain: TerrainSettings | Mapping, seed: int,
+                          out_dir: Path) -> dict:
     """Write `out_dir/{train,val}/{images,labels}/<source>_<id>.png` and return the statistics."""
-    settings = TerrainSettings.from_params(terrain)
-    mapping = load_mapping(settings.mapping)
-    sources = [ade20k_source(data["ade20k_root"], data["ade20k_layout"], mapping, settings),
-               opensurfaces_source(data["opensurfaces_root"], mapping, settings)]
+    data, settings = as_settings(DataSettings, data, "data"), as_settings(TerrainSettings, terrain, "terrain")
+    sources = [ade20k_source(data.ade20k_root, data.ade20k_layout, settings),
+               opensurfaces_source(data.opensurfaces_root, settings)]
     pending = out_dir / "pending"
     collected = collect(sources, settings, pending)
     if not collected.origin:
         reasons = dict(Counter(item["reason"] for item in collected.skipped))
-        roots = f"{data['ade20k_root']}, {data['opensurfaces_root']}"     # the inputs, not the staging folder
+        roots = f"{data.ade20k_root}, {data.opensurfaces_root}"     # the inputs, not the staging folder
         raise DataError(roots, f"no usable images: {len(collected.skipped)} left out ({reasons})")
     train = set().union(*(train_subset(names, settings.train_fraction, seed) for names in collected.kept.values()))
     images, counts = distribute(collected, pending, out_dir, train)
@@ -213,7 +169,7 @@ def build_terrain_dataset(data: dict, terrain: dict, seed: int, out_dir: Path) -
         "images_by_source": {source.name: {"found": len(source.samples), "kept": len(collected.kept[source.name])}
                              for source in sources},
         "pixel_counts": {split: dict(zip(TERRAIN_LABELS, map(int, c), strict=True)) for split, c in counts.items()},
-        "class_weights": dict(zip(TERRAIN_LABELS[:NUM_TERRAIN_CLASSES], map(float, weights), strict=True)),
+        "class_weights": dict(zip(TERRAIN_CLASSES, map(float, weights), strict=True)),
         "skipped": {"total": len(collected.skipped),
                     "by_reason": dict(Counter(item["reason"] for item in collected.skipped)),
                     "files": collected.skipped},

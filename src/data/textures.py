@@ -28,6 +28,8 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
+from src.terrain_classes import TERRAIN_MATERIALS
+
 __all__ = [
     "MATERIALS",
     "TERRAIN_MATERIALS",
@@ -38,7 +40,6 @@ __all__ = [
     "to_uint8",
 ]
 
-TERRAIN_MATERIALS: tuple[str, ...] = ("sand", "wood", "stone", "metal", "asphalt", "grass")
 DISTRACTOR_MATERIALS: tuple[str, ...] = (
     "sky", "foliage", "brick", "water", "concrete", "fabric", "earth", "plaster",
 )

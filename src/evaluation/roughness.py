@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from src.metrics import rmse, rmsle
+from src.evaluation.metrics import rmse, rmsle
 
 
 def value_range(values: np.ndarray, valid: np.ndarray) -> dict[str, float]:

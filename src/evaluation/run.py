@@ -1,5 +1,5 @@
 """The evaluate stage's work (App. D.3): load every trained model, score it on the whole val split,
-and write metrics/segmentation.json, metrics/roughness.json and evaluation/ (schemas: src.evaluation)."""
+and write metrics/segmentation.json, metrics/roughness.json and evaluation/ (shapes: src/outputs.py)."""
 
 from __future__ import annotations
 
@@ -10,27 +10,40 @@ import numpy as np
 import torch
 from torch import nn
 
-from src.atomic import atomic_directory, write_bytes, write_json
+from src import outputs
+from src import paths as pipeline
+from src.atomic import atomic_directory, write_bytes
+from src.config import Params, as_params
+from src.config.models import TRAINED_NETWORKS
+from src.config.training import LOSSES, OPTIMIZERS
 from src.data.torch_datasets import RoughnessDataset, TerrainSegmentationDataset
-from src.errors import ConfigError, DataError
+from src.errors import DataError
 from src.evaluation import roughness, segmentation
+from src.evaluation.baseline import mean_baseline
 from src.evaluation.files import npz_bytes, rounded
-from src.evaluation.models import ROUGHNESS_GRID, load_models
+from src.evaluation.predictions import MODES, roughness_predictions, segmentation_confusions
 from src.models.terrain_model import TerrainModel
-from src.params import require
-from src.train.roughness import mean_baseline
-from src.train.validation import MODES, roughness_predictions, segmentation_confusions
+from src.models.trained import (
+    load_segmentation,
+    load_terrain_model,
+    require_file,
+    roughness_weights,
+    segmentation_weights,
+)
+from src.outputs import write_output
+
+ROUGHNESS_GRID = tuple((optimizer, loss) for optimizer in OPTIMIZERS for loss in LOSSES)   # dvc.yaml's matrix
 
 
 @dataclass(frozen=True)
 class Paths:
     """Where the stage reads and writes (the repository's layout by default)."""
 
-    terrain: Path = Path("data/terrain")
-    roughness: Path = Path("data/roughness")
-    models: Path = Path("models")
-    metrics: Path = Path("metrics")
-    evaluation: Path = Path("evaluation")
+    terrain: Path = pipeline.TERRAIN
+    roughness: Path = pipeline.ROUGHNESS
+    models: Path = pipeline.MODELS
+    metrics: Path = pipeline.METRICS
+    evaluation: Path = pipeline.EVALUATION
 
 
 @dataclass
@@ -44,18 +57,17 @@ class Results:
     roughness_samples: dict = field(default_factory=dict)
 
 
-def _settings(params: dict) -> tuple[float, int, str]:
-    threshold = require(params, "inference.confidence_threshold")
-    if isinstance(threshold, bool) or not isinstance(threshold, int | float) or not 0.0 <= threshold <= 1.0:
-        raise ConfigError("inference.confidence_threshold", f"{threshold!r} must be a number within 0..1")
-    samples = require(params, "evaluate.samples")
-    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 0:
-        raise ConfigError("evaluate.samples", f"{samples!r} must be an integer >= 0")
-    selected = (require(params, "optimizer"), require(params, "loss"))
-    if selected not in ROUGHNESS_GRID:
-        grid = ", ".join(f"{o}-{lo}" for o, lo in ROUGHNESS_GRID)
-        raise ConfigError("optimizer", f"'{selected[0]}-{selected[1]}' is not in the trained grid ({grid})")
-    return float(threshold), samples, f"{selected[0]}-{selected[1]}"
+def load_models(params: Params, models_dir: Path) -> tuple[dict[str, nn.Module], dict[tuple[str, str], TerrainModel]]:
+    """Every trained model the stage scores, all checked (present, of the right network) before any work."""
+    seg = [(network, segmentation_weights(models_dir, network)) for network in TRAINED_NETWORKS]
+    rough = [((optimizer, loss), roughness_weights(models_dir, optimizer, loss)) for optimizer, loss in ROUGHNESS_GRID]
+    for _, path in seg:
+        require_file(path, "train_segmentation")
+    for _, path in rough:
+        require_file(path, "train_roughness")
+    network, branch = params.roughness_training.network, params.roughness_branch
+    return ({name: load_segmentation(name, params.models, path, params.seed) for name, path in seg},
+            {key: load_terrain_model(network, *key, params.models, branch, path, params.seed) for key, path in rough})
 
 
 def _uint8_images(images: torch.Tensor) -> np.ndarray:
@@ -69,11 +81,11 @@ def _first(dataset: torch.utils.data.Dataset, count: int) -> list[torch.Tensor]:
     return [torch.stack(column)[:count] for column in zip(*items, strict=True)]
 
 
-def evaluate_segmentation(params: dict, terrain_dir: Path, networks: dict[str, nn.Module], results: Results) -> None:
+def evaluate_segmentation(params: Params, terrain_dir: Path, networks: dict[str, nn.Module], results: Results) -> None:
     """One confusion matrix per network over data/terrain/val, with and without the threshold (Fig. 2)."""
-    threshold, samples, _ = _settings(params)
+    threshold = params.inference.confidence_threshold
     val = TerrainSegmentationDataset(terrain_dir, "val")
-    count = min(samples, len(val))
+    count = min(params.evaluate.samples, len(val))
     images, truth = _first(val, count)
     results.segmentation_samples = {"names": np.array(val.names[:count], dtype=str), "images": _uint8_images(images),
                                     "truth": truth.numpy().astype(np.uint8)}
@@ -93,13 +105,12 @@ def evaluate_segmentation(params: dict, terrain_dir: Path, networks: dict[str, n
                                               for mode in MODES} for network in matrices}}
 
 
-def evaluate_roughness(params: dict, roughness_dir: Path, grid: dict[tuple[str, str], TerrainModel],
+def evaluate_roughness(params: Params, roughness_dir: Path, grid: dict[tuple[str, str], TerrainModel],
                        results: Results) -> None:
     """RMSE / RMSLE of every model of the optimizer x loss grid over data/roughness/val (Table B.4),
     beside the predict-the-training-mean baseline."""
-    _, samples, selected = _settings(params)
     val = RoughnessDataset(roughness_dir, "val")
-    count = min(samples, len(val))
+    count = min(params.evaluate.samples, len(val))
     first = _first(val, count)
     models, arrays = {}, {}
     truth = valid = None
@@ -115,16 +126,16 @@ def evaluate_roughness(params: dict, roughness_dir: Path, grid: dict[tuple[str, 
                          "ground_truth_range_cm": roughness.value_range(truth, valid),
                          "baseline": {"mean_cm": baseline["mean_cm"], "rmse": baseline["val_rmse"],
                                       "rmsle": baseline["val_rmsle"]},
-                         "selected": selected, "models": models}
+                         "selected": f"{params.optimizer}-{params.loss}", "models": models}
     results.roughness_samples = {
         "names": np.array(val.names[:count], dtype=str),
         "images": _uint8_images(first[0]),
         "truth": truth[:count].astype(np.float32), "valid": valid[:count].astype(bool), **arrays}
 
 
-def evaluate(params: dict, paths: Paths = Paths()) -> Results:
+def evaluate(params: Params | dict, paths: Paths = Paths()) -> Results:
     """Score every model; nothing is written (see write_outputs)."""
-    _settings(params)
+    params = as_params(params)
     networks, grid = load_models(params, paths.models)
     results = Results()
     evaluate_segmentation(params, paths.terrain, networks, results)
@@ -134,9 +145,12 @@ def evaluate(params: dict, paths: Paths = Paths()) -> Results:
 
 def write_outputs(results: Results, paths: Paths = Paths()) -> None:
     """The two metrics files (each atomic) and evaluation/ (one atomic folder), deterministic bytes."""
-    write_json(paths.metrics / "segmentation.json", rounded(results.segmentation))
-    write_json(paths.metrics / "roughness.json", rounded(results.roughness))
+    write_output(paths.metrics / "segmentation.json", outputs.SegmentationMetrics, rounded(results.segmentation))
+    write_output(paths.metrics / "roughness.json", outputs.RoughnessMetrics, rounded(results.roughness))
     with atomic_directory(paths.evaluation) as staging:
-        write_json(staging / "confusion_matrices.json", results.confusion)
-        write_bytes(staging / "segmentation_samples.npz", npz_bytes(results.segmentation_samples))
-        write_bytes(staging / "roughness_samples.npz", npz_bytes(results.roughness_samples))
+        write_output(staging / "confusion_matrices.json", outputs.ConfusionMatrices, results.confusion)
+        samples = {"segmentation_samples.npz": (results.segmentation_samples, outputs.SEGMENTATION_SAMPLE_ARRAYS),
+                   "roughness_samples.npz": (results.roughness_samples, outputs.ROUGHNESS_SAMPLE_ARRAYS)}
+        for name, (arrays, required) in samples.items():
+            outputs.check_arrays(arrays, required, staging / name)
+            write_bytes(staging / name, npz_bytes(arrays))

@@ -6,10 +6,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from src.data.labels import NUM_TERRAIN_CLASSES, TERRAIN_LABELS, UNLABELLED
-from src.metrics import class_accuracy, class_average_accuracy, iou_per_class, mean_iou
+from src.evaluation.metrics import class_accuracy, class_average_accuracy, iou_per_class, mean_iou
+from src.terrain_classes import TERRAIN_CLASSES, TERRAIN_LABELS, UNLABELLED
 
-CLASSES = TERRAIN_LABELS[:NUM_TERRAIN_CLASSES]              # rows of the confusion matrix
+CLASSES = TERRAIN_CLASSES                                    # rows of the confusion matrix
 COLUMNS = (*CLASSES, TERRAIN_LABELS[UNLABELLED])             # + predictions made unlabelled
 
 

@@ -25,7 +25,6 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from src.data.labels import NUM_TERRAIN_CLASSES
 from src.errors import DataError
 from src.inference.compiled import CompiledNetwork
 from src.models.deployed import load_deployed
@@ -33,6 +32,7 @@ from src.models.export import INPUT_NAME
 from src.models.fold import fold_batchnorm
 from src.models.terrain_model import labels_from_logits, predict
 from src.models.weights import read_checkpoint
+from src.terrain_classes import NUM_TERRAIN_CLASSES
 
 BACKENDS = ("auto", "pytorch", "compiled", "onnx")
 OUTPUT_NAMES = ("logits", "roughness")

@@ -1,4 +1,4 @@
-"""torch.compile for CPU inference (issue 7): the BN-folded network (App. A) in channels_last,
+"""torch.compile for CPU inference (docs/performance.md): the BN-folded network (App. A) in channels_last,
 compiled by inductor with freezing (weights become constants, prepacked for oneDNN, convolution and
 activation fused). With winograd="wide", the wide 3x3 convolutions run as Winograd F(2x2, 3x3) GEMMs
 (src.inference.winograd; "everywhere": all 3x3 convolutions, for accuracy checks). The fastest fp32

@@ -16,7 +16,7 @@ import matplotlib
 import numpy as np
 
 from src.colours import CLASS_COLOURS, HEATMAP, overlay
-from src.data.labels import TERRAIN_LABELS
+from src.terrain_classes import TERRAIN_LABELS
 
 ROUGHNESS_SCALE_MAX_CM = 1.0
 _HEATMAP_TABLE = np.rint(matplotlib.colormaps[HEATMAP](np.linspace(0.0, 1.0, 256))[:, :3] * 255).astype(np.uint8)

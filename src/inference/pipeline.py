@@ -4,7 +4,7 @@ src.robot.policy.roi_box), resize it to the network's input size (any size: the 
 convolutional), predict labels and roughness, summarise the ROI and step the stateful CoM policy.
 
 `Pipeline.process(frame)` returns the frame's JSON record (schema in `FRAME_RECORD_KEYS`, documented
-in README "Running the model on images and video") and the pictures the CLI writes."""
+in docs/robot.md) and the pictures the CLI writes."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Winograd F(2x2, 3x3) convolution for CPU inference (issue 7; Lavin & Gray 2016, "Fast Algorithms for
+"""Winograd F(2x2, 3x3) convolution for CPU inference (docs/performance.md; Lavin & Gray 2016, "Fast Algorithms for
 Convolutional Neural Networks"). A 3x3 convolution computes each 2x2 block of outputs from a 4x4 tile of
 inputs with 16 multiplications per channel pair instead of 36: Y = A^T [(G g G^T) * (B^T d B)] A.
 Summed over the input channels, the 16 elementwise products become 16 GEMMs (tiles x C) @ (C x K), so a

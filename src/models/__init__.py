@@ -4,16 +4,13 @@ from __future__ import annotations
 
 from torch import nn
 
+from src.config.models import MODEL_NAMES, SEGMENTATION_NETWORKS, WITH_ROUGHNESS
 from src.models.enet import ENet
 from src.models.fcn8s import FCN8s
 from src.models.fold import fold_batchnorm
 from src.models.freeze import freeze_first_n_convs
 from src.models.segnet import SegNet
 from src.models.terrain_model import TerrainModel
-
-SEGMENTATION_NETWORKS = ("segnet", "enet", "fcn8s")
-WITH_ROUGHNESS = ("segnet_roughness", "enet_roughness")
-MODEL_NAMES = SEGMENTATION_NETWORKS + WITH_ROUGHNESS
 
 
 def build_model(name: str, num_classes: int, **kw) -> nn.Module:
@@ -30,4 +27,5 @@ def build_model(name: str, num_classes: int, **kw) -> nn.Module:
     return TerrainModel(network, **branch) if name in WITH_ROUGHNESS else network
 
 
-__all__ = ["MODEL_NAMES", "build_model", "fold_batchnorm", "freeze_first_n_convs"]
+__all__ = ["MODEL_NAMES", "SEGMENTATION_NETWORKS", "WITH_ROUGHNESS", "build_model", "fold_batchnorm",
+           "freeze_first_n_convs"]

@@ -11,25 +11,27 @@ from pathlib import Path
 
 import torch
 
-from src.data.labels import NUM_TERRAIN_CLASSES
+from src.config import Params, as_params, as_plain
 from src.errors import ConfigError, DataError
 from src.models import build_model
 from src.models.terrain_model import TerrainModel
 from src.models.weights import load_weights, read_checkpoint, save_weights
+from src.terrain_classes import NUM_TERRAIN_CLASSES
 
 REBUILD_KEYS = ("network", "model_settings", "branch", "num_classes")
 
 
-def deployed_metadata(params: dict) -> dict:
+def deployed_metadata(params: Params | dict) -> dict:
     """What rebuilds the selected model and how it is used (all plain values)."""
-    training = params["roughness_training"]
-    if training["network"] != params["model"]:
-        raise ConfigError("roughness_training.network", f"is '{training['network']}' but model is "
-                                                        f"'{params['model']}': the branch must sit on that network")
-    return {"network": params["model"], "model_settings": params["models"][params["model"]],
-            "branch": params["roughness_branch"], "num_classes": NUM_TERRAIN_CLASSES,
-            "optimizer": params["optimizer"], "loss": params["loss"],
-            "confidence_threshold": params["inference"]["confidence_threshold"]}
+    params = as_params(params)
+    network = params.roughness_training.network
+    if network != params.model:
+        raise ConfigError("roughness_training.network", f"is '{network}' but model is "
+                                                        f"'{params.model}': the branch must sit on that network")
+    return {"network": params.model, "model_settings": params.models.of(params.model),
+            "branch": as_plain(params.roughness_branch), "num_classes": NUM_TERRAIN_CLASSES,
+            "optimizer": params.optimizer, "loss": params.loss,
+            "confidence_threshold": params.inference.confidence_threshold}
 
 
 def build_deployed(metadata: dict) -> TerrainModel:
@@ -37,13 +39,14 @@ def build_deployed(metadata: dict) -> TerrainModel:
                        **metadata["model_settings"], **metadata["branch"])
 
 
-def assemble(params: dict, roughness_weights: Path) -> tuple[TerrainModel, dict]:
+def assemble(params: Params | dict, roughness_weights: Path) -> tuple[TerrainModel, dict]:
     """The combined network of `model` + the `optimizer`-`loss` branch, with its metadata."""
+    params = as_params(params)
     metadata = deployed_metadata(params)
     if not roughness_weights.is_file():
-        raise DataError(roughness_weights, f"missing: train the {params['optimizer']}-{params['loss']} branch first "
+        raise DataError(roughness_weights, f"missing: train the {params.optimizer}-{params.loss} branch first "
                                            "(stage train_roughness)")
-    torch.manual_seed(int(params["seed"]))
+    torch.manual_seed(params.seed)
     model = build_deployed(metadata)
     load_weights(roughness_weights, model, f"{metadata['network']} network with the roughness branch")
     return model.eval(), metadata

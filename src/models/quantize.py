@@ -1,4 +1,4 @@
-"""Static int8 quantisation of an exported ONNX graph for ONNX Runtime on the CPU (issue 7; the
+"""Static int8 quantisation of an exported ONNX graph for ONNX Runtime on the CPU (docs/performance.md; the
 study's networks run in fp32 on a GPU, Table B.1): ONNX Runtime's pre-processing (symbolic shape
 inference and graph optimisation, as its quantisation guide advises), then QDQ quantisation with
 per-channel int8 weights and uint8 activations whose ranges are calibrated (MinMax) on given inputs."""

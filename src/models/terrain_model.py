@@ -7,8 +7,7 @@ import torch
 from torch import nn
 
 from src.models.roughness_branch import RoughnessBranch
-
-UNLABELLED = 6
+from src.terrain_classes import UNLABELLED
 
 
 class TerrainModel(nn.Module):

@@ -1,4 +1,4 @@
-"""The report stage's library (DESIGN.md): reads what the stages wrote, sets every table of the study
+"""The report stage's library: reads what the stages wrote, sets every table of the study
 beside the thesis's values, redraws its figures, and renders one self-contained HTML page."""
 
 from src.report.render import build_report

@@ -1,4 +1,4 @@
-"""Which stage wrote what, with which params (issue 8: every number traceable to its stage and
+"""Which stage wrote what, with which params (every number traceable to its stage and
 params): dvc.lock's record of each stage that ran, its params.yaml keys with their values and its
 outputs with their md5, and whether each output file is still the one dvc.lock recorded."""
 

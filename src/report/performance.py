@@ -1,4 +1,4 @@
-"""The performance section (issue 7): what the scripts in benchmarks/ measured, read from their JSON
+"""The performance section (docs/performance.md): what the scripts in benchmarks/ measured, read from their JSON
 under reports/benchmarks/, and the targets they are held to. These scripts are run by hand
 (`python benchmarks/<name>.py`), not by `dvc repro`: every table names its script, file and machine,
 and a file that is not there is said so."""
@@ -16,6 +16,7 @@ from src.report.inputs import (
 )
 from src.report.tables import Cell, Table, label, not_measured, ours
 
+PERFORMANCE_DOC = "docs/performance.md"     # the targets and how each is measured
 FP32_PATHS = ("folded", "folded_channels_last", "compiled", "compiled_winograd", "onnxruntime")
 # the path of benchmarks/winograd.py's trained-network comparison that stands in for a timed path
 TRAINED_STAND_IN = {"folded": "folded", "folded_channels_last": "folded", "compiled": "compiled",
@@ -32,13 +33,13 @@ DATA_LOADING_SHARE = 0.10
 def source(name: str, data: object) -> str:
     device = data.get("device") if isinstance(data, dict) else next(
         (record.get("device") for record in data if isinstance(record, dict) and record.get("device")), None)
-    return (f"python benchmarks/{name}.py → {BENCHMARK_FILES[name]} (run by hand, not by dvc repro"
+    return (f"python -m benchmarks.{name} → {BENCHMARK_FILES[name]} (run by hand, not by dvc repro"
             f"{f'; measured on {device}' if device else ''})")
 
 
 def not_run(key: str, title: str, name: str, columns: tuple[str, ...]) -> Table:
-    return Table(key, title, "issue 7", f"python benchmarks/{name}.py → {BENCHMARK_FILES[name]}", columns, [],
-                 [f"Not run yet: `python benchmarks/{name}.py` writes {BENCHMARK_FILES[name]}."])
+    return Table(key, title, PERFORMANCE_DOC, f"python -m benchmarks.{name} → {BENCHMARK_FILES[name]}", columns, [],
+                 [f"Not run yet: `python -m benchmarks.{name}` writes {BENCHMARK_FILES[name]}."])
 
 
 def yes_no(met: bool) -> Cell:
@@ -101,7 +102,7 @@ def inference_table(inputs: ReportInputs) -> Table:
                      f"convolution {reference.get('conv3x3_gflops_per_s')} GFLOP/s, {reference.get('threads')} "
                      "threads.")
     notes += [f"Skipped: {entry}" for entry in skipped]
-    return Table("inference-paths", "Inference paths on the CPU: eager, best fp32, int8", "Table B.1, App. A, issue 7",
+    return Table("inference-paths", "Inference paths on the CPU: eager, best fp32, int8", "Table B.1, App. A",
                  source("inference", records), columns, rows, notes)
 
 
@@ -130,7 +131,7 @@ def inference_targets(inputs: ReportInputs) -> list[list[Cell]]:
     if int8 is not None and "speedup_vs_eager" in records[int8]:
         loss = next((q for q in inputs.benchmarks.get("quantization", []) if q["model"] == "segnet"), None)
         met = records[int8]["speedup_vs_eager"] >= SEGNET_INT8_SPEEDUP and loss is not None and loss["int8_kept"]
-        accuracy = ("val mIoU loss not measured (benchmarks/quantization.py)" if loss is None else
+        accuracy = ("val mIoU loss not measured (python -m benchmarks.quantization)" if loss is None else
                     f"val mIoU loss {loss['int8_mean_iou_loss_points']:.2f} points (limit {INT8_MAX_LOSS_POINTS:g})")
         rows.append([label(f"SegNet at {SEGNET_SIZE}, int8 ≥ {SEGNET_INT8_SPEEDUP:g}x eager, losing ≤ "
                            f"{INT8_MAX_LOSS_POINTS:g} mIoU point"), ours(records, file, f"{int8}.speedup_vs_eager", 2),
@@ -209,7 +210,7 @@ def other_targets(inputs: ReportInputs) -> list[list[Cell]]:
 
 def targets_table(inputs: ReportInputs) -> Table:
     rows = [*inference_targets(inputs), *folding_target(inputs), *other_targets(inputs)]
-    return Table("performance-targets", "Performance targets", "issue 7", "the benchmark files below and stage "
+    return Table("performance-targets", "Performance targets", PERFORMANCE_DOC, "the benchmark files below and stage "
                  f"benchmark → {TIMING}", ("target", "measured", "where", "met"), rows,
                  [] if rows else ["No benchmark results yet: run the scripts in benchmarks/."])
 
@@ -228,7 +229,7 @@ def quantization_table(inputs: ReportInputs) -> Table:
              ours(records, file, f"{index}.int8_mean_iou_loss_points", 2), yes_no(record["int8_kept"]),
              ours(records, file, f"{index}.times.onnxruntime_int8.speedup_vs_eager", 2)]
             for index, record in enumerate(records)]
-    return Table("quantization", "int8 quantisation of the trained networks (val split)", "Fig. 2's metric, issue 7",
+    return Table("quantization", "int8 quantisation of the trained networks (val split)", "Fig. 2's metric",
                  source("quantization", records), columns, rows,
                  ["The networks the pipeline trained (models/seg/<network>/model.pt, at their trained width), "
                   "calibrated on train images, scored on the whole val split with the evaluate stage's code; eager "
@@ -245,7 +246,7 @@ def training_table(inputs: ReportInputs) -> Table:
              *(ours(training, file, f"records.{index}.parts.{part}.share", 3) for part in TRAINING_STEP_PARTS),
              ours(training, file, f"records.{index}.samples_per_s", 1)]
             for index, record in enumerate(training["records"])]
-    return Table("training-steps", "Where a training step's time goes", "issue 7", source("training", training),
+    return Table("training-steps", "Where a training step's time goes", PERFORMANCE_DOC, source("training", training),
                  columns, rows, ["The training stages' own loaders, networks, losses and optimizers (default profile "
                                  "unless the file says otherwise); data = waiting on the DataLoader."])
 
@@ -261,7 +262,7 @@ def realtime_table(inputs: ReportInputs) -> Table:
              ours(realtime, file, f"records.{index}.total.fps", 2),
              ours(realtime, file, f"records.{index}.camera_fps", 0)]
             for index, record in enumerate(realtime["records"])]
-    return Table("realtime", "The robot's per-frame path: read, ROI, network, policy", "Sec. V-B, issue 6",
+    return Table("realtime", "The robot's per-frame path: read, ROI, network, policy", "Sec. V-B",
                  source("realtime", realtime), columns, rows, [str(realtime["note"])] if realtime.get("note") else [])
 
 
@@ -293,14 +294,14 @@ def winograd_tables(inputs: ReportInputs) -> list[Table]:
               ours(winograd, file, f"trained.paths.{path}.images_pooling_as_eager", 0),
               ours(winograd, file, f"trained.paths.{path}.max_abs_diff_where_pooling_as_eager", 1, scientific=True)]
              for path in WINOGRAD_TRAINED_PATHS]
-    return [Table("winograd-layers", f"Winograd F(2x2, 3x3) per SegNet layer at {winograd['size']}", "issue 7",
+    return [Table("winograd-layers", f"Winograd F(2x2, 3x3) per SegNet layer at {winograd['size']}", PERFORMANCE_DOC,
                   source("winograd", winograd), layer_columns, layers,
                   ["Each distinct 3x3 convolution of the study-width SegNet, compiled as in the compiled path (conv + "
                    "ReLU), direct (oneDNN) vs Winograd (src/inference/winograd.py), timed interleaved; errors are "
                    f"against a float64 convolution. compiled_winograd replaces the layers with ≥ "
                    f"{winograd['wide_channels']} input and output channels: the wide ones, where the GEMMs dominate "
                    "the transforms' memory traffic."]),
-            Table("winograd-trained", "Fast fp32 paths on the trained SegNet (val split)", "Fig. 2's metric, issue 7",
+            Table("winograd-trained", "Fast fp32 paths on the trained SegNet (val split)", "Fig. 2's metric",
                   source("winograd", winograd), trained_columns, rows,
                   [f"The pipeline's trained SegNet ({trained['val_images']} val images at {trained['size']}) against "
                    "its eager network. compiled_winograd_everywhere makes every 3x3 convolution a Winograd one, "

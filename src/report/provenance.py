@@ -8,6 +8,8 @@ import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
+from src.config import Params, as_plain
+
 RERUN = ("make repro", "dvc repro report")
 UNKNOWN = "unknown"
 
@@ -45,13 +47,13 @@ def git_state(root: Path) -> tuple[str, bool | None]:
     return commit, None if status is None else bool(status)
 
 
-def data_roots(params: dict) -> tuple[tuple[str, str], ...]:
-    data = params.get("data") or {}
+def data_roots(params: Params) -> tuple[tuple[str, str], ...]:
+    data = as_plain(params.data)
     return tuple((key, str(value)) for key, value in sorted(data.items()) if key.endswith("_root"))
 
 
-def describe_data_source(params: dict) -> str:
-    source = (params.get("data") or {}).get("source", UNKNOWN)
+def describe_data_source(params: Params) -> str:
+    source = params.data.source
     if source == "synthetic":
         return "synthetic (the embedded default: data synthesized in the public formats, not the real datasets)"
     if source == "real":
@@ -59,9 +61,9 @@ def describe_data_source(params: dict) -> str:
     return str(source)
 
 
-def provenance(root: Path, params: dict, params_sha256: str) -> Provenance:
+def provenance(root: Path, params: Params, params_sha256: str) -> Provenance:
     commit, dirty = git_state(root)
     return Provenance(data_source=describe_data_source(params), data_roots=data_roots(params),
-                      profile=str(params.get("profile", UNKNOWN)), seed=str(params.get("seed", UNKNOWN)),
+                      profile=params.profile, seed=str(params.seed),
                       commit=commit, dirty=dirty,
                       params_sha256=params_sha256)

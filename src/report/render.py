@@ -8,6 +8,8 @@ from pathlib import Path
 
 from jinja2 import Environment, FileSystemLoader, StrictUndefined
 
+from src import paths
+from src.config import Params, as_params
 from src.report.figures import all_figures
 from src.report.inputs import load_inputs
 from src.report.lineage import load_lineage
@@ -17,7 +19,7 @@ from src.report.tables import all_tables
 
 TEMPLATES = Path(__file__).resolve().parent / "templates"
 TEMPLATE = "report.html.j2"
-REPORT = "reports/index.html"
+REPORT = paths.REPORT.as_posix()
 SKIPPED_FILES_SHOWN = 200
 
 
@@ -30,11 +32,11 @@ def generation_time() -> str:
     return datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")   # noqa: UP017 (py3.10)
 
 
-def build_report(root: Path, params: dict, params_file: Path, report: str = REPORT,
+def build_report(root: Path, params: Params | dict, params_file: Path, report: str = REPORT,
                  generated_at: str | None = None) -> str:
     """The HTML text of the report of the pipeline's outputs under `root`. `generated_at` is the one
     date in the page (now, by default): with it fixed, equal inputs give equal bytes."""
-    root = Path(root)
+    root, params = Path(root), as_params(params)
     inputs = load_inputs(root, params, Path(params_file))
     report_dir = (root / report).parent
     skipped = inputs.terrain_stats["skipped"]

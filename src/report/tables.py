@@ -4,6 +4,7 @@ the HTML), so every number of the report can be traced to what a stage wrote."""
 
 from __future__ import annotations
 
+import functools
 import math
 import numbers
 import os
@@ -21,7 +22,6 @@ from src.report.inputs import (
     ReportInputs,
     Sweep,
     ordered,
-    value_at,
 )
 from src.report.thesis import ThesisValue
 
@@ -62,9 +62,15 @@ def thesis_cell(quoted: ThesisValue, role: str = "thesis") -> Cell:
     return Cell(quoted_number(quoted.value, quoted.printed), role, value=quoted.value, note=quoted.reference)
 
 
+def at(data: dict | list, dotted: str) -> object:
+    """data["a"][0]["b"] for "a.0.b": a value of a file src.report.inputs has already checked."""
+    return functools.reduce(lambda node, key: node[int(key)] if isinstance(node, list) else node[key],
+                            dotted.split("."), data)
+
+
 def ours(data: dict, file: str, dotted: str, digits: int = 4, note_if_null: str = "", scientific: bool = False) -> Cell:
     """Our number at `dotted` in `file` (already checked by src.report.inputs); null -> "n/a"."""
-    value = value_at(data, dotted, file)
+    value = at(data, dotted)
     value = None if value is None else float(value)
     return Cell(format_number(value, digits, scientific=scientific), "ours", f"{file}#{dotted}", value, digits,
                 scientific, note_if_null if value is None else "")
@@ -91,9 +97,9 @@ def not_measured(note: str = "") -> Cell:
 
 def threshold_mismatch(inputs: ReportInputs) -> list[str]:
     """A warning when params.yaml's confidence threshold is not the one the metrics were computed with."""
-    configured = (inputs.params.get("inference") or {}).get("confidence_threshold")
+    configured = inputs.params.inference.confidence_threshold
     used = inputs.segmentation["threshold"]
-    if configured is None or float(configured) == float(used):
+    if float(configured) == float(used):
         return []
     return [f"Stale metrics: params.yaml sets inference.confidence_threshold = {configured}, but "
             f"{SEGMENTATION_METRICS} was computed with {used}; rerun `dvc repro evaluate`."]
@@ -449,7 +455,7 @@ def sweep_rows(sweep: Sweep, report_dir: Path) -> list[list[Cell]]:
 
 def sweeps_table(inputs: ReportInputs, report_dir: Path) -> Table:
     rows = [row for sweep in inputs.sweeps for row in sweep_rows(sweep, report_dir)]
-    sweeps_dir = inputs.params["report"]["sweeps_dir"]
+    sweeps_dir = inputs.params.report.sweeps_dir
     return Table("sweeps", "Sweeps", "the ablations (Fig. B.4, Table B.4, Fig. B.6, Fig. B.7, Fig. C.3, Fig. 4)",
                  f"python -m src.sweep → {sweeps_dir}/<name>/results.csv",
                  ("sweep", "jobs", "failed", "best by", "best value", "job", "settings", "table"), rows,

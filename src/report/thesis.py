@@ -1,6 +1,5 @@
 """The thesis's numbers that the report sets beside ours, each with the table or figure it comes from
-(shared/STUDY.md, "Results to reproduce"; shared/thesis.txt where STUDY.md points). Nothing here is
-measured: these are quotations."""
+(cited by section; docs/study.md lists them). Nothing here is measured: these are quotations."""
 
 from __future__ import annotations
 
@@ -29,7 +28,7 @@ NETWORK_TITLES = {"segnet": "SegNet", "enet": "ENet", "fcn8s": "FCN-8"}
 OPTIMIZER_TITLES = {"sgd": "SGD", "adam": "Adam", "rmsprop": "RMSProp"}
 LOSS_TITLES = {"berhu": "berHu", "euclidean": "Euclidean"}
 
-# Where the thesis ran: Caffe on a 12 GB GPU (STUDY.md, App. B.2.1), real datasets.
+# Where the thesis ran: Caffe on a 12 GB GPU (App. B.2.1), real datasets.
 THESIS_DEVICE = "the thesis's GPU (Caffe, 12 GB; model not named)"
 
 # Table B.3 (and Fig. 2): per-class IoU on the validation set.

@@ -13,90 +13,21 @@ ROI crop (the reference ROI scaled, Sec. V-B) has the size the segmentation trai
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
-from src.data.textures import TERRAIN_MATERIALS, render_material, shade_height_field
+from src.config import as_settings
+from src.config.robot import DriveSettings, Segment
+from src.data.textures import render_material, shade_height_field
 from src.errors import ConfigError
-from src.robot.policy import TERRAINS, CoMPolicy, Observation, PolicySettings, observe, roi_box
+from src.robot.policy import TERRAINS, CoMPolicy, Observation, PolicySettings, observe, policy_settings, roi_box
 
 # Feature sizes (px) and weights of the height-field octaves: those of a 100 px GeoMat patch
 # (geomat_writer.height_field: 4, 10, 25, 50 cells across 100 px).
 OCTAVES = ((25.0, 0.6), (10.0, 0.8), (4.0, 1.0), (2.0, 1.0))
-
-
-@dataclass(frozen=True)
-class Segment:
-    """One stretch of ground: what it is (ground truth), what it looks like, how long it is."""
-
-    name: str
-    terrain: str            # flat | rough | deformable (the ground truth the policy should react to)
-    material: str           # a terrain texture of src/data/textures.py
-    length_m: float
-    height_std_cm: float    # standard deviation of the relief
-
-
-@dataclass(frozen=True)
-class DriveSettings:
-    """The `traverse:` config section (rendering part)."""
-
-    frame_size: tuple[int, int]
-    mm_per_pixel: float
-    albedo_contrast: float
-    light: tuple[float, float, float]
-    segments: tuple[Segment, ...]
-
-    @classmethod
-    def from_params(cls, traverse: dict) -> DriveSettings:
-        """Read and check `traverse:`; a bad value is a ConfigError naming traverse.<key>."""
-        if not isinstance(traverse, dict):
-            raise ConfigError("traverse", "must be a mapping")
-
-        def get(key: str):
-            if key not in traverse:
-                raise ConfigError(f"traverse.{key}", "missing")
-            return traverse[key]
-
-        size = get("frame_size")
-        if (not isinstance(size, list | tuple) or len(size) != 2
-                or not all(isinstance(v, int) and not isinstance(v, bool) and v >= 8 for v in size)):
-            raise ConfigError("traverse.frame_size", f"must be [height, width] integers >= 8, got {size!r}")
-        scale = get("mm_per_pixel")
-        if not isinstance(scale, int | float) or isinstance(scale, bool) or not scale > 0:
-            raise ConfigError("traverse.mm_per_pixel", f"must be a positive number, got {scale!r}")
-        contrast = get("albedo_contrast")
-        if not isinstance(contrast, int | float) or isinstance(contrast, bool) or not 0 <= contrast <= 1:
-            raise ConfigError("traverse.albedo_contrast", f"must be within 0..1, got {contrast!r}")
-        light = get("light")
-        if (not isinstance(light, list | tuple) or len(light) != 3 or not all(isinstance(v, int | float) for v in light)
-                or not light[2] > 0):
-            raise ConfigError("traverse.light", f"must be [x, y, z] with z > 0 (towards the light), got {light!r}")
-        entries = get("segments")
-        if not isinstance(entries, list) or not entries:
-            raise ConfigError("traverse.segments", "must be a non-empty list")
-        segments = []
-        for index, entry in enumerate(entries):
-            key = f"traverse.segments[{index}]"
-            if not isinstance(entry, dict) or set(entry) != {"name", "terrain", "material", "length_m",
-                                                             "height_std_cm"}:
-                raise ConfigError(key, f"needs name, terrain, material, length_m, height_std_cm; got {entry!r}")
-            if entry["terrain"] not in TERRAINS:
-                raise ConfigError(f"{key}.terrain", f"must be one of {list(TERRAINS)}, got {entry['terrain']!r}")
-            if entry["material"] not in TERRAIN_MATERIALS:
-                raise ConfigError(f"{key}.material",
-                                  f"must be one of {list(TERRAIN_MATERIALS)}, got {entry['material']!r}")
-            for number in ("length_m", "height_std_cm"):
-                value = entry[number]
-                if not isinstance(value, int | float) or isinstance(value, bool) or not value > 0:
-                    raise ConfigError(f"{key}.{number}", f"must be a positive number, got {value!r}")
-            segments.append(Segment(str(entry["name"]), entry["terrain"], entry["material"],
-                                    float(entry["length_m"]), float(entry["height_std_cm"])))
-        return cls(frame_size=(int(size[0]), int(size[1])), mm_per_pixel=float(scale),
-                   albedo_contrast=float(contrast), light=(float(light[0]), float(light[1]), float(light[2])),
-                   segments=tuple(segments))
 
 
 @dataclass(frozen=True)
@@ -165,8 +96,9 @@ def render_segment(rng: np.random.Generator, segment: Segment, rows: int, cols: 
     return shade_height_field(relief, albedo, np.asarray(settings.light), pixel_size=settings.mm_per_pixel / 1000.0)
 
 
-def build_drive(settings: DriveSettings, robot: PolicySettings, seed: int) -> Drive:
+def build_drive(settings: DriveSettings | Mapping, robot: PolicySettings | Mapping, seed: int) -> Drive:
     """Render the strip and place one frame per 1/frame_rate_hz s at speed_m_s (robot settings)."""
+    settings, robot = as_settings(DriveSettings, settings, "traverse"), policy_settings(robot)
     height, width = settings.frame_size
     lengths = [max(1, round(s.length_m * 1000.0 / settings.mm_per_pixel)) for s in settings.segments]
     parts = []
@@ -211,8 +143,6 @@ def run_drive(drive: Drive, model, policy: CoMPolicy, confidence_threshold: floa
 
     from src.models.terrain_model import predict
 
-    if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
-        raise ConfigError("traverse.batch_size", f"must be an integer >= 1, got {batch_size!r}")
     top, left, height, width = drive.roi
     truths = [drive.truth(index) for index in range(len(drive))]
     expected = reference_states([truth.terrain for truth in truths], policy.settings)
@@ -260,9 +190,10 @@ def wrong_state(state: str, expected: str, truth: str) -> str | None:
     return "bent_on_flat"
 
 
-def score_drive(records: list[dict], settings: PolicySettings) -> dict:
+def score_drive(records: list[dict], settings: PolicySettings | Mapping) -> dict:
     """metrics/traverse.json: wrong-state frames, switch latency after each terrain change, toggles,
     and what the model predicted on each ground-truth terrain."""
+    settings = policy_settings(settings)
     states = [record["decision"]["state"] for record in records]
     expected = [record["expected_state"] for record in records]
     truths = [record["truth"] for record in records]
@@ -300,8 +231,8 @@ def score_drive(records: list[dict], settings: PolicySettings) -> dict:
             "confirm_frames": settings.confirm_frames, "hold_frames": settings.hold_frames,
             "hold_distance_m": settings.hold_distance_m, "speed_m_s": settings.speed_m_s,
             "frame_rate_hz": settings.frame_rate_hz,
-            "states": {name: {"com_height_m": com, "support_polygon_m2": polygon}
-                       for name, (com, polygon) in settings.states.items()},
+            "states": {name: {"com_height_m": posture.com_height_m, "support_polygon_m2": posture.support_polygon_m2}
+                       for name, posture in settings.states.items()},
             "wrong_state_frames": sum(kinds.values()), "wrong_state": kinds,
             "toggles": toggles, "expected_toggles": sum(a != b for a, b in zip(expected, expected[1:], strict=False)),
             "missed_switches": sum(s["latency_frames"] is None for s in switches), "switches": switches,

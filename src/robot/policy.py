@@ -18,117 +18,36 @@ for a certain duration after the transition from rough to flat is detected", Sec
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
-from src.data.labels import TERRAIN_LABELS, UNLABELLED
-from src.errors import ConfigError
+from src.config import as_settings
+from src.config.robot import STATES, TERRAINS, PolicySettings
+from src.terrain_classes import TERRAIN_LABELS, UNLABELLED
 
-STATES = ("stretched", "bent")
-TERRAINS = ("flat", "rough", "deformable")
-
-
-@dataclass(frozen=True)
-class PolicySettings:
-    """The `robot:` config section, checked (Sec. V-B, V-C)."""
-
-    reference_frame: tuple[int, int]          # (H, W) the ROI is given in
-    roi: tuple[int, int, int, int]            # (top, left, height, width) in the reference frame
-    roughness_threshold_cm: float
-    majority_fraction: float
-    deformable_classes: tuple[str, ...]
-    deformable_fraction: float
-    confirm_frames: int
-    hold_distance_m: float
-    speed_m_s: float
-    frame_rate_hz: float
-    states: dict[str, tuple[float, float]]    # state -> (com_height_m, support_polygon_m2)
-
-    @property
-    def hold_frames(self) -> int:
-        """Frames to stay bent after non-flat -> flat: ceil(distance / speed * rate), Sec. V-C."""
-        return math.ceil(self.hold_distance_m / self.speed_m_s * self.frame_rate_hz - 1e-9)
-
-    @property
-    def deformable_labels(self) -> tuple[int, ...]:
-        return tuple(TERRAIN_LABELS.index(name) for name in self.deformable_classes)
-
-    @classmethod
-    def from_params(cls, robot: dict) -> PolicySettings:
-        """Read and check the `robot:` section; a bad value is a ConfigError naming robot.<key>."""
-        if not isinstance(robot, dict):
-            raise ConfigError("robot", "must be a mapping")
-
-        def get(key: str):
-            if key not in robot:
-                raise ConfigError(f"robot.{key}", "missing")
-            return robot[key]
-
-        def number(key: str, low: float, high: float = math.inf, low_open: bool = False,
-                   high_open: bool = False) -> float:
-            value = get(key)
-            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-                raise ConfigError(f"robot.{key}", f"must be a number, got {value!r}")
-            if value < low or (low_open and value == low) or value > high or (high_open and value == high):
-                left, right = "(" if low_open else "[", ")" if high_open else "]"
-                raise ConfigError(f"robot.{key}", f"must be in {left}{low}, {high}{right}, got {value}")
-            return float(value)
-
-        frame = get("reference_frame")
-        if (not isinstance(frame, list | tuple) or len(frame) != 2
-                or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in frame)):
-            raise ConfigError("robot.reference_frame", f"must be [height, width] of positive integers, got {frame!r}")
-        roi = get("roi")
-        keys = ("top", "left", "height", "width")
-        if not isinstance(roi, dict) or set(roi) != set(keys) or not all(
-                isinstance(roi[k], int) and not isinstance(roi[k], bool) for k in keys):
-            raise ConfigError("robot.roi", f"must be {{top, left, height, width}} integers, got {roi!r}")
-        top, left, height, width = (roi[k] for k in keys)
-        if top < 0 or left < 0 or height < 1 or width < 1 or top + height > frame[0] or left + width > frame[1]:
-            raise ConfigError("robot.roi", f"{roi} does not lie inside reference_frame {list(frame)}")
-        classes = get("deformable_classes")
-        if not isinstance(classes, list | tuple) or not all(c in TERRAIN_LABELS[:UNLABELLED] for c in classes):
-            raise ConfigError("robot.deformable_classes",
-                              f"must list terrain classes of {list(TERRAIN_LABELS[:UNLABELLED])}, got {classes!r}")
-        confirm = get("confirm_frames")
-        if isinstance(confirm, bool) or not isinstance(confirm, int) or confirm < 1:
-            raise ConfigError("robot.confirm_frames", f"must be an integer >= 1, got {confirm!r}")
-        states = get("states")
-        if not isinstance(states, dict) or set(states) != set(STATES):
-            raise ConfigError("robot.states", f"must define exactly {list(STATES)}, got {states!r}")
-        parsed = {}
-        for name in STATES:
-            entry = states[name]
-            values = [entry.get(k) if isinstance(entry, dict) else None for k in ("com_height_m", "support_polygon_m2")]
-            if not all(isinstance(v, int | float) and not isinstance(v, bool) and v > 0 for v in values):
-                raise ConfigError(f"robot.states.{name}",
-                                  f"needs positive com_height_m and support_polygon_m2, got {entry!r}")
-            parsed[name] = (float(values[0]), float(values[1]))
-        if not parsed["bent"][0] < parsed["stretched"][0]:
-            raise ConfigError("robot.states.bent", "com_height_m must be below the stretched one (Sec. V-C)")
-        return cls(reference_frame=(int(frame[0]), int(frame[1])), roi=(top, left, height, width),
-                   roughness_threshold_cm=number("roughness_threshold_cm", 0.0),
-                   majority_fraction=number("majority_fraction", 0.0, 1.0, high_open=True),
-                   deformable_classes=tuple(classes),
-                   deformable_fraction=number("deformable_fraction", 0.0, 1.0, high_open=True),
-                   confirm_frames=confirm,
-                   hold_distance_m=number("hold_distance_m", 0.0),
-                   speed_m_s=number("speed_m_s", 0.0, low_open=True),
-                   frame_rate_hz=number("frame_rate_hz", 0.0, low_open=True),
-                   states=parsed)
+__all__ = ["STATES", "TERRAINS", "CoMPolicy", "Decision", "Observation", "PolicySettings", "classify",
+           "com_decision", "observe", "policy_settings", "roi_box"]
 
 
-def roi_box(frame_shape: tuple[int, int], settings: PolicySettings) -> tuple[int, int, int, int]:
+def policy_settings(robot: PolicySettings | Mapping) -> PolicySettings:
+    """The `robot` settings, from a plain mapping, an OmegaConf DictConfig or PolicySettings."""
+    return as_settings(PolicySettings, robot, "robot")
+
+
+
+def roi_box(frame_shape: tuple[int, int], settings: PolicySettings | Mapping) -> tuple[int, int, int, int]:
     """(top, left, height, width) of the ROI in a frame of `frame_shape`: the reference ROI scaled (Sec. V-B).
 
     Edges are scaled and rounded separately, so the box keeps its place (bottom-aligned when the
     reference ROI is) and is at least one pixel in each direction."""
+    settings = policy_settings(settings)
     frame_h, frame_w = int(frame_shape[0]), int(frame_shape[1])
     if frame_h < 1 or frame_w < 1:
         raise ValueError(f"frame shape must be positive, got {frame_shape}")
     ref_h, ref_w = settings.reference_frame
-    top, left, height, width = settings.roi
+    top, left, height, width = settings.roi.box
 
     def edges(start: int, size: int, reference: int, actual: int) -> tuple[int, int]:
         low = math.floor(start * actual / reference + 0.5)
@@ -151,8 +70,9 @@ class Observation:
     class_fractions: dict[str, float]     # terrain class name (and "unlabelled") -> share of ROI pixels
 
 
-def observe(roughness_cm: np.ndarray, labels: np.ndarray, settings: PolicySettings) -> Observation:
+def observe(roughness_cm: np.ndarray, labels: np.ndarray, settings: PolicySettings | Mapping) -> Observation:
     """Summarise one ROI crop: roughness (H, W) in cm (NaN = invalid) and labels (H, W) 0..6."""
+    settings = policy_settings(settings)
     roughness_cm = np.asarray(roughness_cm)
     if not np.issubdtype(roughness_cm.dtype, np.floating):
         roughness_cm = roughness_cm.astype(np.float64)
@@ -171,8 +91,9 @@ def observe(roughness_cm: np.ndarray, labels: np.ndarray, settings: PolicySettin
                        class_fractions=fractions)
 
 
-def classify(observation: Observation, settings: PolicySettings) -> str:
+def classify(observation: Observation, settings: PolicySettings | Mapping) -> str:
     """"deformable" (the class decides, checked first), "rough" (majority above threshold) or "flat"."""
+    settings = policy_settings(settings)
     if observation.deformable_fraction > settings.deformable_fraction:
         return "deformable"
     if observation.rough_fraction > settings.majority_fraction:
@@ -194,8 +115,8 @@ class Decision:
 class CoMPolicy:
     """Stateful stretched/bent controller with hysteresis and hold time (Sec. V-C)."""
 
-    def __init__(self, settings: PolicySettings):
-        self.settings = settings
+    def __init__(self, settings: PolicySettings | Mapping):
+        self.settings = policy_settings(settings)
         self.reset()
 
     def reset(self) -> None:
@@ -229,18 +150,20 @@ class CoMPolicy:
                     reason = f"flat, holding bent {self._flat_since_bent}/{hold}"
             else:
                 reason = "flat: stay stretched"
-        com, polygon = self.settings.states[self.state]
-        return Decision(state=self.state, com_height_m=com, support_polygon_m2=polygon, terrain=terrain,
-                        reason=reason)
+        posture = self.settings.states[self.state]
+        return Decision(state=self.state, com_height_m=posture.com_height_m,
+                        support_polygon_m2=posture.support_polygon_m2, terrain=terrain, reason=reason)
 
 
-def com_decision(roughness_cm: np.ndarray, labels: np.ndarray, robot: dict | PolicySettings) -> dict:
-    """One frame's stateless decision (DESIGN.md's API): the state a fresh policy with confirm_frames=1 takes."""
-    settings = robot if isinstance(robot, PolicySettings) else PolicySettings.from_params(robot)
+def com_decision(roughness_cm: np.ndarray, labels: np.ndarray, robot: PolicySettings | Mapping) -> dict:
+    """One frame's stateless decision: the state a fresh policy with confirm_frames=1 takes. `robot`
+    is the `robot` section as a plain mapping, an OmegaConf DictConfig or PolicySettings."""
+    settings = policy_settings(robot)
     observation = observe(roughness_cm, labels, settings)
     terrain = classify(observation, settings)
     state = "stretched" if terrain == "flat" else "bent"
-    com, polygon = settings.states[state]
-    return {"state": state, "com_height_m": com, "support_polygon_m2": polygon, "terrain": terrain,
+    posture = settings.states[state]
+    return {"state": state, "com_height_m": posture.com_height_m, "support_polygon_m2": posture.support_polygon_m2,
+            "terrain": terrain,
             "rough_fraction": observation.rough_fraction, "deformable_fraction": observation.deformable_fraction,
             "mean_roughness_cm": observation.mean_roughness_cm}

@@ -22,13 +22,10 @@ from torch import nn
 
 from src.errors import ConfigError
 
-DEVICES = ("cpu", "cuda")
-
 
 def training_device(name: str) -> torch.device:
-    """The device of this process: the CPU, or under torchrun the GPU numbered LOCAL_RANK."""
-    if name not in DEVICES:
-        raise ConfigError("device", f"unknown device '{name}': choose {' or '.join(DEVICES)}")
+    """The device of this process (the `device` setting): the CPU, or under torchrun the GPU numbered
+    LOCAL_RANK."""
     if name == "cpu":
         return torch.device("cpu")
     if not torch.cuda.is_available():

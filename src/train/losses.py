@@ -41,4 +41,4 @@ def euclidean(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor | Non
     return error.square().mean()
 
 
-LOSSES = {"berhu": berhu, "euclidean": euclidean}
+LOSS_FUNCTIONS = {"berhu": berhu, "euclidean": euclidean}      # by the names of the `loss` setting

@@ -1,4 +1,5 @@
-"""The optimizers of the study (App. B.1.3 for SGD, Table B.4 for the roughness ablation)."""
+"""The optimizers of the study (App. B.1.3 for SGD, Table B.4 for the roughness ablation), built
+from their typed settings (`optimizers.<name>`, or segmentation_training's SGD)."""
 
 from __future__ import annotations
 
@@ -6,23 +7,18 @@ from collections.abc import Iterable
 
 import torch
 
-from src.errors import ConfigError
+from src.config.training import OPTIMIZERS, AdamSettings, RMSpropSettings, SGDSettings
 
-OPTIMIZERS = ("sgd", "adam", "rmsprop")
+__all__ = ["OPTIMIZERS", "build_optimizer"]
 
 
-def build_optimizer(name: str, parameters: Iterable[torch.nn.Parameter], settings: dict) -> torch.optim.Optimizer:
-    """SGD (momentum, weight decay: Caffe's update), Adam or RMSProp from the `optimizers.<name>` params."""
-    learning_rate = float(settings["learning_rate"])
-    if not learning_rate > 0:
-        raise ConfigError(f"optimizers.{name}.learning_rate", f"{learning_rate} must be positive")
-    weight_decay = float(settings.get("weight_decay", 0.0))
-    if name == "sgd":
-        return torch.optim.SGD(parameters, lr=learning_rate, momentum=float(settings.get("momentum", 0.0)),
-                               weight_decay=weight_decay)
-    if name == "adam":
-        return torch.optim.Adam(parameters, lr=learning_rate, weight_decay=weight_decay)
-    if name == "rmsprop":
-        return torch.optim.RMSprop(parameters, lr=learning_rate, momentum=float(settings.get("momentum", 0.0)),
-                                   weight_decay=weight_decay)
-    raise ConfigError("optimizer", f"unknown optimizer '{name}': choose {', '.join(OPTIMIZERS)}")
+def build_optimizer(settings: SGDSettings | AdamSettings | RMSpropSettings,
+                    parameters: Iterable[torch.nn.Parameter]) -> torch.optim.Optimizer:
+    """SGD (momentum, weight decay: Caffe's update), Adam or RMSProp, by the type of `settings`."""
+    if isinstance(settings, SGDSettings):
+        return torch.optim.SGD(parameters, lr=settings.learning_rate, momentum=settings.momentum,
+                               weight_decay=settings.weight_decay)
+    if isinstance(settings, AdamSettings):
+        return torch.optim.Adam(parameters, lr=settings.learning_rate, weight_decay=settings.weight_decay)
+    return torch.optim.RMSprop(parameters, lr=settings.learning_rate, momentum=settings.momentum,
+                               weight_decay=settings.weight_decay)

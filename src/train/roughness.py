@@ -9,61 +9,46 @@ import hashlib
 from collections.abc import Callable
 from pathlib import Path
 
-import numpy as np
 import torch
 
-from src.data.augmentation import AugmentationSettings
+from src.config import Params, as_params, as_plain
 from src.data.torch_datasets import RoughnessDataset
-from src.errors import ConfigError
-from src.metrics import rmse, rmsle
+from src.evaluation.baseline import mean_baseline
+from src.evaluation.metrics import rmse, rmsle
+from src.evaluation.predictions import roughness_predictions
 from src.models.terrain_model import TerrainModel
+from src.models.trained import build_segmentation_network
 from src.train import distributed
 from src.train.checkpoint import fingerprint, load_weights
 from src.train.loop import Run, train_epochs
-from src.train.losses import LOSSES
+from src.train.losses import LOSS_FUNCTIONS
 from src.train.optimizers import build_optimizer
-from src.train.segmentation import build_segmentation_network
-from src.train.validation import roughness_predictions
 
 
-def mean_baseline(train_set: RoughnessDataset, val_set: RoughnessDataset) -> dict[str, float]:
-    """RMSE / RMSLE of predicting the mean training roughness everywhere (the bar to beat)."""
-    train_items = (train_set[i] for i in range(len(train_set)))
-    train_values = np.concatenate([roughness.numpy()[valid.numpy()] for _, roughness, valid in train_items])
-    val_items = [val_set[i] for i in range(len(val_set))]
-    truth = np.stack([roughness.numpy() for _, roughness, _ in val_items])
-    valid = np.stack([mask.numpy() for _, _, mask in val_items])
-    constant = np.full_like(truth, float(train_values.mean()))
-    return {"mean_cm": float(train_values.mean()), "val_rmse": rmse(constant, truth, valid),
-            "val_rmsle": rmsle(constant, truth, valid)}
-
-
-def roughness_run(optimizer_name: str, loss_name: str, params: dict, roughness_dir: Path, segmentation_weights: Path,
-                  checkpoint_path: Path
+def roughness_run(optimizer_name: str, loss_name: str, params: Params, roughness_dir: Path,
+                  segmentation_weights: Path, checkpoint_path: Path
                   ) -> tuple[Run, Callable[[torch.nn.Module, tuple], torch.Tensor], Callable[[], dict], dict]:
     """What training the branch with `optimizer_name` x `loss_name` steps through: the run (combined
     model, optimizer, augmented train split, checkpoint), the batch loss, the validation pass and the
     mean baseline the head starts at."""
-    if loss_name not in LOSSES:
-        raise ConfigError("loss", f"unknown loss '{loss_name}': choose {', '.join(LOSSES)}")
-    settings, seed = params["roughness_training"], int(params["seed"])
-    network = settings["network"]
-    device = distributed.training_device(params["device"])
+    settings, seed = params.roughness_training, params.seed
+    network = settings.network
+    device = distributed.training_device(params.device)
     distributed.start(device)
     torch.manual_seed(seed)
-    segmentation = build_segmentation_network(network, {**params, "segmentation_training": {}})
+    segmentation = build_segmentation_network(network, params.models)
     load_weights(segmentation_weights, segmentation, f"{network} network")
-    model = TerrainModel(segmentation, **params["roughness_branch"])
+    model = TerrainModel(segmentation, params.roughness_branch.main_kernel, params.roughness_branch.skip)
     model.freeze_segmentation()
-    optimizer = build_optimizer(optimizer_name, model.roughness.parameters(), params["optimizers"][optimizer_name])
-    loss_function = LOSSES[loss_name]
-    train_set = RoughnessDataset(roughness_dir, "train", AugmentationSettings.from_params(settings["augmentation"]),
-                                 seed=seed)
+    optimizer_settings = getattr(params.optimizers, optimizer_name)
+    optimizer = build_optimizer(optimizer_settings, model.roughness.parameters())
+    loss_function = LOSS_FUNCTIONS[loss_name]
+    train_set = RoughnessDataset(roughness_dir, "train", settings.augmentation, seed=seed)
     val_set = RoughnessDataset(roughness_dir, "val")
     baseline = mean_baseline(RoughnessDataset(roughness_dir, "train"), val_set)
     model.roughness.start_from_constant(baseline["mean_cm"])   # a fresh run starts at the baseline
-    run = fingerprint({"optimizer": params["optimizers"][optimizer_name], "loss": loss_name, "training": settings,
-                       "branch": params["roughness_branch"], "seed": seed,
+    run = fingerprint({"optimizer": as_plain(optimizer_settings), "loss": loss_name, "training": as_plain(settings),
+                       "branch": as_plain(params.roughness_branch), "seed": seed,
                        "segmentation": hashlib.sha256(segmentation_weights.read_bytes()).hexdigest(),
                        "data": (roughness_dir / "stats.json").read_text(encoding="utf-8")})
 
@@ -77,17 +62,17 @@ def roughness_run(optimizer_name: str, loss_name: str, params: dict, roughness_d
         predicted, truth, valid = roughness_predictions(model, val_set)
         return {"val_rmse": rmse(predicted, truth, valid), "val_rmsle": rmsle(predicted, truth, valid)}
 
-    return (Run(f"{optimizer_name}-{loss_name}", model, model.roughness, optimizer, train_set, int(settings["epochs"]),
-                int(settings["batch_size"]), seed, checkpoint_path, run, settings.get("clip_grad_norm"), device),
+    return (Run(f"{optimizer_name}-{loss_name}", model, model.roughness, optimizer, train_set, settings.epochs,
+                settings.batch_size, seed, checkpoint_path, run, settings.clip_grad_norm, device),
             batch_loss, validate, baseline)
 
 
-def train_roughness(optimizer_name: str, loss_name: str, params: dict, roughness_dir: Path,
+def train_roughness(optimizer_name: str, loss_name: str, params: Params | dict, roughness_dir: Path,
                     segmentation_weights: Path, checkpoint_path: Path, progress: bool = True
                     ) -> tuple[TerrainModel, list[dict], dict]:
     """Train the branch with `optimizer_name` x `loss_name`; returns the combined model, the
     per-epoch history and the mean baseline."""
-    run, batch_loss, validate, baseline = roughness_run(optimizer_name, loss_name, params, roughness_dir,
+    run, batch_loss, validate, baseline = roughness_run(optimizer_name, loss_name, as_params(params), roughness_dir,
                                                         segmentation_weights, checkpoint_path)
     history = train_epochs(
         run, batch_loss=batch_loss, validate=validate,

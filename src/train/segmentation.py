@@ -11,53 +11,37 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from src.data.augmentation import AugmentationSettings
-from src.data.labels import NUM_TERRAIN_CLASSES, UNLABELLED
+from src.config import Params, as_params, as_plain
 from src.data.torch_datasets import TerrainSegmentationDataset, load_class_weights
-from src.errors import ConfigError, DataError
-from src.metrics import class_average_accuracy, mean_iou
-from src.models import build_model, freeze_first_n_convs
-from src.models.segnet import SegNet, load_pretrained
+from src.evaluation.metrics import class_average_accuracy, mean_iou
+from src.evaluation.predictions import segmentation_confusions
+from src.models import freeze_first_n_convs
+from src.models.trained import build_segmentation_network
+from src.terrain_classes import UNLABELLED
 from src.train import distributed
 from src.train.checkpoint import fingerprint
 from src.train.loop import Run, train_epochs
 from src.train.optimizers import build_optimizer
-from src.train.validation import segmentation_confusions
 
 
-def build_segmentation_network(name: str, params: dict) -> nn.Module:
-    """The network of `models.<name>`, initialised from `segmentation_training.pretrained` if set."""
-    model = build_model(name, NUM_TERRAIN_CLASSES, **params["models"][name])
-    pretrained = params["segmentation_training"].get("pretrained")
-    if pretrained:
-        if not isinstance(model, SegNet):
-            raise ConfigError("segmentation_training.pretrained", f"weights load into segnet only, not {name}")
-        try:
-            load_pretrained(model, pretrained)
-        except ValueError as error:     # the message already names the file
-            raise DataError(pretrained, str(error).removeprefix(f"{pretrained}: ")) from error
-    return model
-
-
-def segmentation_run(name: str, params: dict, terrain_dir: Path, checkpoint_path: Path
+def segmentation_run(name: str, params: Params, terrain_dir: Path, checkpoint_path: Path
                      ) -> tuple[Run, Callable[[nn.Module, tuple], torch.Tensor], Callable[[], dict]]:
     """What training `name` (segnet, enet) on terrain_dir/{train,val} steps through: the run (network,
     optimizer, augmented train split, checkpoint), the batch loss and the validation pass."""
-    settings, seed = params["segmentation_training"], int(params["seed"])
-    device = distributed.training_device(params["device"])
+    settings, seed = params.segmentation_training, params.seed
+    device = distributed.training_device(params.device)
     distributed.start(device)
     torch.manual_seed(seed)
-    model = build_segmentation_network(name, params)
-    freeze_first_n_convs(model, int(settings["freeze_first_convs"]))
-    optimizer = build_optimizer("sgd", [p for p in model.parameters() if p.requires_grad], settings)
+    model = build_segmentation_network(name, params.models, settings.pretrained)
+    freeze_first_n_convs(model, settings.freeze_first_convs)
+    optimizer = build_optimizer(settings.optimizer, [p for p in model.parameters() if p.requires_grad])
     weights = load_class_weights(terrain_dir / "stats.json")
     criterion = nn.CrossEntropyLoss(weight=weights, ignore_index=UNLABELLED).to(device)
-    train_set = TerrainSegmentationDataset(terrain_dir, "train", AugmentationSettings.from_params(
-        settings["augmentation"]), seed=seed)
+    train_set = TerrainSegmentationDataset(terrain_dir, "train", settings.augmentation, seed=seed)
     val_set = TerrainSegmentationDataset(terrain_dir, "val")
-    run = fingerprint({"network": name, "model": params["models"][name], "training": settings, "seed": seed,
-                       "data": (terrain_dir / "stats.json").read_text(encoding="utf-8")})
-    threshold = float(params["inference"]["confidence_threshold"])
+    run = fingerprint({"network": name, "model": params.models.of(name), "training": as_plain(settings),
+                       "seed": seed, "data": (terrain_dir / "stats.json").read_text(encoding="utf-8")})
+    threshold = params.inference.confidence_threshold
 
     def validate() -> dict:
         confusion, _ = segmentation_confusions(model, val_set, threshold)      # one pass, both matrices
@@ -65,15 +49,15 @@ def segmentation_run(name: str, params: dict, terrain_dir: Path, checkpoint_path
         return {"val_mean_iou": mean_iou(plain), "val_class_average_accuracy": class_average_accuracy(plain),
                 "val_mean_iou_thresholded": mean_iou(confusion["with_threshold"])}
 
-    return (Run(name, model, model, optimizer, train_set, int(settings["epochs"]), int(settings["batch_size"]), seed,
+    return (Run(name, model, model, optimizer, train_set, settings.epochs, settings.batch_size, seed,
                 checkpoint_path, run, device=device),
             lambda trained, batch: criterion(trained(batch[0]), batch[1]), validate)
 
 
-def train_segmentation(name: str, params: dict, terrain_dir: Path, checkpoint_path: Path,
+def train_segmentation(name: str, params: Params | dict, terrain_dir: Path, checkpoint_path: Path,
                        progress: bool = True) -> tuple[nn.Module, list[dict]]:
     """Train `name` (segnet, enet) on terrain_dir/{train,val}; returns the model and the per-epoch history."""
-    run, batch_loss, validate = segmentation_run(name, params, terrain_dir, checkpoint_path)
+    run, batch_loss, validate = segmentation_run(name, as_params(params), terrain_dir, checkpoint_path)
     history = train_epochs(
         run, batch_loss=batch_loss, validate=validate,
         describe=lambda r: f"val mIoU {r['val_mean_iou']:.4f}, class accuracy {r['val_class_average_accuracy']:.4f}",

@@ -9,6 +9,7 @@ the format but lets tests check that the roughness ground truth follows it."""
 from __future__ import annotations
 
 import io
+from collections.abc import Mapping
 from pathlib import Path
 
 import cv2
@@ -16,9 +17,10 @@ import numpy as np
 import scipy.io
 
 from src.atomic import write_bytes, write_json
+from src.config import as_settings
+from src.config.data import SyntheticGeoMatSettings
 from src.data.geomat import CLASSES
 from src.data.textures import render_material, shade_height_field, to_uint8
-from src.errors import ConfigError
 
 # GeoMat class -> (texture, relative roughness): smooth cement and metal, coarse gravel and mulch.
 APPEARANCE = {
@@ -79,25 +81,21 @@ def render_patch(rng: np.random.Generator, class_name: str, scale: int, size: in
             "Depth": -depth, "Image": image, "Intrinsics": intrinsics, "Extrinsics": extrinsics}
 
 
-def write_geomat(root: Path, config: dict, seed: int) -> dict:
+def write_geomat(root: Path, settings: SyntheticGeoMatSettings | Mapping, seed: int) -> dict:
     """Write train/ and test/ patches under `root`; returns counts for the stage summary."""
-    per_split = {"train": config["train_per_class_and_scale"], "test": config["test_per_class_and_scale"]}
-    if not 0 < config["height_std_cm"][0] <= config["height_std_cm"][1]:
-        raise ConfigError("synthesize.geomat.height_std_cm", f"must be [low, high] with 0 < low <= high, "
-                                                              f"got {config['height_std_cm']}")
-    if not 0 <= config["albedo_contrast"] <= 1:
-        raise ConfigError("synthesize.geomat.albedo_contrast", f"must be within 0..1, got {config['albedo_contrast']}")
-    low, high = np.log(config["height_std_cm"])
+    config = as_settings(SyntheticGeoMatSettings, settings, "synthesize.geomat")
+    per_split = {"train": config.train_per_class_and_scale, "test": config.test_per_class_and_scale}
+    low, high = np.log(config.height_std_cm)
     amplitudes: dict[str, float] = {}
     for split, number in per_split.items():
         for class_number, class_name in enumerate(CLASSES, start=1):
             _, relative = APPEARANCE[class_name]
-            for scale in config["scales"]:
+            for scale in config.scales:
                 for index in range(number):
                     rng = np.random.default_rng([seed, 40, split == "test", class_number, scale, index])
                     amplitude = float(np.exp(rng.uniform(low, high)) * relative)   # log-uniform
-                    fields = render_patch(rng, class_name, scale, config["patch_size"], amplitude,
-                                          config["albedo_contrast"])
+                    fields = render_patch(rng, class_name, scale, config.patch_size, amplitude,
+                                          config.albedo_contrast)
                     image_id = int(rng.integers(1, 1000))
                     relative_path = (f"{split}/{class_name}/"
                                      f"{class_name}_{image_id:03d}_{scale}x{scale}_{index:03d}.mat")

@@ -4,12 +4,15 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from src.atomic import write_text
+from src.config import as_settings
+from src.config.data import SyntheticOpenSurfacesSettings
 from src.data.class_lists import opensurfaces_substances
 from src.data.images import write_jpeg, write_png
 from src.data.synthetic.layout import render_regions, smooth_curve
@@ -59,18 +62,19 @@ def render_photo(rng: np.random.Generator, height: int, width: int, label_height
     return photo, label
 
 
-def write_opensurfaces(root: Path, config: dict, seed: int) -> dict:
+def write_opensurfaces(root: Path, settings: SyntheticOpenSurfacesSettings | Mapping, seed: int) -> dict:
     """Write the release layout under `root`; returns counts for the stage summary."""
+    config = as_settings(SyntheticOpenSurfacesSettings, settings, "synthesize.opensurfaces")
     names = opensurfaces_substances()
     rows = ["substance_id,substance_name,red_color"]
     rows += [f"{index},{name},{index}" for index, name in enumerate(names, start=1)]
     write_text(root / "label-substance-colors.csv", "\n".join(rows) + "\n")
-    for index in range(1, config["photos"] + 1):
+    for index in range(1, config.photos + 1):
         rng = np.random.default_rng([seed, 30, index])
-        height = int(rng.integers(config["height"][0], config["height"][1] + 1))
-        width = int(rng.integers(config["width"][0], config["width"][1] + 1))
-        photo, label = render_photo(rng, height, width, config["label_height"])
+        height = int(rng.integers(config.height[0], config.height[1] + 1))
+        width = int(rng.integers(config.width[0], config.width[1] + 1))
+        photo, label = render_photo(rng, height, width, config.label_height)
         photo_id = 100000 + index
         write_jpeg(root / "photos" / f"{photo_id}.jpg", photo)
         write_png(root / "photos-labels" / f"{photo_id}.png", label)
-    return {"photos": config["photos"]}
+    return {"photos": config.photos}

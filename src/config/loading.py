@@ -1,0 +1,124 @@
+"""Settings from a mapping, an OmegaConf DictConfig or params.yaml, checked against their schema.
+
+The schema is a dataclass per config section (src/config/*.py): OmegaConf merges the values onto
+it, so a wrong type, an unknown key or a value left as ??? fails with the key's path; the
+dataclasses' `__post_init__` hold the range rules. Every failure is one ConfigError line."""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from collections.abc import Mapping
+from pathlib import Path
+from typing import TypeVar
+
+from omegaconf import DictConfig, ListConfig, OmegaConf
+from omegaconf.errors import ConfigKeyError, MissingMandatoryValue, OmegaConfBaseException
+
+from src.errors import ConfigError
+
+Settings = TypeVar("Settings")
+
+
+def joined(prefix: str, key: object) -> str:
+    """`prefix.key`, or `prefix[0]` for a list index; either side may be empty."""
+    key = "" if key is None else str(key)
+    if not prefix or not key:
+        return prefix or key
+    return f"{prefix}{key}" if key.startswith("[") else f"{prefix}.{key}"
+
+
+def problem(error: OmegaConfBaseException, key: str) -> str:
+    """What OmegaConf found wrong, in the words this project's errors use."""
+    if isinstance(error, MissingMandatoryValue):
+        return f"is not set (missing, or ??? in conf/): set it, e.g. python -m src.params {key}=..."
+    if isinstance(error, ConfigKeyError) and dataclasses.is_dataclass(error.object_type):
+        known = ", ".join(field.name for field in dataclasses.fields(error.object_type))
+        return f"unknown key (known: {known})"
+    lines = [line for line in str(error.msg or error).splitlines() if line.strip()]
+    return lines[0] if lines else type(error).__name__
+
+
+def as_settings(schema: type[Settings], value: object, key: str = "") -> Settings:
+    """`value` (a mapping, a DictConfig, or already a `schema`) as a checked `schema` instance;
+    `key` is where the section sits in params.yaml (for the error messages)."""
+    if isinstance(value, schema):
+        return value
+    if not isinstance(value, Mapping | DictConfig):
+        raise ConfigError(key or schema.__name__, f"must be a mapping of settings, got {value!r}")
+    try:
+        node = OmegaConf.merge(OmegaConf.structured(schema), value)
+    except OmegaConfBaseException as error:
+        inner = str(error.full_key or "")
+        if not inner or inner[0].isdigit():           # a list element that is not a list: OmegaConf loses the path
+            inner = failing_mapping(schema, value)
+        where = joined(key, inner)
+        raise ConfigError(where, problem(error, where)) from None
+    try:
+        return OmegaConf.to_object(node)
+    except OmegaConfBaseException as error:
+        where = joined(key, error.full_key)
+        raise ConfigError(where, problem(error, where)) from None
+    except ConfigError as error:           # a range rule of a section somewhere in the tree
+        raise ConfigError(joined(joined(key, failing_section(node, error)), error.key), error.problem) from None
+
+
+def failing_mapping(schema: type, value: Mapping, path: str = "") -> str:
+    """The innermost key of `value` whose merge onto `schema` fails on its own (where OmegaConf's
+    error names only a list index)."""
+    types = typing.get_type_hints(schema)
+    for name, child in value.items():
+        if name not in types:
+            continue
+        try:
+            OmegaConf.merge(OmegaConf.structured(schema), {name: child})
+        except OmegaConfBaseException:
+            where = joined(path, name)
+            inner = types[name]
+            if dataclasses.is_dataclass(inner) and isinstance(child, Mapping | DictConfig):
+                return failing_mapping(inner, child, where)
+            return where
+    return path
+
+
+def failing_section(node: DictConfig, error: ConfigError, path: str = "") -> str:
+    """The path of the innermost structured section under `node` whose range rule raises `error`
+    (OmegaConf builds sections inner first, so the error does not say which one it came from)."""
+    children = node.items_ex(resolve=False) if isinstance(node, DictConfig) else enumerate(node)
+    for name, child in children:
+        if not isinstance(child, DictConfig | ListConfig):
+            continue
+        where = joined(path, f"[{name}]" if isinstance(node, ListConfig) else name)
+        if isinstance(child, DictConfig) and OmegaConf.get_type(child) not in (dict, None):
+            try:
+                OmegaConf.to_object(child)
+            except ConfigError as raised:
+                if str(raised) == str(error):
+                    return failing_section(child, error, where)
+        elif (found := failing_section(child, error, where)) != where:
+            return found
+    return path
+
+
+def read_settings(schema: type[Settings], path: str | Path, key: str = "") -> Settings:
+    """A YAML file's settings (params.yaml, or a file of one section) as a checked `schema`."""
+    path = Path(path)
+    try:
+        values = OmegaConf.load(path)
+    except (OSError, ValueError) as error:          # yaml's errors are ValueErrors too
+        raise ConfigError(str(path), f"cannot read the settings ({' '.join(str(error).split())})") from error
+    if not isinstance(values, DictConfig):
+        raise ConfigError(str(path), "the settings file is not a mapping")
+    return as_settings(schema, values, key)
+
+
+def as_plain(settings: object) -> object:
+    """A settings dataclass (or a list / dict of them) as plain dicts and lists, in field order:
+    what goes into a model file's metadata or a summary.json."""
+    if dataclasses.is_dataclass(settings):
+        return {field.name: as_plain(getattr(settings, field.name)) for field in dataclasses.fields(settings)}
+    if isinstance(settings, Mapping):
+        return {name: as_plain(value) for name, value in settings.items()}
+    if isinstance(settings, list | tuple):
+        return [as_plain(value) for value in settings]
+    return settings

@@ -1,0 +1,77 @@
+"""The network sections of params.yaml: `models`, `roughness_branch`, `inference`, `export`
+(App. B.1.2, Sec. III-A/B, Fig. B.6 / B.7, App. A), and the names a config may choose from."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from src.config.rules import choice, pair, positive, within
+
+SEGMENTATION_NETWORKS = ("segnet", "enet", "fcn8s")   # what build_model builds (App. B.1.2)
+TRAINED_NETWORKS = ("segnet", "enet")                 # what the pipeline trains and compares (Fig. 2)
+WITH_ROUGHNESS = ("segnet_roughness", "enet_roughness")   # a network with the roughness branch (Fig. 1)
+MODEL_NAMES = SEGMENTATION_NETWORKS + WITH_ROUGHNESS
+BRANCH_KERNELS = (5, 3)                               # the up-projections' first kernel: study, Fig. B.7
+DEVICES = ("cpu", "cuda")
+
+
+@dataclass
+class WidthSettings:
+    """SegNet's / FCN-8s's settings: `width` scales every channel count (1.0 = the published one)."""
+
+    width: float = 1.0
+
+    def __post_init__(self) -> None:
+        positive("width", self.width)
+
+
+@dataclass
+class ENetSettings:
+    """ENet has no settings: the published network (Paszke et al. 2016)."""
+
+
+@dataclass
+class ModelsSettings:
+    """`models`: the settings of each network build_model knows."""
+
+    segnet: WidthSettings
+    enet: ENetSettings
+    fcn8s: WidthSettings
+
+    def of(self, network: str) -> dict:
+        """The keywords build_model takes for `network` (the base network of a `*_roughness` name)."""
+        from src.config.loading import as_plain
+
+        return as_plain(getattr(self, network.removesuffix("_roughness")))
+
+
+@dataclass
+class BranchSettings:
+    """`roughness_branch`: the up-projection branch (Sec. III-B, App. B.2)."""
+
+    main_kernel: int = 5          # first convolution of each up-projection's main path (Fig. B.7: 3)
+    skip: bool = True             # the up-projections' shortcut path (Fig. B.6: without)
+
+    def __post_init__(self) -> None:
+        choice("main_kernel", self.main_kernel, BRANCH_KERNELS)
+
+
+@dataclass
+class InferenceSettings:
+    """`inference`: the study's rule (Sec. III-A): a top softmax probability below it -> unlabelled."""
+
+    confidence_threshold: float = 0.4
+
+    def __post_init__(self) -> None:
+        within("confidence_threshold", self.confidence_threshold, 0.0, 1.0)
+
+
+@dataclass
+class ExportSettings:
+    """`export`: stage export_model (Sec. V-B, App. A)."""
+
+    fold_batchnorm: bool
+    check_size: list[int]          # [height, width] the ONNX graph is compared with PyTorch at
+
+    def __post_init__(self) -> None:
+        pair("check_size", self.check_size)

@@ -1,0 +1,40 @@
+"""The range rules the sections' `__post_init__` share; each raises a ConfigError naming the field
+(as_settings adds the section's path in params.yaml)."""
+
+from __future__ import annotations
+
+import math
+
+from src.errors import ConfigError
+
+
+def choice(key: str, value: object, allowed: tuple) -> None:
+    if value not in allowed:
+        raise ConfigError(key, f"'{value}' must be one of {', '.join(map(str, allowed))}")
+
+
+def within(key: str, value: float, low: float, high: float, *, open_low: bool = False,
+           open_high: bool = False) -> None:
+    """`value` in [low, high] (or open at either end); NaN is always outside."""
+    above = value > low if open_low else value >= low
+    below = value < high if open_high else value <= high
+    if not (above and below):
+        if high == math.inf:
+            raise ConfigError(key, f"{value} must be {'>' if open_low else '>='} {low}")
+        left, right = "(" if open_low else "[", ")" if open_high else "]"
+        raise ConfigError(key, f"{value} must be within {left}{low}, {high}{right}")
+
+
+def at_least(key: str, value: float, low: float) -> None:
+    if not value >= low:
+        raise ConfigError(key, f"{value} must be >= {low}")
+
+
+def pair(key: str, values: list, low: float = 1) -> None:
+    """A [first, second] pair (height and width, or a range) of values >= low."""
+    if len(values) != 2 or not all(value >= low for value in values):
+        raise ConfigError(key, f"{list(values)} must be two values >= {low}")
+
+
+def positive(key: str, value: float) -> None:
+    within(key, value, 0.0, math.inf, open_low=True)

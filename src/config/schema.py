@@ -1,0 +1,71 @@
+"""The whole of params.yaml as one typed tree: `Params`, with a dataclass per section.
+
+conf/ keeps the values (Hydra composes them into params.yaml); these classes are their types and
+range rules, so every stage, sweep job and public function reads settings already checked."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from src.config.data import DataSettings, RoughnessSettings, SynthesizeSettings, TerrainSettings
+from src.config.evaluation import BenchmarkSettings, EvaluateSettings, ReportSettings
+from src.config.models import (
+    DEVICES,
+    TRAINED_NETWORKS,
+    BranchSettings,
+    ExportSettings,
+    InferenceSettings,
+    ModelsSettings,
+)
+from src.config.robot import DriveSettings, PolicySettings
+from src.config.rules import choice
+from src.config.training import (
+    LOSSES,
+    OPTIMIZERS,
+    OptimizersSettings,
+    RoughnessTrainingSettings,
+    SegmentationTrainingSettings,
+    SweepSettings,
+)
+
+
+@dataclass
+class Params:
+    """params.yaml. `model`, `optimizer` and `loss` select what is deployed and reported as selected
+    (the stages train both networks and the whole optimizer x loss grid)."""
+
+    seed: int
+    device: str                       # where training runs: cpu | cuda
+    model: str                        # segmentation network: segnet | enet
+    optimizer: str                    # roughness branch optimizer (Table B.4)
+    loss: str                         # roughness loss (Table B.4)
+    profile: str                      # conf/profile/: smoke | default | thesis
+    models: ModelsSettings
+    roughness_branch: BranchSettings
+    inference: InferenceSettings
+    segmentation_training: SegmentationTrainingSettings
+    roughness_training: RoughnessTrainingSettings
+    optimizers: OptimizersSettings
+    synthesize: SynthesizeSettings
+    terrain: TerrainSettings
+    roughness: RoughnessSettings
+    export: ExportSettings
+    evaluate: EvaluateSettings
+    benchmark: BenchmarkSettings
+    report: ReportSettings
+    robot: PolicySettings
+    traverse: DriveSettings
+    data: DataSettings
+
+    def __post_init__(self) -> None:
+        choice("device", self.device, DEVICES)
+        choice("model", self.model, TRAINED_NETWORKS)
+        choice("optimizer", self.optimizer, OPTIMIZERS)
+        choice("loss", self.loss, LOSSES)
+
+
+@dataclass
+class SweepParams(Params):
+    """What a sweep job reads (conf/sweep.yaml): params.yaml's tree and the `sweep` table."""
+
+    sweep: SweepSettings = field(default_factory=SweepSettings)

@@ -1,0 +1,132 @@
+"""The training sections of params.yaml: `segmentation_training`, `roughness_training`,
+`optimizers` (Sec. III, App. B.1.3, B.2.3, C, Table B.4) and the sweeps' `sweep` table."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from src import paths
+from src.config.data import AugmentationSettings
+from src.config.models import TRAINED_NETWORKS
+from src.config.rules import at_least, choice, positive
+from src.errors import ConfigError
+
+LOSSES = ("berhu", "euclidean")                    # the roughness losses of Table B.4
+SWEEP_STAGES = ("segmentation", "roughness")
+
+
+def optimizer_rules(settings: object) -> None:
+    positive("learning_rate", settings.learning_rate)
+    at_least("weight_decay", settings.weight_decay, 0.0)
+    at_least("momentum", getattr(settings, "momentum", 0.0), 0.0)
+
+
+@dataclass
+class SGDSettings:
+    """SGD with momentum and weight decay (Caffe's update, App. B.1.3)."""
+
+    learning_rate: float
+    momentum: float = 0.0
+    weight_decay: float = 0.0
+
+    def __post_init__(self) -> None:
+        optimizer_rules(self)
+
+
+@dataclass
+class AdamSettings:
+    learning_rate: float
+    weight_decay: float = 0.0
+
+    def __post_init__(self) -> None:
+        optimizer_rules(self)
+
+
+@dataclass
+class RMSpropSettings:
+    learning_rate: float
+    momentum: float = 0.0
+    weight_decay: float = 0.0
+
+    def __post_init__(self) -> None:
+        optimizer_rules(self)
+
+
+@dataclass
+class OptimizersSettings:
+    """`optimizers`: each optimizer of the roughness ablation (Table B.4) with its settings."""
+
+    sgd: SGDSettings
+    adam: AdamSettings
+    rmsprop: RMSpropSettings
+
+
+OPTIMIZERS = tuple(OptimizersSettings.__dataclass_fields__)      # sgd, adam, rmsprop
+
+
+@dataclass
+class SegmentationTrainingSettings:
+    """`segmentation_training`: fine-tuning SegNet / ENet (Sec. III-A, App. B.1.3, App. C)."""
+
+    epochs: int
+    batch_size: int
+    learning_rate: float
+    momentum: float
+    weight_decay: float
+    freeze_first_convs: int                        # App. C.1, Fig. C.3: 0, 1 or 2
+    pretrained: str | None = None                  # a weights file (SegNet / VGG16), None = from scratch
+    augmentation: AugmentationSettings = field(default_factory=AugmentationSettings)
+
+    def __post_init__(self) -> None:
+        at_least("epochs", self.epochs, 1)
+        at_least("batch_size", self.batch_size, 1)
+        optimizer_rules(self)
+        at_least("freeze_first_convs", self.freeze_first_convs, 0)
+
+    @property
+    def optimizer(self) -> SGDSettings:
+        """The study's optimizer for segmentation: SGD at a constant rate."""
+        return SGDSettings(self.learning_rate, self.momentum, self.weight_decay)
+
+
+@dataclass
+class RoughnessTrainingSettings:
+    """`roughness_training`: the branch on the frozen segmentation network (Sec. III-B, App. B.2.3)."""
+
+    network: str                                   # whose weights (models/seg/<network>) the branch reads
+    epochs: int
+    batch_size: int
+    clip_grad_norm: float | None = None
+    augmentation: AugmentationSettings = field(default_factory=AugmentationSettings)
+
+    def __post_init__(self) -> None:
+        choice("network", self.network, TRAINED_NETWORKS)
+        at_least("epochs", self.epochs, 1)
+        at_least("batch_size", self.batch_size, 1)
+        if self.clip_grad_norm is not None:
+            positive("clip_grad_norm", self.clip_grad_norm)
+
+
+@dataclass
+class SweepSettings:
+    """`sweep` (conf/sweep.yaml): where a sweep's jobs read their data and where its table goes."""
+
+    name: str | None = None                        # the table's folder name; None = made from the overrides
+    terrain_dir: str = paths.TERRAIN.as_posix()
+    roughness_dir: str = paths.ROUGHNESS.as_posix()
+    reports_dir: str = paths.SWEEPS.as_posix()
+    stages: list[str] = field(default_factory=lambda: list(SWEEP_STAGES))
+    segmentation_weights: str | None = None        # model.pt of a roughness-only sweep
+    threads: int | None = None                     # torch threads per job; None = one per core
+
+    def __post_init__(self) -> None:
+        if not self.stages or any(stage not in SWEEP_STAGES for stage in self.stages):
+            raise ConfigError("stages", f"{list(self.stages)}: choose one or both of {', '.join(SWEEP_STAGES)}")
+        if "segmentation" in self.stages and self.segmentation_weights:
+            raise ConfigError("segmentation_weights", "is for a roughness-only sweep (sweep.stages=[roughness]); "
+                                                      "this one trains the segmentation network itself")
+        if "segmentation" not in self.stages and not self.segmentation_weights:
+            raise ConfigError("segmentation_weights", "a roughness-only sweep needs the segmentation network's "
+                                                      "model.pt (e.g. models/seg/segnet/model.pt)")
+        if self.threads is not None:
+            at_least("threads", self.threads, 1)

@@ -1,0 +1,80 @@
+"""Evaluation metrics (App. D.3): the confusion matrix and the segmentation scores built on it
+(per-class IoU, mean IoU, class-average accuracy; D.3.1), and RMSE / RMSLE of roughness (D.3.2).
+Metrics know nothing of networks: they take arrays."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def confusion_matrix(pred: np.ndarray, target: np.ndarray, num_classes: int, ignore_index: int) -> np.ndarray:
+    """Counts (num_classes, num_classes + 1): row = true class, column = predicted class; the last
+    column counts predictions outside 0..num_classes-1 (pixels the confidence rule made
+    unlabelled), which are misses of their true class. Pixels whose target is `ignore_index` (or
+    outside 0..num_classes-1) are left out."""
+    pred, target = np.asarray(pred).ravel(), np.asarray(target).ravel()
+    if pred.shape != target.shape:
+        raise ValueError(f"prediction and target differ in size ({pred.size} vs {target.size})")
+    keep = (target != ignore_index) & (target >= 0) & (target < num_classes)
+    target, pred = target[keep].astype(np.int64), pred[keep].astype(np.int64)
+    pred = np.where((pred >= 0) & (pred < num_classes), pred, num_classes)
+    counts = np.bincount(target * (num_classes + 1) + pred, minlength=num_classes * (num_classes + 1))
+    return counts.reshape(num_classes, num_classes + 1)
+
+
+def _true_positives_and_totals(cm: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    cm = np.asarray(cm, dtype=np.float64)
+    num_classes = cm.shape[0]
+    true_positive = np.diag(cm[:, :num_classes])
+    in_ground_truth = cm.sum(axis=1)                 # TP + FN (FN includes "unlabelled" predictions)
+    predicted = cm[:, :num_classes].sum(axis=0)      # TP + FP
+    return true_positive, in_ground_truth, predicted
+
+
+def iou_per_class(cm: np.ndarray) -> np.ndarray:
+    """TP / (TP + FN + FP) per class; NaN (undefined, not 0) for a class absent from the ground truth."""
+    true_positive, in_ground_truth, predicted = _true_positives_and_totals(cm)
+    union = in_ground_truth + predicted - true_positive
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(in_ground_truth > 0, true_positive / union, np.nan)
+
+
+def class_accuracy(cm: np.ndarray) -> np.ndarray:
+    """TP / (TP + FN) per class; NaN for a class absent from the ground truth."""
+    true_positive, in_ground_truth, _ = _true_positives_and_totals(cm)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(in_ground_truth > 0, true_positive / in_ground_truth, np.nan)
+
+
+def mean_iou(cm: np.ndarray) -> float:
+    """Mean of the defined per-class IoUs (classes absent from the ground truth are left out)."""
+    values = iou_per_class(cm)
+    return float(np.nanmean(values)) if np.isfinite(values).any() else float("nan")
+
+
+def class_average_accuracy(cm: np.ndarray) -> float:
+    """Mean of the defined per-class accuracies (App. D.3.1)."""
+    values = class_accuracy(cm)
+    return float(np.nanmean(values)) if np.isfinite(values).any() else float("nan")
+
+
+def _valid_pairs(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    pred, gt = np.asarray(pred, dtype=np.float64), np.asarray(gt, dtype=np.float64)
+    if pred.shape != gt.shape:
+        raise ValueError(f"prediction {pred.shape} and ground truth {gt.shape} differ in shape")
+    keep = np.isfinite(gt) if mask is None else np.asarray(mask, dtype=bool) & np.isfinite(gt)
+    if not keep.any():
+        raise ValueError("no valid pixel to evaluate")
+    return pred[keep], gt[keep]
+
+
+def rmse(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray | None = None) -> float:
+    """sqrt(mean((pred - gt)^2)) over the valid pixels, in the unit of the maps (cm)."""
+    pred, gt = _valid_pairs(pred, gt, mask)
+    return float(np.sqrt(np.mean((pred - gt) ** 2)))
+
+
+def rmsle(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray | None = None) -> float:
+    """sqrt(mean((log(1 + pred) - log(1 + gt))^2)) over the valid pixels (values must be > -1)."""
+    pred, gt = _valid_pairs(pred, gt, mask)
+    return float(np.sqrt(np.mean((np.log1p(pred) - np.log1p(gt)) ** 2)))

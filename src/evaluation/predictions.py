@@ -1,0 +1,52 @@
+"""Validation passes used during training and by the evaluation stage: confusion matrices over a
+whole segmentation split, with and without the confidence threshold (App. D.3.1), and roughness
+predictions over a roughness split (D.3.2)."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, Dataset
+
+from src.evaluation.metrics import confusion_matrix
+from src.models.terrain_model import labels_from_logits
+from src.terrain_classes import NUM_TERRAIN_CLASSES, UNLABELLED
+
+MODES = ("with_threshold", "without_threshold")
+
+
+@torch.inference_mode()
+def segmentation_confusions(model: torch.nn.Module, dataset: Dataset, threshold: float, samples: int = 0,
+                            batch_size: int = 8) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """One forward pass over the whole `dataset`: {"with_threshold": cm, "without_threshold": cm}
+    (6 x 7 each: a pixel below the threshold is an unlabelled prediction, a miss of its true class),
+    and the thresholded labels (uint8, 6 = unlabelled) of its first `samples` items."""
+    model.eval()
+    device = next(model.parameters(), torch.empty(0)).device          # the model's device (CPU here)
+    total = {mode: np.zeros((NUM_TERRAIN_CLASSES, NUM_TERRAIN_CLASSES + 1), np.int64) for mode in MODES}
+    kept = []
+    for images, labels in DataLoader(dataset, batch_size=batch_size):
+        logits = model(images.to(device))
+        logits = (logits[0] if isinstance(logits, tuple) else logits).cpu()
+        predicted = {"with_threshold": labels_from_logits(logits, threshold), "without_threshold": logits.argmax(dim=1)}
+        for mode in MODES:
+            total[mode] += confusion_matrix(predicted[mode].numpy(), labels.numpy(), NUM_TERRAIN_CLASSES, UNLABELLED)
+        if sum(map(len, kept)) < samples:
+            kept.append(predicted["with_threshold"].numpy().astype(np.uint8))
+    shape = tuple(dataset[0][1].shape) if len(dataset) else (0, 0)
+    first = np.concatenate(kept)[:samples] if kept else np.zeros((0, *shape), np.uint8)
+    return total, first
+
+
+@torch.inference_mode()
+def roughness_predictions(model: torch.nn.Module, dataset: Dataset, batch_size: int = 25
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(predicted, ground truth, valid) stacked over the dataset, roughness in cm."""
+    model.eval()
+    device = next(model.parameters()).device
+    predicted, truth, valid = [], [], []
+    for images, roughness, mask in DataLoader(dataset, batch_size=batch_size):
+        predicted.append(model.roughness(model.segmentation.tap(images.to(device))).cpu().numpy())
+        truth.append(roughness.numpy())
+        valid.append(mask.numpy())
+    return np.concatenate(predicted), np.concatenate(truth), np.concatenate(valid)

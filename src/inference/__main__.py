@@ -1,0 +1,5 @@
+"""`python -m src.inference`: the deployed model on images or a video, frame by frame (Sec. V-B)."""
+
+from src.inference.cli import main
+
+main()

@@ -1,0 +1,77 @@
+"""The pipeline's trained networks on disk: built from the `models` settings and loaded with
+one-line DataErrors naming the file. models/seg/<network>/model.pt holds a segmentation network
+(Fig. 2, Table B.3); models/rough/<optimizer>-<loss>/model.pt the network with its roughness
+branch (Table B.4). Training, evaluation and the benchmarks read them through here."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from src.config import as_settings
+from src.config.models import BranchSettings, ModelsSettings
+from src.errors import ConfigError, DataError
+from src.models import build_model
+from src.models.segnet import SegNet, load_pretrained
+from src.models.terrain_model import TerrainModel
+from src.models.weights import load_weights
+from src.paths import roughness_model, segmentation_model
+from src.terrain_classes import NUM_TERRAIN_CLASSES
+
+
+def build_segmentation_network(network: str, models: ModelsSettings | Mapping, pretrained: str | None = None
+                               ) -> nn.Module:
+    """The network of `models.<network>` for the six terrain classes, initialised from the weights
+    file `pretrained` (segmentation_training.pretrained) if given."""
+    models = as_settings(ModelsSettings, models, "models")
+    model = build_model(network, NUM_TERRAIN_CLASSES, **models.of(network))
+    if pretrained:
+        if not isinstance(model, SegNet):
+            raise ConfigError("segmentation_training.pretrained", f"weights load into segnet only, not {network}")
+        try:
+            load_pretrained(model, pretrained)
+        except ValueError as error:     # the message already names the file
+            raise DataError(pretrained, str(error).removeprefix(f"{pretrained}: ")) from error
+    return model
+
+
+def segmentation_weights(models_dir: Path, network: str) -> Path:
+    """<models_dir>/seg/<network>/model.pt (models_dir: the repository's models/, or a copy of it)."""
+    return segmentation_model(network, models_dir) / "model.pt"
+
+
+def roughness_weights(models_dir: Path, optimizer: str, loss: str) -> Path:
+    return roughness_model(optimizer, loss, models_dir) / "model.pt"
+
+
+def require_file(path: Path, stage: str) -> None:
+    """DataError naming `path` unless it is a file (the stage that writes it has not run)."""
+    if not Path(path).is_file():
+        raise DataError(path, f"missing (run the {stage} stage first: dvc repro {stage})")
+
+
+def check_metadata(path: Path, metadata: dict, expected: dict) -> None:
+    for key, value in expected.items():
+        if key in metadata and metadata[key] != value:
+            raise DataError(path, f"holds weights with {key} '{metadata[key]}', expected '{value}'")
+
+
+def load_segmentation(network: str, models: ModelsSettings, path: Path, seed: int = 0) -> nn.Module:
+    """The `network` of `models.<network>` with the weights at `path`, in eval mode."""
+    torch.manual_seed(seed)                                   # any weight the file does not set is reproducible
+    model = build_segmentation_network(network, models)
+    check_metadata(path, load_weights(path, model, f"{network} network"), {"network": network})
+    return model.eval()
+
+
+def load_terrain_model(network: str, optimizer: str, loss: str, models: ModelsSettings, branch: BranchSettings,
+                       path: Path, seed: int = 0) -> TerrainModel:
+    """The combined model (`network` + the roughness branch of `branch`) at `path`, in eval mode."""
+    torch.manual_seed(seed)
+    model = TerrainModel(build_segmentation_network(network, models), branch.main_kernel, branch.skip)
+    metadata = load_weights(path, model, f"{network} + roughness branch model")
+    check_metadata(path, metadata, {"network": network, "optimizer": optimizer, "loss": loss})
+    return model.eval()

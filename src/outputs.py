@@ -1,0 +1,781 @@
+"""The files the pipeline writes and the report reads: the one definition of each file's shape.
+
+Each file is a TypedDict (nested TypedDicts for its objects), checked by pydantic in strict mode: no
+key missing or unknown, numbers finite, counts whole and >= 0. The stage that writes a file checks
+its payload with `write_output` before any byte is written; the report reads it back with
+`read_output`; the tests build their fixture files through `write_output` too. A problem is one
+DataError naming the file and the key (`'models.segnet.with_threshold.mean_iou': ...`).
+
+The files' paths are in src/paths.py; the files the scripts in benchmarks/ write (by hand, not by
+`dvc repro`) are at the end."""
+
+from __future__ import annotations
+
+import json
+from functools import cache
+from pathlib import Path
+from typing import Annotated, Literal
+
+import numpy as np
+from pydantic import ConfigDict, Field, TypeAdapter, ValidationError, with_config
+from typing_extensions import NotRequired, TypedDict
+
+from src import paths
+from src.atomic import write_json, write_text
+from src.errors import DataError
+
+STRICT = ConfigDict(strict=True, extra="forbid", allow_inf_nan=False)
+output = with_config(STRICT)          # every TypedDict below is checked this way
+
+Count = Annotated[int, Field(ge=0)]
+Score = float | None                  # a metric that may be undefined (null): a class absent from the ground truth
+Terrain = Literal["flat", "rough", "deformable"]
+State = Literal["stretched", "bent"]
+
+
+# ------------------------------------------------------------------ data/terrain/stats.json (build_terrain)
+
+@output
+class Splits(TypedDict):
+    train: Count
+    val: Count
+
+
+@output
+class ImageSize(TypedDict):
+    height: int
+    width: int
+
+
+@output
+class SourceImages(TypedDict):
+    found: Count
+    kept: Count
+
+
+@output
+class SkippedFile(TypedDict):
+    file: str
+    reason: str
+    detail: str
+
+
+@output
+class TerrainSkipped(TypedDict):
+    total: Count
+    by_reason: dict[str, Count]
+    files: list[SkippedFile]
+
+
+@output
+class TerrainStats(TypedDict):
+    """Images per split and source, per-class pixel counts (Fig. D.1), the median-frequency class
+    weights of the train split (App. C.3), every skipped file with its reason."""
+
+    size: ImageSize
+    labels: list[str]
+    images: Splits
+    images_by_source: dict[str, SourceImages]
+    pixel_counts: dict[str, dict[str, Count]]
+    class_weights: dict[str, float]
+    skipped: TerrainSkipped
+    path_class: str
+    min_terrain_fraction: float
+
+
+# ----------------------------------------------------------- metrics/ and evaluation/ (stage evaluate)
+
+@output
+class SegmentationScores(TypedDict):
+    """The App. D.3.1 scores of one confusion matrix."""
+
+    mean_iou: Score
+    class_average_accuracy: Score
+    pixel_accuracy: Score
+    iou: dict[str, Score]
+    class_accuracy: dict[str, Score]
+
+
+@output
+class WithAndWithoutThreshold(TypedDict):
+    with_threshold: SegmentationScores        # top softmax probability < threshold -> unlabelled (Sec. III-A)
+    without_threshold: SegmentationScores
+
+
+@output
+class AbsentClasses(TypedDict):
+    count: Count
+    names: str                                # comma-separated, '' when none
+    note: str
+
+
+@output
+class SegmentationMetrics(TypedDict):
+    """metrics/segmentation.json: Fig. 2, Table B.3."""
+
+    threshold: float
+    val_images: Count
+    labelled_pixels: Count
+    models: dict[str, WithAndWithoutThreshold]
+    absent_classes: AbsentClasses
+
+
+@output
+class ValueRange(TypedDict):
+    min: float
+    max: float
+
+
+@output
+class Baseline(TypedDict):
+    mean_cm: float
+    rmse: float
+    rmsle: float
+
+
+@output
+class RoughnessScores(TypedDict):
+    optimizer: str
+    loss: str
+    rmse: float
+    rmsle: float
+    predicted_range_cm: ValueRange
+
+
+@output
+class RoughnessMetrics(TypedDict):
+    """metrics/roughness.json: Table B.4, RMSE / RMSLE in cm over the valid pixels."""
+
+    val_patches: Count
+    valid_pixels: Count
+    ground_truth_range_cm: ValueRange
+    baseline: Baseline
+    selected: str                             # <optimizer>-<loss>, a key of models
+    models: dict[str, RoughnessScores]
+
+
+@output
+class ConfusionPair(TypedDict):
+    with_threshold: list[list[Count]]         # rows: true class; columns: predicted, the last = made unlabelled
+    without_threshold: list[list[Count]]
+
+
+@output
+class ConfusionMatrices(TypedDict):
+    """evaluation/confusion_matrices.json."""
+
+    classes: list[str]
+    columns: list[str]                        # classes + unlabelled
+    models: dict[str, ConfusionPair]
+
+
+# The arrays of evaluation/*.npz (Fig. 3, Fig. 5): name -> number of dimensions, one sample per row;
+# images (n, H, W, 3) uint8, truth (n, H, W). Each model's predictions are added by name, 3 dimensions.
+SEGMENTATION_SAMPLE_ARRAYS = {"names": 1, "images": 4, "truth": 3}            # + predicted_<network>
+ROUGHNESS_SAMPLE_ARRAYS = {"names": 1, "images": 4, "truth": 3, "valid": 3}   # + predicted_<optimizer>-<loss>
+
+
+def check_arrays(arrays: dict, required: dict[str, int], file: str | Path) -> None:
+    """DataError naming `file` unless `arrays` hold the `required` {name: dimensions} for the same samples."""
+    for name, dimensions in required.items():
+        if name not in arrays:
+            raise DataError(file, f"no array '{name}'")
+        if np.ndim(arrays[name]) != dimensions:
+            raise DataError(file, f"array '{name}' has {np.ndim(arrays[name])} dimensions, not {dimensions}")
+    if len({len(array) for array in arrays.values()}) > 1:
+        raise DataError(file, "its arrays hold different numbers of samples")
+    images = np.asarray(arrays["images"])
+    if images.shape[-1] != 3 or images.dtype != np.uint8:
+        raise DataError(file, "array 'images' is not (n, H, W, 3) uint8")
+    if np.shape(arrays["truth"]) != images.shape[:3]:
+        raise DataError(file, "array 'truth' does not match the images in size")
+
+
+# ---------------------------------------------------------- models/*/ (train_segmentation, train_roughness)
+
+@output
+class SegmentationEpoch(TypedDict):
+    """One row of models/seg/<network>/history.tsv (Fig. B.4)."""
+
+    epoch: int
+    train_loss: float
+    val_mean_iou: float
+    val_class_average_accuracy: float
+    val_mean_iou_thresholded: float
+
+
+@output
+class RoughnessEpoch(TypedDict):
+    """One row of models/rough/<optimizer>-<loss>/history.tsv (Fig. B.6)."""
+
+    epoch: int
+    train_loss: float
+    val_rmse: float
+    val_rmsle: float
+
+
+@output
+class SegmentationSummary(SegmentationEpoch):
+    """models/seg/<network>/summary.json: what the weights are, and their last epoch."""
+
+    network: str
+    num_classes: int
+    model_settings: dict[str, float]
+
+
+@output
+class BranchSettings(TypedDict):
+    main_kernel: int
+    skip: bool
+
+
+@output
+class MeanBaseline(TypedDict):
+    mean_cm: float
+    val_rmse: float
+    val_rmsle: float
+
+
+@output
+class RoughnessSummary(RoughnessEpoch):
+    """models/rough/<optimizer>-<loss>/summary.json."""
+
+    network: str
+    optimizer: str
+    loss: str
+    branch: BranchSettings
+    mean_baseline: MeanBaseline
+
+
+SEGMENTATION_CURVE_COLUMNS = tuple(SegmentationEpoch.__annotations__)
+ROUGHNESS_CURVE_COLUMNS = tuple(RoughnessEpoch.__annotations__)
+
+
+# ------------------------------------------------- outputs/sweeps/<time>/<job>/ and reports/sweeps/ (src.sweep)
+
+@output
+class SweepMetrics(TypedDict):
+    """A sweep job's validation metrics (None for a part the job did not train, or a diverged value)."""
+
+    val_mean_iou: float | None
+    val_class_average_accuracy: float | None
+    val_rmse: float | None
+    val_rmsle: float | None
+    baseline_val_rmse: float | None
+
+
+@output
+class SweepResult(TypedDict):
+    """A job's result.json: written when it starts (error JobIncomplete) and when it ends."""
+
+    job: int | None                           # None in a single run (hydra.mode=RUN)
+    overrides: list[str]
+    metrics: SweepMetrics | None
+    seconds: float | None
+    error: str | None                         # "<Type>: <first line>", None when it succeeded
+    sweep_id: str | None
+
+
+SWEEP_METRICS = tuple(SweepMetrics.__annotations__)
+# results.csv: job, one column per swept key, then these
+SWEEP_COLUMNS = (*SWEEP_METRICS, "seconds", "error", "overrides")
+
+
+# ------------------------------------------------------------------------- metrics/timing.json (benchmark)
+
+@output
+class Times(TypedDict):
+    ms_median: float
+    ms_min: float
+    ms_max: float
+    fps: float
+
+
+@output
+class TimingRecord(Times):
+    model: str
+    size: str                                 # <height>x<width>
+    path: str
+    gflops: float
+    params: Count
+    max_abs_diff_vs_eager: NotRequired[float]     # a path other than eager
+    speedup_vs_eager: NotRequired[float]          # ... when eager was timed in the same run
+
+
+@output
+class Timing(TypedDict):
+    """metrics/timing.json: Table B.1, Table A.1, Sec. V-B."""
+
+    device: str
+    threads: int
+    torch: str
+    warmup: int
+    runs: int
+    width: float
+    note: str
+    records: list[TimingRecord]
+
+
+# ------------------------------------------------------------------- traverse/ and metrics/traverse.json
+
+@output
+class Posture(TypedDict):
+    com_height_m: float
+    support_polygon_m2: float
+
+
+@output
+class WrongState(TypedDict):
+    stretched_on_rough: Count
+    stretched_in_hold: Count
+    bent_on_flat: Count
+
+
+Switch = output(TypedDict("Switch", {
+    "frame": Count, "from": Terrain, "to": Terrain, "target_state": State,
+    "latency_frames": Count | None,           # None: the policy never switched before the next change
+    "expected_latency_frames": Count | None}))
+
+
+@output
+class MedianSpread(TypedDict):
+    min: float
+    median: float
+    max: float
+
+
+@output
+class TerrainRoughness(TypedDict):
+    frames: Count
+    median_cm: MedianSpread
+    p95_cm_median: float
+    seen_as: dict[Terrain, Count]
+
+
+@output
+class TraverseMetrics(TypedDict):
+    """metrics/traverse.json: the CoM policy over the synthetic drive (Sec. V-C, Fig. 9/10)."""
+
+    frames: Count
+    roughness_threshold_cm: float
+    majority_fraction: float
+    deformable_fraction: float
+    confirm_frames: Count
+    hold_frames: Count
+    hold_distance_m: float
+    speed_m_s: float
+    frame_rate_hz: float
+    states: dict[State, Posture]
+    wrong_state_frames: Count
+    wrong_state: WrongState
+    toggles: Count
+    expected_toggles: Count
+    missed_switches: Count
+    switches: list[Switch]
+    terrain_accuracy: float
+    roughness_by_terrain: dict[Terrain, TerrainRoughness]
+    frame_size: list[int]
+    roi: list[int]
+
+
+@output
+class FrameObservation(TypedDict):
+    rough_fraction: float
+    deformable_fraction: float
+    mean_roughness_cm: float
+    roughness_cm_p05: float
+    roughness_cm_median: float
+    roughness_cm_p95: float
+    class_fractions: dict[str, float]
+
+
+@output
+class FrameDecision(TypedDict):
+    state: State
+    com_height_m: float
+    support_polygon_m2: float
+    terrain: Terrain
+    reason: str
+
+
+@output
+class FrameRecord(TypedDict):
+    """One line of traverse/decisions.jsonl: a frame of the drive."""
+
+    frame: Count
+    segment: str
+    truth: Terrain
+    truth_coverage: float
+    observation: FrameObservation
+    decision: FrameDecision
+    expected_state: State
+
+
+# ------------------------------------------------------------- reports/benchmarks/*.json (by hand)
+
+@output
+class InferenceRecord(TypedDict, total=False):
+    """One record of reports/benchmarks/inference.json (python -m benchmarks.inference): a timed path
+    of a network, one skipped with the reason, or the machine's reference throughput (model "reference")."""
+
+    model: str
+    device: str
+    threads: int
+    torch: str
+    size: str
+    path: str
+    skipped: str
+    ms_median: float
+    ms_min: float
+    ms_max: float
+    fps: float
+    gflops: float
+    params: Count
+    max_abs_diff_vs_eager: float
+    label_agreement_vs_eager: float
+    speedup_vs_eager: float
+    compile_s: float
+    compiler: str
+    winograd: str
+    onnxruntime: str
+    quantization: str
+    quantize_s: float
+    calibration_inputs: int
+    accuracy: str
+    gemm_gflops_per_s: float
+    conv3x3_gflops_per_s: float
+
+
+@output
+class ThresholdPair(TypedDict):
+    with_threshold: float
+    without_threshold: float
+
+
+@output
+class PlainScores(TypedDict):
+    mean_iou: Score
+    class_average_accuracy: Score
+    pixel_accuracy: Score
+
+
+@output
+class ScoresPair(TypedDict):
+    with_threshold: PlainScores
+    without_threshold: PlainScores
+
+
+@output
+class QuantizedTimes(Times):
+    speedup_vs_eager: float
+
+
+@output
+class QuantizationScores(TypedDict):
+    eager: ScoresPair                         # the PyTorch network (the evaluate stage's scores)
+    onnxruntime: ScoresPair                   # its fp32 ONNX graph
+    onnxruntime_int8: ScoresPair              # the graph quantised to int8
+
+
+@output
+class QuantizationTimes(TypedDict):
+    eager: Times
+    onnxruntime: QuantizedTimes
+    onnxruntime_int8: QuantizedTimes
+
+
+@output
+class QuantizationRecord(TypedDict):
+    """One record of reports/benchmarks/quantization.json (python -m benchmarks.quantization)."""
+
+    model: str
+    size: str
+    weights: str
+    settings: dict[str, float]
+    device: str
+    threads: int
+    torch: str
+    onnxruntime: str
+    quantization: str
+    calibration_images: Count
+    val_images: Count
+    threshold: float
+    scores: QuantizationScores
+    times: QuantizationTimes
+    int8_mean_iou_loss_points: float
+    max_loss_points: float
+    int8_kept: bool
+
+
+@output
+class StepPart(TypedDict):
+    ms: float
+    share: float
+
+
+@output
+class StepParts(TypedDict):
+    data: StepPart                            # waiting for the DataLoader
+    to_device: StepPart
+    forward_loss: StepPart
+    backward: StepPart
+    optimizer: StepPart
+
+
+@output
+class TrainingRecord(TypedDict):
+    training: str
+    stage: str
+    network: NotRequired[str]
+    device: str
+    input_size: str
+    batch_size: int
+    num_workers: int
+    pin_memory: bool
+    samples: Count
+    ms_per_step: float
+    samples_per_s: float
+    parts: StepParts
+    data_loading_share: float
+    target: float
+    meets_target: bool
+
+
+@output
+class TrainingBenchmark(TypedDict):
+    """reports/benchmarks/training.json (python -m benchmarks.training)."""
+
+    device: str
+    threads: int
+    torch: str
+    profile: str
+    overrides: list[str]
+    steps: int
+    warmup: int
+    target: float
+    load_average: list[float]
+    meets_target: bool
+    records: list[TrainingRecord]
+
+
+@output
+class RoughnessBenchmark(TypedDict):
+    """reports/benchmarks/roughness.json (python -m benchmarks.roughness)."""
+
+    patches: Count
+    size: int
+    k: int
+    points: Count
+    seconds: float
+    points_per_s: float
+    ms_per_patch: float
+    knn_seconds: float
+    plane_fit_seconds: float
+    open3d_threads: int
+    cpu_count: int
+    open3d: str
+    numpy: str
+    python: str
+    projected_2255_s: float
+    target_s: float
+    meets_target: bool
+
+
+@output
+class RealtimeStages(TypedDict):
+    read: Times
+    network: Times
+    policy: Times
+
+
+@output
+class RealtimeRecord(TypedDict):
+    network: str
+    path: str
+    stages: RealtimeStages
+    total: Times
+    camera_fps: float
+    share_of_camera_rate: float
+    speedup_needed_for_camera_rate: float
+
+
+@output
+class LoadAverage(TypedDict):
+    before: float
+    after: float
+
+
+@output
+class RealtimeBenchmark(TypedDict):
+    """reports/benchmarks/realtime.json (python -m benchmarks.realtime): the robot's per-frame path."""
+
+    device: str
+    frame: list[int]
+    size: list[int]
+    runs: int
+    warmup: int
+    threads: dict[str, int]
+    versions: dict[str, str]
+    load_average_1min: LoadAverage
+    note: str
+    records: list[RealtimeRecord]
+
+
+@output
+class WinogradLayer(TypedDict):
+    size: str
+    in_channels: int
+    out_channels: int
+    layers: int
+    replaced: bool
+    direct_ms: float
+    winograd_ms: float
+    winograd_speedup: float
+    direct_max_error: float
+    winograd_max_error: float
+
+
+@output
+class WinogradPath(TypedDict):
+    max_abs_diff_vs_eager: float
+    logits_within_tolerance: float
+    label_agreement_vs_eager: float
+    images_pooling_as_eager: Count
+    max_abs_diff_where_pooling_as_eager: float
+    val_mean_iou: ThresholdPair
+
+
+@output
+class WinogradPaths(TypedDict):
+    folded: WinogradPath
+    compiled: WinogradPath
+    compiled_winograd_everywhere: WinogradPath
+
+
+@output
+class WinogradTrained(TypedDict):
+    model: str
+    weights: str
+    settings: dict[str, float]
+    size: str
+    val_images: Count
+    tolerance: float
+    winograd_layers: Count
+    eager_val_mean_iou: ThresholdPair
+    paths: WinogradPaths
+
+
+@output
+class WinogradBenchmark(TypedDict):
+    """reports/benchmarks/winograd.json (python -m benchmarks.winograd)."""
+
+    device: str
+    threads: int
+    torch: str
+    size: str
+    wide_channels: int
+    narrow_channels: int
+    layers: list[WinogradLayer]
+    trained: WinogradTrained
+
+
+QUANTIZED_VARIANTS = tuple(QuantizationScores.__annotations__)
+TRAINING_STEP_PARTS = tuple(StepParts.__annotations__)
+WINOGRAD_TRAINED_PATHS = tuple(WinogradPaths.__annotations__)
+BENCHMARK_SCHEMAS = {"inference": list[InferenceRecord], "quantization": list[QuantizationRecord],
+                     "training": TrainingBenchmark, "roughness": RoughnessBenchmark, "realtime": RealtimeBenchmark,
+                     "winograd": WinogradBenchmark}
+
+
+# --------------------------------------------------------------------------------- checking, reading, writing
+
+@cache
+def adapter(schema: object) -> TypeAdapter:
+    return TypeAdapter(schema)
+
+
+def dotted(location: tuple) -> str:
+    return ".".join(str(part) for part in location)
+
+
+def problem(error: ValidationError) -> str:
+    """pydantic's first error as this project words it: the key's path, then what is wrong."""
+    first = error.errors()[0]
+    where = dotted(first["loc"])
+    if first["type"] == "missing":
+        return f"no key '{where}'"
+    if first["type"] == "extra_forbidden":
+        return f"unknown key '{where}'"
+    found = json.dumps(first.get("input"), default=str)[:40]
+    return f"'{where}' is {found}: {first['msg'].lower()}" if where else f"{first['msg'].lower()} (got {found})"
+
+
+def check(schema: object, payload: object, file: str | Path) -> None:
+    """DataError naming `file` and the key unless `payload` has the shape of `schema`."""
+    try:
+        adapter(schema).validate_python(payload)
+    except ValidationError as error:
+        raise DataError(file, problem(error)) from None
+
+
+def write_output(path: str | Path, schema: object, payload: object) -> None:
+    """`payload` checked against `schema`, then written as stable JSON (src.atomic.write_json)."""
+    check(schema, payload, path)
+    write_json(path, payload)
+
+
+def write_lines(path: str | Path, schema: object, records: list) -> None:
+    """JSON Lines (one compact, key-sorted object per line), each record checked first."""
+    for number, record in enumerate(records, start=1):
+        check(schema, record, f"{path}: line {number}")
+    write_text(path, "".join(json.dumps(record, sort_keys=True, separators=(",", ":")) + "\n" for record in records))
+
+
+def written_by(relative: str) -> str | None:
+    """The stage that writes `relative` (for the hint of a missing file)."""
+    stages = {paths.TERRAIN: "build_terrain", paths.METRICS / "segmentation.json": "evaluate",
+              paths.METRICS / "roughness.json": "evaluate", paths.EVALUATION: "evaluate", paths.TIMING: "benchmark",
+              paths.SEGMENTATION_MODELS: "train_segmentation", paths.ROUGHNESS_MODELS: "train_roughness",
+              paths.TRAVERSE_METRICS: "traverse", paths.TRAVERSE: "traverse"}
+    return next((stage for prefix, stage in stages.items() if relative.startswith(prefix.as_posix())), None)
+
+
+def missing_file(relative: str) -> DataError:
+    stage = written_by(relative)
+    return DataError(relative, f"missing{f' (written by stage {stage}: run `dvc repro {stage}`)' if stage else ''}")
+
+
+def read_text(root: Path, relative: str) -> str:
+    path = Path(root) / relative
+    if not path.is_file():
+        raise missing_file(relative)
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as error:
+        raise DataError(relative, f"not UTF-8 text ({' '.join(str(error).split())})") from error
+
+
+def read_output(root: Path, relative: str, schema: object) -> dict | list:
+    """The JSON file root/relative, checked against `schema` (its values as the schema types them)."""
+    try:
+        data = json.loads(read_text(root, relative))
+    except json.JSONDecodeError as error:
+        raise DataError(relative, f"not valid JSON ({error.msg} at line {error.lineno})") from error
+    try:
+        return adapter(schema).validate_python(data)
+    except ValidationError as error:
+        raise DataError(relative, problem(error)) from None
+
+
+def read_lines(root: Path, relative: str, schema: object) -> list:
+    """A JSON Lines file, every line checked against `schema`; DataError names the line."""
+    records = []
+    for number, line in enumerate(read_text(root, relative).splitlines(), start=1):
+        where = f"{relative}: line {number}"
+        try:
+            records.append(adapter(schema).validate_python(json.loads(line)))
+        except json.JSONDecodeError as error:
+            raise DataError(where, f"not valid JSON ({error.msg})") from error
+        except ValidationError as error:
+            raise DataError(where, problem(error)) from None
+    return records

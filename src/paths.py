@@ -1,0 +1,42 @@
+"""Where the pipeline's stages read and write, relative to the repository root: the one definition
+the stages, the report and dvc.yaml share (a test checks dvc.yaml's deps and outs against it)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+RAW = Path("data/raw")                                  # synthesize (the embedded default)
+TERRAIN = Path("data/terrain")                          # build_terrain
+TERRAIN_STATS = TERRAIN / "stats.json"
+ROUGHNESS = Path("data/roughness")                      # build_roughness
+MODELS = Path("models")
+SEGMENTATION_MODELS = MODELS / "seg"                    # train_segmentation@<network>
+ROUGHNESS_MODELS = MODELS / "rough"                     # train_roughness@<optimizer>-<loss>
+DEPLOYED = MODELS / "deployed"                          # export_model
+CHECKPOINTS = Path("checkpoints")                       # resumable training state (not a DVC output)
+METRICS = Path("metrics")
+SEGMENTATION_METRICS = METRICS / "segmentation.json"    # evaluate
+ROUGHNESS_METRICS = METRICS / "roughness.json"          # evaluate
+EVALUATION = Path("evaluation")                         # evaluate: confusion matrices, samples
+TIMING = METRICS / "timing.json"                        # benchmark
+TRAVERSE = Path("traverse")                             # traverse: decisions.jsonl
+TRAVERSE_DECISIONS = TRAVERSE / "decisions.jsonl"
+TRAVERSE_METRICS = METRICS / "traverse.json"
+REPORT = Path("reports/index.html")                     # report
+BENCHMARKS = Path("reports/benchmarks")                 # python -m benchmarks.<name> (by hand)
+SWEEPS = Path("reports/sweeps")                         # python -m src.sweep
+
+
+def segmentation_model(network: str, models: Path = MODELS) -> Path:
+    """models/seg/<network>/: model.pt, history.tsv, summary.json (`models`: a copy of models/)."""
+    return Path(models) / SEGMENTATION_MODELS.name / network
+
+
+def roughness_model(optimizer: str, loss: str, models: Path = MODELS) -> Path:
+    """models/rough/<optimizer>-<loss>/: model.pt, history.tsv, summary.json."""
+    return Path(models) / ROUGHNESS_MODELS.name / f"{optimizer}-{loss}"
+
+
+def training_checkpoint(folder: Path) -> Path:
+    """checkpoints/<seg|rough>/<name>/last.pt for the training that writes `folder` (models/<...>/<name>)."""
+    return CHECKPOINTS / folder.parent.name / folder.name / "last.pt"

@@ -1,0 +1,57 @@
+"""One training from settings to its output folder: what a DVC stage and a sweep job both run.
+
+The folder gets, in one atomic step, the weights (model.pt, with the metadata that rebuilds the
+network), the per-epoch curves (history.tsv) and a summary of the last epoch (summary.json)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from torch import nn
+
+from src.atomic import atomic_directory, write_text
+from src.config import Params, as_plain
+from src.outputs import RoughnessEpoch, RoughnessSummary, SegmentationEpoch, SegmentationSummary, check, write_output
+from src.train import distributed
+from src.train.checkpoint import save_weights
+from src.train.history import history_tsv
+from src.train.roughness import train_roughness
+from src.train.segmentation import train_segmentation
+
+
+def write_training_outputs(directory: Path, model: nn.Module, history: list[dict], metadata: dict,
+                           schemas: tuple[type, type], summary: dict | None = None) -> None:
+    """directory/{model.pt (weights + metadata), history.tsv, summary.json (metadata, the last epoch,
+    and `summary`)}; `schemas` are (one epoch, the summary) of src/outputs.py."""
+    epoch_schema, summary_schema = schemas
+    for record in history:
+        check(epoch_schema, record, directory / "history.tsv")
+    with atomic_directory(directory) as staging:
+        save_weights(staging / "model.pt", model, **metadata)
+        write_text(staging / "history.tsv", history_tsv(history))
+        write_output(staging / "summary.json", summary_schema, {**metadata, **history[-1], **(summary or {})})
+
+
+def segmentation_job(network: str, params: Params, terrain_dir: Path, output: Path, checkpoint: Path,
+                     progress: bool = True) -> dict:
+    """Train `network` on terrain_dir into `output` (models/seg/<network>/); returns the last epoch."""
+    model, history = train_segmentation(network, params, terrain_dir, checkpoint, progress=progress)
+    if distributed.is_main_process():
+        write_training_outputs(output, model, history, {"network": network, "num_classes": model.num_classes,
+                                                        "model_settings": params.models.of(network)},
+                               (SegmentationEpoch, SegmentationSummary))
+    return history[-1]
+
+
+def roughness_job(optimizer: str, loss: str, params: Params, roughness_dir: Path, segmentation_weights: Path,
+                  output: Path, checkpoint: Path, progress: bool = True) -> tuple[dict, dict]:
+    """Train the `optimizer` x `loss` branch on the network at segmentation_weights into `output`
+    (models/rough/<optimizer>-<loss>/); returns the last epoch and the mean baseline."""
+    model, history, baseline = train_roughness(optimizer, loss, params, roughness_dir, segmentation_weights,
+                                               checkpoint, progress=progress)
+    if distributed.is_main_process():
+        write_training_outputs(output, model, history,
+                               {"network": params.roughness_training.network, "optimizer": optimizer, "loss": loss,
+                                "branch": as_plain(params.roughness_branch)}, (RoughnessEpoch, RoughnessSummary),
+                               {"mean_baseline": baseline})
+    return history[-1], baseline

@@ -1,0 +1,347 @@
+"""Sweeps: many trainings from one command line, one results table at the end.
+
+    python -m src.sweep optimizer=sgd,adam,rmsprop loss=berhu,euclidean       # Table B.4
+    python -m src.sweep model=segnet,enet                                     # Fig. 2
+    python -m src.sweep segmentation_training.learning_rate=1e-2,1e-3         # Fig. B.4
+    python -m src.sweep roughness_branch.main_kernel=5,3 roughness_branch.skip=true,false
+    python -m src.sweep profile=smoke segmentation_training.epochs=1 roughness_training.epochs=1 loss=berhu,euclidean
+
+Any key of conf/ can be swept with Hydra's syntax (`a=1,2`, `range(...)`, `glob(...)`). The primary
+config is conf/sweep.yaml: params.yaml's tree (conf/config.yaml), the `sweep` table below, and the
+Hydra settings of every sweep: multirun mode (no `-m` needed; `hydra.mode=RUN` runs one job for
+debugging, without a table), paths relative to where you started (hydra.job.chdir: false), the jobs
+under outputs/sweeps/<YYYY-MM-DD_HH-MM-SS>/ (set hydra.sweep.dir to choose) and the callback that
+writes the results table (src.train.sweep.ResultsTable). Each can be overridden on the command line.
+
+A job (one combination of values) writes into its own directory `<hydra.sweep.dir>/<job number>/`:
+it trains segmentation network `model` on `sweep.terrain_dir` into `seg/` (model.pt, history.tsv,
+summary.json) and takes the validation metrics of its last epoch, then trains the roughness branch
+with `optimizer` x `loss` on that network (`rough/`), with `sweep.roughness_dir`. Checkpoints go to
+`checkpoints/`: a job rerun in the same sweep directory resumes where it stopped. `result.json`
+holds {job, overrides, metrics: {val_mean_iou, val_class_average_accuracy, val_rmse, val_rmsle,
+baseline_val_rmse}, seconds, error}. A job that raises is recorded with error "<Type>: <message>"
+and null metrics (the traceback is in the job's sweep.log) and the other jobs go on; a job that is
+killed leaves the result.json it writes when it starts, with error "JobIncomplete: ...".
+
+At the end the table `<sweep.reports_dir>/<name>/results.csv` and `results.html` (an HTML fragment:
+one escaped <table>) get one row per job: the job number, one column per swept key, the metrics,
+seconds, error and the job's overrides. `<name>` is `sweep.name`, or made from the overrides
+(e.g. `optimizer=sgd,adam__loss=berhu,euclidean`; keys under `sweep.` and `hydra.` left out). Only
+jobs of this sweep are listed (a sweep id in `<sweep dir>/sweep.json`), not older jobs of a reused
+directory. Rebuild a table (e.g. after a cluster launcher stopped on a killed job) with
+
+    python -m src.sweep --collect outputs/sweeps/<name>/<timestamp>
+
+Settings under `sweep` (SweepSettings in src/config/training.py; set them as `sweep.name=...`):
+    name: null                      table name; null = made from the overrides
+    terrain_dir: data/terrain       build_terrain's output (dvc repro build_terrain)
+    roughness_dir: data/roughness   build_roughness's output
+    reports_dir: reports/sweeps     where the tables go
+    stages: [segmentation, roughness]   [roughness] alone: train branches on sweep.segmentation_weights
+    segmentation_weights: null      a model.pt (models/seg/<network>/model.pt) for a roughness-only sweep
+    threads: null                   torch threads per job (null: torch's default, one per core); set it
+                                    when jobs run side by side (submitit_local) or the cores are shared
+
+Launchers (the plugins: pip install hydra-joblib-launcher hydra-submitit-launcher):
+  * basic (default): the jobs one after the other in this process.
+  * joblib, parallel processes on this machine:
+        python -m src.sweep hydra/launcher=joblib hydra.launcher.n_jobs=4 optimizer=sgd,adam loss=berhu,euclidean
+    Set n_jobs to the number of jobs you want at once: joblib gives each worker cpu_count // n_jobs
+    threads, so the default n_jobs=-1 (one worker per core) leaves one thread per job.
+  * submitit_slurm, one SLURM job per sweep job (submitted from a login node; this command waits
+    for the jobs and writes the table when they are done, so run it inside tmux/screen or use --collect):
+        python -m src.sweep hydra/launcher=submitit_slurm \\
+            hydra.launcher.partition=gpu hydra.launcher.timeout_min=720 \\
+            hydra.launcher.cpus_per_task=8 hydra.launcher.gpus_per_node=1 hydra.launcher.mem_gb=32 \\
+            hydra.launcher.max_num_timeout=3 hydra.launcher.array_parallelism=8 \\
+            'hydra.launcher.setup=["source .venv/bin/activate"]' \\
+            optimizer=sgd,adam,rmsprop loss=berhu,euclidean
+    partition / account / qos / constraint are your cluster's; timeout_min is per job in minutes;
+    max_num_timeout > 0 lets submitit requeue a job that ran out of time, and since a job resumes from
+    its checkpoints in the (shared) sweep directory the requeued job goes on from its last epoch. The
+    sweep directory must be on a file system the nodes share (outputs/ in the repository usually is);
+    the submission logs are in <sweep dir>/.submitit/. Start it from the repository root, which
+    the nodes must see too: jobs import src.train.sweep from there.
+  * submitit_local: the same launcher on this machine (jobs in parallel subprocesses); the tests use it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import json
+import logging
+import math
+import re
+import sys
+import time
+import uuid
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from hydra.experimental.callback import Callback
+from omegaconf import DictConfig, OmegaConf
+
+from src.atomic import atomic_directory, write_json, write_text
+from src.config import SweepParams, as_settings
+from src.config.training import SweepSettings
+from src.errors import DataError, one_line_errors
+from src.outputs import SWEEP_COLUMNS, SWEEP_METRICS, SweepResult, read_output, write_output
+
+log = logging.getLogger(__name__)
+
+METRICS = SWEEP_METRICS
+RESULT_FILE = "result.json"
+SWEEP_FILE = "sweep.json"
+INCOMPLETE = ("JobIncomplete: the job started but wrote no result (still running, or killed: out of memory, "
+              "out of time, interrupted)")
+NAME_LIMIT = 80
+CONFIG_DIR = Path(__file__).resolve().parents[2] / "conf"
+
+
+# ---------------------------------------------------------------------------------------------- names
+
+def safe_name(text: str) -> str:
+    """`text` as one file name: letters, digits and . _ , = + - only, at most NAME_LIMIT characters
+    (a longer one is cut and ends in a hash of the whole), never empty, never hidden."""
+    name = re.sub(r"[^A-Za-z0-9._,=+-]", "_", text).strip("._-")
+    if len(name) > NAME_LIMIT:
+        name = f"{name[:NAME_LIMIT - 9]}-{hashlib.sha256(text.encode()).hexdigest()[:8]}"
+    return name or "default"
+
+
+def split_override(line: str) -> tuple[str, str]:
+    """("key", "value") of a task override line: `+a.b=1` -> ("a.b", "1"); `~a` -> ("a", "")."""
+    key, _, value = line.partition("=")
+    return key.lstrip("+~"), value
+
+
+def unquoted(value: str) -> str:
+    """An override value without the quotes around it: `'a b'` -> `a b`."""
+    return value[1:-1] if len(value) >= 2 and value[0] == value[-1] and value[0] in "'\"" else value
+
+
+def name_from_overrides(overrides: list[str]) -> str:
+    """The sweep's name made from its overrides, without the `sweep.*` and `hydra.*` settings."""
+    kept = [f"{key}={value}" for key, value in map(split_override, overrides)
+            if not key.startswith(("sweep.", "hydra.", "hydra/")) and key != "sweep"]
+    return safe_name("__".join(kept)) if kept else "default"
+
+
+def sweep_name(settings: SweepSettings, overrides: list[str]) -> str:
+    return safe_name(settings.name) if settings.name else name_from_overrides(overrides)
+
+
+def one_line(error: BaseException) -> str:
+    """`<ExceptionType>: <the first line of its message>`."""
+    lines = str(error).strip().splitlines()
+    return f"{type(error).__name__}: {lines[0] if lines else repr(error)}"
+
+
+# ------------------------------------------------------------------------------------------------ a job
+
+def launch_directory() -> Path:
+    """Where the sweep was started: relative paths in the configuration are relative to it."""
+    return Path(HydraConfig.get().runtime.cwd)
+
+
+def resolve_path(value: str | Path, base: Path) -> Path:
+    path = Path(value).expanduser()
+    return path if path.is_absolute() else base / path
+
+
+def dataset_directory(value: str, key: str, base: Path, builder: str) -> Path:
+    path = resolve_path(value, base)
+    if not (path / "stats.json").is_file():
+        raise DataError(path, f"no dataset here (no stats.json): build it with `dvc repro {builder}` "
+                              f"or point sweep.{key} at one")
+    return path
+
+
+def train_and_evaluate(params: SweepParams, job_dir: Path, base: Path, progress: bool = True) -> dict:
+    """The job's trainings (src.train.jobs, as the DVC stages run them); returns its metrics (None for
+    a part sweep.stages left out)."""
+    import torch
+
+    from src.train.jobs import roughness_job, segmentation_job
+
+    settings, network = params.sweep, params.model
+    if settings.threads:
+        torch.set_num_threads(settings.threads)
+    params = dataclasses.replace(params, roughness_training=dataclasses.replace(params.roughness_training,
+                                                                                network=network))
+    metrics: dict[str, float | None] = dict.fromkeys(METRICS)
+    if "segmentation" in settings.stages:
+        terrain_dir = dataset_directory(settings.terrain_dir, "terrain_dir", base, "build_terrain")
+        last = segmentation_job(network, params, terrain_dir, job_dir / "seg", job_dir / "checkpoints" /
+                                "segmentation.pt", progress=progress)
+        metrics.update({key: last[key] for key in ("val_mean_iou", "val_class_average_accuracy")})
+        log.info("segmentation %s: val mIoU %.4f, class-average accuracy %.4f", network, metrics["val_mean_iou"],
+                 metrics["val_class_average_accuracy"])
+        weights = job_dir / "seg" / "model.pt"
+    else:
+        weights = resolve_path(settings.segmentation_weights, base)
+        if not weights.is_file():
+            raise DataError(weights, "no such segmentation weights file (sweep.segmentation_weights)")
+    if "roughness" in settings.stages:
+        optimizer, loss = params.optimizer, params.loss
+        roughness_dir = dataset_directory(settings.roughness_dir, "roughness_dir", base, "build_roughness")
+        last, baseline = roughness_job(optimizer, loss, params, roughness_dir, weights, job_dir / "rough",
+                                       job_dir / "checkpoints" / "roughness.pt", progress=progress)
+        metrics.update(val_rmse=last["val_rmse"], val_rmsle=last["val_rmsle"], baseline_val_rmse=baseline["val_rmse"])
+        log.info("roughness %s-%s: val RMSE %.4f cm (mean baseline %.4f), RMSLE %.4f", optimizer, loss,
+                 metrics["val_rmse"], metrics["baseline_val_rmse"], metrics["val_rmsle"])
+    return {key: None if value is None else float(value) for key, value in metrics.items()}
+
+
+def sweep_id(sweep_dir: Path) -> str | None:
+    """The id ResultsTable gave this sweep when it started (None without the callback)."""
+    try:
+        return json.loads((sweep_dir / SWEEP_FILE).read_text(encoding="utf-8")).get("id")
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
+def run_job(cfg: DictConfig) -> dict:
+    """One job: train and evaluate, write result.json; never raises for a failure of the job itself."""
+    started = time.perf_counter()
+    hydra_cfg = HydraConfig.get()
+    job_dir = Path(hydra_cfg.runtime.output_dir)
+    number = OmegaConf.select(hydra_cfg, "job.num", default=None)   # unset in a --run
+    result = {"job": number, "overrides": list(hydra_cfg.overrides.task), "metrics": None, "seconds": None,
+              "error": INCOMPLETE, "sweep_id": sweep_id(Path(hydra_cfg.sweep.dir).absolute())}
+    write_output(job_dir / RESULT_FILE, SweepResult, result)   # what a killed job leaves behind
+    try:
+        metrics = train_and_evaluate(as_settings(SweepParams, cfg), job_dir, launch_directory())
+        diverged = [key for key, value in metrics.items() if value is not None and not math.isfinite(value)]
+        result["metrics"] = {key: None if key in diverged else value for key, value in metrics.items()}
+        result["error"] = (f"NonFiniteMetric: {', '.join(diverged)} not finite (the training diverged)"
+                           if diverged else None)
+    except Exception as error:   # a failed job is a row of the table; the sweep goes on
+        log.exception("job %s (%s) failed", number, " ".join(result["overrides"]))
+        result["metrics"], result["error"] = None, one_line(error)
+    result["seconds"] = round(time.perf_counter() - started, 3)
+    write_output(job_dir / RESULT_FILE, SweepResult, result)
+    if result["error"]:
+        log.error("job %s: %s", number, result["error"])
+    return result
+
+
+def task(cfg: DictConfig) -> dict:
+    """The Hydra task: what the launchers run (and pickle, by name, for their workers)."""
+    return run_job(cfg)
+
+
+# conf/ by absolute path: Hydra would read a relative "../../conf" of module src.train.sweep as a Python
+# package; an absolute path works from any directory.
+main = hydra.main(config_path=str(CONFIG_DIR), config_name="sweep", version_base=None)(task)
+
+
+# ------------------------------------------------------------------------------------------ the table
+
+def read_results(sweep_dir: Path, wanted_id: str | None) -> tuple[list[dict], int]:
+    """The result.json of every job of sweep `wanted_id` under `sweep_dir` (any sweep when None),
+    sorted by job number; and how many results of other (older) sweeps were left out."""
+    rows, others = [], 0
+    for path in sorted(sweep_dir.rglob(RESULT_FILE)):
+        if ".submitit" in path.relative_to(sweep_dir).parts:
+            continue
+        try:
+            result = read_output(sweep_dir, path.relative_to(sweep_dir).as_posix(), SweepResult)
+        except (OSError, DataError) as error:
+            result = {"job": None, "overrides": [], "metrics": None, "seconds": None, "sweep_id": wanted_id,
+                      "error": f"UnreadableResult: {path.name}: {error}"}
+        if wanted_id is not None and result.get("sweep_id") != wanted_id:
+            others += 1
+            continue
+        rows.append({**result, "dir": path.parent.relative_to(sweep_dir).as_posix()})
+    rows.sort(key=lambda row: (row["job"] is None, row["job"] if isinstance(row["job"], int) else 0, row["dir"]))
+    return rows, others
+
+
+def results_frame(rows: list[dict]):
+    """One row per job: job, the swept keys, the metrics, seconds, error, overrides."""
+    import pandas as pd
+
+    values = [{key: unquoted(value) for key, value in map(split_override, row.get("overrides") or [])}
+              for row in rows]
+    keys = list(dict.fromkeys(key for row in values for key in row))
+    fixed = ("job", *SWEEP_COLUMNS)
+    known = [row for row in values if row] or [{}]   # an unreadable result.json tells no overrides
+    swept = [key for key in keys if key not in fixed and len({row.get(key) for row in known}) > 1]
+    records = []
+    for row, overrides in zip(rows, values, strict=True):
+        metrics = row.get("metrics") or {}
+        records.append({"job": row.get("job"), **{key: overrides.get(key) for key in swept},
+                        **{key: metrics.get(key) for key in METRICS}, "seconds": row.get("seconds"),
+                        "error": row.get("error"), "overrides": " ".join(row.get("overrides") or [])})
+    return pd.DataFrame.from_records(records, columns=["job", *swept, *SWEEP_COLUMNS])
+
+
+def write_table(rows: list[dict], table_dir: Path) -> Path:
+    """results.csv and results.html (one <table>, every value escaped) in `table_dir`, together."""
+    frame = results_frame(rows)
+    shown = frame.astype(object).where(frame.notna(), None).map(lambda value: "" if value is None else value)
+    html = shown.to_html(index=False, escape=True, na_rep="", border=0, classes="sweep-results",
+                         float_format=lambda value: f"{value:.4g}")
+    with atomic_directory(table_dir) as staging:
+        write_text(staging / "results.csv", frame.to_csv(index=False))
+        write_text(staging / "results.html", html + "\n")
+    return table_dir / "results.csv"
+
+
+def collect(sweep_dir: Path) -> Path:
+    """Write the table of the sweep in `sweep_dir` (its sweep.json says where); returns the CSV's path."""
+    sweep_dir = Path(sweep_dir).absolute()
+    try:
+        info = json.loads((sweep_dir / SWEEP_FILE).read_text(encoding="utf-8"))
+        table_dir = Path(info["table_dir"])
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise DataError(sweep_dir / SWEEP_FILE, f"not a sweep directory of src.sweep ({error})") from error
+    rows, others = read_results(sweep_dir, info.get("id"))
+    path = write_table(rows, table_dir)
+    failed = sum(1 for row in rows if row.get("error"))
+    summary = f"{len(rows)} jobs, {failed} failed"
+    if others:
+        summary += f"; {others} results of earlier sweeps in that directory left out"
+    log.info("sweep results (%s): %s", summary, path)
+    print(f"sweep results ({summary}): {path} and {path.with_suffix('.html')}", flush=True)
+    print(f"jobs in {sweep_dir}", flush=True)
+    return path
+
+
+class ResultsTable(Callback):
+    """Hydra callback, in the launching process: names the sweep when it starts (sweep.json in the
+    sweep directory) and writes the results table when every job has returned."""
+
+    def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        sweep_dir = Path(str(config.hydra.sweep.dir)).absolute()
+        settings = as_settings(SweepSettings, config.sweep, "sweep")
+        name = sweep_name(settings, list(config.hydra.overrides.task))
+        table_dir = resolve_path(settings.reports_dir, Path.cwd()) / name
+        write_json(sweep_dir / SWEEP_FILE, {"id": uuid.uuid4().hex, "name": name, "table_dir": str(table_dir),
+                                            "overrides": list(config.hydra.overrides.task),
+                                            "started": datetime.now().isoformat(timespec="seconds")})
+
+    def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
+        collect(Path(str(config.hydra.sweep.dir)))
+
+
+# ------------------------------------------------------------------------------------- command line
+
+def cli(argv: list[str] | None = None) -> None:
+    """`python -m src.sweep <overrides>` (a Hydra multirun) or `python -m src.sweep --collect DIR`."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["--collect"]:
+        parser = argparse.ArgumentParser(prog="python -m src.sweep --collect",
+                                         description="Rewrite the results table of a sweep directory.")
+        parser.add_argument("sweep_dir", type=Path)
+        with one_line_errors():
+            collect(parser.parse_args(argv[1:]).sweep_dir)
+        return
+    sys.argv = [sys.argv[0], *argv]
+    main()

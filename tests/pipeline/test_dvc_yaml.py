@@ -1,0 +1,97 @@
+"""dvc.yaml says what each stage runs and writes: every project module a stage imports is one of its
+deps (else DVC would not rerun it when that code changes), and its outputs are the paths of src/paths.py."""
+
+from __future__ import annotations
+
+import ast
+import json
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+from src import paths
+from src.config.models import TRAINED_NETWORKS
+from src.evaluation.run import ROUGHNESS_GRID
+from tests.helpers import REPOSITORY
+
+STAGE_MODULES = ("synthesize", "build_terrain", "build_roughness", "train_segmentation", "train_roughness",
+                 "export_model", "evaluate", "benchmark", "traverse", "report")
+
+# In one fresh interpreter: import each stage module with no project module loaded, and list the
+# project files that the import brought in.
+IMPORTED_FILES = """
+import importlib, json, sys
+from pathlib import Path
+root, found = Path.cwd(), {}
+for name in sys.argv[1:]:
+    for module in [m for m in sys.modules if m.split(".")[0] in ("src", "stages")]:
+        del sys.modules[module]
+    importlib.import_module(f"stages.{name}")
+    found[name] = sorted({Path(m.__file__).resolve().relative_to(root).as_posix() for key, m in sys.modules.items()
+                          if key.split(".")[0] in ("src", "stages") and getattr(m, "__file__", None)})
+print(json.dumps(found))
+"""
+
+
+def stages() -> dict:
+    return yaml.safe_load((REPOSITORY / "dvc.yaml").read_text(encoding="utf-8"))["stages"]
+
+
+def only_a_docstring(path: str) -> bool:
+    body = ast.parse((REPOSITORY / path).read_text(encoding="utf-8")).body
+    return all(isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant) for node in body)
+
+
+@pytest.fixture(scope="module")
+def imported_files() -> dict[str, list[str]]:
+    result = subprocess.run([sys.executable, "-c", IMPORTED_FILES, *STAGE_MODULES], cwd=REPOSITORY,
+                            capture_output=True, text=True, check=True)
+    return json.loads(result.stdout)
+
+
+@pytest.mark.parametrize("module", STAGE_MODULES)
+def test_every_project_file_a_stage_imports_is_one_of_its_deps(imported_files, module):
+    entry = stages()[module]
+    deps = (entry.get("do") or entry)["deps"]
+    covered = [dep.rstrip("/") for dep in deps if isinstance(dep, str)]
+    missing = [file for file in imported_files[module] if not only_a_docstring(file)
+               and not any(file == dep or file.startswith(f"{dep}/") for dep in covered)]
+    assert not missing, f"dvc.yaml stage {module} runs code it does not list in deps: {missing}"
+
+
+def outputs(entry: dict) -> set[str]:
+    body = entry.get("do") or entry
+    entries = [out for key in ("outs", "metrics") for out in body.get(key, [])]
+    return {next(iter(out)) if isinstance(out, dict) else out for out in entries}
+
+
+def test_the_outputs_are_the_paths_the_code_writes():
+    pipeline = stages()
+    assert outputs(pipeline["synthesize"]) == {paths.RAW.as_posix()}
+    assert outputs(pipeline["build_terrain"]) == {paths.TERRAIN.as_posix()}
+    assert outputs(pipeline["build_roughness"]) == {paths.ROUGHNESS.as_posix()}
+    segmentation = paths.segmentation_model("${item}")
+    assert outputs(pipeline["train_segmentation"]) == {(segmentation / name).as_posix()
+                                                       for name in ("model.pt", "summary.json", "history.tsv")}
+    roughness = paths.roughness_model("${item.optimizer}", "${item.loss}")
+    assert outputs(pipeline["train_roughness"]) == {(roughness / name).as_posix()
+                                                    for name in ("model.pt", "summary.json", "history.tsv")}
+    assert outputs(pipeline["export_model"]) == {(paths.DEPLOYED / name).as_posix()
+                                                 for name in ("model.pt", "model.onnx", "summary.json")}
+    assert outputs(pipeline["evaluate"]) == {p.as_posix() for p in (paths.SEGMENTATION_METRICS, paths.ROUGHNESS_METRICS,
+                                                                    paths.EVALUATION)}
+    assert outputs(pipeline["benchmark"]) == {paths.TIMING.as_posix()}
+    assert outputs(pipeline["traverse"]) == {paths.TRAVERSE.as_posix(), paths.TRAVERSE_METRICS.as_posix()}
+    assert outputs(pipeline["report"]) == {paths.REPORT.as_posix()}
+
+
+def test_the_trained_grid_is_the_one_the_code_evaluates():
+    pipeline = stages()
+    assert tuple(pipeline["train_segmentation"]["foreach"]) == TRAINED_NETWORKS
+    matrix = pipeline["train_roughness"]["matrix"]
+    assert ROUGHNESS_GRID == tuple((o, loss) for o in matrix["optimizer"] for loss in matrix["loss"])
+    evaluated = set(pipeline["evaluate"]["deps"])
+    assert {(paths.segmentation_model(n) / "model.pt").as_posix() for n in TRAINED_NETWORKS} <= evaluated
+    assert {(paths.roughness_model(o, loss) / "model.pt").as_posix() for o, loss in ROUGHNESS_GRID} <= evaluated

@@ -1,0 +1,652 @@
+"""The report stage (reports/index.html): every study table beside the thesis's values, numbers equal
+to the metrics JSON, undefined IoU shown as n/a, dataset strings escaped, no external URL, one-line
+errors for bad inputs, atomic output. Inputs are fixtures in the exact schemas the stages write."""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import math
+import re
+import subprocess
+from html.parser import HTMLParser
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from src import outputs
+from src.errors import DataError
+from src.params import compose_params
+from src.report import build_report, thesis
+from src.report.formatting import format_number
+from src.report.tables import at
+
+CLASSES = ["sand", "wood", "stone", "metal", "road_sidewalk", "grass"]
+NETWORKS = ["segnet", "enet"]
+GRID = [f"{optimizer}-{loss}" for optimizer in ("sgd", "adam", "rmsprop") for loss in ("berhu", "euclidean")]
+ABSENT = "metal"
+ABSENT_NOTE = "absent from the validation ground truth: IoU and accuracy undefined (null), left out of the means"
+GENERATED_AT = "2024-01-02 03:04:05 UTC"
+SKIPPED_NAME = "data/raw/ade20k/images/training/<script>alert('x')</script>.jpg"
+SAMPLE_NAME = "<img src=x onerror=alert(1)>.png"
+SIZES = ("256x512", "192x384")
+TIMED = ("fcn8s", "segnet", "enet", "segnet_roughness", "enet_roughness")
+
+
+# ------------------------------------------------------------------------------------ fixture writer
+
+def write_json(path: Path, payload: object) -> None:
+    """A file as it is, schema or not (for the tests of bad inputs)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(payload, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+
+
+def write(path: Path, schema: object, payload: object) -> None:
+    """A fixture file through the stages' own writer: checked against its schema in src/outputs.py."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    outputs.write_output(path, schema, payload)
+
+
+def write_tsv(path: Path, rows: list[dict]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]), delimiter="\t", lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def segmentation_scores(rng: np.random.Generator) -> dict:
+    iou = {name: None if name == ABSENT else round(float(rng.uniform(0.1, 0.8)), 6) for name in CLASSES}
+    accuracy = {name: None if name == ABSENT else round(float(rng.uniform(0.2, 0.9)), 6) for name in CLASSES}
+    defined = [value for value in iou.values() if value is not None]
+    return {"mean_iou": round(sum(defined) / len(defined), 6),
+            "class_average_accuracy": round(float(np.mean([v for v in accuracy.values() if v is not None])), 6),
+            "pixel_accuracy": round(float(rng.uniform(0.3, 0.9)), 6), "iou": iou, "class_accuracy": accuracy}
+
+
+def write_report_inputs(root: Path, sweeps: bool = True, data_source: str = "synthetic") -> dict:
+    """Every input of the report under `root`, in the stages' schemas; returns the JSON payloads."""
+    rng = np.random.default_rng(7)   # fixed: the same call gives the same payloads
+    root.mkdir(parents=True, exist_ok=True)
+    params = yaml.safe_load(compose_params(["profile=smoke", f"data.source={data_source}", "models.segnet.width=0.25",
+                                            "optimizers.sgd.learning_rate=0.025"]))
+    (root / "params.yaml").write_text(yaml.safe_dump(params), encoding="utf-8")
+
+    stats = {"class_weights": {name: round(float(rng.uniform(0.5, 3)), 6) for name in CLASSES},
+             "images": {"train": 26, "val": 14}, "labels": [*CLASSES, "unlabelled"],
+             "pixel_counts": {split: {name: int(rng.integers(1000, 90000)) for name in [*CLASSES, "unlabelled"]}
+                              for split in ("train", "val")},
+             "size": {"height": 24, "width": 48}, "path_class": "unlabelled", "min_terrain_fraction": 0.05,
+             "images_by_source": {"ade20k": {"found": 30, "kept": 28}, "opensurfaces": {"found": 12, "kept": 12}},
+             "skipped": {"by_reason": {"too little terrain": 2}, "total": 2,
+                         "files": [{"file": SKIPPED_NAME, "reason": "too little terrain", "detail": "0.000"},
+                                   {"file": "data/raw/b.jpg", "reason": "too little terrain", "detail": "0.051"}]}}
+    write(root / "data/terrain/stats.json", outputs.TerrainStats, stats)
+
+    segmentation = {"threshold": 0.4, "val_images": 14, "labelled_pixels": 9000,
+                    "models": {network: {variant: segmentation_scores(rng)
+                                         for variant in ("with_threshold", "without_threshold")}
+                               for network in NETWORKS},
+                    "absent_classes": {"count": 1, "names": ABSENT, "note": ABSENT_NOTE}}
+    write(root / "metrics/segmentation.json", outputs.SegmentationMetrics, segmentation)
+
+    roughness = {"val_patches": 30, "valid_pixels": 290000, "ground_truth_range_cm": {"min": 0.0, "max": 3.512},
+                 "baseline": {"mean_cm": 0.1243, "rmse": 0.131377, "rmsle": 0.107347}, "selected": "sgd-berhu",
+                 "models": {name: {"optimizer": name.split("-")[0], "loss": name.split("-")[1],
+                                   "rmse": round(float(rng.uniform(0.1, 0.3)), 6),
+                                   "rmsle": round(float(rng.uniform(0.05, 0.2)), 6),
+                                   "predicted_range_cm": {"min": 0.011, "max": round(float(rng.uniform(0.5, 2)), 6)}}
+                            for name in GRID}}
+    write(root / "metrics/roughness.json", outputs.RoughnessMetrics, roughness)
+
+    confusion = {"classes": CLASSES, "columns": [*CLASSES, "unlabelled"],
+                 "models": {network: {variant: [[0 if name == ABSENT else int(rng.integers(0, 500)) for _ in range(7)]
+                                                for name in CLASSES] for variant in ("with_threshold",
+                                                                                     "without_threshold")}
+                            for network in NETWORKS}}
+    write(root / "evaluation/confusion_matrices.json", outputs.ConfusionMatrices, confusion)
+
+    records = []
+    for model in TIMED:
+        for size in SIZES:
+            for path in ("eager", "folded"):
+                median = round(float(rng.uniform(50, 900)), 2)
+                record = {"model": model, "size": size, "path": path, "ms_median": median, "ms_min": median - 5,
+                          "ms_max": median + 9, "fps": round(1000 / median, 2), "gflops": 12.5, "params": 29446470}
+                if path == "folded":
+                    record["max_abs_diff_vs_eager"] = 3.1e-6
+                    record["speedup_vs_eager"] = round(float(rng.uniform(0.97, 1.3)), 3)
+                records.append(record)
+    timing = {"device": "x86_64 CPU (2 cores)", "threads": 2, "torch": "2.13.0+cpu", "warmup": 1, "runs": 3,
+              "width": 1.0, "note": "batch 1, median of the runs", "records": records}
+    write(root / "metrics/timing.json", outputs.Timing, timing)
+
+    count = 2
+    names = np.array([SAMPLE_NAME, "ADE_val_00000002.png"])
+    truth = rng.integers(0, 7, size=(count, 24, 48)).astype(np.uint8)
+    np.savez(root / "evaluation/segmentation_samples.npz", names=names,
+             images=rng.integers(0, 256, size=(count, 24, 48, 3)).astype(np.uint8), truth=truth,
+             **{f"predicted_{network}": rng.integers(0, 7, size=(count, 24, 48)).astype(np.uint8)
+                for network in NETWORKS})
+    rough_truth = rng.uniform(0, 3.5, size=(count, 100, 100)).astype(np.float32)
+    valid = rng.uniform(size=(count, 100, 100)) > 0.1
+    np.savez(root / "evaluation/roughness_samples.npz", names=np.array(["g_0001_400x400.mat", "g_0002_800x800.mat"]),
+             images=rng.integers(0, 256, size=(count, 100, 100, 3)).astype(np.uint8), truth=rough_truth, valid=valid,
+             **{f"predicted_{name}": rng.uniform(0, 1.4, size=(count, 100, 100)).astype(np.float32) for name in GRID})
+
+    for index, network in enumerate(NETWORKS):
+        rows = [{"epoch": epoch, "train_loss": 2 / epoch, "val_mean_iou": 0.1 * epoch,
+                 "val_class_average_accuracy": 0.12 * epoch, "val_mean_iou_thresholded": 0.09 * epoch,
+                 **({"seconds": 1.5} if index == 0 else {})} for epoch in range(1, 4)]
+        write_tsv(root / f"models/seg/{network}/history.tsv", rows)
+        write(root / f"models/seg/{network}/summary.json", outputs.SegmentationSummary,
+              {"network": network, "num_classes": 6, "model_settings": {},
+               **{key: value for key, value in rows[-1].items() if key != "seconds"}})   # seconds: TSV only
+    for name in GRID:
+        rows = [{"epoch": epoch, "train_loss": 0.2 / epoch, "val_rmse": 0.3 / epoch, "val_rmsle": 0.2 / epoch}
+                for epoch in range(1, 4)]
+        write_tsv(root / f"models/rough/{name}/history.tsv", rows)
+        write(root / f"models/rough/{name}/summary.json", outputs.RoughnessSummary,
+              {"network": "segnet", "optimizer": name.split("-")[0], "loss": name.split("-")[1],
+               "branch": {"main_kernel": 5, "skip": True}, **rows[-1],
+               "mean_baseline": {"mean_cm": 0.1243, "val_rmse": 0.131377, "val_rmsle": 0.107347}})
+
+    traverse, decisions = traverse_outputs()
+    write(root / "metrics/traverse.json", outputs.TraverseMetrics, traverse)
+    (root / "traverse").mkdir(parents=True, exist_ok=True)
+    outputs.write_lines(root / "traverse/decisions.jsonl", outputs.FrameRecord, decisions)
+
+    if sweeps:
+        table = root / "reports/sweeps/optimizer=sgd,adam"
+        table.mkdir(parents=True, exist_ok=True)
+        (table / "results.csv").write_text(
+            "job,optimizer,val_mean_iou,val_class_average_accuracy,val_rmse,val_rmsle,baseline_val_rmse,seconds,"
+            "error,overrides\n"
+            "0,sgd,0.41,0.5,0.21,0.11,0.13,12.5,,optimizer=sgd\n"
+            "1,adam,0.45,0.52,0.19,0.1,0.13,13.1,,optimizer=adam\n"
+            "2,rmsprop,,,,,,1.0,ValueError: boom,optimizer=rmsprop\n", encoding="utf-8")
+        (table / "results.html").write_text("<table></table>\n", encoding="utf-8")
+    return {"data/terrain/stats.json": stats, "metrics/segmentation.json": segmentation,
+            "metrics/roughness.json": roughness, "metrics/timing.json": timing, "metrics/traverse.json": traverse,
+            "params": params}
+
+
+TRAVERSE_TRUTH = ["flat"] * 8 + ["rough"] * 6 + ["flat"] * 8 + ["deformable"] * 4 + ["flat"] * 4
+TRAVERSE_STATES = (["stretched"] * 10 + ["bent"] * 4 + ["bent"] * 5 + ["stretched"] * 5 + ["bent"] * 3
+                   + ["stretched"] * 3)
+
+
+def traverse_outputs() -> tuple[dict, list[dict]]:
+    """metrics/traverse.json and traverse/decisions.jsonl of a 30-frame drive, in stage traverse's schema."""
+    heights = {"stretched": 0.95, "bent": 0.75}
+    decisions = []
+    for frame, (truth, state) in enumerate(zip(TRAVERSE_TRUTH, TRAVERSE_STATES, strict=True)):
+        rough = truth == "rough"
+        decisions.append({
+            "frame": frame, "segment": {"flat": "road", "rough": "rough patch", "deformable": "grass"}[truth],
+            "truth": truth, "truth_coverage": 1.0,
+            "observation": {"rough_fraction": 0.9 if rough else 0.05, "deformable_fraction": 0.8 if truth ==
+                            "deformable" else 0.0, "mean_roughness_cm": 0.2 if rough else 0.04,
+                            "roughness_cm_p05": 0.1 if rough else 0.02, "roughness_cm_median": 0.2 if rough else 0.04,
+                            "roughness_cm_p95": 0.3 if rough else 0.07, "class_fractions": {"road_sidewalk": 1.0}},
+            "decision": {"state": state, "com_height_m": heights[state], "support_polygon_m2": 0.36,
+                         "terrain": truth, "reason": "fixture"},
+            "expected_state": state})
+    metrics = {"frames": len(decisions), "roughness_threshold_cm": 0.1, "majority_fraction": 0.5,
+               "deformable_fraction": 0.5, "confirm_frames": 3, "hold_frames": 5, "hold_distance_m": 0.083,
+               "speed_m_s": 0.5, "frame_rate_hz": 30.0,
+               "states": {"stretched": {"com_height_m": 0.95, "support_polygon_m2": 0.36},
+                          "bent": {"com_height_m": 0.75, "support_polygon_m2": 0.63}},
+               "wrong_state_frames": 3, "wrong_state": {"stretched_on_rough": 1, "stretched_in_hold": 0,
+                                                        "bent_on_flat": 2},
+               "toggles": 4, "expected_toggles": 4, "missed_switches": 1, "terrain_accuracy": 0.9667,
+               "switches": [{"frame": 8, "from": "flat", "to": "rough", "target_state": "bent", "latency_frames": 2,
+                             "expected_latency_frames": 2},
+                            {"frame": 14, "from": "rough", "to": "flat", "target_state": "stretched",
+                             "latency_frames": 5, "expected_latency_frames": 5},
+                            {"frame": 22, "from": "flat", "to": "deformable", "target_state": "bent",
+                             "latency_frames": None, "expected_latency_frames": 2}],
+               "roughness_by_terrain": {terrain: {"frames": TRAVERSE_TRUTH.count(terrain),
+                                                  "median_cm": {"min": 0.031, "median": 0.04 + index / 10,
+                                                                "max": 0.25},
+                                                  "p95_cm_median": 0.07, "seen_as": {"flat": 3, "rough": 1,
+                                                                                     "deformable": 0}}
+                                        for index, terrain in enumerate(("flat", "rough", "deformable"))},
+               "frame_size": [128, 256], "roi": [32, 32, 96, 192]}
+    return metrics, decisions
+
+
+def render(root: Path, **kwargs) -> str:
+    params = yaml.safe_load((root / "params.yaml").read_text(encoding="utf-8"))
+    return build_report(root, params, root / "params.yaml", generated_at=kwargs.pop("generated_at", GENERATED_AT),
+                        **kwargs)
+
+
+# ---------------------------------------------------------------------------------- reading the HTML
+
+class TableCells(HTMLParser):
+    """The cells of every <table data-table=...>: {table: [row: [{attrs..., "text", "value_text"}]]}."""
+
+    def __init__(self) -> None:
+        super().__init__(convert_charrefs=True)
+        self.tables: dict[str, list[list[dict]]] = {}
+        self.table: str | None = None
+        self.cell: dict | None = None
+        self.in_value = False
+        self.urls: list[str] = []
+
+    def handle_starttag(self, tag, attrs):
+        attributes = dict(attrs)
+        self.urls += [value for key, value in attrs if key in ("src", "href", "action", "srcset") and value]
+        if tag == "table" and "data-table" in attributes:
+            self.table = attributes["data-table"]
+            self.tables[self.table] = []
+        elif tag == "tr" and self.table:
+            self.tables[self.table].append([])   # the header row stays empty (th, not td); dropped below
+        elif tag == "td" and self.table:
+            self.cell = {**attributes, "text": "", "value_text": ""}
+            self.tables[self.table][-1].append(self.cell)
+        elif tag in ("span", "a") and self.cell is not None and (attributes.get("class") == "value" or tag == "a"):
+            self.in_value = True
+
+    def handle_endtag(self, tag):
+        if tag == "table":
+            self.table = None
+        elif tag == "td":
+            self.cell = None
+        elif tag in ("span", "a"):
+            self.in_value = False
+
+    def handle_data(self, data):
+        if self.cell is not None:
+            self.cell["text"] += data
+            if self.in_value:
+                self.cell["value_text"] += data
+
+
+def parse(html: str) -> TableCells:
+    parser = TableCells()
+    parser.feed(html)
+    parser.tables = {key: [row for row in rows if row] for key, rows in parser.tables.items()}
+    return parser
+
+
+def cells_by_source(parsed: TableCells) -> dict[str, list[dict]]:
+    found: dict[str, list[dict]] = {}
+    for rows in parsed.tables.values():
+        for row in rows:
+            for cell in row:
+                if "data-source" in cell:
+                    found.setdefault(cell["data-source"], []).append(cell)
+    return found
+
+
+@pytest.fixture
+def report_root(tmp_path) -> Path:
+    """Inputs a test may change."""
+    root = tmp_path / "repo"
+    write_report_inputs(root)
+    return root
+
+
+@pytest.fixture(scope="module")
+def rendered(tmp_path_factory) -> tuple[Path, dict, str]:
+    """(root, payloads, html) of one report, rendered once for the tests that only read it."""
+    root = tmp_path_factory.mktemp("report") / "repo"
+    payloads = write_report_inputs(root)
+    return root, payloads, render(root)
+
+
+@pytest.fixture(scope="module")
+def fixture_figures(rendered) -> dict:
+    from src.report.figures import all_figures
+    from src.report.inputs import load_inputs
+
+    root, payloads, _ = rendered
+    return all_figures(load_inputs(root, payloads["params"], root / "params.yaml"))
+
+
+@pytest.fixture
+def figures_drawn_once(monkeypatch, fixture_figures) -> None:
+    """The figures of the fixture inputs, drawn once: for tests about the tables and the header."""
+    from src.report import render as render_module
+
+    monkeypatch.setattr(render_module, "all_figures", lambda _inputs: fixture_figures)
+
+
+# ------------------------------------------------------------------------------------------ tables
+
+def test_the_report_holds_every_study_table_with_its_thesis_reference(rendered):
+    _, _, html = rendered
+    parsed = parse(html)
+    for key in ("figure-2", "table-b3", "table-b4", "table-i", "table-b1", "table-a1", "section-vb", "sweeps",
+                "roughness-range", "datasets", "timing-records", "table-b2", "section-vc", "traverse-switches",
+                "traverse-roughness"):
+        assert parsed.tables.get(key), f"table {key} missing or empty"
+    for reference in ("thesis: Fig. 2", "thesis: Table B.3", "thesis: Table B.4", "thesis: Table I",
+                      "thesis: Table B.1", "thesis: Table A.1", "thesis: Sec. V-B", "thesis: Sec. IV-B.2",
+                      "thesis: Sec. V-C"):
+        assert reference in html
+    for figure in ("figure-d1", "figure-3", "figure-5", "figure-b4", "figure-b6", "confusion-segnet", "confusion-enet",
+                   "figure-9"):
+        assert re.search(rf'<figure id="{figure}">\s*<img src="data:image/png;base64,', html), figure
+    # each table says where its numbers come from
+    assert html.count('<p class="source">Our numbers: stage ') >= 10
+    assert "quoted, not rerun" in html and "x86_64 CPU (2 cores)" in html
+
+
+def test_every_number_of_ours_equals_the_metrics_json(rendered):
+    _, payloads, html = rendered
+    parsed = parse(html)
+    by_source = cells_by_source(parsed)
+    checked = {file: 0 for file in ("metrics/segmentation.json", "metrics/roughness.json", "metrics/timing.json",
+                                    "data/terrain/stats.json", "metrics/traverse.json")}
+    for source, cells in by_source.items():
+        file, _, key = source.partition("#")
+        if file not in payloads:
+            continue
+        value = at(payloads[file], key)
+        for cell in cells:
+            if value is None:
+                assert cell["value_text"] == "n/a" and "data-value" not in cell, source
+                continue
+            digits, scientific = int(cell["data-digits"]), cell.get("data-format") == "e"
+            assert cell["value_text"] == format_number(value, digits, scientific=scientific), source
+            assert math.isclose(float(cell["data-value"]), value, rel_tol=0, abs_tol=1e-12), source
+            assert math.isclose(float(cell["value_text"]), value, rel_tol=1e-2 if scientific else 0,
+                                abs_tol=0 if scientific else 0.5 * 10 ** -digits + 1e-12), source
+        checked[file] += 1
+    assert all(count >= 5 for count in checked.values()), checked
+    # every mean / per-class IoU, each B.4 error and each B.1 / A.1 time shown is one of these cells
+    segmentation = payloads["metrics/segmentation.json"]
+    for network in NETWORKS:
+        for name in CLASSES:
+            assert f"metrics/segmentation.json#models.{network}.without_threshold.iou.{name}" in by_source
+    for name in GRID:
+        for key in ("rmse", "rmsle"):
+            assert f"metrics/roughness.json#models.{name}.{key}" in by_source
+    assert "metrics/roughness.json#baseline.rmse" in by_source
+    # differences are ours − thesis, from the unrounded values
+    sand = [row for row in parsed.tables["table-b3"] if row[0]["value_text"] == "sand"][0]
+    ours_sand = segmentation["models"]["segnet"]["without_threshold"]["iou"]["sand"]
+    assert sand[1]["value_text"] == "0.4203" and sand[1]["class"] == "thesis"
+    assert sand[3]["value_text"] == format_number(ours_sand - 0.4203, 4, signed=True)
+
+
+def test_thesis_values_are_quoted_from_the_study(rendered):
+    parsed = parse(rendered[2])
+    thesis_texts = {cell["value_text"] for rows in parsed.tables.values() for row in rows for cell in row
+                    if cell.get("class") in ("thesis", "quoted")}
+    for quoted in ("0.4203", "0.5966", "0.3627", "0.5797", "0.6650", "0.4350", "0.1540", "6.4219", "5.9741", "71.4011",
+                   "18.54", "10.25", "97.56", "23.4988", "30.59", "0.05", "1.4", "3.7", "0.5718", "880", "0.3",
+                   "0.95", "0.36", "0.75", "0.63"):
+        assert quoted in thesis_texts, quoted
+    assert thesis.MEAN_IOU["segnet"].value == pytest.approx(np.mean([0.4203, 0.6218, 0.5146, 0.4369, 0.2165, 0.5966]),
+                                                            abs=5e-5)
+
+
+def test_an_undefined_iou_is_n_a_with_the_note_and_not_counted(rendered):
+    _, payloads, html = rendered
+    parsed = parse(html)
+    metal = [row for row in parsed.tables["table-b3"] if row[0]["value_text"] == "metal"][0]
+    for network_cell in (metal[2], metal[5]):
+        assert network_cell["value_text"] == "n/a"
+        assert ABSENT_NOTE in network_cell["text"]
+        assert "0.0000" not in network_cell["text"]
+    assert metal[3]["value_text"] == metal[6]["value_text"] == "—"     # no difference to an undefined value
+    mean = [row for row in parsed.tables["table-b3"] if row[0]["value_text"].startswith("mean IoU")][0]
+    scores = payloads["metrics/segmentation.json"]["models"]["segnet"]["without_threshold"]
+    defined = [value for value in scores["iou"].values() if value is not None]
+    assert mean[2]["value_text"] == format_number(sum(defined) / len(defined))   # the null one left out
+
+
+def test_strings_from_the_datasets_are_escaped(rendered):
+    html = rendered[2]
+    assert "<script" not in html.lower()
+    assert "&lt;script&gt;alert(&#39;x&#39;)&lt;/script&gt;.jpg" in html
+    assert "<img src=x" not in html and "&lt;img src=x onerror=alert(1)&gt;.png" in html
+
+
+def test_no_external_url_anywhere(rendered):
+    html = rendered[2]
+    assert "http://" not in html and "https://" not in html and "//" not in re.sub(r"data:[^\"']+", "", html)
+    parsed = parse(html)
+    assert parsed.urls
+    for url in parsed.urls:
+        assert url.startswith(("data:image/png;base64,", "#")) or not re.match(r"^[a-z][a-z0-9+.-]*:", url), url
+    assert "Content-Security-Policy" in html
+
+
+def test_the_header_says_where_the_report_comes_from(rendered):
+    root, _, html = rendered
+    digest = hashlib.sha256((root / "params.yaml").read_bytes()).hexdigest()
+    assert digest in html
+    assert "synthetic (the embedded default" in html and "<dd>smoke</dd>" in html
+    assert "<code>make repro</code>" in html and "<code>dvc repro report</code>" in html
+    assert "<code>unknown</code>" in html and "(no git work tree)" in html    # tmp_path is outside git
+    assert html.count(GENERATED_AT) == 1                                    # the only date of the page
+
+
+def test_real_data_roots_are_named(tmp_path, figures_drawn_once):
+    write_report_inputs(tmp_path, data_source="real")
+    html = render(tmp_path)
+    assert "real datasets" in html and "data.geomat_root" in html and "data/raw/geomat" in html
+
+
+def test_the_commit_and_a_dirty_tree_are_reported(report_root, figures_drawn_once):
+    environment = {"GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@e", "GIT_COMMITTER_NAME": "t",
+                   "GIT_COMMITTER_EMAIL": "t@e", "PATH": "/usr/bin:/bin"}
+    for command in (["git", "init", "-q"], ["git", "add", "params.yaml"], ["git", "-c", "commit.gpgsign=false",
+                                                                           "commit", "-q", "-m", "fixture"]):
+        subprocess.run(command, cwd=report_root, check=True, env=environment)
+    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=report_root, check=True, capture_output=True,
+                            text=True).stdout.strip()
+    html = render(report_root)
+    assert f"<code>{commit}</code>" in html and "(clean tree)" in html
+    with (report_root / "params.yaml").open("a") as handle:
+        handle.write("# edited\n")
+    assert "dirty tree" in render(report_root)
+
+
+def test_the_report_is_deterministic_apart_from_the_date(rendered):
+    root, _, first = rendered
+    other = render(root, generated_at="2030-01-01 00:00:00 UTC")
+    assert other.replace("2030-01-01 00:00:00 UTC", GENERATED_AT) == first
+
+
+def test_sweeps_are_summarised_and_linked(rendered):
+    parsed = parse(rendered[2])
+    rows = parsed.tables["sweeps"]
+    assert {row[0]["value_text"] for row in rows} == {"optimizer=sgd,adam"}
+    by_metric = {row[3]["value_text"]: row for row in rows}
+    assert set(by_metric) == {"val_mean_iou (max)", "val_rmse (min)"}
+    iou = by_metric["val_mean_iou (max)"]
+    assert iou[1]["value_text"] == "3" and iou[2]["value_text"] == "1"     # 3 jobs, 1 failed
+    assert iou[4]["value_text"] == "0.4500" and iou[5]["value_text"] == "1" and iou[6]["value_text"] == "optimizer=adam"
+    assert by_metric["val_rmse (min)"][4]["value_text"] == "0.1900"
+    assert "sweeps/optimizer=sgd,adam/results.html" in parsed.urls
+
+
+def test_no_sweeps_is_said_so(tmp_path, figures_drawn_once):
+    write_report_inputs(tmp_path, sweeps=False)
+    html = render(tmp_path)
+    assert "no sweeps run" in html
+
+
+# ------------------------------------------------------------------------------------------- errors
+
+@pytest.mark.parametrize("relative", ["data/terrain/stats.json", "metrics/segmentation.json", "metrics/roughness.json",
+                                      "metrics/timing.json", "evaluation/confusion_matrices.json",
+                                      "evaluation/segmentation_samples.npz", "evaluation/roughness_samples.npz",
+                                      "models/seg/enet/history.tsv", "models/rough/adam-euclidean/history.tsv",
+                                      "models/rough/sgd-berhu/summary.json", "metrics/traverse.json",
+                                      "traverse/decisions.jsonl"])
+def test_a_missing_input_is_one_line_naming_it(report_root, relative):
+    (report_root / relative).unlink()
+    with pytest.raises(DataError) as raised:
+        render(report_root)
+    message = str(raised.value)
+    assert message.startswith(f"{relative}: missing") and "\n" not in message
+
+
+@pytest.mark.parametrize(("relative", "edit", "expected"), [
+    ("metrics/segmentation.json", lambda d: d["models"]["segnet"]["with_threshold"].update(mean_iou="high"),
+     "'models.segnet.with_threshold.mean_iou' is \"high\""),
+    ("metrics/roughness.json", lambda d: d.update(selected="sgd-nothing"), "'selected' is 'sgd-nothing'"),
+    ("metrics/timing.json", lambda d: d["records"][0].pop("ms_median"), "no key 'records.0.ms_median'"),
+    ("evaluation/confusion_matrices.json", lambda d: d["models"]["enet"]["with_threshold"].pop(),
+     "'models.enet.with_threshold' is not a 6x7 matrix"),
+    ("metrics/traverse.json", lambda d: d["wrong_state"].pop("bent_on_flat"), "no key 'wrong_state.bent_on_flat'"),
+    ("metrics/traverse.json", lambda d: d["switches"][0].update(latency_frames="soon"),
+     "'switches.0.latency_frames' is \"soon\": input should be a valid integer"),
+])
+def test_a_malformed_input_is_one_line_naming_file_and_key(report_root, relative, edit, expected):
+    path = report_root / relative
+    payload = json.loads(path.read_text())
+    edit(payload)
+    path.write_text(json.dumps(payload))
+    with pytest.raises(DataError) as raised:
+        render(report_root)
+    assert str(raised.value).startswith(f"{relative}: ") and expected in str(raised.value)
+    assert "\n" not in str(raised.value)
+
+
+def test_unreadable_files_are_one_line_errors(report_root):
+    (report_root / "metrics/timing.json").write_text("{not json")
+    with pytest.raises(DataError, match=r"^metrics/timing.json: not valid JSON"):
+        render(report_root)
+    write_report_inputs(report_root.parent / "other")
+    (report_root / "metrics/timing.json").write_text((report_root.parent / "other/metrics/timing.json").read_text())
+    (report_root / "evaluation/roughness_samples.npz").write_bytes(b"PK\x03\x04 broken")
+    with pytest.raises(DataError, match=r"^evaluation/roughness_samples.npz: not a readable .npz"):
+        render(report_root)
+
+
+# -------------------------------------------------------------------------------------------- stage
+
+def test_the_stage_writes_the_report_and_prints_its_path(report_root, monkeypatch, capsys):
+    from src.stage import run_stage
+    from stages import report as report_stage
+
+    monkeypatch.chdir(report_root)
+    run_stage("report", report_stage.stage)
+    html = (report_root / "reports/index.html").read_text(encoding="utf-8")
+    assert html.startswith("<!DOCTYPE html>") and html.rstrip().endswith("</html>")
+    assert "reports/index.html" in capsys.readouterr().out
+
+
+def test_the_stage_leaves_no_partial_report_when_rendering_fails(report_root, monkeypatch):
+    from src.report import render as render_module
+    from stages import report as report_stage
+
+    monkeypatch.chdir(report_root)
+    target = report_root / "reports/index.html"
+    target.write_text("the previous report\n")
+
+    def broken(*_arguments):
+        raise RuntimeError("a figure failed half-way")
+
+    monkeypatch.setattr(render_module, "all_figures", broken)
+    with pytest.raises(RuntimeError):
+        report_stage.stage(yaml.safe_load((report_root / "params.yaml").read_text()))
+    assert target.read_text() == "the previous report\n"
+    assert sorted(path.name for path in target.parent.iterdir()) == ["index.html", "sweeps"]
+
+
+def test_a_stage_error_is_one_line_and_exit_1(report_root, monkeypatch, capsys):
+    from src.stage import run_stage
+    from stages import report as report_stage
+
+    monkeypatch.chdir(report_root)
+    (report_root / "metrics/timing.json").unlink()
+    with pytest.raises(SystemExit) as raised:
+        run_stage("report", report_stage.stage)
+    assert raised.value.code == 1
+    error = capsys.readouterr().err.strip()
+    assert error == ("error: report: metrics/timing.json: missing (written by stage benchmark: "
+                     "run `dvc repro benchmark`)")
+    assert not (report_root / "reports/index.html").exists()
+
+
+def test_a_sweep_table_without_its_columns_is_one_line_naming_it(report_root):
+    (report_root / "reports/sweeps/optimizer=sgd,adam/results.csv").write_text("a,b\n1,2\n")
+    with pytest.raises(DataError, match=r"^reports/sweeps/optimizer=sgd,adam/results.csv: no column job, error"):
+        render(report_root)
+
+
+def test_a_missing_params_key_is_a_config_error(report_root):
+    from src.errors import ConfigError
+
+    params = yaml.safe_load((report_root / "params.yaml").read_text())
+    del params["report"]
+    with pytest.raises(ConfigError, match=r"config key report: is not set"):
+        build_report(report_root, params, report_root / "params.yaml", generated_at=GENERATED_AT)
+
+
+def test_metrics_of_another_confidence_threshold_are_flagged(report_root, figures_drawn_once):
+    params = yaml.safe_load((report_root / "params.yaml").read_text())
+    params["inference"]["confidence_threshold"] = 0.5
+    html = build_report(report_root, params, report_root / "params.yaml", generated_at=GENERATED_AT)
+    assert "Stale metrics: params.yaml sets inference.confidence_threshold = 0.5" in html
+    assert "Stale metrics" not in render(report_root)
+
+
+def test_sweeps_outside_the_repository_are_found_and_linked(report_root, tmp_path, figures_drawn_once):
+    import shutil
+
+    outside = tmp_path / "elsewhere"
+    shutil.move(report_root / "reports/sweeps", outside)
+    params = yaml.safe_load((report_root / "params.yaml").read_text())
+    params["report"]["sweeps_dir"] = str(outside)
+    parsed = parse(build_report(report_root, params, report_root / "params.yaml", generated_at=GENERATED_AT))
+    assert parsed.tables["sweeps"][0][0]["value_text"] == "optimizer=sgd,adam"
+    assert "../../elsewhere/optimizer=sgd,adam/results.html" in parsed.urls
+
+
+# ------------------------------------------------------------------------------------ robot (Sec. V-C)
+
+def test_the_robot_section_shows_the_policy_and_the_drive(rendered):
+    _, payloads, html = rendered
+    parsed = parse(html)
+    traverse = payloads["metrics/traverse.json"]
+    rows = {row[0]["value_text"]: row for row in parsed.tables["section-vc"]}
+    threshold = rows["roughness threshold (cm, on the model's output)"]
+    assert threshold[1]["value_text"] == "0.3" and threshold[2]["value_text"] == "0.100"
+    assert threshold[2]["data-source"] == "metrics/traverse.json#roughness_threshold_cm"
+    assert rows["wrong-state frames"][2]["value_text"] == "3"
+    assert "The threshold is not the thesis&#39;s 0.3 cm" in html
+    switches = parsed.tables["traverse-switches"]
+    assert [row[3]["value_text"] for row in switches] == ["2", "5", "n/a"]
+    assert "never switched before the next change" in switches[2][3]["text"]
+    assert [row[0]["value_text"] for row in parsed.tables["traverse-roughness"]] == [
+        "flat", "rough", "deformable (sand/grass)"]
+    assert traverse["roughness_by_terrain"]["rough"]["median_cm"]["median"] == pytest.approx(0.14)
+    assert 'id="robot"' in html and "traverse/decisions.jsonl" in html
+
+
+def test_the_thesis_threshold_is_not_flagged(report_root, figures_drawn_once):
+    path = report_root / "metrics/traverse.json"
+    payload = json.loads(path.read_text())
+    payload["roughness_threshold_cm"] = 0.3
+    path.write_text(json.dumps(payload))
+    assert "The threshold is not the thesis" not in render(report_root)
+
+
+@pytest.mark.parametrize(("edit", "expected"), [
+    (lambda lines: lines.__setitem__(2, "{broken"), "traverse/decisions.jsonl: line 3: not valid JSON"),
+    (lambda lines: lines.pop(4), "traverse/decisions.jsonl: line 5: 'frame' is 5, not 4"),
+    (lambda lines: lines.__setitem__(0, lines[0].replace('"state":"stretched"', '"state":"crouched"')),
+     "traverse/decisions.jsonl: line 1: 'decision.state' is \"crouched\": input should be 'stretched' or 'bent'"),
+    (lambda lines: lines.pop(), "traverse/decisions.jsonl: 29 frames, but metrics/traverse.json counts 30"),
+])
+def test_a_malformed_decisions_file_is_one_line_naming_the_line(report_root, edit, expected):
+    path = report_root / "traverse/decisions.jsonl"
+    lines = path.read_text().splitlines()
+    edit(lines)
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(DataError) as raised:
+        render(report_root)
+    assert str(raised.value).startswith(expected) and "\n" not in str(raised.value)

@@ -1,0 +1,293 @@
+"""`python -m src.sweep`: Hydra multiruns of the trainings and their results table.
+
+The end-to-end sweeps (marked slow) run in subprocesses on the smoke profile's data, built once here,
+with one epoch per training; the data and table directories are `sweep.<key>=...` overrides of
+conf/sweep.yaml. OMP_NUM_THREADS=1: the CI machine has two shared cores, and torch's default thread
+pool slows down many times over when they are busy."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from itertools import product
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from hydra import compose, initialize_config_dir
+from hydra.conf import HydraConf
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import OmegaConf
+
+import src.train.sweep as sweep_module
+from src.atomic import write_json
+from src.config import SweepParams, as_settings
+from src.errors import ConfigError
+from src.train.sweep import (
+    CONFIG_DIR,
+    INCOMPLETE,
+    NAME_LIMIT,
+    SWEEP_FILE,
+    collect,
+    name_from_overrides,
+    read_results,
+    run_job,
+    safe_name,
+    write_table,
+)
+from tests.helpers import REPOSITORY
+
+ONE_EPOCH = ("profile=smoke", "segmentation_training.epochs=1", "roughness_training.epochs=1")
+METRICS = ("val_mean_iou", "val_class_average_accuracy", "val_rmse", "val_rmsle", "baseline_val_rmse")
+
+
+def sweep_config(*overrides: str, hydra: bool = False):
+    """conf/sweep.yaml composed as a sweep job sees it (with the `hydra` node when asked)."""
+    with initialize_config_dir(str(CONFIG_DIR), version_base=None):
+        return compose(config_name="sweep", overrides=list(overrides), return_hydra_config=hydra)
+
+
+# ------------------------------------------------------------------------------------ fast unit tests
+
+def test_the_name_comes_from_the_overrides_without_sweep_and_hydra_settings():
+    overrides = ["optimizer=sgd,adam", "loss=berhu,euclidean", "++sweep.terrain_dir=/data/terrain", "+sweep.note=x"]
+    assert name_from_overrides(overrides) == "optimizer=sgd,adam__loss=berhu,euclidean"
+    assert name_from_overrides([]) == name_from_overrides(["++sweep.roughness_dir=/x"]) == "default"
+    assert safe_name("../../etc") == "etc" and safe_name("a b/c$d") == "a_b_c_d" and safe_name("...") == "default"
+    long = safe_name("x" * 200)
+    assert len(long) == NAME_LIMIT and long != safe_name("x" * 201)   # cut, with a hash of the whole
+
+
+def test_the_sweep_config_makes_every_command_a_multirun_with_the_results_table():
+    config = sweep_config("optimizer=adam", hydra=True)
+    assert config.hydra.mode.name == "MULTIRUN" and config.hydra.job.chdir is False
+    assert config.hydra.callbacks.sweep_results._target_ == "src.train.sweep.ResultsTable"
+    assert config.hydra.sweep.dir.startswith("outputs/sweeps/")
+    settings = as_settings(SweepParams, sweep_config("optimizer=adam", "sweep.name=table-b4"))
+    assert settings.optimizer == "adam" and settings.sweep.name == "table-b4"
+    assert settings.sweep.terrain_dir == "data/terrain" and settings.sweep.stages == ["segmentation", "roughness"]
+    assert "hydra._internal" not in Path(sweep_module.__file__).read_text(encoding="utf-8")
+
+
+@pytest.mark.parametrize(("overrides", "key"), [
+    (["sweep.stages=[rough]"], "sweep.stages"),
+    (["sweep.stages=[roughness]"], "sweep.segmentation_weights"),                  # roughness-only needs weights
+    (["sweep.segmentation_weights=models/seg/segnet/model.pt"], "sweep.segmentation_weights"),
+    (["sweep.threads=0"], "sweep.threads"),
+    (["+sweep.note=x"], "sweep.note")])
+def test_a_bad_sweep_setting_is_one_config_error_naming_it(overrides, key):
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        as_settings(SweepParams, sweep_config(*overrides))
+
+
+def fake_job(sweep_dir: Path, number: int, overrides: list[str], sweep_id: str, metrics: dict | None = None,
+             error: str | None = None) -> None:
+    write_json(sweep_dir / str(number) / "result.json", {
+        "job": number, "overrides": overrides, "metrics": metrics, "seconds": 1.5, "error": error,
+        "sweep_id": sweep_id})
+
+
+def test_the_table_lists_this_sweeps_jobs_escapes_values_and_shows_failures(tmp_path):
+    sweep_dir, table_dir = tmp_path / "jobs", tmp_path / "reports" / "demo"
+    write_json(sweep_dir / SWEEP_FILE, {"id": "this", "name": "demo", "table_dir": str(table_dir)})
+    metrics = dict.fromkeys(METRICS, 0.5)
+    fake_job(sweep_dir, 0, ["+sweep.note='<script>x</script>'", "optimizer=sgd"], "this", metrics)
+    fake_job(sweep_dir, 1, ["+sweep.note=plain", "optimizer=sgd"], "this",
+             error="ConfigError: config key optimizers.sgd.learning_rate: -1.0 must be positive")
+    fake_job(sweep_dir, 2, ["+sweep.note=killed", "optimizer=sgd"], "this", error=INCOMPLETE)
+    fake_job(sweep_dir, 3, ["+sweep.note=old"], "an earlier sweep", metrics)
+    (sweep_dir / "4").mkdir()
+    (sweep_dir / "4" / "result.json").write_text("{truncated", encoding="utf-8")
+
+    rows, others = read_results(sweep_dir, "this")
+    assert [row["job"] for row in rows] == [0, 1, 2, None] and others == 1
+
+    csv = collect(sweep_dir)
+    assert csv == table_dir / "results.csv"
+    table = pd.read_csv(csv)
+    assert list(table.columns) == ["job", "sweep.note", *METRICS, "seconds", "error", "overrides"]
+    assert table["sweep.note"].tolist()[:3] == ["<script>x</script>", "plain", "killed"]   # swept; optimizer is not
+    assert table.loc[0, list(METRICS)].tolist() == [0.5] * 5 and pd.isna(table.loc[0, "error"])
+    assert table.loc[1, "error"].startswith("ConfigError: ") and table.loc[1, list(METRICS)].isna().all()
+    assert table.loc[2, "error"].startswith("JobIncomplete: ") and table.loc[3, "error"].startswith("UnreadableResult")
+
+    html = (table_dir / "results.html").read_text(encoding="utf-8")
+    assert html.count("<table") == 1 and html.strip().endswith("</table>")
+    assert "<script>" not in html and "&lt;script&gt;x&lt;/script&gt;" in html
+    assert "None" not in html and "nan" not in html.lower()
+
+
+def test_write_table_replaces_the_previous_table_and_leaves_no_staging_behind(tmp_path):
+    table_dir = tmp_path / "demo"
+    row = {"job": 0, "overrides": ["loss=berhu"], "metrics": dict.fromkeys(METRICS, 1.0), "seconds": 2.0,
+           "error": None}
+    write_table([row, {**row, "job": 1}], table_dir)
+    write_table([row], table_dir)
+    assert len(pd.read_csv(table_dir / "results.csv")) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["demo"]
+
+
+def test_collect_refuses_a_directory_that_is_not_a_sweep(tmp_path):
+    result = subprocess.run([sys.executable, "-m", "src.sweep", "--collect", str(tmp_path)], cwd=REPOSITORY,
+                            capture_output=True, text=True, check=False)
+    assert result.returncode == 1 and "not a sweep directory" in result.stderr
+
+
+@pytest.fixture
+def in_a_job(tmp_path):
+    """HydraConfig as a sweep job sees it: job 3 of a sweep in tmp_path, its directory tmp_path/3."""
+    write_json(tmp_path / SWEEP_FILE, {"id": "abc"})
+    hydra = {"runtime": {"output_dir": str(tmp_path / "3"), "cwd": str(tmp_path)}, "job": {"num": 3},
+             "overrides": {"task": ["optimizer=adam"]}, "sweep": {"dir": str(tmp_path)}}
+    previous = HydraConfig.instance().cfg
+    HydraConfig.instance().set_config(OmegaConf.merge({"hydra": OmegaConf.structured(HydraConf)}, {"hydra": hydra}))
+    yield tmp_path / "3"
+    HydraConfig.instance().cfg = previous
+
+
+@pytest.mark.parametrize("outcome", ["raises", "diverges"])
+def test_a_job_that_raises_or_diverges_returns_normally_with_its_error(in_a_job, monkeypatch, outcome):
+    def train(params, job_dir, base):
+        assert job_dir == in_a_job and json.loads((job_dir / "result.json").read_text())["error"] == INCOMPLETE
+        if outcome == "raises":
+            raise RuntimeError("CUDA out of memory\nmore detail")
+        return {**dict.fromkeys(METRICS, 0.25), "val_rmse": float("nan")}
+
+    monkeypatch.setattr(sweep_module, "train_and_evaluate", train)
+    result = run_job(sweep_config("profile=smoke"))
+    assert result == json.loads((in_a_job / "result.json").read_text())
+    assert result["job"] == 3 and result["overrides"] == ["optimizer=adam"] and result["sweep_id"] == "abc"
+    if outcome == "raises":
+        assert result["error"] == "RuntimeError: CUDA out of memory" and result["metrics"] is None
+    else:
+        assert result["error"].startswith("NonFiniteMetric: val_rmse")
+        assert result["metrics"]["val_rmse"] is None and result["metrics"]["val_rmsle"] == 0.25
+
+
+# ------------------------------------------------------------------------------- end-to-end sweeps
+
+@pytest.fixture(scope="module")
+def datasets(tmp_path_factory, smoke_params, raw_root) -> dict[str, Path]:
+    """data/terrain and data/roughness of the smoke profile, built once for this module."""
+    from src.data.roughness_dataset import build_roughness_dataset
+    from src.data.terrain_dataset import build_terrain_dataset
+
+    root = tmp_path_factory.mktemp("sweep-data")
+    data = {**smoke_params["data"], "ade20k_root": str(raw_root / "ade20k" / "ADEChallengeData2016"),
+            "opensurfaces_root": str(raw_root / "opensurfaces")}
+    (root / "terrain").mkdir()
+    write_json(root / "terrain" / "stats.json",
+               build_terrain_dataset(data, smoke_params["terrain"], 0, root / "terrain"))
+    (root / "roughness").mkdir()
+    write_json(root / "roughness" / "stats.json",
+               build_roughness_dataset(str(raw_root / "geomat"), smoke_params["roughness"], root / "roughness"))
+    return {"terrain": root / "terrain", "roughness": root / "roughness"}
+
+
+def sweep(datasets: dict[str, Path], out: Path, *overrides: str, cwd: Path = REPOSITORY,
+          own_directory: bool = True) -> tuple[str, Path]:
+    """Run `python -m src.sweep` in `cwd` with one epoch per training, the jobs in out/jobs (or in the
+    default sweep directory) and the table under out/reports; returns its stdout and the results.csv."""
+    jobs = [f"hydra.sweep.dir={out / 'jobs'}"] if own_directory else []
+    command = [sys.executable, "-m", "src.sweep", *ONE_EPOCH, *jobs, f"sweep.terrain_dir={datasets['terrain']}",
+               f"sweep.roughness_dir={datasets['roughness']}", f"sweep.reports_dir={out / 'reports'}", *overrides]
+    environment = {**os.environ, "OMP_NUM_THREADS": "1", "HYDRA_FULL_ERROR": "1",
+                   "PYTHONPATH": os.pathsep.join(filter(None, [str(REPOSITORY), os.environ.get("PYTHONPATH")]))}
+    result = subprocess.run(command, cwd=cwd, capture_output=True, text=True, check=False, timeout=240,
+                            env=environment)
+    assert result.returncode == 0, f"{' '.join(command)} failed:\n{result.stdout}\n{result.stderr}"
+    tables = list((out / "reports").glob("*/results.csv"))
+    assert len(tables) == 1, tables
+    assert "sweep results" in result.stdout and str(tables[0]) in result.stdout
+    return result.stdout, tables[0]
+
+
+def assert_finite(row: pd.Series) -> None:
+    for key in METRICS:
+        assert math.isfinite(row[key]) and row[key] >= 0, (key, row[key])
+
+
+@pytest.fixture(scope="module")
+def grid(datasets, tmp_path_factory) -> tuple[Path, pd.DataFrame]:
+    out = tmp_path_factory.mktemp("grid")
+    _, table = sweep(datasets, out, "optimizer=sgd,adam", "loss=berhu,euclidean")
+    return out, pd.read_csv(table)
+
+
+@pytest.mark.slow
+def test_a_two_by_two_sweep_gives_four_rows_with_their_overrides_and_metrics(grid):
+    out, table = grid
+    assert len(table) == 4 and table["job"].tolist() == [0, 1, 2, 3]
+    assert set(zip(table["optimizer"], table["loss"], strict=True)) == set(product(("sgd", "adam"),
+                                                                                  ("berhu", "euclidean")))
+    for _, row in table.iterrows():
+        assert f"optimizer={row['optimizer']}" in row["overrides"].split()
+        assert f"loss={row['loss']}" in row["overrides"].split()
+        assert pd.isna(row["error"]) and row["seconds"] > 0
+        assert_finite(row)
+        job = out / "jobs" / str(row["job"])
+        result = json.loads((job / "result.json").read_text())
+        assert result["error"] is None and set(result["metrics"]) == set(METRICS)
+        assert f"optimizer={row['optimizer']}" in result["overrides"]
+        for part in ("seg", "rough"):
+            assert (job / part / "model.pt").is_file() and (job / part / "history.tsv").is_file()
+    assert table.iloc[0]["baseline_val_rmse"] == table.iloc[3]["baseline_val_rmse"]   # the same data
+    name = next((out / "reports").iterdir()).name   # from the overrides, cut to NAME_LIMIT with a hash
+    assert name.startswith("profile=smoke__segmentation_training.epochs=1__") and len(name) == NAME_LIMIT
+    html = next((out / "reports").glob("*/results.html")).read_text()
+    assert html.count("<tr") == 5   # the header and four jobs
+
+
+@pytest.mark.slow
+def test_a_failing_job_is_a_row_with_its_error_and_the_other_job_finishes(datasets, tmp_path):
+    _, csv = sweep(datasets, tmp_path, "optimizers.sgd.learning_rate=-1,0.01", 'data.ade20k_root="<script>x</script>"')
+    table = pd.read_csv(csv)
+    assert table["optimizers.sgd.learning_rate"].tolist() == [-1, 0.01]
+    failed, good = table.iloc[0], table.iloc[1]
+    assert failed["error"].startswith("ConfigError: ") and "learning_rate" in failed["error"]
+    assert "\n" not in failed["error"] and failed[list(METRICS)].isna().all()
+    assert pd.isna(good["error"])
+    assert_finite(good)
+    log = (tmp_path / "jobs" / "0" / "sweep.log").read_text()
+    assert "Traceback" in log and "ConfigError" in log   # the whole story is in the job's log
+    html = csv.with_suffix(".html").read_text()
+    assert "<script>" not in html and "&lt;script&gt;x&lt;/script&gt;" in html
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("launcher", [["hydra/launcher=submitit_local", "hydra.launcher.timeout_min=5"],
+                                      ["hydra/launcher=joblib", "hydra.launcher.n_jobs=2"]],
+                         ids=["submitit_local", "joblib"])
+def test_the_parallel_launchers_give_the_same_table(datasets, tmp_path, launcher):
+    stdout, csv = sweep(datasets, tmp_path, *launcher, "loss=berhu,euclidean", "sweep.name=launchers",
+                        "sweep.threads=1")
+    assert csv.parent.name == "launchers"
+    table = pd.read_csv(csv)
+    assert table["loss"].tolist() == ["berhu", "euclidean"] and table["error"].isna().all()
+    for _, row in table.iterrows():
+        assert_finite(row)
+    if "submitit" in launcher[0]:
+        assert (tmp_path / "jobs" / ".submitit").is_dir()
+
+
+@pytest.mark.slow
+def test_a_roughness_only_sweep_reuses_segmentation_weights_in_the_default_sweep_directory(datasets, grid, tmp_path):
+    weights = grid[0] / "jobs" / "0" / "seg" / "model.pt"
+    _, csv = sweep(datasets, tmp_path, "sweep.stages=[roughness]", f"sweep.segmentation_weights={weights}",
+                   "optimizer=rmsprop", "sweep.name=rough only", cwd=tmp_path, own_directory=False)
+    assert csv.parent.name == "rough_only"
+    row = pd.read_csv(csv).iloc[0]
+    assert pd.isna(row["error"]) and pd.isna(row["val_mean_iou"]) and math.isfinite(row["val_rmse"])
+    [job] = (tmp_path / "outputs" / "sweeps").glob("*/0")   # <cwd>/outputs/sweeps/<time>/0
+    assert not (job / "seg").exists() and (job / "rough" / "model.pt").is_file()
+
+
+@pytest.mark.slow
+def test_a_rerun_in_the_same_directory_lists_only_its_own_jobs(datasets, tmp_path):
+    sweep(datasets, tmp_path, "sweep.stages=[segmentation]", "seed=0,1", "sweep.name=rerun")
+    _, csv = sweep(datasets, tmp_path, "sweep.stages=[segmentation]", "seed=2", "sweep.name=rerun")
+    table = pd.read_csv(csv)
+    assert len(table) == 1 and "seed=2" in table.loc[0, "overrides"]

@@ -1,0 +1,185 @@
+"""Training (Sec. III, App. B.1.3, B.2.3): one-epoch smoke runs, overfitting a fixed batch, bitwise determinism, and
+a run killed mid-way that resumes to the same weights as an uninterrupted one."""
+
+from __future__ import annotations
+
+import copy
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from src.atomic import write_json
+from src.data.roughness_dataset import build_roughness_dataset
+from src.data.torch_datasets import RoughnessDataset, TerrainSegmentationDataset
+from src.models import build_model
+from src.models.segnet import SegNet
+from src.models.terrain_model import TerrainModel
+from src.train.checkpoint import read_checkpoint, save_weights
+from src.train.losses import euclidean
+from src.train.roughness import train_roughness
+from src.train.segmentation import train_segmentation
+
+REPOSITORY = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory, raw_root, smoke_params) -> Path:
+    """data/terrain and data/roughness of the smoke profile, built once for this module."""
+    from src.data.terrain_dataset import build_terrain_dataset
+
+    root = tmp_path_factory.mktemp("data")
+    raw = raw_root
+    (root / "terrain").mkdir()
+    stats = build_terrain_dataset(
+        {**smoke_params["data"], "ade20k_root": str(raw / "ade20k" / "ADEChallengeData2016"),
+         "opensurfaces_root": str(raw / "opensurfaces")}, smoke_params["terrain"], 0, root / "terrain")
+    write_json(root / "terrain" / "stats.json", stats)
+    stats = build_roughness_dataset(str(raw / "geomat"), smoke_params["roughness"], root / "roughness")
+    write_json(root / "roughness" / "stats.json", stats)
+    return root
+
+
+def _params(smoke_params: dict, **training) -> dict:
+    params = copy.deepcopy(smoke_params)
+    params["segmentation_training"].update(training)
+    return params
+
+
+def _equal_states(a: dict, b: dict) -> bool:
+    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+@pytest.mark.parametrize("network", ["segnet", "enet"])
+def test_one_epoch_smoke_train(data, smoke_params, tmp_path, network):
+    model, history = train_segmentation(network, _params(smoke_params, epochs=1), data / "terrain",
+                                        tmp_path / "last.pt", progress=False)
+    assert len(history) == 1 and 0.0 <= history[0]["val_mean_iou"] <= 1.0
+    assert history[0]["train_loss"] > 0 and read_checkpoint(tmp_path / "last.pt")["epoch"] == 1
+
+
+def test_roughness_training_reads_frozen_segmentation_weights(data, smoke_params, tmp_path):
+    params = copy.deepcopy(smoke_params)
+    params["roughness_training"]["epochs"] = 1
+    segmentation = build_model("segnet", 6, **params["models"]["segnet"])
+    save_weights(tmp_path / "segnet.pt", segmentation)
+    model, history, baseline = train_roughness("sgd", "berhu", params, data / "roughness", tmp_path / "segnet.pt",
+                                               tmp_path / "last.pt", progress=False)
+    assert _equal_states(model.segmentation.state_dict(), segmentation.state_dict())   # frozen: unchanged
+    assert history[0]["val_rmse"] > 0 and baseline["val_rmse"] > 0
+
+
+def test_segmentation_loss_decreases_on_a_fixed_batch(data):
+    torch.manual_seed(0)
+    images, labels = next(iter(torch.utils.data.DataLoader(TerrainSegmentationDataset(data / "terrain", "train"),
+                                                           batch_size=4)))
+    model = SegNet(6, width=0.125)
+    optimizer = torch.optim.SGD(model.parameters(), lr=0.05, momentum=0.9)
+    criterion = torch.nn.CrossEntropyLoss(ignore_index=6)
+    losses = []
+    for _ in range(40):
+        optimizer.zero_grad()
+        loss = criterion(model(images), labels)
+        loss.backward()
+        optimizer.step()
+        losses.append(loss.item())
+    assert losses[-1] < 0.5 * losses[0]
+
+
+def test_roughness_branch_loss_decreases_on_a_fixed_batch(data):
+    torch.manual_seed(0)
+    images, roughness, valid = next(iter(torch.utils.data.DataLoader(RoughnessDataset(data / "roughness", "train"),
+                                                                     batch_size=8)))
+    model = TerrainModel(SegNet(6, width=0.125))
+    model.freeze_segmentation()
+    model.roughness.start_from_constant(float(roughness[valid].mean()))
+    optimizer = torch.optim.Adam(model.roughness.parameters(), lr=3e-3)
+    with torch.no_grad():
+        tap = model.segmentation.tap(images)
+    losses = []
+    for _ in range(150):
+        optimizer.zero_grad()
+        loss = euclidean(model.roughness(tap), roughness, valid)
+        loss.backward()
+        optimizer.step()
+        losses.append(loss.item())
+    assert losses[-1] < 0.8 * losses[0]          # the first loss is the predict-the-mean one
+
+
+def test_same_seed_same_params_give_bitwise_identical_weights_and_metrics(data, smoke_params, tmp_path):
+    params = _params(smoke_params, epochs=2)
+    runs = [train_segmentation("enet", params, data / "terrain", tmp_path / f"{i}.pt", progress=False) for i in (0, 1)]
+    assert _equal_states(runs[0][0].state_dict(), runs[1][0].state_dict())
+    assert runs[0][1] == runs[1][1]              # the history holds no wall-clock time
+    other = _params(smoke_params, epochs=2)
+    other["seed"] = 1
+    third, _ = train_segmentation("enet", other, data / "terrain", tmp_path / "seed1.pt", progress=False)
+    assert not _equal_states(third.state_dict(), runs[0][0].state_dict())
+
+
+RUNNER = """
+import sys, yaml, torch
+from pathlib import Path
+from src.train.segmentation import train_segmentation
+params = yaml.safe_load(Path(sys.argv[1]).read_text())
+model, history = train_segmentation("segnet", params, Path(sys.argv[2]), Path(sys.argv[3]), progress=False)
+torch.save(model.state_dict(), sys.argv[4])
+"""
+
+
+@pytest.mark.slow
+def test_killed_run_resumes_to_the_same_weights(data, smoke_params, tmp_path):
+    import yaml
+
+    params = _params(smoke_params, epochs=4)
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
+    environment = {**os.environ, "PYTHONPATH": str(REPOSITORY)}
+
+    def command(checkpoint: str, out: str) -> list[str]:
+        return [sys.executable, "-c", RUNNER, str(tmp_path / "params.yaml"), str(data / "terrain"),
+                str(tmp_path / checkpoint), str(tmp_path / out)]
+
+    subprocess.run(command("straight.pt", "straight_final.pt"), env=environment, check=True)
+    victim = subprocess.Popen(command("killed.pt", "killed_final.pt"), env=environment)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not (tmp_path / "killed.pt").exists():
+        time.sleep(0.05)
+    victim.send_signal(signal.SIGKILL)
+    victim.wait()
+    done = read_checkpoint(tmp_path / "killed.pt")["epoch"]
+    assert 1 <= done < 4, "the run was meant to die mid-way"
+    subprocess.run(command("killed.pt", "killed_final.pt"), env=environment, check=True)
+    straight = torch.load(tmp_path / "straight_final.pt", weights_only=True)
+    resumed = torch.load(tmp_path / "killed_final.pt", weights_only=True)
+    assert _equal_states(straight, resumed)
+
+
+def test_a_checkpoint_of_other_settings_or_code_is_not_resumed(tmp_path, monkeypatch):
+    from src.train import checkpoint as checkpoints
+
+    model = SegNet(6, width=0.125)
+    optimizer = torch.optim.SGD(model.parameters(), lr=0.1)
+    run = checkpoints.fingerprint({"lr": 0.1})
+    checkpoints.save_checkpoint(tmp_path / "last.pt", model, optimizer, 3, [{"epoch": 3}], run)
+    assert checkpoints.resume(tmp_path / "last.pt", model, optimizer, run)[0] == 3
+    assert checkpoints.resume(tmp_path / "last.pt", model, optimizer, checkpoints.fingerprint({"lr": 0.2})) == (0, [])
+    monkeypatch.setattr(checkpoints, "source_hash", lambda: "other code")
+    assert checkpoints.fingerprint({"lr": 0.1}) != run
+
+
+def test_pretrained_file_that_is_not_a_checkpoint_is_a_one_line_data_error(smoke_params, tmp_path):
+    from src.config import as_params
+    from src.errors import DataError
+    from src.models.trained import build_segmentation_network
+
+    junk = tmp_path / "cityscapes.caffemodel.pt"
+    junk.write_bytes(b"\x80\x04 definitely not weights")
+    training = {**smoke_params["segmentation_training"], "pretrained": str(junk)}
+    params = as_params({**smoke_params, "segmentation_training": training})
+    with pytest.raises(DataError, match="cityscapes.caffemodel.pt: not a PyTorch checkpoint"):
+        build_segmentation_network("segnet", params.models, params.segmentation_training.pretrained)
