@@ -7,7 +7,7 @@ PyTorch has no ONNX translation for max_unpool2d (pytorch/pytorch#25088), so the
 with a scatter (`src.models.layers.unpool`, exported as ScatterElements) fed by the max-pooling
 indices. ONNX MaxPool numbers those indices over the whole (N, C, H, W) tensor and PyTorch within
 each (n, c) plane, and both exporters subtract the plane offsets in the graph (a second, 1x1 MaxPool
-yields them), which tests/test_export.py checks with batch 2 and several channels.
+yields them), which tests/models/test_export.py checks with batch 2 and several channels.
 
 Exporter: the TorchScript-based one (`torch.onnx.export(..., dynamo=False)`), deprecated in favour
 of the torch.export-based one but chosen knowingly: it exports each network here in about a second

@@ -18,10 +18,10 @@ it trains segmentation network `model` on `sweep.terrain_dir` into `seg/` (model
 summary.json) and takes the validation metrics of its last epoch, then trains the roughness branch
 with `optimizer` x `loss` on that network (`rough/`), with `sweep.roughness_dir`. Checkpoints go to
 `checkpoints/`: a job rerun in the same sweep directory resumes where it stopped. `result.json`
-holds {job, overrides, metrics: {val_mean_iou, val_class_average_accuracy, val_rmse, val_rmsle,
-baseline_val_rmse}, seconds, error}. A job that raises is recorded with error "<Type>: <message>"
-and null metrics (the traceback is in the job's sweep.log) and the other jobs go on; a job that is
-killed leaves the result.json it writes when it starts, with error "JobIncomplete: ...".
+(SweepResult in src/outputs.py) holds the job's overrides, metrics, seconds and error. A job that
+raises is recorded with error "<Type>: <message>" and null metrics (the traceback is in the job's
+sweep.log) and the other jobs go on; a job that is killed leaves the result.json it writes when it
+starts, with error "JobIncomplete: ...".
 
 At the end the table `<sweep.reports_dir>/<name>/results.csv` and `results.html` (an HTML fragment:
 one escaped <table>) get one row per job: the job number, one column per swept key, the metrics,
@@ -30,17 +30,10 @@ seconds, error and the job's overrides. `<name>` is `sweep.name`, or made from t
 jobs of this sweep are listed (a sweep id in `<sweep dir>/sweep.json`), not older jobs of a reused
 directory. Rebuild a table (e.g. after a cluster launcher stopped on a killed job) with
 
-    python -m src.sweep --collect outputs/sweeps/<name>/<timestamp>
+    python -m src.sweep --collect outputs/sweeps/<timestamp>
 
-Settings under `sweep` (SweepSettings in src/config/training.py; set them as `sweep.name=...`):
-    name: null                      table name; null = made from the overrides
-    terrain_dir: data/terrain       build_terrain's output (dvc repro build_terrain)
-    roughness_dir: data/roughness   build_roughness's output
-    reports_dir: reports/sweeps     where the tables go
-    stages: [segmentation, roughness]   [roughness] alone: train branches on sweep.segmentation_weights
-    segmentation_weights: null      a model.pt (models/seg/<network>/model.pt) for a roughness-only sweep
-    threads: null                   torch threads per job (null: torch's default, one per core); set it
-                                    when jobs run side by side (submitit_local) or the cores are shared
+The `sweep` settings (where the jobs read their data, where the table goes, a roughness-only sweep,
+threads per job) are commented in conf/sweep.yaml; their schema is SweepSettings (src/config/training.py).
 
 Launchers (the plugins: pip install hydra-joblib-launcher hydra-submitit-launcher):
   * basic (default): the jobs one after the other in this process.
@@ -211,7 +204,7 @@ def run_job(cfg: DictConfig) -> dict:
     started = time.perf_counter()
     hydra_cfg = HydraConfig.get()
     job_dir = Path(hydra_cfg.runtime.output_dir)
-    number = OmegaConf.select(hydra_cfg, "job.num", default=None)   # unset in a --run
+    number = OmegaConf.select(hydra_cfg, "job.num", default=None)   # unset in a single run (hydra.mode=RUN)
     result = {"job": number, "overrides": list(hydra_cfg.overrides.task), "metrics": None, "seconds": None,
               "error": INCOMPLETE, "sweep_id": sweep_id(Path(hydra_cfg.sweep.dir).absolute())}
     write_output(job_dir / RESULT_FILE, SweepResult, result)   # what a killed job leaves behind
