@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from src.config.loading import as_plain, as_settings, read_settings
+from src.config.loading import as_settings, read_settings
 from src.config.schema import Params, SweepParams
 
 PARAMS_FILE = Path("params.yaml")       # what the stages read, where DVC runs them: the repository root
@@ -21,4 +21,4 @@ def as_params(params: object) -> Params:
     return as_settings(Params, params)
 
 
-__all__ = ["Params", "SweepParams", "as_params", "as_plain", "as_settings", "load_params", "read_settings"]
+__all__ = ["Params", "SweepParams", "as_params", "as_settings", "load_params", "read_settings"]

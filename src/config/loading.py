@@ -12,6 +12,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import TypeVar
 
+import yaml
 from omegaconf import DictConfig, ListConfig, OmegaConf
 from omegaconf.errors import ConfigKeyError, MissingMandatoryValue, OmegaConfBaseException
 
@@ -105,20 +106,8 @@ def read_settings(schema: type[Settings], path: str | Path, key: str = "") -> Se
     path = Path(path)
     try:
         values = OmegaConf.load(path)
-    except (OSError, ValueError) as error:          # yaml's errors are ValueErrors too
+    except (OSError, ValueError, yaml.YAMLError) as error:
         raise ConfigError(str(path), f"cannot read the settings ({' '.join(str(error).split())})") from error
     if not isinstance(values, DictConfig):
         raise ConfigError(str(path), "the settings file is not a mapping")
     return as_settings(schema, values, key)
-
-
-def as_plain(settings: object) -> object:
-    """A settings dataclass (or a list / dict of them) as plain dicts and lists, in field order:
-    what goes into a model file's metadata or a summary.json."""
-    if dataclasses.is_dataclass(settings):
-        return {field.name: as_plain(getattr(settings, field.name)) for field in dataclasses.fields(settings)}
-    if isinstance(settings, Mapping):
-        return {name: as_plain(value) for name, value in settings.items()}
-    if isinstance(settings, list | tuple):
-        return [as_plain(value) for value in settings]
-    return settings

@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 from src.config.rules import choice, pair, positive, within
 
@@ -40,9 +40,7 @@ class ModelsSettings:
 
     def of(self, network: str) -> dict:
         """The keywords build_model takes for `network` (the base network of a `*_roughness` name)."""
-        from src.config.loading import as_plain
-
-        return as_plain(getattr(self, network.removesuffix("_roughness")))
+        return asdict(getattr(self, network.removesuffix("_roughness")))
 
 
 @dataclass

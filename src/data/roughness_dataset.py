@@ -5,13 +5,14 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Mapping
+from dataclasses import asdict
 from pathlib import Path
 
 import cv2
 import numpy as np
 from tqdm import tqdm
 
-from src.config import as_plain, as_settings
+from src.config import as_settings
 from src.config.data import RoughnessSettings
 from src.data.geomat import CLASSES, list_patches, read_patch
 from src.data.roughness import roughness_map
@@ -42,7 +43,7 @@ def ground_truth(path: Path, settings: RoughnessSettings | Mapping) -> dict[str,
 def build_roughness_dataset(geomat_root: str, roughness: RoughnessSettings | Mapping, out_dir: Path) -> dict:
     """Write `out_dir/{train,val}/<patch>.npz` and return the statistics."""
     settings = as_settings(RoughnessSettings, roughness, "roughness")
-    files, left_out = list_patches(geomat_root, settings.scales, as_plain(settings.split_folders))
+    files, left_out = list_patches(geomat_root, settings.scales, asdict(settings.split_folders))
     skipped: list[dict] = []
     values: dict[str, list[np.ndarray]] = {"train": [], "val": []}
     classes: dict[str, Counter] = {"train": Counter(), "val": Counter()}

@@ -7,11 +7,12 @@ combined network, the frozen segmentation weights included; this module checks i
 
 from __future__ import annotations
 
+from dataclasses import asdict
 from pathlib import Path
 
 import torch
 
-from src.config import Params, as_params, as_plain
+from src.config import Params, as_params
 from src.errors import ConfigError, DataError
 from src.models import build_model
 from src.models.terrain_model import TerrainModel
@@ -29,7 +30,7 @@ def deployed_metadata(params: Params | dict) -> dict:
         raise ConfigError("roughness_training.network", f"is '{network}' but model is "
                                                         f"'{params.model}': the branch must sit on that network")
     return {"network": params.model, "model_settings": params.models.of(params.model),
-            "branch": as_plain(params.roughness_branch), "num_classes": NUM_TERRAIN_CLASSES,
+            "branch": asdict(params.roughness_branch), "num_classes": NUM_TERRAIN_CLASSES,
             "optimizer": params.optimizer, "loss": params.loss,
             "confidence_threshold": params.inference.confidence_threshold}
 

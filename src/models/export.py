@@ -31,7 +31,6 @@ from __future__ import annotations
 import argparse
 import os
 import secrets
-import sys
 import warnings
 from pathlib import Path
 
@@ -41,7 +40,7 @@ import torch
 from onnx import helper, numpy_helper
 from torch import nn
 
-from src.errors import DataError
+from src.errors import one_line_errors
 from src.models.fold import fold_batchnorm
 from src.models.terrain_model import TerrainModel
 from src.models.weights import load_weights
@@ -215,11 +214,8 @@ def main(argv: list[str] | None = None) -> None:
     except ValueError as error:
         parser.error(str(error))
     if args.checkpoint is not None:
-        try:
+        with one_line_errors():
             load_weights(args.checkpoint, model, args.model)
-        except DataError as error:
-            print(f"error: {error}", file=sys.stderr)
-            raise SystemExit(1) from None
     model.eval()
     if args.fold:
         model = fold_batchnorm(model)

@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import shutil
 import subprocess
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from src.config import Params, as_plain
+from src.config import Params
 
 RERUN = ("make repro", "dvc repro report")
 UNKNOWN = "unknown"
@@ -48,7 +48,7 @@ def git_state(root: Path) -> tuple[str, bool | None]:
 
 
 def data_roots(params: Params) -> tuple[tuple[str, str], ...]:
-    data = as_plain(params.data)
+    data = asdict(params.data)
     return tuple((key, str(value)) for key, value in sorted(data.items()) if key.endswith("_root"))
 
 

@@ -5,12 +5,13 @@ network), the per-epoch curves (history.tsv) and a summary of the last epoch (su
 
 from __future__ import annotations
 
+from dataclasses import asdict
 from pathlib import Path
 
 from torch import nn
 
 from src.atomic import atomic_directory, write_text
-from src.config import Params, as_plain
+from src.config import Params
 from src.outputs import RoughnessEpoch, RoughnessSummary, SegmentationEpoch, SegmentationSummary, check, write_output
 from src.train import distributed
 from src.train.checkpoint import save_weights
@@ -52,6 +53,6 @@ def roughness_job(optimizer: str, loss: str, params: Params, roughness_dir: Path
     if distributed.is_main_process():
         write_training_outputs(output, model, history,
                                {"network": params.roughness_training.network, "optimizer": optimizer, "loss": loss,
-                                "branch": as_plain(params.roughness_branch)}, (RoughnessEpoch, RoughnessSummary),
+                                "branch": asdict(params.roughness_branch)}, (RoughnessEpoch, RoughnessSummary),
                                {"mean_baseline": baseline})
     return history[-1], baseline

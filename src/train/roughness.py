@@ -7,11 +7,12 @@ from __future__ import annotations
 
 import hashlib
 from collections.abc import Callable
+from dataclasses import asdict
 from pathlib import Path
 
 import torch
 
-from src.config import Params, as_params, as_plain
+from src.config import Params, as_params
 from src.data.torch_datasets import RoughnessDataset
 from src.evaluation.baseline import mean_baseline
 from src.evaluation.metrics import rmse, rmsle
@@ -47,8 +48,8 @@ def roughness_run(optimizer_name: str, loss_name: str, params: Params, roughness
     val_set = RoughnessDataset(roughness_dir, "val")
     baseline = mean_baseline(RoughnessDataset(roughness_dir, "train"), val_set)
     model.roughness.start_from_constant(baseline["mean_cm"])   # a fresh run starts at the baseline
-    run = fingerprint({"optimizer": as_plain(optimizer_settings), "loss": loss_name, "training": as_plain(settings),
-                       "branch": as_plain(params.roughness_branch), "seed": seed,
+    run = fingerprint({"optimizer": asdict(optimizer_settings), "loss": loss_name, "training": asdict(settings),
+                       "branch": asdict(params.roughness_branch), "seed": seed,
                        "segmentation": hashlib.sha256(segmentation_weights.read_bytes()).hexdigest(),
                        "data": (roughness_dir / "stats.json").read_text(encoding="utf-8")})
 

@@ -6,12 +6,13 @@ after every epoch, and a checkpoint after every epoch from which a killed run re
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import asdict
 from pathlib import Path
 
 import torch
 from torch import nn
 
-from src.config import Params, as_params, as_plain
+from src.config import Params, as_params
 from src.data.torch_datasets import TerrainSegmentationDataset, load_class_weights
 from src.evaluation.metrics import class_average_accuracy, mean_iou
 from src.evaluation.predictions import segmentation_confusions
@@ -39,7 +40,7 @@ def segmentation_run(name: str, params: Params, terrain_dir: Path, checkpoint_pa
     criterion = nn.CrossEntropyLoss(weight=weights, ignore_index=UNLABELLED).to(device)
     train_set = TerrainSegmentationDataset(terrain_dir, "train", settings.augmentation, seed=seed)
     val_set = TerrainSegmentationDataset(terrain_dir, "val")
-    run = fingerprint({"network": name, "model": params.models.of(name), "training": as_plain(settings),
+    run = fingerprint({"network": name, "model": params.models.of(name), "training": asdict(settings),
                        "seed": seed, "data": (terrain_dir / "stats.json").read_text(encoding="utf-8")})
     threshold = params.inference.confidence_threshold
 

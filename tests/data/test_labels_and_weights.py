@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import asdict
 
 import numpy as np
 import pytest
 import yaml
 from omegaconf import OmegaConf
 
-from src.config import as_plain
 from src.data.labels import (
     DEFAULT_MAPPING,
     TERRAIN_LABELS,
@@ -47,13 +47,13 @@ def test_opensurfaces_substances_map_from_the_red_channel():
 def test_ade_path_class_is_a_config_choice(path_class, label, form):
     names = {53: "path", 47: "sand"}
     mapping = dataclasses.replace(load_mapping(DEFAULT_MAPPING), ade20k={"sand": "sand"})
-    given = {"LabelMapping": mapping, "dict": as_plain(mapping), "DictConfig": OmegaConf.structured(mapping)}[form]
+    given = {"LabelMapping": mapping, "dict": asdict(mapping), "DictConfig": OmegaConf.structured(mapping)}[form]
     table = ade150_table(names, given, path_class)
     assert table[53] == label and table[47] == 0
 
 
 def test_the_default_mapping_is_the_composed_terrain_mapping(smoke_params):
-    assert as_plain(load_mapping(DEFAULT_MAPPING)) == smoke_params["terrain"]["mapping"]
+    assert asdict(load_mapping(DEFAULT_MAPPING)) == smoke_params["terrain"]["mapping"]
     assert load_mapping(smoke_params["terrain"]["mapping"]) == load_mapping(DEFAULT_MAPPING)
 
 
