@@ -15,13 +15,14 @@ from hydra.errors import HydraException
 from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from src import paths
 from src.atomic import write_text
 from src.config import as_params
 from src.errors import one_line_errors
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 CONFIG_DIR = REPOSITORY / "conf"
-PARAMS_FILE = REPOSITORY / "params.yaml"
+REPOSITORY_PARAMS = REPOSITORY / paths.PARAMS          # the file this command writes, wherever it runs from
 
 
 def compose_params(overrides: list[str] | None = None) -> str:
@@ -57,8 +58,8 @@ def main(argv: list[str]) -> None:
         raise SystemExit(1) from None
     with one_line_errors("params"):
         as_params(OmegaConf.create(text))
-        write_text(PARAMS_FILE, text)
-    print(f"wrote {PARAMS_FILE.name} from conf/ {' '.join(argv)}".rstrip())
+        write_text(REPOSITORY_PARAMS, text)
+    print(f"wrote {REPOSITORY_PARAMS.name} from conf/ {' '.join(argv)}".rstrip())
 
 
 if __name__ == "__main__":

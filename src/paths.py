@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+PARAMS = Path("params.yaml")                            # composed from conf/ (python -m src.params)
 RAW = Path("data/raw")                                  # synthesize (the embedded default)
 TERRAIN = Path("data/terrain")                          # build_terrain
 TERRAIN_STATS = TERRAIN / "stats.json"

@@ -107,8 +107,16 @@ def committed() -> dict:
     (lambda params: params["roughness"].update(neighbours=2), "roughness.neighbours", "plane fit"),
     (lambda params: params["traverse"]["segments"][0].update(material="lava"), "traverse.segments[0].material",
      "'lava' must be one of"),
+    (lambda params: params["traverse"]["segments"][2].update(length_m="long"), "traverse.segments[2].length_m",
+     "'long'"),
+    (lambda params: params["traverse"]["segments"][1].update(colour="red"), "traverse.segments[1].colour",
+     "unknown key"),
+    (lambda params: params["robot"]["states"]["bent"].update(height=1), "robot.states.bent.height", "unknown key"),
+    (lambda params: params["benchmark"].update(sizes=[32, 64]), "benchmark.sizes", "not a ListConfig"),
+    (lambda params: params["robot"].update(hold_distance_m=float("inf")), "robot.hold_distance_m", "inf"),
 ], ids=["unknown-nested-key", "wrong-type", "misspelt-key", "unknown-section", "learning-rate", "threshold",
-        "neighbours", "list-item"])
+        "neighbours", "list-item", "list-item-type", "list-item-unknown-key", "dict-item-unknown-key",
+        "list-of-lists", "infinite"])
 @pytest.mark.parametrize("form", ["dict", "DictConfig", "file"])
 def test_a_bad_value_anywhere_is_one_config_error_naming_its_full_path(committed, tmp_path, change, key, problem,
                                                                       form):

@@ -5,10 +5,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from src import paths
 from src.config.loading import as_settings, read_settings
 from src.config.schema import Params, SweepParams
 
-PARAMS_FILE = Path("params.yaml")       # what the stages read, where DVC runs them: the repository root
+PARAMS_FILE = paths.PARAMS               # what the stages read, where DVC runs them: the repository root
 
 
 def load_params(path: str | Path = PARAMS_FILE) -> Params:

@@ -50,10 +50,7 @@ def as_settings(schema: type[Settings], value: object, key: str = "") -> Setting
     try:
         node = OmegaConf.merge(OmegaConf.structured(schema), value)
     except OmegaConfBaseException as error:
-        inner = str(error.full_key or "")
-        if not inner or inner[0].isdigit():           # a list element that is not a list: OmegaConf loses the path
-            inner = failing_mapping(schema, value)
-        where = joined(key, inner)
+        where = joined(key, full_path(str(error.full_key or ""), failing_key(schema, value)))
         raise ConfigError(where, problem(error, where)) from None
     try:
         return OmegaConf.to_object(node)
@@ -64,21 +61,47 @@ def as_settings(schema: type[Settings], value: object, key: str = "") -> Setting
         raise ConfigError(joined(joined(key, failing_section(node, error)), error.key), error.problem) from None
 
 
-def failing_mapping(schema: type, value: Mapping, path: str = "") -> str:
-    """The innermost key of `value` whose merge onto `schema` fails on its own (where OmegaConf's
-    error names only a list index)."""
+def full_path(reported: str, located: str) -> str:
+    """The failing key's path from the root: OmegaConf reports it relative to the innermost node it
+    was merging (in a list element, only the element's key or its index); `located` is the deepest
+    key failing_key found failing on its own."""
+    if reported.startswith(located):
+        return reported                               # OmegaConf's own path reaches deeper
+    if located == reported or located.endswith(f".{reported}") or located.endswith(f"[{reported}]"):
+        return located
+    return joined(located, f"[{reported}]" if reported.isdigit() else reported)
+
+
+def failing_key(schema: type, value: object, path: str = "") -> str:
+    """The deepest key of `value` (a mapping for the dataclass `schema`) whose value alone fails to
+    merge onto the schema: the place of a merge error, into nested sections and list elements."""
     types = typing.get_type_hints(schema)
-    for name, child in value.items():
+    for name, child in (value.items() if isinstance(value, Mapping | DictConfig) else ()):
         if name not in types:
             continue
         try:
             OmegaConf.merge(OmegaConf.structured(schema), {name: child})
         except OmegaConfBaseException:
-            where = joined(path, name)
-            inner = types[name]
-            if dataclasses.is_dataclass(inner) and isinstance(child, Mapping | DictConfig):
-                return failing_mapping(inner, child, where)
+            where, inner = joined(path, name), types[name]
+            if dataclasses.is_dataclass(inner):
+                return failing_key(inner, child, where)
+            element = typing.get_args(inner)[-1] if typing.get_args(inner) else None
+            if dataclasses.is_dataclass(element) and isinstance(child, list | ListConfig):
+                return failing_element(element, child, where)
+            if dataclasses.is_dataclass(element) and isinstance(child, Mapping | DictConfig):
+                return failing_element(element, child, where, keyed=True)
             return where
+    return path
+
+
+def failing_element(schema: type, elements: object, path: str, keyed: bool = False) -> str:
+    """failing_key for the first failing element of a list (or dict) of `schema` sections."""
+    items = elements.items() if keyed else enumerate(elements)
+    for name, element in items:
+        try:
+            OmegaConf.merge(OmegaConf.structured(schema), element)
+        except OmegaConfBaseException:
+            return failing_key(schema, element, joined(path, name if keyed else f"[{name}]"))
     return path
 
 
@@ -101,8 +124,9 @@ def failing_section(node: DictConfig, error: ConfigError, path: str = "") -> str
     return path
 
 
-def read_settings(schema: type[Settings], path: str | Path, key: str = "") -> Settings:
-    """A YAML file's settings (params.yaml, or a file of one section) as a checked `schema`."""
+def read_settings(schema: type[Settings], path: str | Path, key: str = "", section: bool = False) -> Settings:
+    """A YAML file's settings as a checked `schema`: the whole file (params.yaml, or a file of one
+    section), or with `section` only the part at `key` (params.yaml's `robot`)."""
     path = Path(path)
     try:
         values = OmegaConf.load(path)
@@ -110,4 +134,8 @@ def read_settings(schema: type[Settings], path: str | Path, key: str = "") -> Se
         raise ConfigError(str(path), f"cannot read the settings ({' '.join(str(error).split())})") from error
     if not isinstance(values, DictConfig):
         raise ConfigError(str(path), "the settings file is not a mapping")
+    if section:
+        values = OmegaConf.select(values, key, default=None)
+        if values is None:
+            raise ConfigError(key, f"is not set in {path}")
     return as_settings(schema, values, key)

@@ -15,7 +15,9 @@ def choice(key: str, value: object, allowed: tuple) -> None:
 
 def within(key: str, value: float, low: float, high: float, *, open_low: bool = False,
            open_high: bool = False) -> None:
-    """`value` in [low, high] (or open at either end); NaN is always outside."""
+    """`value` in [low, high] (or open at either end); NaN and infinity are always outside."""
+    if not math.isfinite(value):
+        raise ConfigError(key, f"{value} must be a finite number")
     above = value > low if open_low else value >= low
     below = value < high if open_high else value <= high
     if not (above and below):
@@ -26,7 +28,7 @@ def within(key: str, value: float, low: float, high: float, *, open_low: bool = 
 
 
 def at_least(key: str, value: float, low: float) -> None:
-    if not value >= low:
+    if not math.isfinite(value) or not value >= low:
         raise ConfigError(key, f"{value} must be >= {low}")
 
 

@@ -23,7 +23,8 @@ def optimizer_rules(settings: object) -> None:
 
 @dataclass
 class SGDSettings:
-    """SGD with momentum and weight decay (Caffe's update, App. B.1.3)."""
+    """SGD with momentum and weight decay (Caffe's update, App. B.1.3). A default here is the
+    optimizer's own (off); conf/ sets the study's values, as for every optimizer below."""
 
     learning_rate: float
     momentum: float = 0.0
@@ -96,7 +97,7 @@ class RoughnessTrainingSettings:
     network: str                                   # whose weights (models/seg/<network>) the branch reads
     epochs: int
     batch_size: int
-    clip_grad_norm: float | None = None
+    clip_grad_norm: float | None = None            # None: no clipping (conf/ sets 1.0, see docs/training.md)
     augmentation: AugmentationSettings = field(default_factory=AugmentationSettings)
 
     def __post_init__(self) -> None:

@@ -14,12 +14,14 @@ from __future__ import annotations
 
 import json
 import zipfile
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from src.config import as_settings
 from src.data.augmentation import AugmentationSettings, augment
 from src.data.images import read_color_image, read_label_png
 from src.data.labels import NUM_TERRAIN_CLASSES, TERRAIN_LABELS, UNLABELLED
@@ -34,12 +36,14 @@ def _image_tensor(image: np.ndarray) -> torch.Tensor:
 class _AugmentedSplit(Dataset):
     """Shared part: the split's folder, the sample names and the per-sample random generator."""
 
-    def __init__(self, folder: Path, names: list[str], augmentation: AugmentationSettings | None, seed: int):
+    def __init__(self, folder: Path, names: list[str], augmentation: AugmentationSettings | Mapping | None,
+                 seed: int):
         if seed < 0:
             raise ValueError(f"seed must be >= 0, got {seed}")
         self.folder = folder
         self._names = names
-        self.augmentation = augmentation
+        self.augmentation = None if augmentation is None else as_settings(AugmentationSettings, augmentation,
+                                                                           "augmentation")
         self.seed = int(seed)
         self.epoch = 0
 
@@ -76,7 +80,7 @@ class TerrainSegmentationDataset(_AugmentedSplit):
 
     Item i: (image float32 3xHxW in [0, 1], labels int64 HxW)."""
 
-    def __init__(self, root: str | Path, split: str, augmentation: AugmentationSettings | None = None,
+    def __init__(self, root: str | Path, split: str, augmentation: AugmentationSettings | Mapping | None = None,
                  seed: int = 0):
         folder = Path(root) / split
         image_dir, label_dir = folder / "images", folder / "labels"
@@ -120,7 +124,7 @@ class RoughnessDataset(_AugmentedSplit):
     Item i: (image float32 3xHxW in [0, 1], roughness float32 HxW in cm, valid bool HxW). Flips
     move image, roughness and valid together; brightness/contrast changes the image only."""
 
-    def __init__(self, root: str | Path, split: str, augmentation: AugmentationSettings | None = None,
+    def __init__(self, root: str | Path, split: str, augmentation: AugmentationSettings | Mapping | None = None,
                  seed: int = 0):
         folder = Path(root) / split
         paths = sorted(folder.glob("*.npz")) if folder.is_dir() else []

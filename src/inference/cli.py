@@ -31,9 +31,10 @@ from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
 
-from src.config import load_params
+from src.config import read_settings
+from src.config.robot import PolicySettings
 from src.errors import DataError, one_line_errors
-from src.params import PARAMS_FILE
+from src.params import REPOSITORY_PARAMS
 from src.sizes import parse_size
 
 OUTPUT_ROOT = Path("outputs/infer")
@@ -53,7 +54,8 @@ def parser() -> argparse.ArgumentParser:
     arguments.add_argument("--jsonl-stdout", action="store_true",
                            help="stream each frame's JSON line to stdout as it is made (frames.jsonl is "
                                 "written either way); the summary line then goes to stderr")
-    arguments.add_argument("--params", type=Path, default=PARAMS_FILE, help="the robot: section is read from it")
+    arguments.add_argument("--params", type=Path, default=REPOSITORY_PARAMS,
+                           help="params.yaml, or any YAML file with a robot: section (the policy's settings)")
     return arguments
 
 
@@ -108,7 +110,7 @@ def run(args: argparse.Namespace) -> dict:
     from src.inference.sources import open_source, quiet_native_logs
 
     quiet_native_logs()
-    settings = load_params(args.params).robot
+    settings = read_settings(PolicySettings, args.params, "robot", section=True)
     source = open_source(args.input)
     backend = open_backend(args.model, args.backend)
     settings = stream_settings(settings, source)

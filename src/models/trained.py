@@ -59,7 +59,7 @@ def check_metadata(path: Path, metadata: dict, expected: dict) -> None:
             raise DataError(path, f"holds weights with {key} '{metadata[key]}', expected '{value}'")
 
 
-def load_segmentation(network: str, models: ModelsSettings, path: Path, seed: int = 0) -> nn.Module:
+def load_segmentation(network: str, models: ModelsSettings | Mapping, path: Path, seed: int = 0) -> nn.Module:
     """The `network` of `models.<network>` with the weights at `path`, in eval mode."""
     torch.manual_seed(seed)                                   # any weight the file does not set is reproducible
     model = build_segmentation_network(network, models)
@@ -67,9 +67,10 @@ def load_segmentation(network: str, models: ModelsSettings, path: Path, seed: in
     return model.eval()
 
 
-def load_terrain_model(network: str, optimizer: str, loss: str, models: ModelsSettings, branch: BranchSettings,
-                       path: Path, seed: int = 0) -> TerrainModel:
+def load_terrain_model(network: str, optimizer: str, loss: str, models: ModelsSettings | Mapping,
+                       branch: BranchSettings | Mapping, path: Path, seed: int = 0) -> TerrainModel:
     """The combined model (`network` + the roughness branch of `branch`) at `path`, in eval mode."""
+    branch = as_settings(BranchSettings, branch, "roughness_branch")
     torch.manual_seed(seed)
     model = TerrainModel(build_segmentation_network(network, models), branch.main_kernel, branch.skip)
     metadata = load_weights(path, model, f"{network} + roughness branch model")

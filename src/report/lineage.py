@@ -11,10 +11,11 @@ from pathlib import Path
 
 import yaml
 
+from src import paths
 from src.errors import DataError
 
 LOCK = "dvc.lock"
-PARAMS_FILE = "params.yaml"
+PARAMS_FILE = paths.PARAMS.as_posix()
 
 
 @dataclass(frozen=True)

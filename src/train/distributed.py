@@ -20,12 +20,15 @@ import torch
 import torch.distributed as dist
 from torch import nn
 
+from src.config.models import DEVICES
+from src.config.rules import choice
 from src.errors import ConfigError
 
 
 def training_device(name: str) -> torch.device:
     """The device of this process (the `device` setting): the CPU, or under torchrun the GPU numbered
     LOCAL_RANK."""
+    choice("device", name, DEVICES)
     if name == "cpu":
         return torch.device("cpu")
     if not torch.cuda.is_available():

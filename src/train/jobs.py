@@ -11,7 +11,7 @@ from pathlib import Path
 from torch import nn
 
 from src.atomic import atomic_directory, write_text
-from src.config import Params
+from src.config import Params, as_params
 from src.outputs import RoughnessEpoch, RoughnessSummary, SegmentationEpoch, SegmentationSummary, check, write_output
 from src.train import distributed
 from src.train.checkpoint import save_weights
@@ -33,9 +33,10 @@ def write_training_outputs(directory: Path, model: nn.Module, history: list[dict
         write_output(staging / "summary.json", summary_schema, {**metadata, **history[-1], **(summary or {})})
 
 
-def segmentation_job(network: str, params: Params, terrain_dir: Path, output: Path, checkpoint: Path,
+def segmentation_job(network: str, params: Params | dict, terrain_dir: Path, output: Path, checkpoint: Path,
                      progress: bool = True) -> dict:
     """Train `network` on terrain_dir into `output` (models/seg/<network>/); returns the last epoch."""
+    params = as_params(params)
     model, history = train_segmentation(network, params, terrain_dir, checkpoint, progress=progress)
     if distributed.is_main_process():
         write_training_outputs(output, model, history, {"network": network, "num_classes": model.num_classes,
@@ -44,10 +45,11 @@ def segmentation_job(network: str, params: Params, terrain_dir: Path, output: Pa
     return history[-1]
 
 
-def roughness_job(optimizer: str, loss: str, params: Params, roughness_dir: Path, segmentation_weights: Path,
+def roughness_job(optimizer: str, loss: str, params: Params | dict, roughness_dir: Path, segmentation_weights: Path,
                   output: Path, checkpoint: Path, progress: bool = True) -> tuple[dict, dict]:
     """Train the `optimizer` x `loss` branch on the network at segmentation_weights into `output`
     (models/rough/<optimizer>-<loss>/); returns the last epoch and the mean baseline."""
+    params = as_params(params)
     model, history, baseline = train_roughness(optimizer, loss, params, roughness_dir, segmentation_weights,
                                                checkpoint, progress=progress)
     if distributed.is_main_process():

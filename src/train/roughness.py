@@ -13,6 +13,8 @@ from pathlib import Path
 import torch
 
 from src.config import Params, as_params
+from src.config.rules import choice
+from src.config.training import LOSSES
 from src.data.torch_datasets import RoughnessDataset
 from src.evaluation.baseline import mean_baseline
 from src.evaluation.metrics import rmse, rmsle
@@ -41,8 +43,9 @@ def roughness_run(optimizer_name: str, loss_name: str, params: Params, roughness
     load_weights(segmentation_weights, segmentation, f"{network} network")
     model = TerrainModel(segmentation, params.roughness_branch.main_kernel, params.roughness_branch.skip)
     model.freeze_segmentation()
-    optimizer_settings = getattr(params.optimizers, optimizer_name)
-    optimizer = build_optimizer(optimizer_settings, model.roughness.parameters())
+    choice("loss", loss_name, LOSSES)
+    optimizer_settings = getattr(params.optimizers, optimizer_name, None)
+    optimizer = build_optimizer(optimizer_name, model.roughness.parameters(), optimizer_settings)
     loss_function = LOSS_FUNCTIONS[loss_name]
     train_set = RoughnessDataset(roughness_dir, "train", settings.augmentation, seed=seed)
     val_set = RoughnessDataset(roughness_dir, "val")

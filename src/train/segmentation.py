@@ -35,7 +35,7 @@ def segmentation_run(name: str, params: Params, terrain_dir: Path, checkpoint_pa
     torch.manual_seed(seed)
     model = build_segmentation_network(name, params.models, settings.pretrained)
     freeze_first_n_convs(model, settings.freeze_first_convs)
-    optimizer = build_optimizer(settings.optimizer, [p for p in model.parameters() if p.requires_grad])
+    optimizer = build_optimizer("sgd", [p for p in model.parameters() if p.requires_grad], settings.optimizer)
     weights = load_class_weights(terrain_dir / "stats.json")
     criterion = nn.CrossEntropyLoss(weight=weights, ignore_index=UNLABELLED).to(device)
     train_set = TerrainSegmentationDataset(terrain_dir, "train", settings.augmentation, seed=seed)

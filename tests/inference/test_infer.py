@@ -439,3 +439,25 @@ def test_the_realtime_benchmark_runs_and_records_every_stage(tmp_path, capsys):
         assert record["total"]["ms_median"] >= record["stages"]["network"]["ms_median"]
     assert result["threads"] == {"torch": 1, "onnxruntime_intra_op": 1, "opencv": 1}
     assert "vs 30 fps" in capsys.readouterr().out
+
+
+def test_params_needs_only_the_robot_section_and_its_errors_name_the_key(deployed, smoke_params, tmp_path, capfd):
+    """--params: any YAML file with a robot: section; only that section is checked."""
+    import yaml
+
+    cv2.imwrite(str(tmp_path / "shot.png"), frames(1)[0])
+    robot = {**smoke_params["robot"], "confirm_frames": 1}
+    (tmp_path / "robot.yaml").write_text(yaml.safe_dump({"robot": robot}))
+    code, out, err = infer(capfd, tmp_path / "shot.png", "--model", deployed / "model.pt", "--size", SMALL,
+                           "--out", tmp_path / "out", "--params", tmp_path / "robot.yaml")
+    assert code == 0, err
+    assert records(tmp_path / "out")[0]["decision"]["state"] in ("stretched", "bent")
+    (tmp_path / "bad.yaml").write_text(yaml.safe_dump({"robot": {**robot, "speed_m_s": 0}}))
+    code, _, err = infer(capfd, tmp_path / "shot.png", "--model", deployed / "model.pt", "--out", tmp_path / "out2",
+                         "--params", tmp_path / "bad.yaml")
+    assert code == 1 and err.strip() == "error: config key robot.speed_m_s: 0.0 must be > 0.0"
+    (tmp_path / "none.yaml").write_text("seed: 0\n")
+    code, _, err = infer(capfd, tmp_path / "shot.png", "--model", deployed / "model.pt", "--out", tmp_path / "out3",
+                         "--params", tmp_path / "none.yaml")
+    assert code == 1 and err.strip() == f"error: config key robot: is not set in {tmp_path / 'none.yaml'}"
+    assert not (tmp_path / "out2").exists() and not (tmp_path / "out3").exists()

@@ -44,7 +44,7 @@ def compose(tmp_path, monkeypatch, capsys):
     """`python -m src.params <overrides>` writing to a params.yaml of its own; returns (exit code, stderr)."""
     target = tmp_path / "params.yaml"
     target.write_text("previous: true\n")
-    monkeypatch.setattr(params_module, "PARAMS_FILE", target)
+    monkeypatch.setattr(params_module, "REPOSITORY_PARAMS", target)
 
     def main(*overrides: str) -> tuple[int, str]:
         try:

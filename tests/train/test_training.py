@@ -183,3 +183,24 @@ def test_pretrained_file_that_is_not_a_checkpoint_is_a_one_line_data_error(smoke
     params = as_params({**smoke_params, "segmentation_training": training})
     with pytest.raises(DataError, match="cityscapes.caffemodel.pt: not a PyTorch checkpoint"):
         build_segmentation_network("segnet", params.models, params.segmentation_training.pretrained)
+
+
+def test_an_optimizer_is_built_from_its_settings_as_a_mapping_or_dataclass():
+    from omegaconf import OmegaConf
+
+    from src.config.training import SGDSettings
+    from src.errors import ConfigError
+    from src.train.optimizers import build_optimizer
+
+    parameters = [torch.nn.Parameter(torch.zeros(2))]
+    sgd = build_optimizer("sgd", parameters, SGDSettings(0.01, momentum=0.9, weight_decay=5e-4))
+    assert isinstance(sgd, torch.optim.SGD)
+    assert (sgd.defaults["lr"], sgd.defaults["momentum"], sgd.defaults["weight_decay"]) == (0.01, 0.9, 5e-4)
+    adam = build_optimizer("adam", parameters, OmegaConf.create({"learning_rate": 1e-3}))
+    assert isinstance(adam, torch.optim.Adam) and adam.defaults["lr"] == 1e-3
+    with pytest.raises(ConfigError, match="config key optimizers.rmsprop.learning_rate: is not set"):
+        build_optimizer("rmsprop", parameters, {"momentum": 0.5})
+    with pytest.raises(ConfigError, match="config key optimizers.adam.momentum: unknown key"):
+        build_optimizer("adam", parameters, {"learning_rate": 1e-3, "momentum": 0.5})
+    with pytest.raises(ConfigError, match="config key optimizer: 'lbfgs' must be one of sgd, adam, rmsprop"):
+        build_optimizer("lbfgs", parameters, {"learning_rate": 1.0})
