@@ -19,7 +19,7 @@ hydra:
   job:
     chdir: false                    # paths stay relative to where the sweep was started
   sweep:
-    dir: outputs/sweeps/${now:%Y-%m-%d_%H-%M-%S}   # one folder per job inside (git-ignored)
+    dir: outputs/sweeps/${sweep_folder:${sweep.name}}${now:%Y-%m-%d_%H-%M-%S}   # [<sweep.name>/]<time>/<job>/ (git-ignored)
   run:
     dir: outputs/sweeps/run/${now:%Y-%m-%d_%H-%M-%S}
   callbacks:

@@ -10,7 +10,7 @@ Any key of conf/ can be swept with Hydra's syntax (`a=1,2`, `range(...)`, `glob(
 config is conf/sweep.yaml: params.yaml's tree (conf/config.yaml), the `sweep` table below, and the
 Hydra settings of every sweep: multirun mode (no `-m` needed; `hydra.mode=RUN` runs one job for
 debugging, without a table), paths relative to where you started (hydra.job.chdir: false), the jobs
-under outputs/sweeps/<YYYY-MM-DD_HH-MM-SS>/ (set hydra.sweep.dir to choose) and the callback that
+under outputs/sweeps/[<sweep.name>/]<YYYY-MM-DD_HH-MM-SS>/ (set hydra.sweep.dir to choose) and the callback that
 writes the results table (src.train.sweep.ResultsTable). Each can be overridden on the command line.
 
 A job (one combination of values) writes into its own directory `<hydra.sweep.dir>/<job number>/`:
@@ -30,7 +30,7 @@ seconds, error and the job's overrides. `<name>` is `sweep.name`, or made from t
 jobs of this sweep are listed (a sweep id in `<sweep dir>/sweep.json`), not older jobs of a reused
 directory. Rebuild a table (e.g. after a cluster launcher stopped on a killed job) with
 
-    python -m src.sweep --collect outputs/sweeps/<timestamp>
+    python -m src.sweep --collect outputs/sweeps/[<name>/]<timestamp>
 
 The `sweep` settings (where the jobs read their data, where the table goes, a roughness-only sweep,
 threads per job) are commented in conf/sweep.yaml; their schema is SweepSettings (src/config/training.py).
@@ -127,6 +127,16 @@ def name_from_overrides(overrides: list[str]) -> str:
 
 def sweep_name(settings: SweepSettings, overrides: list[str]) -> str:
     return safe_name(settings.name) if settings.name else name_from_overrides(overrides)
+
+
+def sweep_folder(name: str | None) -> str:
+    """The part of hydra.sweep.dir (conf/sweep.yaml) a named sweep adds: `<name>/`; nothing without a name.
+    (Every job resolves the sweep directory again from its own overrides: a name made from the sweep's
+    overrides would differ from job to job, sweep.name does not.)"""
+    return f"{safe_name(str(name))}/" if name else ""
+
+
+OmegaConf.register_new_resolver("sweep_folder", sweep_folder, replace=True)
 
 
 def one_line(error: BaseException) -> str:

@@ -65,7 +65,8 @@ def test_the_sweep_config_makes_every_command_a_multirun_with_the_results_table(
     config = sweep_config("optimizer=adam", hydra=True)
     assert config.hydra.mode.name == "MULTIRUN" and config.hydra.job.chdir is False
     assert config.hydra.callbacks.sweep_results._target_ == "src.train.sweep.ResultsTable"
-    assert config.hydra.sweep.dir.startswith("outputs/sweeps/")
+    assert config.hydra.sweep.dir.startswith("outputs/sweeps/2")                       # <time>
+    assert sweep_config("sweep.name=b4 lr", hydra=True).hydra.sweep.dir.startswith("outputs/sweeps/b4_lr/2")
     settings = as_settings(SweepParams, sweep_config("optimizer=adam", "sweep.name=table-b4"))
     assert settings.optimizer == "adam" and settings.sweep.name == "table-b4"
     assert settings.sweep.terrain_dir == "data/terrain" and settings.sweep.stages == ["segmentation", "roughness"]
@@ -281,7 +282,7 @@ def test_a_roughness_only_sweep_reuses_segmentation_weights_in_the_default_sweep
     assert csv.parent.name == "rough_only"
     row = pd.read_csv(csv).iloc[0]
     assert pd.isna(row["error"]) and pd.isna(row["val_mean_iou"]) and math.isfinite(row["val_rmse"])
-    [job] = (tmp_path / "outputs" / "sweeps").glob("*/0")   # <cwd>/outputs/sweeps/<time>/0
+    [job] = (tmp_path / "outputs" / "sweeps" / "rough_only").glob("*/0")   # <cwd>/outputs/sweeps/<name>/<time>/0
     assert not (job / "seg").exists() and (job / "rough" / "model.pt").is_file()
 
 
