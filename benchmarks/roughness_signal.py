@@ -1,5 +1,5 @@
 """How much of the roughness ground truth an image can explain: the bar the roughness branch is
-measured against, beside the mean baseline (README, "The embedded GeoMat patches").
+measured against, beside the mean baseline (docs/data.md, "The embedded GeoMat patches").
 
     python -m benchmarks.roughness_signal [--data data/roughness] [--out reports/benchmarks/roughness_signal.json]
 

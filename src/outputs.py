@@ -22,6 +22,7 @@ from typing_extensions import NotRequired, TypedDict
 
 from src import paths
 from src.atomic import write_json, write_text
+from src.config.robot import STATES, TERRAINS
 from src.errors import DataError
 
 STRICT = ConfigDict(strict=True, extra="forbid", allow_inf_nan=False)
@@ -29,8 +30,8 @@ output = with_config(STRICT)          # every TypedDict below is checked this wa
 
 Count = Annotated[int, Field(ge=0)]
 Score = float | None                  # a metric that may be undefined (null): a class absent from the ground truth
-Terrain = Literal["flat", "rough", "deformable"]
-State = Literal["stretched", "bent"]
+Terrain = Literal[TERRAINS]            # flat, rough, deformable (src/config/robot.py)
+State = Literal[STATES]                # stretched, bent
 
 
 # ------------------------------------------------------------------ data/terrain/stats.json (build_terrain)

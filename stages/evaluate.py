@@ -1,14 +1,15 @@
 """Stage evaluate (App. D.3): models/seg/{segnet,enet} on data/terrain/val and models/rough/<optimizer>-<loss>
 on data/roughness/val -> metrics/segmentation.json (Fig. 2, Table B.3), metrics/roughness.json (Table B.4)
-and evaluation/ (confusion matrices and sample predictions for the report). Schemas: src/evaluation."""
+and evaluation/ (confusion matrices and sample predictions for the report). Their shapes: src/outputs.py."""
 
 from __future__ import annotations
 
+from src.config import Params
 from src.evaluation.run import Paths, evaluate, write_outputs
 from src.stage import run_stage
 
 
-def stage(params: dict, paths: Paths | None = None) -> None:
+def stage(params: Params | dict, paths: Paths | None = None) -> None:
     paths = paths or Paths()
     results = evaluate(params, paths)
     write_outputs(results, paths)

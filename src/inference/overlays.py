@@ -15,8 +15,7 @@ from __future__ import annotations
 import matplotlib
 import numpy as np
 
-from src.colours import CLASS_COLOURS, HEATMAP, overlay
-from src.terrain_classes import TERRAIN_LABELS
+from src.colours import HEATMAP, overlay
 
 ROUGHNESS_SCALE_MAX_CM = 1.0
 _HEATMAP_TABLE = np.rint(matplotlib.colormaps[HEATMAP](np.linspace(0.0, 1.0, 256))[:, :3] * 255).astype(np.uint8)
@@ -32,8 +31,3 @@ def roughness_heatmap(roughness_cm: np.ndarray, scale_max_cm: float = ROUGHNESS_
     values = np.nan_to_num(np.asarray(roughness_cm, dtype=np.float64), nan=0.0, posinf=scale_max_cm, neginf=0.0)
     index = np.rint(np.clip(values / scale_max_cm, 0.0, 1.0) * 255).astype(np.intp)
     return _HEATMAP_TABLE[index]
-
-
-def class_palette() -> dict[str, tuple[int, int, int]]:
-    """Label name -> RGB, in label order 0..6 (for a legend)."""
-    return {name: CLASS_COLOURS[name] for name in TERRAIN_LABELS}

@@ -18,6 +18,7 @@ from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator
 
 from src.colours import CLASS_COLOURS, HEATMAP, overlay
+from src.config.robot import STATES
 from src.report import thesis
 from src.report.inputs import (
     CONFUSION_MATRICES,
@@ -31,6 +32,7 @@ from src.report.inputs import (
     ReportInputs,
     ordered,
 )
+from src.terrain_classes import TERRAIN_LABELS
 
 DPI = 100
 STYLE = {"font.family": "DejaVu Sans", "font.size": 9, "svg.hashsalt": "tsre-report", "path.simplify": True,
@@ -38,7 +40,6 @@ STYLE = {"font.family": "DejaVu Sans", "font.size": 9, "svg.hashsalt": "tsre-rep
                                                      "#8c564b", "#e377c2", "#7f7f7f"])}
 
 # Fig. 3 colours: the six classes of Table D.1 and label 6 (unlabelled / irrelevant)
-LABEL_ORDER = (*thesis.CLASSES, "unlabelled")
 
 
 @dataclass(frozen=True)
@@ -65,7 +66,7 @@ def new_figure(width: float, height: float) -> Figure:
 
 def class_legend(figure: Figure, columns: int = 7) -> None:
     handles = [Patch(facecolor=np.array(CLASS_COLOURS[name]) / 255, edgecolor="black", linewidth=0.5,
-                     label=thesis.CLASS_TITLES[name]) for name in LABEL_ORDER]
+                     label=thesis.CLASS_TITLES[name]) for name in TERRAIN_LABELS]
     figure.legend(handles=handles, loc="outside lower center", ncols=columns, frameon=False)
 
 
@@ -74,7 +75,7 @@ def class_legend(figure: Figure, columns: int = 7) -> None:
 def class_pixel_counts(inputs: ReportInputs) -> FigureImage:
     """Fig. D.1: pixels per class in the training (and validation) split."""
     counts = inputs.terrain_stats["pixel_counts"]
-    names = ordered(counts["train"], LABEL_ORDER)
+    names = ordered(counts["train"], TERRAIN_LABELS)
     with matplotlib.rc_context(STYLE):
         figure = new_figure(7.5, 3.2)
         axes = figure.add_subplot()
@@ -321,7 +322,7 @@ def traverse_timeline(inputs: ReportInputs) -> FigureImage:
         bottom.step(frames, expected, where="mid", color="black", linestyle="--", linewidth=1,
                     label="reference (policy on the ground truth)")
         bottom.step(frames, com, where="mid", color="#ff7f0e", linewidth=1.6, label="ours")
-        heights = {name: float(states[name]["com_height_m"]) for name in ("stretched", "bent")}
+        heights = {name: float(states[name]["com_height_m"]) for name in STATES}
         bottom.set_yticks(list(heights.values()), [f"{name}\n{value:g} m" for name, value in heights.items()])
         margin = 0.15 * abs(heights["stretched"] - heights["bent"]) or 0.05
         bottom.set_ylim(min(heights.values()) - margin, max(heights.values()) + margin)

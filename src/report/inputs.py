@@ -13,6 +13,8 @@ import numpy as np
 
 from src import outputs, paths
 from src.config import Params, as_params
+from src.config.models import TRAINED_NETWORKS
+from src.config.training import LOSSES, OPTIMIZERS
 from src.errors import DataError
 from src.outputs import (
     BENCHMARK_SCHEMAS,
@@ -212,12 +214,12 @@ class ReportInputs:
 
     @property
     def networks(self) -> list[str]:
-        return ordered(self.segmentation["models"], ("segnet", "enet"))
+        return ordered(self.segmentation["models"], TRAINED_NETWORKS)
 
     @property
     def roughness_models(self) -> list[str]:
-        return ordered(self.roughness["models"], (f"{optimizer}-{loss}" for optimizer in ("adam", "rmsprop", "sgd")
-                                                  for loss in ("berhu", "euclidean")))
+        return ordered(self.roughness["models"], (f"{optimizer}-{loss}" for optimizer in sorted(OPTIMIZERS)
+                                                  for loss in LOSSES))
 
 
 def ordered(names, preferred) -> list[str]:

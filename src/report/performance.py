@@ -1,6 +1,6 @@
 """The performance section (docs/performance.md): what the scripts in benchmarks/ measured, read from their JSON
 under reports/benchmarks/, and the targets they are held to. These scripts are run by hand
-(`python benchmarks/<name>.py`), not by `dvc repro`: every table names its script, file and machine,
+(`python -m benchmarks.<name>`), not by `dvc repro`: every table names its script, file and machine,
 and a file that is not there is said so."""
 
 from __future__ import annotations

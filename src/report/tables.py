@@ -11,6 +11,7 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from src.config.robot import STATES, TERRAINS
 from src.report import thesis
 from src.report.formatting import NOT_COMPARABLE, format_number, quoted_number
 from src.report.inputs import (
@@ -24,6 +25,7 @@ from src.report.inputs import (
     ordered,
 )
 from src.report.thesis import ThesisValue
+from src.terrain_classes import TERRAIN_CLASSES, TERRAIN_LABELS
 
 
 @dataclass(frozen=True)
@@ -131,7 +133,7 @@ def table_b3(inputs: ReportInputs) -> Table:
     """Table B.3: per-class IoU of SegNet and ENet; a class absent from the val ground truth is n/a."""
     metrics = inputs.segmentation
     note = metrics["absent_classes"]["note"]
-    classes = ordered(metrics["models"][inputs.networks[0]]["without_threshold"]["iou"], thesis.CLASSES)
+    classes = ordered(metrics["models"][inputs.networks[0]]["without_threshold"]["iou"], TERRAIN_CLASSES)
     rows = []
     for name in classes:
         row = [label(thesis.CLASS_TITLES.get(name, name))]
@@ -166,7 +168,7 @@ def class_weights(inputs: ReportInputs) -> Table:
     stats, rows = inputs.terrain_stats, []
     counts = stats["pixel_counts"]["train"]
     weights = stats.get("class_weights") or {}
-    for name in ordered(counts, (*thesis.CLASSES, "unlabelled")):
+    for name in ordered(counts, TERRAIN_LABELS):
         weight = (ours(stats, TERRAIN_STATS, f"class_weights.{name}") if name in weights
                   else Cell("ignored", note="label 6: not in the loss"))
         rows.append([label(thesis.CLASS_TITLES.get(name, name)),
@@ -369,7 +371,7 @@ def table_a1(inputs: ReportInputs) -> Table:
                  "Table A.1", f"stage benchmark → {TIMING} (records: segnet, {size}, eager / folded)",
                  ("SegNet", "thesis (GPU)", f"ours ({timing['device']})"), rows,
                  [device_statement(timing), "Our speed-up: the median over rounds of eager ÷ folded, the two timed in "
-                  "turn (src.timing.time_interleaved), so a slow spell of the machine hits both alike."])
+                  "turn (src.inference.timing.time_interleaved), so a slow spell of the machine hits both alike."])
 
 
 def section_vb(inputs: ReportInputs) -> Table:
@@ -491,7 +493,7 @@ def section_vc(inputs: ReportInputs) -> Table:
          ours(metrics, file, "deformable_fraction", digits=2)],
         *([label(f"{state}: {what}"), thesis_cell(states[state][key]),
            ours(metrics, file, f"states.{state}.{key}", digits=2)]
-          for state in ("stretched", "bent")
+          for state in STATES
           for key, what in (("com_height_m", "CoM height (m)"), ("support_polygon_m2", "support polygon (m²)"))),
         [label("camera rate (frames/s)"), thesis_cell(thesis.ROBOT_FRAME_RATE_HZ),
          ours(metrics, file, "frame_rate_hz", digits=0)],
@@ -556,7 +558,7 @@ def traverse_switches(inputs: ReportInputs) -> Table:
 def traverse_roughness(inputs: ReportInputs) -> Table:
     """What the model predicted in the ROI on each ground-truth terrain, beside the threshold."""
     metrics, file, rows = inputs.traverse, TRAVERSE_METRICS, []
-    for terrain in ordered(metrics["roughness_by_terrain"], ("flat", "rough", "deformable")):
+    for terrain in ordered(metrics["roughness_by_terrain"], TERRAINS):
         prefix = f"roughness_by_terrain.{terrain}"
         rows.append([label(TRAVERSE_CHANGE_TITLES.get(terrain, terrain)), ours(metrics, file, f"{prefix}.frames", 0),
                      *(ours(metrics, file, f"{prefix}.median_cm.{key}", 3) for key in ("min", "median", "max")),

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from src.terrain_classes import TERRAIN_CLASSES
+
 
 @dataclass(frozen=True)
 class ThesisValue:
@@ -21,7 +23,6 @@ def printed(text: str, reference: str) -> ThesisValue:
     return ThesisValue(float(text), reference, text)
 
 
-CLASSES = ("sand", "wood", "stone", "metal", "road_sidewalk", "grass")
 CLASS_TITLES = {"sand": "sand", "wood": "wood", "stone": "stone", "metal": "metal",
                 "road_sidewalk": "road/sidewalk", "grass": "grass", "unlabelled": "unlabelled"}
 NETWORK_TITLES = {"segnet": "SegNet", "enet": "ENet", "fcn8s": "FCN-8"}
@@ -36,7 +37,7 @@ _IOU = {
     "segnet": ("0.4203", "0.6218", "0.5146", "0.4369", "0.2165", "0.5966"),
     "enet": ("0.3627", "0.5903", "0.2528", "0.2394", "0.1969", "0.5667"),
 }
-PER_CLASS_IOU = {network: {name: printed(text, "Table B.3") for name, text in zip(CLASSES, values, strict=True)}
+PER_CLASS_IOU = {network: {name: printed(text, "Table B.3") for name, text in zip(TERRAIN_CLASSES, values, strict=True)}
                  for network, values in _IOU.items()}
 
 # Fig. 2 is a bar chart: the text gives no number. Its mean IoU is the mean of Table B.3's row.

@@ -36,7 +36,6 @@ def policy_settings(robot: PolicySettings | Mapping) -> PolicySettings:
     return as_settings(PolicySettings, robot, "robot")
 
 
-
 def roi_box(frame_shape: tuple[int, int], settings: PolicySettings | Mapping) -> tuple[int, int, int, int]:
     """(top, left, height, width) of the ROI in a frame of `frame_shape`: the reference ROI scaled (Sec. V-B).
 
