@@ -2,18 +2,11 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import cv2
 import numpy as np
 import pytest
 
-_ROOT = Path(__file__).resolve().parents[2]
-if str(_ROOT) not in sys.path:  # allow plain `pytest` without an installed package
-    sys.path.insert(0, str(_ROOT))
-
-from src.data.textures import (  # noqa: E402
+from src.data.textures import (
     MATERIALS,
     apply_lighting,
     render_material,
