@@ -44,13 +44,8 @@ class AdamSettings:
 
 
 @dataclass
-class RMSpropSettings:
-    learning_rate: float
-    momentum: float = 0.0
-    weight_decay: float = 0.0
-
-    def __post_init__(self) -> None:
-        optimizer_rules(self)
+class RMSpropSettings(SGDSettings):
+    """RMSProp (Table B.4): the same keywords as SGD."""
 
 
 @dataclass
