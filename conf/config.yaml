@@ -88,7 +88,8 @@ terrain:
   height: 256
   width: 512
   train_fraction: 0.65
-  on_bad_file: skip               # skip (count in stats.json) | error (stop at the first bad file)
+  on_bad_file: skip               # skip (count in stats.json) | error (stop at the first bad file;
+                                  #   a file without its pair is counted either way)
 
 # Stage build_roughness (Sec. IV-A.2, App. D.2).
 roughness:

@@ -82,6 +82,7 @@ class TerrainStats(TypedDict):
     skipped: TerrainSkipped
     path_class: str
     min_terrain_fraction: float
+    mapped_names_at_several_values: dict[str, dict[str, list[int]]]   # source -> name -> its class values
 
 
 # ----------------------------------------------------------- metrics/ and evaluation/ (stage evaluate)

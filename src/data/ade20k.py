@@ -3,39 +3,83 @@ full release's `*_seg.png` masks. The study takes most terrain classes from ADE2
 
 from __future__ import annotations
 
+import csv
 import pickle
+import re
 from pathlib import Path
 
 import numpy as np
 import scipy.io
 
+from src.data.class_lists import ade20k_150_names
 from src.data.images import read_label_png
 from src.data.inventory import AnnotatedImage, require_directory
 from src.errors import DataError
 
 SCENEPARSING_SPLITS = ("training", "validation")
 NUM_SCENEPARSING_CLASSES = 150
+OBJECT_INFO_FILES = ("objectInfo150.txt", "objectInfo150.csv")   # the release's; the devkit's CSV
+
+
+def object_info_file(root: str | Path) -> Path:
+    """The class list of a SceneParsing root: objectInfo150.txt (in ADEChallengeData2016), else the
+    devkit's objectInfo150.csv (github.com/CSAILVision/sceneparsing) put beside it."""
+    for name in OBJECT_INFO_FILES:
+        if (Path(root) / name).is_file():
+            return Path(root) / name
+    raise DataError(root, f"no class list ({' or '.join(OBJECT_INFO_FILES)})")
 
 
 def read_object_info(path: str | Path) -> dict[int, str]:
-    """objectInfo150.txt -> {index: name}. Columns are tab-separated (Idx Ratio Train Val Name);
-    some index cells carry a stray space, so every cell is stripped."""
+    """objectInfo150.txt or .csv -> {index: name}, the names as objectInfo150.txt writes them.
+
+    The .txt is tab-separated (Idx Ratio Train Val Name); some index cells carry a stray space, so
+    every cell is stripped. The .csv (Idx,Ratio,Train,Val,Stuff,Name) writes a name's words with ';'
+    for both ', ' and ' ' ("chest;of;drawers;chest;bureau;dresser"): a name whose words are those of
+    the release's name at that index is given as the release writes it, any other as its words
+    joined by ', '."""
     path = Path(path)
     try:
-        lines = path.read_text(encoding="utf-8").splitlines()
+        text = path.read_text(encoding="utf-8")
     except OSError as error:
         raise DataError(path, f"cannot read the class list ({error.strerror})") from error
-    names: dict[int, str] = {}
-    for number, line in enumerate(lines[1:], start=2):
+    rows = _csv_rows(path, text) if path.suffix == ".csv" else _txt_rows(path, text)
+    names = dict(rows)
+    if sorted(names) != list(range(1, NUM_SCENEPARSING_CLASSES + 1)):
+        raise DataError(path, f"expected class indices 1..{NUM_SCENEPARSING_CLASSES}, found {len(names)} rows")
+    return names
+
+
+def _txt_rows(path: Path, text: str) -> list[tuple[int, str]]:
+    rows = []
+    for number, line in enumerate(text.splitlines()[1:], start=2):
         if not line.strip():
             continue
         cells = [cell.strip() for cell in line.split("\t")]
         if len(cells) != 5 or not cells[0].isdigit():
             raise DataError(path, f"line {number} is not 'Idx<TAB>Ratio<TAB>Train<TAB>Val<TAB>Name'")
-        names[int(cells[0])] = cells[4]
-    if sorted(names) != list(range(1, NUM_SCENEPARSING_CLASSES + 1)):
-        raise DataError(path, f"expected class indices 1..{NUM_SCENEPARSING_CLASSES}, found {len(names)} rows")
-    return names
+        rows.append((int(cells[0]), cells[4]))
+    return rows
+
+
+def _words(name: str) -> list[str]:
+    return [word for word in re.split(r"[;,\s]+", name) if word]
+
+
+def _csv_rows(path: Path, text: str) -> list[tuple[int, str]]:
+    table = list(csv.DictReader(text.splitlines()))
+    if not table or not {"Idx", "Name"} <= set(table[0]):
+        raise DataError(path, "not the devkit's class list (a CSV with columns Idx and Name)")
+    release = dict(enumerate(ade20k_150_names(), start=1))
+    rows = []
+    for number, row in enumerate(table, start=2):
+        index = (row["Idx"] or "").strip()
+        if not index.isdigit():
+            raise DataError(path, f"line {number}: Idx '{index}' is not a class index")
+        words = _words(row["Name"] or "")
+        canonical = release.get(int(index), "")
+        rows.append((int(index), canonical if _words(canonical) == words else ", ".join(words)))
+    return rows
 
 
 def list_sceneparsing(root: str | Path) -> tuple[list[AnnotatedImage], list[DataError]]:

@@ -27,7 +27,12 @@ def _read_bytes(path: Path) -> bytes:
 
 
 def read_color_image(path: str | Path) -> np.ndarray:
-    """An 8-bit image file as an HxWx3 RGB uint8 array; corrupt or truncated files raise DataError."""
+    """An 8-bit image file as an HxWx3 RGB uint8 array, on the pixel grid it is stored in; corrupt or
+    truncated files raise DataError.
+
+    An EXIF orientation tag is not applied (OpenCV applies it by default): annotations are drawn on
+    the stored grid (OpenSurfaces' photos are Flickr originals with their EXIF kept), so a photo
+    rotated on reading would lose its alignment with its label."""
     path = Path(path)
     data = _read_bytes(path)
     if data.startswith(_JPEG_START) and data.rfind(_JPEG_END) < data.rfind(_JPEG_SCAN):
@@ -35,7 +40,7 @@ def read_color_image(path: str | Path) -> np.ndarray:
         # The end-of-image marker must follow the last scan (bytes after it are allowed; 0xFF in
         # coded data is byte-stuffed, so the marker cannot occur inside a scan).
         raise DataError(path, "truncated JPEG (no end-of-image marker after the last scan)")
-    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION)
     if image is None:
         raise DataError(path, "not a readable image (corrupt or unknown format)")
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)

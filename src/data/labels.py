@@ -33,19 +33,35 @@ def load_mapping(source: str | Path | object) -> LabelMapping:
     return as_settings(LabelMapping, source, MAPPING_KEY)
 
 
+def values_of(class_names: dict[int, str]) -> dict[str, list[int]]:
+    """{name: every value with that name} of a dataset's class list (the ADE20K full release names
+    some classes at several indices)."""
+    values: dict[str, list[int]] = {}
+    for value, name in sorted(class_names.items()):
+        values.setdefault(name, []).append(value)
+    return values
+
+
 def lookup_table(class_names: dict[int, str], class_to_label: dict[str, str], section: str) -> np.ndarray:
-    """A uint8 table from source class value to terrain label; unlisted classes -> unlabelled.
+    """A uint8 table from source class value to terrain label; unlisted classes -> unlabelled; a
+    mapped name gives its label to every value of that name.
 
     `class_names` is the dataset's own {value: name}; a mapped name it lacks is a ConfigError
     naming terrain.mapping.<section>."""
-    by_name = {name: value for value, name in class_names.items()}
-    unknown = sorted(set(class_to_label) - set(by_name))
+    values = values_of(class_names)
+    unknown = sorted(set(class_to_label) - set(values))
     if unknown:
         raise ConfigError(f"{MAPPING_KEY}.{section}", f"unknown class '{unknown[0]}' (not in the dataset's class list)")
     table = np.full(max(class_names) + 1, UNLABELLED, dtype=np.uint8)
     for name, label in class_to_label.items():
-        table[by_name[name]] = TERRAIN_LABELS.index(label)
+        table[values[name]] = TERRAIN_LABELS.index(label)
     return table
+
+
+def mapped_at_several_values(class_names: dict[int, str], class_to_label: dict[str, str]) -> dict[str, list[int]]:
+    """The mapped names that the class list gives several values (each of them is mapped): for stats.json."""
+    values = values_of(class_names)
+    return {name: values[name] for name in sorted(class_to_label) if len(values.get(name, ())) > 1}
 
 
 def with_path_class(entries: dict[str, str], path_class: str) -> dict[str, str]:

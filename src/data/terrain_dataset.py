@@ -22,7 +22,14 @@ from src.config.data import DataSettings, TerrainSettings
 from src.data import ade20k, opensurfaces
 from src.data.images import read_color_image, write_png
 from src.data.inventory import AnnotatedImage
-from src.data.labels import ADE_PATH_CLASS, ade150_table, apply_table, lookup_table, with_path_class
+from src.data.labels import (
+    ADE_PATH_CLASS,
+    ade150_table,
+    apply_table,
+    lookup_table,
+    mapped_at_several_values,
+    with_path_class,
+)
 from src.data.weights import median_frequency_weights
 from src.errors import DataError
 from src.terrain_classes import NUM_TERRAIN_CLASSES, TERRAIN_CLASSES, TERRAIN_LABELS
@@ -39,13 +46,14 @@ class Source:
     samples: list[AnnotatedImage]
     problems: list[DataError]
     read_labels: Callable[[Path, tuple[int, int]], np.ndarray]
+    names_at_several_values: dict[str, list[int]] = field(default_factory=dict)   # mapped names, all mapped
 
 
 def ade20k_source(root: str, layout: str, settings: TerrainSettings) -> Source:
     """ADE20K in its SceneParsing layout or the full release, with the mapping applied."""
     if layout == "sceneparsing":
         samples, problems = ade20k.list_sceneparsing(root)
-        table = ade150_table(ade20k.read_object_info(Path(root) / "objectInfo150.txt"), settings.mapping,
+        table = ade150_table(ade20k.read_object_info(ade20k.object_info_file(root)), settings.mapping,
                              settings.path_class)
         return Source("ade20k", samples, problems, lambda path, shape: apply_table(
             ade20k.read_sceneparsing_annotation(path, shape), table))
@@ -54,9 +62,10 @@ def ade20k_source(root: str, layout: str, settings: TerrainSettings) -> Source:
     entries = with_path_class(settings.mapping.ade20k_full, settings.path_class)
     if ADE_PATH_CLASS not in names:          # a release without "path" needs no entry
         entries.pop(ADE_PATH_CLASS)
-    table = lookup_table({0: "nothing", **dict(enumerate(names, start=1))}, entries, "ade20k_full")
+    class_names = {0: "nothing", **dict(enumerate(names, start=1))}
+    table = lookup_table(class_names, entries, "ade20k_full")
     return Source("ade20k", samples, problems, lambda path, shape: apply_table(
-        ade20k.read_full_annotation(path, shape, len(names)), table))
+        ade20k.read_full_annotation(path, shape, len(names)), table), mapped_at_several_values(class_names, entries))
 
 
 def opensurfaces_source(root: str, settings: TerrainSettings) -> Source:
@@ -82,18 +91,22 @@ def collect(sources: list[Source], settings: TerrainSettings, pending: Path) -> 
     (area for the image, nearest neighbour for the labels) under `pending/{images,labels}`.
 
     Unreadable or invalid files are skipped and counted (or raised with on_bad_file=error); an
-    image with too little terrain is filtered out and counted, as the study's selection did."""
+    image with too little terrain is filtered out and counted, as the study's selection did; a file
+    without its pair (a photo whose download failed: common in OpenSurfaces) is counted in every mode."""
     collected = Collected()
     size = (settings.width, settings.height)
+
+    def count(error: DataError, reason: str) -> None:
+        collected.skipped.append({"file": error.path, "reason": reason, "detail": error.problem})
 
     def skip(error: DataError, reason: str) -> None:
         if settings.on_bad_file == "error":
             raise error
-        collected.skipped.append({"file": error.path, "reason": reason, "detail": error.problem})
+        count(error, reason)
 
     for source in sources:
         for problem in source.problems:
-            skip(problem, "unpaired file")
+            count(problem, "unpaired file")
         collected.kept[source.name] = []
         for sample in tqdm(source.samples, desc=f"build_terrain {source.name}", leave=False, disable=None):
             try:
@@ -175,4 +188,5 @@ def build_terrain_dataset(data: DataSettings | Mapping, terrain: TerrainSettings
                     "files": collected.skipped},
         "path_class": settings.path_class,
         "min_terrain_fraction": settings.min_terrain_fraction,
+        "mapped_names_at_several_values": {source.name: source.names_at_several_values for source in sources},
     }

@@ -61,6 +61,62 @@ def test_opensurfaces_labels_are_rendered_at_the_label_height(raw_root, smoke_pa
         assert set(np.unique(resized)) <= set(substances) | {0}
 
 
+def jpeg_with_orientation(image: np.ndarray, orientation: int) -> bytes:
+    """`image` (RGB) as a JPEG whose EXIF says: show me rotated / mirrored (tag 0x0112, 1..8)."""
+    from PIL import Image
+
+    exif = Image.Exif()
+    exif[0x0112] = orientation
+    buffer = io.BytesIO()
+    Image.fromarray(image).save(buffer, format="JPEG", exif=exif.tobytes(), quality=95)
+    return buffer.getvalue()
+
+
+@pytest.mark.parametrize("orientation", [3, 6, 2], ids=["rotated-180", "rotated-90", "mirrored"])
+def test_an_exif_oriented_photo_is_read_on_the_grid_its_label_was_drawn_on(raw_copy, orientation):
+    """OpenSurfaces' photos keep their EXIF; the labels are drawn on the stored pixels. OpenCV would
+    turn the photo (a 90-degree one then fails the aspect check; 180 or mirrored is mislabelled)."""
+    root = raw_copy / "opensurfaces"
+    sample = opensurfaces.list_photos(root)[0][0]
+    stored = read_color_image(sample.image_path)
+    stored[:] = 128
+    stored[: stored.shape[0] // 4, : stored.shape[1] // 4] = (250, 10, 10)   # red top-left: which way it is read
+    sample.image_path.write_bytes(jpeg_with_orientation(stored, orientation))
+    photo = read_color_image(sample.image_path)
+    assert photo.shape == stored.shape
+    red = photo[..., 0] > 200
+    assert red[2, 2] and not red[2, -3] and not red[-3, 2]
+    labels = opensurfaces.read_substance_labels(sample.annotation_path, photo.shape[:2],
+                                                opensurfaces.read_substances(root))
+    assert labels.shape == photo.shape[:2]
+
+
+def devkit_csv(names: dict[int, str], rename: dict[int, str] | None = None) -> str:
+    """objectInfo150.csv as the SceneParsing devkit writes it: Idx,Ratio,Train,Val,Stuff,Name, a name's
+    words joined by ';' (for ', ' and ' ' alike)."""
+    rows = ["Idx,Ratio,Train,Val,Stuff,Name"]
+    for index, name in sorted(names.items()):
+        words = (rename or {}).get(index, name).replace(", ", ";").replace(" ", ";")
+        rows.append(f"{index},0.0010,100,10,0,{words}")
+    return "\n".join(rows) + "\n"
+
+
+def test_the_devkit_csv_class_list_gives_the_names_of_the_release(raw_copy, build_terrain, tmp_path):
+    root = raw_copy / "ade20k" / "ADEChallengeData2016"
+    release = ade20k.read_object_info(root / "objectInfo150.txt")
+    (root / "objectInfo150.txt").unlink()
+    (root / "objectInfo150.csv").write_text(devkit_csv(release, {21: "auto, automobile, machine, motorcar"}))
+    assert ade20k.object_info_file(root) == root / "objectInfo150.csv"
+    names = ade20k.read_object_info(root / "objectInfo150.csv")
+    assert names[45] == release[45] == "chest of drawers, chest, bureau, dresser"   # words, not ';'
+    assert names[35] == "rock, stone" and names[21] == "auto, automobile, machine, motorcar"   # a copy's variant
+    assert {k: v for k, v in names.items() if k != 21} == {k: v for k, v in release.items() if k != 21}
+    assert build_terrain(raw_copy, tmp_path / "terrain")["images"]["train"] > 0   # the builder finds the CSV
+    (root / "objectInfo150.csv").unlink()
+    with pytest.raises(DataError, match="no class list \\(objectInfo150.txt or objectInfo150.csv\\)"):
+        build_terrain(raw_copy, tmp_path / "again")
+
+
 def test_geomat_patches_follow_the_format(raw_root, smoke_params):
     config = smoke_params["synthesize"]["geomat"]
     files = sorted((raw_root / "geomat").rglob("*.mat"))
@@ -139,15 +195,20 @@ def test_synthetic_roughness_shows_in_the_image(raw_root):
     assert np.corrcoef(detail, roughness)[0, 1] > 0.75
 
 
-def _full_release(root, index: str = "mat", protocol: int = 4):
-    """A two-image ADE20K full release: one scene of 'thing 300' over 'thing 7', one of 'path'."""
+def _full_release(root, index: str = "mat", protocol: int = 4, scenes=((300, 7), (53, 10)),
+                  also_grass: int | None = None):
+    """A small ADE20K full release: each scene (top class value, bottom class value) one image; by
+    default 'thing 300' over 'thing 7', and 'path' over 'grass'. `also_grass`: a second value the
+    index names 'grass' (the full release names some classes at several values)."""
     folder = root / "images" / "training" / "u" / "urban"
     folder.mkdir(parents=True)
     names = [f"thing {i}" for i in range(1, 301)]
     for value, name in ((53, "path"), (10, "grass"), (47, "sand"), (35, "rock, stone"), (7, "road, route"),
                         (12, "sidewalk, pavement")):
         names[value - 1] = name                          # every class the mapping file names
-    for number, (top, bottom) in enumerate([(300, 7), (53, 10)], start=1):
+    if also_grass:
+        names[also_grass - 1] = "grass"
+    for number, (top, bottom) in enumerate(scenes, start=1):
         seg = np.zeros((4, 6, 3), np.uint8)
         for rows, value in ((slice(0, 2), top), (slice(2, 4), bottom)):
             seg[rows, :, 0], seg[rows, :, 1] = (value // 256) * 10, value % 256
@@ -190,6 +251,15 @@ def test_pickle_index_that_would_run_code_is_refused(tmp_path):
     (root / "index_ade20k.pkl").write_bytes(pickle.dumps({"objectnames": [Exploit()]}))
     with pytest.raises(DataError, match="index_ade20k.pkl: not a readable ADE20K index .*refusing"):
         ade20k.read_full_object_names(root)
+
+
+def test_a_class_name_at_several_values_of_the_full_release_maps_every_value(tmp_path, raw_root, build_terrain):
+    root = _full_release(tmp_path / "ADE20K_2021_17_01", scenes=((290, 10),), also_grass=290)
+    out = tmp_path / "terrain"
+    stats = build_terrain(raw_root, out, layout="full", ade_root=root, min_terrain_fraction=0.0, height=8, width=12)
+    labels = cv2.imread(str(next(out.rglob("labels/ade20k_ADE_train_00000001.png"))), cv2.IMREAD_UNCHANGED)
+    assert (labels == 5).all()                             # both values of 'grass' are grass
+    assert stats["mapped_names_at_several_values"] == {"ade20k": {"grass": [10, 290]}, "opensurfaces": {}}
 
 
 @pytest.mark.parametrize("path_class, label", [("unlabelled", 6), ("sand", 0), ("road_sidewalk", 4)])

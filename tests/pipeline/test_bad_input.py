@@ -84,10 +84,12 @@ def test_strict_mode_builds_clean_data(raw_root, tmp_path, build_terrain):
     assert set(stats["skipped"]["by_reason"]) == {"too little terrain"}
 
 
-def test_unpaired_files_are_counted(raw_copy, tmp_path, build_terrain):
+@pytest.mark.parametrize("on_bad_file", ["skip", "error"])
+def test_unpaired_files_are_counted_in_every_mode(raw_copy, tmp_path, build_terrain, on_bad_file):
+    """A label without its photo (a failed download) or a photo without its label is not a bad file."""
     _first_ade(raw_copy, "annotation").unlink()
     sorted((raw_copy / "opensurfaces" / "photos").iterdir())[0].unlink()
-    stats = build_terrain(raw_copy, tmp_path / "terrain")
+    stats = build_terrain(raw_copy, tmp_path / "terrain", on_bad_file=on_bad_file)
     assert stats["skipped"]["by_reason"]["unpaired file"] == 2
 
 

@@ -80,6 +80,7 @@ def write_report_inputs(root: Path, sweeps: bool = True, data_source: str = "syn
              "pixel_counts": {split: {name: int(rng.integers(1000, 90000)) for name in [*CLASSES, "unlabelled"]}
                               for split in ("train", "val")},
              "size": {"height": 24, "width": 48}, "path_class": "unlabelled", "min_terrain_fraction": 0.05,
+             "mapped_names_at_several_values": {"ade20k": {}, "opensurfaces": {}},
              "images_by_source": {"ade20k": {"found": 30, "kept": 28}, "opensurfaces": {"found": 12, "kept": 12}},
              "skipped": {"by_reason": {"too little terrain": 2}, "total": 2,
                          "files": [{"file": SKIPPED_NAME, "reason": "too little terrain", "detail": "0.000"},
