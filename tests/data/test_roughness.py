@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from src.data.roughness import _smallest_eigenvectors, back_project, roughness_map
+from src.data.roughness import _knn_indices, _smallest_eigenvectors, back_project, roughness_map
 
 
 def intrinsics(fx=20.0, fy=22.0, cx=7.3, cy=5.6):
@@ -98,6 +98,26 @@ def test_plane_has_zero_roughness(normal):
     out = roughness_map(depth, K)
     assert np.isfinite(out).all()
     assert np.abs(out).max() < 1e-9 * np.median(depth)
+
+
+@pytest.mark.parametrize("normal", [(0.3, 0.1, 1.0), (0.7, -0.5, 1.0), (-0.2, 0.9, 0.6)])
+def test_a_tilted_plane_is_flat_to_float64_rounding_on_a_geomat_sized_patch(normal):
+    """A 100x100 patch seen with fx = fy = 120: the roughness of a plane at any tilt is rounding noise.
+
+    A depth *linear in the pixel coordinates* (z = 1.2 + 0.3 u + 0.1 v) is not a plane: a plane's
+    inverse depth is linear in them (plane_depth). That surface is curved, and the few micrometres
+    roughness_map gives it are its curvature, the same as a brute-force fit measures."""
+    K = np.array([[120.0, 0.0, 49.5], [0.0, 120.0, 49.5], [0.0, 0.0, 1.0]])
+    depth = plane_depth((100, 100), K, normal, offset=1.2)
+    assert np.all(depth > 0)
+    assert np.abs(roughness_map(depth, K)).max() < 1e-13 * depth.max()
+    v, u = np.indices((100, 100), dtype=np.float64) / 100
+    curved = 1.2 + 0.3 * u + 0.1 * v
+    cloud = back_project(curved, K).reshape(-1, 3)
+    indices = _knn_indices(cloud, 9)
+    expected = [abs(np.linalg.svd(cloud[row] - cloud[row].mean(0))[2][-1] @ (cloud[i] - cloud[row].mean(0)))
+                for i, row in enumerate(indices)]
+    np.testing.assert_allclose(roughness_map(curved, K).ravel(), expected, rtol=1e-6, atol=1e-15)
 
 
 def test_single_bump_values_derived_by_hand():
