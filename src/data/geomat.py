@@ -41,9 +41,20 @@ class Patch:
 
 
 def patch_scale(path: str | Path) -> int | None:
-    """The crop scale named in a patch file name (`..._400x400_...` -> 400), or None."""
-    match = _SCALE.search(Path(path).name)
-    return int(match.group(1)) if match else None
+    """The crop scale of a patch (`..._400x400_...` -> 400): named in its file name, else in the
+    nearest folder that names one; None when none does."""
+    for part in reversed(Path(path).parts):
+        match = _SCALE.search(part)
+        if match:
+            return int(match.group(1))
+    return None
+
+
+def split_folder_index(parts: tuple[str, ...], split_folders: dict[str, str]) -> int | None:
+    """Which of a patch's folders (`parts`, relative to the root) names its split: any one of them,
+    case-insensitively, so both `train/<class>/` and the per-class archives' `<class>/train/` work."""
+    folders = {folder.lower() for folder in split_folders.values()}
+    return next((index for index, part in enumerate(parts) if part.lower() in folders), None)
 
 
 def list_patches(root: str | Path, scales: list[int], split_folders: dict[str, str]
@@ -52,13 +63,14 @@ def list_patches(root: str | Path, scales: list[int], split_folders: dict[str, s
 
     Returns the files and a count of the files left out on purpose (other scales), by reason."""
     root = require_directory(root, "GeoMat")
-    folder_to_split = {folder: split for split, folder in split_folders.items()}
+    folder_to_split = {folder.lower(): split for split, folder in split_folders.items()}
     files: dict[str, list[Path]] = {split: [] for split in split_folders}
     left_out: dict[str, int] = {}
     for path in sorted(root.rglob("*.mat")):
         parts = path.relative_to(root).parts[:-1]
-        split = next((folder_to_split[part] for part in parts if part in folder_to_split), None)
-        scale = patch_scale(path)
+        index = split_folder_index(parts, split_folders)
+        split = None if index is None else folder_to_split[parts[index].lower()]
+        scale = patch_scale(path.relative_to(root))
         if split is None:
             reason = f"not under a split folder {sorted(folder_to_split)}"
         elif scale is None:

@@ -14,7 +14,7 @@ from tqdm import tqdm
 
 from src.config import as_settings
 from src.config.data import RoughnessSettings
-from src.data.geomat import CLASSES, list_patches, read_patch
+from src.data.geomat import CLASSES, list_patches, read_patch, split_folder_index
 from src.data.roughness import roughness_map
 from src.errors import DataError
 
@@ -40,16 +40,32 @@ def ground_truth(path: Path, settings: RoughnessSettings | Mapping) -> dict[str,
             "valid": valid, "class_index": np.int64(patch.class_index)}
 
 
+def output_name(relative: Path, split_folders: dict[str, str]) -> str:
+    """A patch's output file name: its path below the root without the split folder, `_`-joined,
+    spaces dropped (train/Asphalt/Asphalt_014_400x400_005.mat -> Asphalt_Asphalt_014_400x400_005)."""
+    parts = list(relative.with_suffix("").parts)
+    index = split_folder_index(tuple(parts[:-1]), split_folders)
+    if index is not None:
+        del parts[index]
+    return "_".join(parts).replace(" ", "")
+
+
 def build_roughness_dataset(geomat_root: str, roughness: RoughnessSettings | Mapping, out_dir: Path) -> dict:
     """Write `out_dir/{train,val}/<patch>.npz` and return the statistics."""
     settings = as_settings(RoughnessSettings, roughness, "roughness")
-    files, left_out = list_patches(geomat_root, settings.scales, asdict(settings.split_folders))
+    folders = asdict(settings.split_folders)
+    files, left_out = list_patches(geomat_root, settings.scales, folders)
     skipped: list[dict] = []
     values: dict[str, list[np.ndarray]] = {"train": [], "val": []}
     classes: dict[str, Counter] = {"train": Counter(), "val": Counter()}
     root = Path(geomat_root)
     for split, paths in files.items():
         for path in tqdm(paths, desc=f"build_roughness {split}", leave=False, disable=None):
+            target = out_dir / split / f"{output_name(path.relative_to(root), folders)}.npz"
+            if target.exists():           # two patches of one name (in every mode: not a bad file)
+                detail = f"another patch already gave the output name {target.name}"
+                skipped.append({"file": str(path), "detail": detail})
+                continue
             try:
                 sample = ground_truth(path, settings)
             except DataError as error:
@@ -57,10 +73,6 @@ def build_roughness_dataset(geomat_root: str, roughness: RoughnessSettings | Map
                     raise
                 skipped.append({"file": error.path, "detail": error.problem})
                 continue
-            name = "_".join(path.relative_to(root).with_suffix("").parts[1:]).replace(" ", "")
-            target = out_dir / split / f"{name}.npz"
-            if target.exists():
-                raise DataError(path, f"another patch already gave the output name {target.name}")
             target.parent.mkdir(parents=True, exist_ok=True)
             np.savez_compressed(target, **sample)
             values[split].append(sample["roughness"][sample["valid"]])

@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import pickle
 import time
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -139,10 +140,45 @@ def test_geomat_listing_keeps_the_study_scales_by_folder(raw_root):
     assert set(left_out) == {"scale 100 not kept", "scale 200 not kept"}
 
 
+SPLITS = ("train", "val")
+
+
+def test_the_per_class_archive_layout_reads_like_the_split_first_one(raw_copy, raw_root, smoke_params, tmp_path):
+    """GeoMat ships per-class archives (<Class>/Train/...): the split folder is any folder of the path,
+    in any case, the scale may be a folder's name, and two patches of one output name are a counted
+    skip, not a stop."""
+    from src.data.roughness_dataset import build_roughness_dataset
+
+    settings = smoke_params["roughness"]
+    split_first = build_roughness_dataset(str(raw_root / "geomat"), settings, tmp_path / "split-first")
+    root = raw_copy / "geomat"
+    for path in sorted(root.glob("*/*/*.mat")):
+        split, class_name = path.parts[-3], path.parts[-2]
+        target = root / class_name / split.capitalize() / path.name
+        if "_400x400_" in path.name and split == "train" and class_name == "Asphalt":
+            target = target.parent / "400x400" / path.name.replace("_400x400_", "_")   # the scale in a folder
+        target.parent.mkdir(parents=True, exist_ok=True)
+        path.rename(target)
+    first = next(path for path in sorted(root.glob("*/*/*.mat")) if "_800x800_" in path.name)   # <Class>/<Split>/
+    class_name, split, file_name = first.relative_to(root).parts
+    twin = root / split / class_name / file_name               # the split-first place: the same output name
+    twin.parent.mkdir(parents=True, exist_ok=True)
+    twin.write_bytes(first.read_bytes())
+    per_class = build_roughness_dataset(str(root), settings, tmp_path / "per-class")
+    assert per_class["splits"]["train"]["patches"] == split_first["splits"]["train"]["patches"]
+    assert per_class["splits"]["val"]["patches"] == split_first["splits"]["val"]["patches"]
+    assert per_class["skipped"]["total"] == split_first["skipped"]["total"] + 1
+    assert "already gave the output name" in per_class["skipped"]["files"][-1]["detail"]
+    names = {split: sorted(p.name for p in (tmp_path / "per-class" / split).glob("*.npz")) for split in SPLITS}
+    assert names["val"] == sorted(p.name for p in (tmp_path / "split-first" / "val").glob("*.npz"))
+    assert all("_" in name and not name.startswith(("Train", "Test")) for name in names["train"])
+
+
 def test_patch_scale_from_file_name():
     assert geomat.patch_scale("Asphalt_012_400x400_003.mat") == 400
     assert geomat.patch_scale("Wood_1_800x800.mat") == 800
     assert geomat.patch_scale("Wood_400x800.mat") is None
+    assert geomat.patch_scale(Path("Wood") / "800x800" / "Wood_1.mat") == 800     # a folder that names it
 
 
 @pytest.mark.parametrize("writer, section", [(write_ade20k, "ade20k"), (write_opensurfaces, "opensurfaces"),
