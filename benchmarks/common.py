@@ -13,9 +13,9 @@ import torch
 from src import paths
 from src.errors import one_line_errors
 from src.inference.timing import default_threads, device_name
+from src.params import REPOSITORY
 from src.sizes import parse_size
 
-REPOSITORY = Path(__file__).resolve().parents[1]
 RESULTS = REPOSITORY / paths.BENCHMARKS
 
 

@@ -10,8 +10,6 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from hydra import compose, initialize_config_dir
-from hydra.errors import HydraException
 from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
@@ -23,10 +21,14 @@ from src.errors import one_line_errors
 REPOSITORY = Path(__file__).resolve().parents[1]
 CONFIG_DIR = REPOSITORY / "conf"
 REPOSITORY_PARAMS = REPOSITORY / paths.PARAMS          # the file this command writes, wherever it runs from
+# Hydra is imported where it composes: the inference CLI and the benchmarks import this module for the
+# paths above only.
 
 
 def compose_params(overrides: list[str] | None = None) -> str:
     """The YAML text of the configuration composed from conf/ with `overrides`."""
+    from hydra import compose, initialize_config_dir
+
     with initialize_config_dir(str(CONFIG_DIR), version_base=None):
         config = compose(config_name="config", overrides=list(overrides or []))
     OmegaConf.resolve(config)
@@ -51,6 +53,8 @@ def hydra_problem(error: Exception) -> str:
 def main(argv: list[str]) -> None:
     """Compose, check and write params.yaml; a problem is one line on stderr (exit 1) and params.yaml
     is left as it was."""
+    from hydra.errors import HydraException
+
     try:
         text = compose_params(argv)
     except (HydraException, OmegaConfBaseException) as error:
