@@ -20,6 +20,7 @@ stages:
       - src/data/resources
       - src/data/class_lists.py
       - src/data/geomat.py
+      - src/data/patch_camera.py
       - src/data/inventory.py
     params:
       - seed
@@ -39,6 +40,7 @@ stages:
       - src/terrain_classes.py
       - src/outputs.py
       - src/data/terrain_dataset.py
+      - src/data/selection.py
       - src/data/ade20k.py
       - src/data/opensurfaces.py
       - src/data/labels.py
@@ -70,6 +72,7 @@ stages:
       - src/data/roughness_dataset.py
       - src/data/roughness.py
       - src/data/geomat.py
+      - src/data/patch_camera.py
       - src/data/inventory.py
       - ${data.geomat_root}
     params:

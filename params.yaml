@@ -77,8 +77,9 @@ synthesize:
     patch_size: 100
     height_std_cm:
     - 0.05
-    - 3.7
+    - 8.5
     albedo_contrast: 0.4
+    photo_camera_share: 0.25
 terrain:
   path_class: unlabelled
   min_terrain_fraction: 0.1
@@ -86,6 +87,20 @@ terrain:
   width: 192
   train_fraction: 0.65
   on_bad_file: skip
+  selection:
+    images: 300
+    balance: uniform
+    sources:
+      ade20k:
+      - sand
+      - wood
+      - stone
+      - metal
+      - road_sidewalk
+      - grass
+      opensurfaces:
+      - wood
+      - metal
   mapping:
     labels:
     - sand
@@ -121,6 +136,12 @@ roughness:
   neighbours: 9
   depth_sign: -1.0
   depth_to_cm: 100.0
+  camera: auto
+  principal_point_tolerance: 0.1
+  crop_field: Location
+  mm_per_photo_pixel:
+  - 0.05
+  - 20.0
   split_folders:
     train: train
     val: test
@@ -203,7 +224,7 @@ traverse:
     terrain: rough
     material: stone
     length_m: 1.5
-    height_std_cm: 3.7
+    height_std_cm: 8.5
   - name: after rough
     terrain: flat
     material: asphalt

@@ -78,8 +78,10 @@ synthesize:
     test_per_class_and_scale: 23    # ~ 880 val patches
     scales: [100, 200, 400, 800]
     patch_size: 100
-    height_std_cm: [0.05, 3.7]      # std of the height fields: log-uniform in this range, times a per-class factor
+    height_std_cm: [0.05, 8.5]      # std of the height fields: log-uniform in this range, times a per-class factor;
+                                    #   8.5 makes the ground truth span the study's 0-3.7 cm (docs/data.md)
     albedo_contrast: 0.4            # texture contrast of the material colour; 1 = as in the scenes (docs/data.md)
+    photo_camera_share: 0.25        # patches whose file holds their photo's camera and crop position
 
 # Stage build_terrain (Sec. IV-A.1, App. D.1, Table D.1, App. C.3).
 terrain:
@@ -90,6 +92,12 @@ terrain:
   train_fraction: 0.65
   on_bad_file: skip               # skip (count in stats.json) | error (stop at the first bad file;
                                   #   a file without its pair is counted either way)
+  selection:                      # which candidates (images above min_terrain_fraction) make the set
+    images: 1380                  # in all, before the 65/35 split (Sec. IV-A.1); null = every candidate
+    balance: uniform              # uniform: greedy towards equal class shares | random: a seeded subset
+    sources:                      # the classes each source labels; its other classes -> unlabelled
+      ade20k: [sand, wood, stone, metal, road_sidewalk, grass]
+      opensurfaces: [wood, metal] # the study takes only wood and metal from it (Sec. IV-A.1, App. D.1)
 
 # Stage build_roughness (Sec. IV-A.2, App. D.2).
 roughness:
@@ -98,6 +106,10 @@ roughness:
   neighbours: 9                   # K nearest neighbours of the plane fit
   depth_sign: -1.0                # GeoMat stores depth negative (docs/data.md, "GeoMat depth")
   depth_to_cm: 100.0              # depth unit -> cm (GeoMat depth is in metres)
+  camera: auto                    # what Intrinsics describe: auto | patch | photo (the photo the patch was cut from)
+  principal_point_tolerance: 0.1  # auto: a patch camera has its principal point this near the centre (share of size)
+  crop_field: Location            # photo cameras: the field with the crop's [x, y] (or [x, y, w, h]) in photo pixels
+  mm_per_photo_pixel: [0.05, 20.0]  # plausible ground size of one photo pixel; outside: wrong depth unit or camera
   split_folders: {train: train, val: test}
   histogram_bins: 37
   histogram_max_cm: 3.7
@@ -155,7 +167,7 @@ traverse:
   batch_size: 16                    # frames per forward pass (fixed: the same bytes on every run)
   segments:                         # the drive, in order; terrain is the ground truth the policy should follow
     - {name: approach, terrain: flat, material: asphalt, length_m: 1.5, height_std_cm: 0.05}
-    - {name: rough patch, terrain: rough, material: stone, length_m: 1.5, height_std_cm: 3.7}  # GeoMat rough end
+    - {name: rough patch, terrain: rough, material: stone, length_m: 1.5, height_std_cm: 8.5}  # GeoMat rough end
     - {name: after rough, terrain: flat, material: asphalt, length_m: 2.0, height_std_cm: 0.05}
     - {name: grass, terrain: deformable, material: grass, length_m: 1.0, height_std_cm: 1.0}
     - {name: after grass, terrain: flat, material: asphalt, length_m: 1.5, height_std_cm: 0.05}

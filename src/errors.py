@@ -9,12 +9,13 @@ from pathlib import Path
 
 
 class DataError(Exception):
-    """A problem with one input file or dataset root."""
+    """A problem with one input file or dataset root; `reason` is what a skip of it is counted as."""
 
-    def __init__(self, path: str | Path, problem: str):
+    def __init__(self, path: str | Path, problem: str, reason: str = "unreadable or invalid file"):
         super().__init__(f"{path}: {problem}")
         self.path = str(path)
         self.problem = problem
+        self.reason = reason
 
 
 class ConfigError(Exception):

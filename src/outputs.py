@@ -51,7 +51,38 @@ class ImageSize(TypedDict):
 @output
 class SourceImages(TypedDict):
     found: Count
-    kept: Count
+    kept: Count                               # in data/terrain: the selected candidates
+
+
+@output
+class SelectionCounts(TypedDict):
+    candidates: Count                         # enough terrain (terrain.min_terrain_fraction)
+    selected: Count
+
+
+@output
+class BeforeAndAfter(TypedDict):
+    candidates: float
+    selected: float
+
+
+@output
+class ClassSharesBeforeAndAfter(TypedDict):
+    candidates: dict[str, float]              # terrain class -> share of the terrain pixels
+    selected: dict[str, float]
+
+
+@output
+class TerrainSelection(TypedDict):
+    """The dataset selection (Sec. IV-A.1; src/data/selection.py): its settings, the images per
+    source before and after it, the class shares and their imbalance before and after it."""
+
+    images: Count | None                      # the target; None = every candidate
+    balance: str
+    sources: dict[str, list[str]]             # source -> the terrain classes it labels
+    by_source: dict[str, SelectionCounts]
+    class_shares: ClassSharesBeforeAndAfter
+    imbalance: BeforeAndAfter                 # squared distance of the class shares to equal shares
 
 
 @output
@@ -63,7 +94,7 @@ class SkippedFile(TypedDict):
 
 @output
 class TerrainSkipped(TypedDict):
-    total: Count
+    total: Count                              # the files listed + the candidates not selected
     by_reason: dict[str, Count]
     files: list[SkippedFile]
 
@@ -71,7 +102,8 @@ class TerrainSkipped(TypedDict):
 @output
 class TerrainStats(TypedDict):
     """Images per split and source, per-class pixel counts (Fig. D.1), the median-frequency class
-    weights of the train split (App. C.3), every skipped file with its reason."""
+    weights of the train split (App. C.3), every skipped file with its reason (the candidates not
+    selected counted under `skipped.by_reason`, not listed), and the dataset selection."""
 
     size: ImageSize
     labels: list[str]
@@ -83,6 +115,7 @@ class TerrainStats(TypedDict):
     path_class: str
     min_terrain_fraction: float
     mapped_names_at_several_values: dict[str, dict[str, list[int]]]   # source -> name -> its class values
+    selection: TerrainSelection
 
 
 # ----------------------------------------------------------- metrics/ and evaluation/ (stage evaluate)

@@ -8,6 +8,9 @@ synthesize:
 terrain:
   height: 96
   width: 192
+  # The embedded raw data give ~380 candidates (280 ADE20K + ~100 OpenSurfaces above 10 % terrain); 300
+  # (~80 %) leaves the greedy balance room to choose, as the study's 1380 of the real releases did.
+  selection: {images: 300}
 models:
   segnet: {width: 0.25}
   fcn8s: {width: 0.25}

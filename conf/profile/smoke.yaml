@@ -9,6 +9,7 @@ terrain:
   height: 32
   width: 64
   min_terrain_fraction: 0.05
+  selection: {images: 17}         # of 20 candidates: the tests run the selection; 17 keeps every class in both splits
 models:
   segnet: {width: 0.125}
   fcn8s: {width: 0.125}

@@ -6,14 +6,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from src.config.rules import at_least, choice, pair, positive, within
+from src.config.rules import at_least, choice, pair, positive, positive_range, within
 from src.errors import ConfigError
-from src.terrain_classes import TERRAIN_LABELS
+from src.terrain_classes import TERRAIN_CLASSES, TERRAIN_LABELS
 
 DATA_SOURCES = ("synthetic", "real")
 ADE20K_LAYOUTS = ("sceneparsing", "full")      # the 150-class SceneParsing PNGs | the full release's *_seg.png
 PATH_CLASSES = ("unlabelled", "sand", "road_sidewalk")
 ON_BAD_FILE = ("skip", "error")                # count the file in stats.json | stop at the first one
+GEOMAT_CAMERAS = ("auto", "patch", "photo")    # what a GeoMat patch's Intrinsics describe (src/data/patch_camera.py)
+TERRAIN_SOURCES = ("ade20k", "opensurfaces")   # the raw datasets of the terrain set (Sec. IV-A.1)
+BALANCE_RULES = ("uniform", "random")          # greedy towards equal class shares | a seeded random subset
 
 
 @dataclass
@@ -73,14 +76,15 @@ class SyntheticGeoMatSettings:
     patch_size: int
     height_std_cm: list[float]
     albedo_contrast: float
+    photo_camera_share: float
 
     def __post_init__(self) -> None:
         at_least("train_per_class_and_scale", self.train_per_class_and_scale, 1)
         at_least("test_per_class_and_scale", self.test_per_class_and_scale, 1)
         at_least("patch_size", self.patch_size, 3)
-        if len(self.height_std_cm) != 2 or not 0 < self.height_std_cm[0] <= self.height_std_cm[1]:
-            raise ConfigError("height_std_cm", f"must be [low, high] with 0 < low <= high, got {self.height_std_cm}")
+        positive_range("height_std_cm", self.height_std_cm)
         within("albedo_contrast", self.albedo_contrast, 0.0, 1.0)
+        within("photo_camera_share", self.photo_camera_share, 0.0, 1.0)
 
 
 @dataclass
@@ -112,6 +116,30 @@ class LabelMapping:
 
 
 @dataclass
+class SelectionSettings:
+    """`terrain.selection`: which candidates (images above `min_terrain_fraction`) make the dataset,
+    and which classes each source may label (Sec. IV-A.1, App. D.1; src/data/selection.py)."""
+
+    images: int | None                 # images selected in all (the study's 1380); None = every candidate
+    balance: str                       # uniform: greedy towards equal class shares | random: a seeded subset
+    sources: dict[str, list[str]]      # source -> the terrain classes it labels; its other classes -> unlabelled
+
+    def __post_init__(self) -> None:
+        if self.images is not None:
+            at_least("images", self.images, 1)
+        choice("balance", self.balance, BALANCE_RULES)
+        if sorted(self.sources) != sorted(TERRAIN_SOURCES):
+            raise ConfigError("sources", f"must list each of {', '.join(TERRAIN_SOURCES)}, got {sorted(self.sources)}")
+        for source, classes in self.sources.items():
+            if not classes or len(set(classes)) != len(classes):
+                raise ConfigError(f"sources.{source}", f"{list(classes)} must list one or more classes, each once")
+            unknown = [name for name in classes if name not in TERRAIN_CLASSES]
+            if unknown:
+                known = ", ".join(TERRAIN_CLASSES)
+                raise ConfigError(f"sources.{source}", f"unknown class '{unknown[0]}' (known: {known})")
+
+
+@dataclass
 class TerrainSettings:
     """`terrain`: stage build_terrain (Sec. IV-A.1, App. D.1)."""
 
@@ -122,6 +150,7 @@ class TerrainSettings:
     width: int
     train_fraction: float
     on_bad_file: str
+    selection: SelectionSettings
 
     def __post_init__(self) -> None:
         choice("path_class", self.path_class, PATH_CLASSES)
@@ -149,6 +178,10 @@ class RoughnessSettings:
     neighbours: int
     depth_sign: float
     depth_to_cm: float
+    camera: str                          # auto: a patch camera when the principal point is near the centre
+    principal_point_tolerance: float     # ... within this share of the patch size
+    crop_field: str                      # the field with the crop's position in its photo (photo cameras)
+    mm_per_photo_pixel: list[float]      # plausible ground size of one photo pixel: [low, high]
     split_folders: SplitFolders
     histogram_bins: int
     histogram_max_cm: float
@@ -162,6 +195,9 @@ class RoughnessSettings:
             raise ConfigError("neighbours", f"{self.neighbours}: a plane fit needs a whole number >= 3")
         choice("depth_sign", self.depth_sign, (1.0, -1.0))
         positive("depth_to_cm", self.depth_to_cm)
+        choice("camera", self.camera, GEOMAT_CAMERAS)
+        within("principal_point_tolerance", self.principal_point_tolerance, 0.0, 1.0, open_low=True)
+        positive_range("mm_per_photo_pixel", self.mm_per_photo_pixel)
         at_least("histogram_bins", self.histogram_bins, 1)
         positive("histogram_max_cm", self.histogram_max_cm)
         choice("on_bad_file", self.on_bad_file, ON_BAD_FILE)

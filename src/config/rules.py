@@ -38,5 +38,11 @@ def pair(key: str, values: list, low: float = 1) -> None:
         raise ConfigError(key, f"{list(values)} must be two values >= {low}")
 
 
+def positive_range(key: str, values: list[float]) -> None:
+    """A [low, high] range of finite numbers with 0 < low <= high."""
+    if len(values) != 2 or not all(math.isfinite(v) for v in values) or not 0 < values[0] <= values[1]:
+        raise ConfigError(key, f"must be [low, high] with 0 < low <= high, got {list(values)}")
+
+
 def positive(key: str, value: float) -> None:
     within(key, value, 0.0, math.inf, open_low=True)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import pickle
 import re
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -144,24 +145,47 @@ class _ArraysOnlyUnpickler(pickle.Unpickler):
         return super().find_class(module, name)
 
 
+def _pickle_object_names(path: Path) -> list[str]:
+    """`objectnames` of index_ade20k.pkl; pickle.UnpicklingError when the unpickler refuses it."""
+    try:
+        with path.open("rb") as handle:
+            index = _ArraysOnlyUnpickler(handle).load()  # noqa: S301 - restricted to arrays
+    except (EOFError, OSError, ValueError) as error:
+        raise DataError(path, f"not a readable ADE20K index ({error})") from error
+    if not isinstance(index, dict) or "objectnames" not in index:
+        raise DataError(path, "not an ADE20K index (no 'objectnames' in it)")
+    return [str(name) for name in index["objectnames"]]
+
+
+def _mat_object_names(path: Path) -> list[str]:
+    """`objectnames` of the `index` struct of index_ade20k.mat."""
+    try:
+        index = scipy.io.loadmat(path, squeeze_me=True, struct_as_record=False)["index"]
+        return [str(name) for name in np.atleast_1d(index.objectnames)]
+    except (KeyError, AttributeError, ValueError, OSError) as error:
+        raise DataError(path, f"not a readable ADE20K index ({error!r})") from error
+
+
 def read_full_object_names(root: str | Path) -> list[str]:
     """`objectnames` of the full release index: `index_ade20k.pkl` (2021) or `index_ade20k.mat`
-    (2016), found under `root`. Mask value j names `objectnames[j - 1]`."""
+    (2016), found under `root`. Mask value j names `objectnames[j - 1]`.
+
+    A pickle the restricted unpickler refuses (it names a class beyond arrays and plain containers)
+    gives way to an index_ade20k.mat under `root`, with one line on stderr; without one, it is an
+    error that says what was refused."""
     root = Path(root)
     pickles, mats = sorted(root.rglob("index_ade20k.pkl")), sorted(root.rglob("index_ade20k.mat"))
     if pickles:
         try:
-            with pickles[0].open("rb") as handle:
-                index = _ArraysOnlyUnpickler(handle).load()  # noqa: S301 - restricted to arrays
-        except (pickle.UnpicklingError, EOFError, OSError, ValueError) as error:
-            raise DataError(pickles[0], f"not a readable ADE20K index ({error})") from error
-        return [str(name) for name in index["objectnames"]]
+            return _pickle_object_names(pickles[0])
+        except pickle.UnpicklingError as refused:
+            if not mats:
+                raise DataError(pickles[0], f"the restricted unpickler refused it ({refused}; it loads NumPy "
+                                            "arrays and plain containers only); an index_ade20k.mat beside "
+                                            "it would be read instead") from refused
+            print(f"ADE20K index: {pickles[0]} refused ({refused}), reading {mats[0]} instead", file=sys.stderr)
     if mats:
-        try:
-            index = scipy.io.loadmat(mats[0], squeeze_me=True, struct_as_record=False)["index"]
-        except (KeyError, ValueError, OSError) as error:
-            raise DataError(mats[0], f"not a readable ADE20K index ({error})") from error
-        return [str(name) for name in np.atleast_1d(index.objectnames)]
+        return _mat_object_names(mats[0])
     raise DataError(root, "no index_ade20k.pkl or index_ade20k.mat under the full-release root")
 
 

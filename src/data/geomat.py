@@ -1,7 +1,8 @@
 """GeoMat patches on disk (DeGol, Golparvar-Fard, Hoiem, CVPR 2016), the study's roughness source
 (Sec. IV-A.2). One MATLAB v5 `.mat` per patch with `Class` (1..19), `Depth` (HxW float),
 `Image` (HxWx3 uint8), `Intrinsics` (3x3) and `Extrinsics` (3x4); the crop scale
-(100/200/400/800 px) is in the file name, e.g. `..._400x400_...`.
+(100/200/400/800 px) is in the file name, e.g. `..._400x400_...`. `Intrinsics` may be the
+camera of the photo a patch was cut from: src/data/patch_camera.py decides.
 
 Depth is stored negative (a camera looking down -z): public GeoMat loaders negate it before
 back-projecting, so `depth_sign` (config) defaults to -1. See docs/data.md, "GeoMat depth"."""
@@ -36,8 +37,9 @@ class Patch:
     class_index: int        # 1..19, GeoMat order
     depth: np.ndarray       # HxW float64, positive where valid
     image: np.ndarray       # HxWx3 uint8 RGB
-    intrinsics: np.ndarray  # 3x3
+    intrinsics: np.ndarray  # 3x3, as stored: the patch's or its photo's camera (src/data/patch_camera.py)
     extrinsics: np.ndarray  # 3x4
+    crop: np.ndarray | None = None   # the crop's position in its photo, when the file has that field
 
 
 def patch_scale(path: str | Path) -> int | None:
@@ -86,8 +88,9 @@ def list_patches(root: str | Path, scales: list[int], split_folders: dict[str, s
     return files, left_out
 
 
-def read_patch(path: str | Path, depth_sign: float = -1.0) -> Patch:
-    """Read and check one patch file; any problem raises a DataError naming the file."""
+def read_patch(path: str | Path, depth_sign: float = -1.0, crop_field: str | None = None) -> Patch:
+    """Read and check one patch file (and its `crop_field`, if it has one); any problem raises a
+    DataError naming the file."""
     path = Path(path)
     try:
         fields = scipy.io.loadmat(path)
@@ -114,4 +117,5 @@ def read_patch(path: str | Path, depth_sign: float = -1.0) -> Patch:
                               f"{intrinsics.shape} and {extrinsics.shape}")
     if not 1 <= class_index <= len(CLASSES):
         raise DataError(path, f"Class {class_index} out of range 1..{len(CLASSES)}")
-    return Patch(path, class_index, depth_sign * depth, image, intrinsics, extrinsics)
+    crop = fields.get(crop_field) if crop_field else None
+    return Patch(path, class_index, depth_sign * depth, image, intrinsics, extrinsics, crop)

@@ -5,6 +5,7 @@ Paths go through NumPy buffers (`cv2.imdecode`/`cv2.imencode`), so non-ASCII pat
 
 from __future__ import annotations
 
+import struct
 from pathlib import Path
 
 import cv2
@@ -63,20 +64,39 @@ def read_label_png(path: str | Path, channels: int) -> np.ndarray:
     return labels
 
 
-def _encode(path: Path, image: np.ndarray, extension: str, params: list[int]) -> None:
+def _encoded(path: Path, image: np.ndarray, extension: str, params: list[int]) -> bytes:
     if image.ndim == 3:
         image = cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
     ok, buffer = cv2.imencode(extension, image, params)
     if not ok:
         raise DataError(path, f"OpenCV could not encode the image as {extension}")
-    write_bytes(path, buffer.tobytes())
+    return buffer.tobytes()
 
 
 def write_png(path: str | Path, image: np.ndarray) -> None:
     """Lossless PNG (RGB or single channel), written atomically."""
-    _encode(Path(path), image, ".png", [cv2.IMWRITE_PNG_COMPRESSION, 3])
+    write_bytes(path, _encoded(Path(path), image, ".png", [cv2.IMWRITE_PNG_COMPRESSION, 3]))
 
 
-def write_jpeg(path: str | Path, image: np.ndarray, quality: int = 92) -> None:
-    """RGB JPEG, written atomically."""
-    _encode(Path(path), image, ".jpg", [cv2.IMWRITE_JPEG_QUALITY, quality])
+def exif_orientation_segment(orientation: int) -> bytes:
+    """A JPEG APP1 'Exif' segment whose IFD0 holds one entry, Orientation (tag 0x0112, SHORT, 1..8).
+
+    Exif 2.3 (CIPA DC-008) puts 'Exif' and two zero bytes before a TIFF structure (TIFF 6.0, Sec. 2):
+    a big-endian header ('MM', 42, IFD0 at offset 8), the IFD's entry count, one 12-byte entry (tag,
+    type, count, the value left-justified in 4 bytes) and a zero offset for the next IFD."""
+    if orientation not in range(1, 9):
+        raise ValueError(f"EXIF orientation must be 1..8, not {orientation}")
+    tiff = struct.pack(">2sHI", b"MM", 42, 8)
+    tiff += struct.pack(">HHHIHHI", 1, 0x0112, 3, 1, orientation, 0, 0)
+    payload = b"Exif\x00\x00" + tiff
+    return b"\xff\xe1" + struct.pack(">H", len(payload) + 2) + payload
+
+
+def write_jpeg(path: str | Path, image: np.ndarray, quality: int = 92, orientation: int | None = None) -> None:
+    """RGB JPEG, written atomically. With `orientation`, the file carries that EXIF Orientation tag
+    (an APP1 segment right after the start-of-image marker) over unchanged pixels, as a camera writes
+    a photo it took on its side."""
+    data = _encoded(Path(path), image, ".jpg", [cv2.IMWRITE_JPEG_QUALITY, quality])
+    if orientation is not None:
+        data = _JPEG_START + exif_orientation_segment(orientation) + data[len(_JPEG_START):]
+    write_bytes(path, data)

@@ -1,9 +1,11 @@
 """OpenSurfaces release on disk (Bell et al. 2013; docs/data.md). The study takes wood and
 metal from here, where ADE20K is sparse (Sec. IV-A.1).
 
-`photos/<id>.jpg`, `photos-labels/<id>.png` (RGB: R = substance id, G = object-name id,
-B = scene id, 0 = unlabelled), rendered 1024 px high whatever the photo size, and
-`label-substance-colors.csv` (`substance_id, substance_name, red_color`)."""
+`photos/<id>.jpg`, `photos-labels/<id>.png` and `label-substance-colors.csv` (`substance_id,
+substance_name, red_color`). A label PNG is RGB, rendered 1024 px high whatever the photo size, by
+the release's process_opensurfaces_release_0.py: R = substance id (0 = unlabelled), G = object-name
+id, B = the photo's scene category id on every pixel (a pixel no shape covers is (0, 0, scene)).
+Only R is read here."""
 
 from __future__ import annotations
 
@@ -59,7 +61,8 @@ def list_photos(root: str | Path) -> tuple[list[AnnotatedImage], list[DataError]
 
 def read_substance_labels(path: str | Path, image_shape: tuple[int, int],
                           substances: dict[int, str]) -> np.ndarray:
-    """The substance ids (R channel) of a label PNG, resized nearest-neighbour to the photo size.
+    """The substance ids (R channel) of a label PNG, resized nearest-neighbour to the photo size;
+    G and B (object name, scene) are not used, so an unlabelled pixel is R = 0 whatever its B.
 
     The release renders labels 1024 px high, so only the aspect ratio must match the photo."""
     label_rgb = read_label_png(path, channels=3)

@@ -1,6 +1,7 @@
 """The terrain segmentation dataset (Sec. IV-A.1, App. D.1): ADE20K + OpenSurfaces images with
-the study's seven labels (Table D.1), filtered for terrain, resized, split 65/35 per source, with
-the per-class pixel counts of Fig. D.1 and the median-frequency weights of App. C.3."""
+the study's seven labels (Table D.1), filtered for terrain, selected for class balance
+(src/data/selection.py), resized, split 65/35 per source, with the per-class pixel counts of Fig. D.1
+and the median-frequency weights of App. C.3."""
 
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ import numpy as np
 from tqdm import tqdm
 
 from src.config import as_settings
-from src.config.data import DataSettings, TerrainSettings
+from src.config.data import DataSettings, SelectionSettings, TerrainSettings
 from src.data import ade20k, opensurfaces
 from src.data.images import read_color_image, write_png
 from src.data.inventory import AnnotatedImage
@@ -30,11 +31,13 @@ from src.data.labels import (
     mapped_at_several_values,
     with_path_class,
 )
+from src.data.selection import Candidate, restrict_classes, select, selection_stats
 from src.data.weights import median_frequency_weights
 from src.errors import DataError
 from src.terrain_classes import NUM_TERRAIN_CLASSES, TERRAIN_CLASSES, TERRAIN_LABELS
 
 SPLITS = ("train", "val")
+NOT_SELECTED = "not selected"      # a candidate the selection left out (counted, not listed)
 
 
 @dataclass
@@ -84,11 +87,49 @@ class Collected:
     origin: dict[str, str] = field(default_factory=dict)              # sample name -> source file
     pixel_counts: dict[str, np.ndarray] = field(default_factory=dict)  # sample name -> label histogram
     skipped: list[dict] = field(default_factory=list)
+    not_selected: int = 0                                             # candidates the selection left out
+
+
+def keep_selected(collected: Collected, settings: SelectionSettings, seed: int, pending: Path) -> dict:
+    """Apply the selection (Sec. IV-A.1; src/data/selection.py) to the collected candidates: the others are
+    dropped, their pending files deleted, and counted (not listed: on the real releases they are
+    thousands). Returns stats.json's `selection`."""
+    candidates = [Candidate(name, source, collected.pixel_counts[name])
+                  for source, names in collected.kept.items() for name in names]
+    selected = select(candidates, settings, seed)
+    chosen = {item.name for item in selected}
+    for item in candidates:
+        if item.name not in chosen:
+            for kind in ("images", "labels"):
+                (pending / kind / f"{item.name}.png").unlink()
+            del collected.origin[item.name], collected.pixel_counts[item.name]
+    collected.kept = {source: [name for name in names if name in chosen] for source, names in collected.kept.items()}
+    collected.not_selected = len(candidates) - len(selected)
+    return selection_stats(candidates, selected, settings)
+
+
+def skipped_stats(collected: Collected) -> dict:
+    """stats.json's `skipped`: every file left out with its reason, and the candidates not selected
+    counted under their own reason (not listed file by file)."""
+    reasons = Counter(item["reason"] for item in collected.skipped)
+    if collected.not_selected:
+        reasons[NOT_SELECTED] = collected.not_selected
+    return {"total": len(collected.skipped) + collected.not_selected, "by_reason": dict(reasons),
+            "files": collected.skipped}
+
+
+def read_sample(source: Source, sample: AnnotatedImage, settings: TerrainSettings) -> tuple[np.ndarray, np.ndarray]:
+    """A sample's photo and its terrain labels, with only the classes `terrain.selection.sources`
+    gives its source; a DataError names the file that cannot be used."""
+    image = read_color_image(sample.image_path)
+    labels = source.read_labels(sample.annotation_path, image.shape[:2])
+    return image, restrict_classes(labels, settings.selection.sources[source.name])
 
 
 def collect(sources: list[Source], settings: TerrainSettings, pending: Path) -> Collected:
-    """Read every sample, map its labels, keep it if it holds enough terrain, and write it resized
-    (area for the image, nearest neighbour for the labels) under `pending/{images,labels}`.
+    """Read every sample, map its labels (only the classes `terrain.selection.sources` gives its
+    source), keep it if it holds enough terrain, and write it resized (area for the image, nearest
+    neighbour for the labels) under `pending/{images,labels}`: the candidates of the selection.
 
     Unreadable or invalid files are skipped and counted (or raised with on_bad_file=error); an
     image with too little terrain is filtered out and counted, as the study's selection did; a file
@@ -110,8 +151,7 @@ def collect(sources: list[Source], settings: TerrainSettings, pending: Path) -> 
         collected.kept[source.name] = []
         for sample in tqdm(source.samples, desc=f"build_terrain {source.name}", leave=False, disable=None):
             try:
-                image = read_color_image(sample.image_path)
-                labels = source.read_labels(sample.annotation_path, image.shape[:2])
+                image, labels = read_sample(source, sample, settings)
             except DataError as error:
                 skip(error, "unreadable or invalid file")
                 continue
@@ -171,6 +211,7 @@ def build_terrain_dataset(data: DataSettings | Mapping, terrain: TerrainSettings
         reasons = dict(Counter(item["reason"] for item in collected.skipped))
         roots = f"{data.ade20k_root}, {data.opensurfaces_root}"     # the inputs, not the staging folder
         raise DataError(roots, f"no usable images: {len(collected.skipped)} left out ({reasons})")
+    selection = keep_selected(collected, settings.selection, seed, pending)
     train = set().union(*(train_subset(names, settings.train_fraction, seed) for names in collected.kept.values()))
     images, counts = distribute(collected, pending, out_dir, train)
     shutil.rmtree(pending)
@@ -183,10 +224,9 @@ def build_terrain_dataset(data: DataSettings | Mapping, terrain: TerrainSettings
                              for source in sources},
         "pixel_counts": {split: dict(zip(TERRAIN_LABELS, map(int, c), strict=True)) for split, c in counts.items()},
         "class_weights": dict(zip(TERRAIN_CLASSES, map(float, weights), strict=True)),
-        "skipped": {"total": len(collected.skipped),
-                    "by_reason": dict(Counter(item["reason"] for item in collected.skipped)),
-                    "files": collected.skipped},
+        "skipped": skipped_stats(collected),
         "path_class": settings.path_class,
         "min_terrain_fraction": settings.min_terrain_fraction,
+        "selection": selection,
         "mapped_names_at_several_values": {source.name: source.names_at_several_values for source in sources},
     }

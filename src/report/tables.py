@@ -182,21 +182,26 @@ def class_weights(inputs: ReportInputs) -> Table:
                   "numbers for its own dataset (Fig. D.1 is a bar chart)."])
 
 
+def thesis_terrain_split() -> dict[str, ThesisValue]:
+    """The thesis's terrain images per split: 65 % / 35 % of 1380 (Sec. IV-A.1), 897 / 483."""
+    total = thesis.TERRAIN_IMAGES.value
+    train = round(total * thesis.TERRAIN_TRAIN_FRACTION)
+    return {"train": ThesisValue(train, f"{thesis.TERRAIN_IMAGES.reference}: 65 % of {total:g}"),
+            "val": ThesisValue(total - train, f"{thesis.TERRAIN_IMAGES.reference}: 35 % of {total:g}")}
+
+
 def datasets(inputs: ReportInputs) -> Table:
     """Sec. IV-A: the sizes of the two datasets, the thesis's beside ours."""
     stats, roughness = inputs.terrain_stats, inputs.roughness
-    total = thesis.TERRAIN_IMAGES.value
-    train = round(total * thesis.TERRAIN_TRAIN_FRACTION)
+    split = thesis_terrain_split()
     size = stats.get("size") or {}
     rows = [
-        [label("terrain images, train"),
-         thesis_cell(ThesisValue(train, f"{thesis.TERRAIN_IMAGES.reference}: 65 % of {total:g}")),
-         ours(stats, TERRAIN_STATS, "images.train", digits=0)],
-        [label("terrain images, val"),
-         thesis_cell(ThesisValue(total - train, f"{thesis.TERRAIN_IMAGES.reference}: 35 % of {total:g}")),
-         ours(stats, TERRAIN_STATS, "images.val", digits=0)],
+        *([label(f"terrain images, {name}"), thesis_cell(split[name]),
+           ours(stats, TERRAIN_STATS, f"images.{name}", digits=0)] for name in ("train", "val")),
         [label("terrain image size (height x width)"), Cell("256x512", "thesis", note="Sec. IV-A.1"),
          Cell(f"{size.get('height', '?')}x{size.get('width', '?')}", "ours")],
+        [label('ADE20K "path" labelled as'), Cell(thesis.ADE_PATH_LABEL, "thesis", note=thesis.ADE_PATH_REFERENCE),
+         Cell(stats["path_class"], "ours", note=f"terrain.path_class, {TERRAIN_STATS} (path_class)")],
         [label("roughness patches, val"), thesis_cell(thesis.ROUGHNESS_PATCHES["val"]),
          ours(roughness, ROUGHNESS_METRICS, "val_patches", digits=0)],
         [label("roughness valid pixels, val"), Cell("not given", "thesis"),
@@ -209,6 +214,45 @@ def datasets(inputs: ReportInputs) -> Table:
                  f"{SEGMENTATION_METRICS}", ("what", "thesis", "ours"), rows,
                  ["The thesis used the real ADE20K / OpenSurfaces / GeoMat; the embedded default synthesizes data "
                   "in the same formats, so the sizes (and every number below) differ by design."])
+
+
+def selection_count_rows(stats: dict) -> list[list[Cell]]:
+    """The selection table's image rows: in all (the thesis's 1380), per source, per split (897 / 483)."""
+    by_source = stats["selection"]["by_source"]
+    sources = ordered(by_source, ("ade20k", "opensurfaces"))
+    split = thesis_terrain_split()
+    total = [derived(sum(by_source[source][column] for source in sources), 0, "sum over the sources")
+             for column in ("candidates", "selected")]
+    rows = [[label("images, in all"), thesis_cell(thesis.TERRAIN_IMAGES), *total]]
+    rows += [[label(f"images, {source}"), Cell("not given", "thesis"),
+              *(ours(stats, TERRAIN_STATS, f"selection.by_source.{source}.{column}", digits=0)
+                for column in ("candidates", "selected"))] for source in sources]
+    rows += [[label(f"images, {name}"), thesis_cell(split[name]), not_measured("split after the selection"),
+              ours(stats, TERRAIN_STATS, f"images.{name}", digits=0)] for name in ("train", "val")]
+    return rows
+
+
+def selection(inputs: ReportInputs) -> Table:
+    """Sec. IV-A.1, App. D.1: the dataset selection, its images and class shares before and after."""
+    stats = inputs.terrain_stats
+    chosen = stats["selection"]
+    rows = selection_count_rows(stats)
+    fig_d1 = Cell("not given", "thesis", note="Fig. D.1 is a bar chart")
+    rows += [[label(f"share of terrain pixels: {thesis.CLASS_TITLES.get(name, name)}"), fig_d1,
+              *(ours(stats, TERRAIN_STATS, f"selection.class_shares.{column}.{name}", digits=3)
+                for column in ("candidates", "selected"))]
+             for name in ordered(chosen["class_shares"]["selected"], TERRAIN_CLASSES)]
+    rows.append([label("imbalance (squared distance to equal shares)"), Cell("not given", "thesis"),
+                 *(ours(stats, TERRAIN_STATS, f"selection.imbalance.{column}")
+                   for column in ("candidates", "selected"))])
+    target = "every candidate" if chosen["images"] is None else f"{chosen['images']} images"
+    sources = "; ".join(f"{source}: {', '.join(classes)}" for source, classes in chosen["sources"].items())
+    return Table("terrain-selection", "Terrain dataset selection: images and class shares", "Sec. IV-A.1, App. D.1",
+                 f"stage build_terrain → {TERRAIN_STATS} (selection, images)",
+                 ("what", "thesis", "candidates", "selected"), rows,
+                 [f"Candidates: images with at least {stats['min_terrain_fraction']:g} of their pixels terrain. "
+                  f"Selected: {target}, rule {chosen['balance']} (src/data/selection.py). Classes each source labels "
+                  f"(the others unlabelled): {sources}.", f"Thesis: {thesis.TERRAIN_SELECTION}."])
 
 
 # --------------------------------------------------------------------------------------- roughness
@@ -467,10 +511,10 @@ def sweeps_table(inputs: ReportInputs, report_dir: Path) -> Table:
 def all_tables(inputs: ReportInputs, report_dir: Path) -> dict[str, Table]:
     """Every table of the report, by key, in the order of the report; `report_dir`: where the page goes
     (the sweep tables are linked relative to it)."""
-    tables = [datasets(inputs), class_weights(inputs), figure_2(inputs), table_b3(inputs), table_b4(inputs),
-              table_i(inputs), roughness_range(inputs), table_b1(inputs), table_a1(inputs), section_vb(inputs),
-              timing_records(inputs), section_vc(inputs), traverse_switches(inputs), traverse_roughness(inputs),
-              table_b2(), sweeps_table(inputs, report_dir)]
+    tables = [datasets(inputs), selection(inputs), class_weights(inputs), figure_2(inputs), table_b3(inputs),
+              table_b4(inputs), table_i(inputs), roughness_range(inputs), table_b1(inputs), table_a1(inputs),
+              section_vb(inputs), timing_records(inputs), section_vc(inputs), traverse_switches(inputs),
+              traverse_roughness(inputs), table_b2(), sweeps_table(inputs, report_dir)]
     return {table.key: table for table in tables}
 
 

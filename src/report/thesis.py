@@ -89,6 +89,12 @@ PREDICTED_RANGE_CM = (printed("0.05", "Sec. IV-B.2"), printed("1.4", "Sec. IV-B.
 # Sec. IV-A: dataset sizes.
 TERRAIN_IMAGES = printed("1380", "Sec. IV-A.1 (65 % train / 35 % val)")
 TERRAIN_TRAIN_FRACTION = 0.65
+TERRAIN_SELECTION = ("images with maximum scene variability and minimal class imbalance; OpenSurfaces for "
+                     "wood and metal only (Sec. IV-A.1, App. D.1); the procedure is not given")
+# Sec. IV-B.1, Fig. 4: ADE "path" was labelled ("the labels corresponding to the class 'path' ... contain
+# both sand and road"); the class it was given is not stated.
+ADE_PATH_LABEL = "labelled (sand or road: not stated)"
+ADE_PATH_REFERENCE = "Sec. IV-B.1, Fig. 4: its path labels hold both sand and road"
 ROUGHNESS_PATCHES = {"train": printed("1375", "Sec. IV-A.2"), "val": printed("880", "Sec. IV-A.2")}
 
 # Table B.2: mean IoU on public benchmarks, from the networks' own papers (quoted, not rerun).

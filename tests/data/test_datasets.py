@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 from pathlib import Path
 
 import cv2
@@ -62,8 +63,9 @@ def test_terrain_split_is_65_35_per_source_and_indexed(terrain, smoke_params):
         in_train = sum(row["sample"].startswith(source) for row in rows["train"])
         assert in_train == round(smoke_params["terrain"]["train_fraction"] * counts["kept"])
     assert all(Path(row["source_file"]).exists() for split in rows.values() for row in split)
-    found = sum(c["found"] for c in stats["images_by_source"].values())
-    assert stats["images"]["train"] + stats["images"]["val"] + stats["skipped"]["total"] == found
+    found = sum(c["found"] for c in stats["images_by_source"].values())   # pairs; unpaired files besides
+    unpaired = stats["skipped"]["by_reason"].get("unpaired file", 0)
+    assert stats["images"]["train"] + stats["images"]["val"] + stats["skipped"]["total"] == found + unpaired
 
 
 def test_terrain_build_is_deterministic_and_seeded(raw_root, build_terrain, tmp_path, terrain):
@@ -122,10 +124,12 @@ def test_roughness_samples_are_cm_maps_with_a_validity_mask(roughness, raw_root,
             assert sample["image"].shape == (100, 100, 3) and sample["image"].dtype == np.uint8
             assert sample["roughness"].dtype == np.float32 and sample["valid"].dtype == bool
             assert np.all(sample["roughness"][~sample["valid"]] == 0) and np.all(sample["roughness"] >= 0)
-    # cm = 100 x the depth's metres, the depth made positive
-    patch_file = sorted((raw_root / "geomat" / "train").rglob("*_800x800_*.mat"))[0]
+    # cm = 100 x the depth's metres, the depth made positive (a patch whose file holds its own camera)
+    photo_cameras = json.loads((raw_root / "geomat" / "synthesis.json").read_text())["photo_cameras"]
+    patch_file = next(path for path in sorted((raw_root / "geomat").rglob("Train/*_800x800_*.mat"))
+                      if path.relative_to(raw_root / "geomat").as_posix() not in photo_cameras)
     patch = read_patch(patch_file, depth_sign=-1.0)
-    sample = ground_truth(patch_file, as_settings(RoughnessSettings, smoke_params["roughness"], "roughness"))
+    sample = ground_truth(patch_file, as_settings(RoughnessSettings, smoke_params["roughness"], "roughness")).arrays
     expected = roughness_map(patch.depth, patch.intrinsics) * 100.0
     np.testing.assert_allclose(sample["roughness"][sample["valid"]], expected[np.isfinite(expected)], rtol=1e-6)
 
@@ -152,6 +156,6 @@ def test_larger_patch_is_resized_with_its_intrinsics(tmp_path, smoke_params):
                               "Extrinsics": np.zeros((3, 4))})
     path = tmp_path / "Asphalt_001_400x400_000.mat"
     path.write_bytes(buffer.getvalue())
-    sample = ground_truth(path, as_settings(RoughnessSettings, smoke_params["roughness"], "roughness"))
+    sample = ground_truth(path, as_settings(RoughnessSettings, smoke_params["roughness"], "roughness")).arrays
     assert sample["roughness"].shape == (100, 100) and sample["valid"].all()
     assert sample["roughness"].max() < 1e-6

@@ -13,10 +13,11 @@ import pytest
 import scipy.io
 
 from src.data import ade20k, geomat, opensurfaces
-from src.data.images import read_color_image, read_label_png, write_png
+from src.data.images import read_color_image, read_label_png, write_jpeg, write_png
+from src.data.roughness_dataset import ground_truth
 from src.data.synthetic.ade20k_writer import GROUND, OBJECTS, TOP, write_ade20k
 from src.data.synthetic.geomat_writer import write_geomat
-from src.data.synthetic.opensurfaces_writer import write_opensurfaces
+from src.data.synthetic.opensurfaces_writer import labels_without_photo, write_opensurfaces
 from src.errors import DataError
 from tests.helpers import tree_digest
 
@@ -51,7 +52,9 @@ def test_opensurfaces_labels_are_rendered_at_the_label_height(raw_root, smoke_pa
     assert (substances[22], substances[34], substances[43], substances[44], substances[45]) == (
         "Metal", "Stone", "Wood", "Wood - natural color", "Wood - painted")
     samples, problems = opensurfaces.list_photos(root)
-    assert problems == [] and len(samples) == smoke_params["synthesize"]["opensurfaces"]["photos"]
+    photos = smoke_params["synthesize"]["opensurfaces"]["photos"]
+    assert len(samples) == photos     # and the labels whose photo failed to download:
+    assert [problem.problem for problem in problems] == ["label PNG without a photo"] * labels_without_photo(photos)
     label_height = smoke_params["synthesize"]["opensurfaces"]["label_height"]
     for sample in samples:
         photo = read_color_image(sample.image_path)
@@ -60,17 +63,6 @@ def test_opensurfaces_labels_are_rendered_at_the_label_height(raw_root, smoke_pa
         resized = opensurfaces.read_substance_labels(sample.annotation_path, photo.shape[:2], substances)
         assert resized.shape == photo.shape[:2]
         assert set(np.unique(resized)) <= set(substances) | {0}
-
-
-def jpeg_with_orientation(image: np.ndarray, orientation: int) -> bytes:
-    """`image` (RGB) as a JPEG whose EXIF says: show me rotated / mirrored (tag 0x0112, 1..8)."""
-    from PIL import Image
-
-    exif = Image.Exif()
-    exif[0x0112] = orientation
-    buffer = io.BytesIO()
-    Image.fromarray(image).save(buffer, format="JPEG", exif=exif.tobytes(), quality=95)
-    return buffer.getvalue()
 
 
 @pytest.mark.parametrize("orientation", [3, 6, 2], ids=["rotated-180", "rotated-90", "mirrored"])
@@ -82,7 +74,7 @@ def test_an_exif_oriented_photo_is_read_on_the_grid_its_label_was_drawn_on(raw_c
     stored = read_color_image(sample.image_path)
     stored[:] = 128
     stored[: stored.shape[0] // 4, : stored.shape[1] // 4] = (250, 10, 10)   # red top-left: which way it is read
-    sample.image_path.write_bytes(jpeg_with_orientation(stored, orientation))
+    write_jpeg(sample.image_path, stored, quality=95, orientation=orientation)   # EXIF: show me turned
     photo = read_color_image(sample.image_path)
     assert photo.shape == stored.shape
     red = photo[..., 0] > 200
@@ -136,7 +128,7 @@ def test_geomat_patches_follow_the_format(raw_root, smoke_params):
 def test_geomat_listing_keeps_the_study_scales_by_folder(raw_root):
     files, left_out = geomat.list_patches(raw_root / "geomat", [400, 800], {"train": "train", "val": "test"})
     assert all(geomat.patch_scale(p) in (400, 800) for paths in files.values() for p in paths)
-    assert all("train" in p.parts for p in files["train"]) and all("test" in p.parts for p in files["val"])
+    assert all("Train" in p.parts for p in files["train"]) and all("Test" in p.parts for p in files["val"])   # any case
     assert set(left_out) == {"scale 100 not kept", "scale 200 not kept"}
 
 
@@ -144,34 +136,35 @@ SPLITS = ("train", "val")
 
 
 def test_the_per_class_archive_layout_reads_like_the_split_first_one(raw_copy, raw_root, smoke_params, tmp_path):
-    """GeoMat ships per-class archives (<Class>/Train/...): the split folder is any folder of the path,
-    in any case, the scale may be a folder's name, and two patches of one output name are a counted
-    skip, not a stop."""
+    """GeoMat ships per-class archives (<Class>/Train/..., as the synthesizer writes it): the split
+    folder is any folder of the path, in any case, the scale may be a folder's name, and two patches
+    of one output name are a counted skip, not a stop."""
     from src.data.roughness_dataset import build_roughness_dataset
 
     settings = smoke_params["roughness"]
-    split_first = build_roughness_dataset(str(raw_root / "geomat"), settings, tmp_path / "split-first")
+    per_class = build_roughness_dataset(str(raw_root / "geomat"), settings, tmp_path / "per-class")
     root = raw_copy / "geomat"
-    for path in sorted(root.glob("*/*/*.mat")):
-        split, class_name = path.parts[-3], path.parts[-2]
-        target = root / class_name / split.capitalize() / path.name
-        if "_400x400_" in path.name and split == "train" and class_name == "Asphalt":
+    for path in sorted(root.glob("*/*/*.mat")):            # <Class>/<Split>/ -> <split>/<Class>/
+        class_name, split = path.parts[-3], path.parts[-2]
+        target = root / split.lower() / class_name / path.name
+        if "_400x400_" in path.name and split == "Train" and class_name == "Asphalt":
             target = target.parent / "400x400" / path.name.replace("_400x400_", "_")   # the scale in a folder
         target.parent.mkdir(parents=True, exist_ok=True)
         path.rename(target)
-    first = next(path for path in sorted(root.glob("*/*/*.mat")) if "_800x800_" in path.name)   # <Class>/<Split>/
-    class_name, split, file_name = first.relative_to(root).parts
-    twin = root / split / class_name / file_name               # the split-first place: the same output name
+    first = next(path for path in sorted(root.glob("*/*/*.mat")) if "_800x800_" in path.name)   # <split>/<Class>/
+    split, class_name, file_name = first.relative_to(root).parts
+    twin = root / class_name / split.capitalize() / file_name     # the per-class place: the same output name
     twin.parent.mkdir(parents=True, exist_ok=True)
     twin.write_bytes(first.read_bytes())
-    per_class = build_roughness_dataset(str(root), settings, tmp_path / "per-class")
-    assert per_class["splits"]["train"]["patches"] == split_first["splits"]["train"]["patches"]
-    assert per_class["splits"]["val"]["patches"] == split_first["splits"]["val"]["patches"]
-    assert per_class["skipped"]["total"] == split_first["skipped"]["total"] + 1
-    assert "already gave the output name" in per_class["skipped"]["files"][-1]["detail"]
-    names = {split: sorted(p.name for p in (tmp_path / "per-class" / split).glob("*.npz")) for split in SPLITS}
-    assert names["val"] == sorted(p.name for p in (tmp_path / "split-first" / "val").glob("*.npz"))
-    assert all("_" in name and not name.startswith(("Train", "Test")) for name in names["train"])
+    split_first = build_roughness_dataset(str(root), settings, tmp_path / "split-first")
+    assert split_first["splits"]["train"]["patches"] == per_class["splits"]["train"]["patches"]
+    assert split_first["splits"]["val"]["patches"] == per_class["splits"]["val"]["patches"]
+    assert split_first["skipped"]["total"] == per_class["skipped"]["total"] + 1
+    assert split_first["skipped"]["by_reason"]["output name taken"] == 1
+    assert "already gave the output name" in split_first["skipped"]["files"][-1]["detail"]
+    names = {split: sorted(p.name for p in (tmp_path / "split-first" / split).glob("*.npz")) for split in SPLITS}
+    assert names["val"] == sorted(p.name for p in (tmp_path / "per-class" / "val").glob("*.npz"))
+    assert all("_" in name and not name.startswith(("Train", "Test", "train", "test")) for name in names["train"])
 
 
 def test_patch_scale_from_file_name():
@@ -195,29 +188,30 @@ def test_synthesis_is_deterministic(tmp_path, smoke_params, monkeypatch, writer,
     assert tree_digest(tmp_path / "a") == tree_digest(tmp_path / "b") != tree_digest(tmp_path / "c")
 
 
-def test_synthetic_roughness_follows_the_height_field(raw_root):
+def mean_ground_truth(path, smoke_params) -> float:
+    """A patch's mean ground-truth roughness (cm), with the camera its file describes."""
+    arrays = ground_truth(path, smoke_params["roughness"]).arrays
+    return float(arrays["roughness"][arrays["valid"]].mean())
+
+
+def test_synthetic_roughness_follows_the_height_field(raw_root, smoke_params):
     """The ground truth of build_roughness must rise with the rendered height-field amplitude."""
     import json
-
-    from src.data.roughness import roughness_map
 
     amplitudes = json.loads((raw_root / "geomat" / "synthesis.json").read_text())["height_std_cm"]
     pairs = []
     for relative, amplitude in amplitudes.items():
         if "_400x400_" in relative:
-            patch = geomat.read_patch(raw_root / "geomat" / relative)
-            pairs.append((amplitude, np.nanmean(roughness_map(patch.depth, patch.intrinsics))))
+            pairs.append((amplitude, mean_ground_truth(raw_root / "geomat" / relative, smoke_params)))
     amplitude, roughness = np.array(pairs).T
     rank = lambda values: np.argsort(np.argsort(values))  # noqa: E731
     assert np.corrcoef(rank(amplitude), rank(roughness))[0, 1] > 0.8
 
 
-def test_synthetic_roughness_shows_in_the_image(raw_root):
+def test_synthetic_roughness_shows_in_the_image(raw_root, smoke_params):
     """The roughness branch can only learn what the image shows: across patches, the image's fine
     detail (mean |Laplacian| of the grey image) must rise with the mean ground-truth roughness."""
     import json
-
-    from src.data.roughness import roughness_map
 
     amplitudes = json.loads((raw_root / "geomat" / "synthesis.json").read_text())["height_std_cm"]
     pairs = []
@@ -226,7 +220,7 @@ def test_synthetic_roughness_shows_in_the_image(raw_root):
             patch = geomat.read_patch(raw_root / "geomat" / relative)
             grey = cv2.cvtColor(patch.image, cv2.COLOR_RGB2GRAY).astype(np.float32)
             detail = np.abs(cv2.Laplacian(grey, cv2.CV_32F)).mean()
-            pairs.append((detail, np.nanmean(roughness_map(patch.depth, patch.intrinsics))))
+            pairs.append((detail, mean_ground_truth(raw_root / "geomat" / relative, smoke_params)))
     detail, roughness = np.log(np.array(pairs)).T
     assert np.corrcoef(detail, roughness)[0, 1] > 0.75
 
@@ -285,7 +279,7 @@ def test_pickle_index_that_would_run_code_is_refused(tmp_path):
     root = tmp_path / "ADE20K_2021_17_01"
     root.mkdir()
     (root / "index_ade20k.pkl").write_bytes(pickle.dumps({"objectnames": [Exploit()]}))
-    with pytest.raises(DataError, match="index_ade20k.pkl: not a readable ADE20K index .*refusing"):
+    with pytest.raises(DataError, match=r"index_ade20k.pkl: the restricted unpickler refused it \(refusing"):
         ade20k.read_full_object_names(root)
 
 

@@ -81,16 +81,19 @@ def test_strict_mode_builds_clean_data(raw_root, tmp_path, build_terrain):
     """on_bad_file=error stops at bad files only: the terrain filter still just counts."""
     stats = build_terrain(raw_root, tmp_path / "terrain", on_bad_file="error", min_terrain_fraction=0.5)
     assert stats["skipped"]["by_reason"].get("too little terrain", 0) > 0
-    assert set(stats["skipped"]["by_reason"]) == {"too little terrain"}
+    assert set(stats["skipped"]["by_reason"]) <= {"too little terrain", "unpaired file", "not selected"}
 
 
 @pytest.mark.parametrize("on_bad_file", ["skip", "error"])
 def test_unpaired_files_are_counted_in_every_mode(raw_copy, tmp_path, build_terrain, on_bad_file):
     """A label without its photo (a failed download) or a photo without its label is not a bad file."""
+    surfaces = raw_copy / "opensurfaces"
+    stems = lambda folder: {path.stem for path in (surfaces / folder).iterdir()}  # noqa: E731
+    already = len(stems("photos-labels") - stems("photos"))     # the synthesizer writes some, as the release has
     _first_ade(raw_copy, "annotation").unlink()
-    sorted((raw_copy / "opensurfaces" / "photos").iterdir())[0].unlink()
+    sorted((surfaces / "photos").iterdir())[0].unlink()
     stats = build_terrain(raw_copy, tmp_path / "terrain", on_bad_file=on_bad_file)
-    assert stats["skipped"]["by_reason"]["unpaired file"] == 2
+    assert already > 0 and stats["skipped"]["by_reason"]["unpaired file"] == 2 + already
 
 
 @pytest.mark.parametrize("section, line", [("ade20k", "  grass: grass\n"), ("opensurfaces", "  Metal: metal\n")])
@@ -116,7 +119,7 @@ def _patch_fields(path: Path) -> dict:
 
 
 def _first_patch(raw: Path) -> Path:
-    return sorted((raw / "geomat" / "train").rglob("*_400x400_*.mat"))[0]
+    return sorted((raw / "geomat").rglob("Train/*_400x400_*.mat"))[0]
 
 
 @pytest.mark.parametrize("field", ["Depth", "Intrinsics"])

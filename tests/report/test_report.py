@@ -34,6 +34,12 @@ SKIPPED_NAME = "data/raw/ade20k/images/training/<script>alert('x')</script>.jpg"
 SAMPLE_NAME = "<img src=x onerror=alert(1)>.png"
 SIZES = ("256x512", "192x384")
 TIMED = ("fcn8s", "segnet", "enet", "segnet_roughness", "enet_roughness")
+SELECTION = {"images": 40, "balance": "uniform", "sources": {"ade20k": CLASSES, "opensurfaces": ["wood", "metal"]},
+             "by_source": {"ade20k": {"candidates": 34, "selected": 28},
+                           "opensurfaces": {"candidates": 12, "selected": 12}},
+             "class_shares": {"candidates": dict(zip(CLASSES, (0.3, 0.25, 0.05, 0.05, 0.2, 0.15), strict=True)),
+                              "selected": dict(zip(CLASSES, (0.2, 0.2, 0.1, 0.1, 0.2, 0.2), strict=True))},
+             "imbalance": {"candidates": 0.0583, "selected": 0.0133}}
 
 
 # ------------------------------------------------------------------------------------ fixture writer
@@ -81,10 +87,11 @@ def write_report_inputs(root: Path, sweeps: bool = True, data_source: str = "syn
                               for split in ("train", "val")},
              "size": {"height": 24, "width": 48}, "path_class": "unlabelled", "min_terrain_fraction": 0.05,
              "mapped_names_at_several_values": {"ade20k": {}, "opensurfaces": {}},
-             "images_by_source": {"ade20k": {"found": 30, "kept": 28}, "opensurfaces": {"found": 12, "kept": 12}},
-             "skipped": {"by_reason": {"too little terrain": 2}, "total": 2,
+             "images_by_source": {"ade20k": {"found": 36, "kept": 28}, "opensurfaces": {"found": 12, "kept": 12}},
+             "skipped": {"by_reason": {"too little terrain": 2, "not selected": 6}, "total": 8,
                          "files": [{"file": SKIPPED_NAME, "reason": "too little terrain", "detail": "0.000"},
-                                   {"file": "data/raw/b.jpg", "reason": "too little terrain", "detail": "0.051"}]}}
+                                   {"file": "data/raw/b.jpg", "reason": "too little terrain", "detail": "0.051"}]},
+             "selection": SELECTION}
     write(root / "data/terrain/stats.json", outputs.TerrainStats, stats)
 
     segmentation = {"threshold": 0.4, "val_images": 14, "labelled_pixels": 9000,
@@ -375,6 +382,36 @@ def test_every_number_of_ours_equals_the_metrics_json(rendered):
     ours_sand = segmentation["models"]["segnet"]["without_threshold"]["iou"]["sand"]
     assert sand[1]["value_text"] == "0.4203" and sand[1]["class"] == "thesis"
     assert sand[3]["value_text"] == format_number(ours_sand - 0.4203, 4, signed=True)
+
+
+def test_the_selection_table_sets_the_thesis_sizes_beside_the_shares_before_and_after(rendered):
+    _, payloads, html = rendered
+    rows = {row[0]["value_text"]: row for row in parse(html).tables["terrain-selection"]}
+    total, train, val = rows["images, in all"], rows["images, train"], rows["images, val"]
+    assert [total[1]["value_text"], train[1]["value_text"], val[1]["value_text"]] == ["1380", "897", "483"]
+    assert all(row[1]["class"] == "thesis" for row in (total, train, val))
+    assert total[2]["value_text"] == "46" and total[3]["value_text"] == "40"    # summed over the sources
+    assert train[3]["data-source"] == "data/terrain/stats.json#images.train"
+    for name, title in (("sand", "sand"), ("road_sidewalk", "road/sidewalk")):
+        shares = rows[f"share of terrain pixels: {title}"]
+        assert [cell["data-source"] for cell in shares[2:]] == [
+            f"data/terrain/stats.json#selection.class_shares.{column}.{name}" for column in ("candidates", "selected")]
+    assert rows["images, opensurfaces"][3]["data-source"] == (
+        "data/terrain/stats.json#selection.by_source.opensurfaces.selected")
+    assert "opensurfaces: wood, metal" in html and "rule uniform" in html
+
+
+def test_the_report_says_how_ade_path_was_labelled_here_and_in_the_study(rendered):
+    _, payloads, html = rendered
+    path = [row for row in parse(html).tables["datasets"] if row[0]["value_text"] == 'ADE20K "path" labelled as'][0]
+    assert path[1]["class"] == "thesis" and "not stated" in path[1]["value_text"]
+    assert path[2]["value_text"] == payloads["data/terrain/stats.json"]["path_class"] == "unlabelled"
+
+
+def test_candidates_not_selected_are_counted_but_not_listed(rendered):
+    html = rendered[2]
+    assert "not selected: 6" in html and "too little terrain: 2" in html
+    assert "<summary>2 file(s)</summary>" in html
 
 
 def test_thesis_values_are_quoted_from_the_study(rendered):

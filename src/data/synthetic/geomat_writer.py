@@ -2,9 +2,13 @@
 shaded under a directional light so that roughness is visible in the image (Sec. IV-A.2).
 
 Each `.mat` holds Class, Depth (negative, metres: the GeoMat sign convention), Image, Intrinsics
-and Extrinsics, at every crop scale (100/200/400/800, in the file name), in train/ and test/.
-`synthesis.json` beside them records each patch's height-field amplitude, which is not part of
-the format but lets tests check that the roughness ground truth follows it."""
+and Extrinsics, at every crop scale (100/200/400/800, in the file name), laid out as the
+per-class archives unpack: `<Class>/Train/` and `<Class>/Test/`. A share of the patches
+(`photo_camera_share`) stores the camera of the photo the patch was cut from, with the crop's
+top-left photo pixel in a `Location` field, so that both camera conventions are exercised
+(src/data/patch_camera.py). `synthesis.json` beside them records each patch's height-field
+amplitude, which is not part of the format but lets tests check that the roughness ground truth
+follows it."""
 
 from __future__ import annotations
 
@@ -20,6 +24,7 @@ from src.atomic import write_bytes, write_json
 from src.config import as_settings
 from src.config.data import SyntheticGeoMatSettings
 from src.data.geomat import CLASSES
+from src.data.patch_camera import crop_camera
 from src.data.textures import render_material, shade_height_field, to_uint8
 
 # GeoMat class -> (texture, relative roughness): smooth cement and metal, coarse gravel and mulch.
@@ -36,7 +41,9 @@ APPEARANCE = {
 # same seed gives the same bytes (DVC hashes them).
 MAT_HEADER = b"MATLAB 5.0 MAT-file, written by TSRE stage synthesize".ljust(116, b" ")
 FULL_FOCAL_PX = 3000.0       # focal length of the high-resolution photos the crops come from
+PHOTO_SIZE = (3000, 4000)     # their height and width (px)
 MM_PER_CROP_PX = 1.0          # ground footprint of one original pixel
+SPLIT_FOLDERS = {"train": "Train", "test": "Test"}
 
 
 def height_field(rng: np.random.Generator, size: int, amplitude_m: float) -> np.ndarray:
@@ -49,17 +56,29 @@ def height_field(rng: np.random.Generator, size: int, amplitude_m: float) -> np.
     return field * (amplitude_m / max(field.std(), 1e-12))
 
 
+def photo_camera() -> np.ndarray:
+    """The camera of the photos the patches are cut from: principal point at the photo's centre."""
+    height, width = PHOTO_SIZE
+    return np.array([[FULL_FOCAL_PX, 0.0, (width - 1) / 2], [0.0, FULL_FOCAL_PX, (height - 1) / 2], [0.0, 0.0, 1.0]])
+
+
 def render_patch(rng: np.random.Generator, class_name: str, scale: int, size: int,
-                 amplitude_cm: float, albedo_contrast: float) -> dict[str, np.ndarray]:
+                 amplitude_cm: float, albedo_contrast: float, crop_origin: tuple[int, int] | None = None
+                 ) -> dict[str, np.ndarray]:
     """The fields of one patch file. `albedo_contrast` scales the material texture about its mean
-    colour: in a close-up of a surface, fine detail comes mostly from its relief (the shading)."""
+    colour: in a close-up of a surface, fine detail comes mostly from its relief (the shading).
+    With `crop_origin` (x, y in the photo), the patch is that crop of the photo and its file holds
+    the photo's camera and the origin (`Location`); without, a patch camera on its own axis."""
     texture, _ = APPEARANCE[class_name]
     focal = FULL_FOCAL_PX * size / scale                     # the crop is resized to `size`
-    distance = FULL_FOCAL_PX * MM_PER_CROP_PX / 1000.0 * rng.uniform(0.8, 1.25)
     centre = (size - 1) / 2.0
+    camera = np.array([[focal, 0.0, centre], [0.0, focal, centre], [0.0, 0.0, 1.0]])
+    if crop_origin is not None:
+        camera = crop_camera(photo_camera(), crop_origin, (scale, scale), (size, size))
+    distance = FULL_FOCAL_PX * MM_PER_CROP_PX / 1000.0 * rng.uniform(0.8, 1.25)
     tilt = rng.uniform(-0.4, 0.4, size=2)                     # plane slopes dz/dx, dz/dy
     v, u = np.mgrid[0:size, 0:size].astype(np.float64)
-    rays_x, rays_y = (u - centre) / focal, (v - centre) / focal
+    rays_x, rays_y = (u - camera[0, 2]) / focal, (v - camera[1, 2]) / focal
     plane_depth = distance / (1.0 - tilt[0] * rays_x - tilt[1] * rays_y)
     bumps = height_field(rng, size, amplitude_cm / 100.0)
     depth = plane_depth - bumps                               # bumps rise towards the camera
@@ -72,21 +91,30 @@ def render_patch(rng: np.random.Generator, class_name: str, scale: int, size: in
     albedo = mean_colour + albedo_contrast * (albedo - mean_colour)
     pixel_m = distance / focal
     image = to_uint8(shade_height_field(bumps, albedo, light, pixel_size=pixel_m))
-    intrinsics = np.array([[focal, 0.0, centre], [0.0, focal, centre], [0.0, 0.0, 1.0]])
     angle = rng.uniform(-np.pi, np.pi)
     rotation = np.array([[np.cos(angle), -np.sin(angle), 0.0], [np.sin(angle), np.cos(angle), 0.0],
                          [0.0, 0.0, 1.0]])
     extrinsics = np.hstack([rotation, rng.uniform(-5, 5, size=(3, 1))])
-    return {"Class": np.array([[CLASSES.index(class_name) + 1]], np.float64),
-            "Depth": -depth, "Image": image, "Intrinsics": intrinsics, "Extrinsics": extrinsics}
+    fields = {"Class": np.array([[CLASSES.index(class_name) + 1]], np.float64),
+              "Depth": -depth, "Image": image, "Intrinsics": camera, "Extrinsics": extrinsics}
+    if crop_origin is not None:
+        fields.update(Intrinsics=photo_camera(), Location=np.array([crop_origin], np.float64))
+    return fields
+
+
+def crop_origin(rng: np.random.Generator, scale: int) -> tuple[int, int]:
+    """A crop's top-left pixel, anywhere in the photo."""
+    height, width = PHOTO_SIZE
+    return int(rng.integers(0, width - scale + 1)), int(rng.integers(0, height - scale + 1))
 
 
 def write_geomat(root: Path, settings: SyntheticGeoMatSettings | Mapping, seed: int) -> dict:
-    """Write train/ and test/ patches under `root`; returns counts for the stage summary."""
+    """Write `<Class>/Train/` and `<Class>/Test/` patches under `root`; returns counts for the stage summary."""
     config = as_settings(SyntheticGeoMatSettings, settings, "synthesize.geomat")
     per_split = {"train": config.train_per_class_and_scale, "test": config.test_per_class_and_scale}
     low, high = np.log(config.height_std_cm)
     amplitudes: dict[str, float] = {}
+    photo_cameras: list[str] = []
     for split, number in per_split.items():
         for class_number, class_name in enumerate(CLASSES, start=1):
             _, relative = APPEARANCE[class_name]
@@ -94,14 +122,17 @@ def write_geomat(root: Path, settings: SyntheticGeoMatSettings | Mapping, seed: 
                 for index in range(number):
                     rng = np.random.default_rng([seed, 40, split == "test", class_number, scale, index])
                     amplitude = float(np.exp(rng.uniform(low, high)) * relative)   # log-uniform
+                    origin = crop_origin(rng, scale) if rng.random() < config.photo_camera_share else None
                     fields = render_patch(rng, class_name, scale, config.patch_size, amplitude,
-                                          config.albedo_contrast)
+                                          config.albedo_contrast, origin)
                     image_id = int(rng.integers(1, 1000))
-                    relative_path = (f"{split}/{class_name}/"
+                    relative_path = (f"{class_name}/{SPLIT_FOLDERS[split]}/"
                                      f"{class_name}_{image_id:03d}_{scale}x{scale}_{index:03d}.mat")
                     buffer = io.BytesIO()
                     scipy.io.savemat(buffer, fields, do_compression=True)
                     write_bytes(root / relative_path, MAT_HEADER + buffer.getvalue()[len(MAT_HEADER):])
                     amplitudes[relative_path] = round(amplitude, 6)
-    write_json(root / "synthesis.json", {"height_std_cm": amplitudes})
-    return {"patches": len(amplitudes)}
+                    if origin is not None:
+                        photo_cameras.append(relative_path)
+    write_json(root / "synthesis.json", {"height_std_cm": amplitudes, "photo_cameras": sorted(photo_cameras)})
+    return {"patches": len(amplitudes), "photo_cameras": len(photo_cameras)}

@@ -1,6 +1,14 @@
 """Synthetic indoor scenes written as the OpenSurfaces release: `photos/<id>.jpg`,
-`photos-labels/<id>.png` (R substance, G object name, B scene; 0 unlabelled) rendered
-`label_height` px high whatever the photo size, and `label-substance-colors.csv`."""
+`photos-labels/<id>.png` rendered `label_height` px high whatever the photo size, and
+`label-substance-colors.csv`. A label is R = substance (0 = unlabelled), G = object name, B = the
+photo's scene on every pixel; an unlabelled region is (0, 0, scene), as the release's
+process_opensurfaces_release_0.py renders a pixel that no shape covers.
+
+Two quirks of the release are written too, so that the default run reads them:
+- one photo in 8 (the 3rd, 11th, 19th, ...) carries an EXIF Orientation tag (3, 6 or 8, drawn from
+  the seed) over unchanged pixels, its label drawn on the stored grid (Flickr originals keep their EXIF);
+- after the `photos` pairs come labels without their photo (a failed download): one per 24 pairs,
+  so one label in 25, and at least one from 4 photos up (`labels_without_photo`)."""
 
 from __future__ import annotations
 
@@ -25,6 +33,8 @@ OBJECTS = {22: ["metal"], 43: ["wood"], 44: ["wood"], 45: ["wood"], 9: ["fabric"
            29: ["plaster"]}
 OBJECT_WEIGHTS = {22: 6, 43: 2, 44: 1, 45: 1, 9: 1, 34: 1, 29: 1}
 UNLABELLED_SHARE = 0.25   # OpenSurfaces labels are sparse: some surfaces carry no label
+EXIF_EVERY, EXIF_ORIENTATIONS = 8, (3, 6, 8)   # rotated 180, 90 clockwise, 90 counter-clockwise
+PAIRS_PER_MISSING_PHOTO = 24
 
 
 
@@ -57,24 +67,41 @@ def render_photo(rng: np.random.Generator, height: int, width: int, label_height
     labelled = rng.random(len(substances)) >= UNLABELLED_SHARE
     red = np.where(labelled, substances, 0).astype(np.uint8)
     green = np.where(labelled, rng.integers(1, 200, len(substances)), 0).astype(np.uint8)
-    blue = np.where(labelled, int(rng.integers(1, 60)), 0).astype(np.uint8)
-    label = np.stack([red[label_regions], green[label_regions], blue[label_regions]], axis=-1)
-    return photo, label
+    scene = np.full(label_regions.shape, int(rng.integers(1, 60)), np.uint8)   # the photo's, everywhere
+    return photo, np.stack([red[label_regions], green[label_regions], scene], axis=-1)
+
+
+def labels_without_photo(photos: int) -> int:
+    """How many labels follow `photos` pairs without their photo: one per 24 pairs, and one from
+    4 photos up, so that a smoke-sized root has a failed download too."""
+    return max(1, photos // PAIRS_PER_MISSING_PHOTO) if photos >= 4 else 0
+
+
+def exif_orientation(rng: np.random.Generator, index: int) -> int | None:
+    """The EXIF Orientation tag of photo `index` (1-based): one of EXIF_ORIENTATIONS for every
+    EXIF_EVERY-th photo from the 3rd on, else None (no tag)."""
+    return int(rng.choice(EXIF_ORIENTATIONS)) if index % EXIF_EVERY == 3 else None
 
 
 def write_opensurfaces(root: Path, settings: SyntheticOpenSurfacesSettings | Mapping, seed: int) -> dict:
-    """Write the release layout under `root`; returns counts for the stage summary."""
+    """Write the release layout under `root`; returns counts for the stage summary: the photos (with
+    their labels), the labels without a photo and the photos with an EXIF orientation tag."""
     config = as_settings(SyntheticOpenSurfacesSettings, settings, "synthesize.opensurfaces")
     names = opensurfaces_substances()
     rows = ["substance_id,substance_name,red_color"]
     rows += [f"{index},{name},{index}" for index, name in enumerate(names, start=1)]
     write_text(root / "label-substance-colors.csv", "\n".join(rows) + "\n")
-    for index in range(1, config.photos + 1):
+    missing, oriented = labels_without_photo(config.photos), 0
+    for index in range(1, config.photos + missing + 1):
         rng = np.random.default_rng([seed, 30, index])
         height = int(rng.integers(config.height[0], config.height[1] + 1))
         width = int(rng.integers(config.width[0], config.width[1] + 1))
         photo, label = render_photo(rng, height, width, config.label_height)
         photo_id = 100000 + index
-        write_jpeg(root / "photos" / f"{photo_id}.jpg", photo)
         write_png(root / "photos-labels" / f"{photo_id}.png", label)
-    return {"photos": config.photos}
+        if index > config.photos:
+            continue                     # a failed download: the label is there, its photo is not
+        orientation = exif_orientation(rng, index)
+        write_jpeg(root / "photos" / f"{photo_id}.jpg", photo, orientation=orientation)
+        oriented += orientation is not None
+    return {"photos": config.photos, "labels_without_photo": missing, "exif_oriented_photos": oriented}
