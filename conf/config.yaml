@@ -21,10 +21,13 @@ optimizer: sgd                    # roughness branch optimizer: sgd | adam | rms
 loss: berhu                       # roughness loss: berhu | euclidean
 
 # The networks (App. B.1.2); width scales SegNet's / FCN-8s's channels (1.0 = the published ones).
+# `preprocessing`: the input convention of the network's weights, applied as its first layer and kept
+# in its weights file and ONNX graph (docs/networks.md): unit (RGB / 255, trained here) | imagenet |
+# caffe_bgr (SegNet-Tutorial's Caffe models) | caffe_bgr_mean (the Caffe VGG16). A pretrained file must match it.
 models:
-  segnet: {width: 1.0}
-  enet: {}
-  fcn8s: {width: 1.0}
+  segnet: {width: 1.0, preprocessing: unit}
+  enet: {preprocessing: unit}
+  fcn8s: {width: 1.0, preprocessing: unit}
 
 # The roughness branch (Sec. III-B, App. B.2) and the inference rule (Sec. III-A).
 roughness_branch:

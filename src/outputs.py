@@ -250,12 +250,20 @@ class RoughnessEpoch(TypedDict):
 
 
 @output
+class NetworkSettings(TypedDict):
+    """A network's `models.<network>` settings (src/config/models.py)."""
+
+    width: NotRequired[float]                 # segnet, fcn8s
+    preprocessing: NotRequired[str]           # its weights' input convention; absent before it was a key: unit
+
+
+@output
 class SegmentationSummary(SegmentationEpoch):
     """models/seg/<network>/summary.json: what the weights are, and their last epoch."""
 
     network: str
     num_classes: int
-    model_settings: dict[str, float]
+    model_settings: NetworkSettings
 
 
 @output
@@ -526,7 +534,7 @@ class QuantizationRecord(TypedDict):
     model: str
     size: str
     weights: str
-    settings: dict[str, float]
+    settings: NetworkSettings
     device: str
     threads: int
     torch: str
@@ -691,7 +699,7 @@ class WinogradPaths(TypedDict):
 class WinogradTrained(TypedDict):
     model: str
     weights: str
-    settings: dict[str, float]
+    settings: NetworkSettings
     size: str
     val_images: Count
     tolerance: float

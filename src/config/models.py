@@ -13,21 +13,32 @@ WITH_ROUGHNESS = ("segnet_roughness", "enet_roughness")   # a network with the r
 MODEL_NAMES = SEGMENTATION_NETWORKS + WITH_ROUGHNESS
 BRANCH_KERNELS = (5, 3)                               # the up-projections' first kernel: study, Fig. B.7
 DEVICES = ("cpu", "cuda")
+# the input a network's weights expect (src/models/preprocessing.py): RGB / 255 | torchvision's |
+# Caffe SegNet's BGR 0-255 | the Caffe VGG16's BGR 0-255 minus the ILSVRC mean
+PREPROCESSINGS = ("unit", "imagenet", "caffe_bgr", "caffe_bgr_mean")
 
 
 @dataclass
 class WidthSettings:
-    """SegNet's / FCN-8s's settings: `width` scales every channel count (1.0 = the published one)."""
+    """SegNet's / FCN-8s's settings: `width` scales every channel count (1.0 = the published one);
+    `preprocessing`: the input convention of its weights (unit when trained here from scratch)."""
 
     width: float = 1.0
+    preprocessing: str = "unit"
 
     def __post_init__(self) -> None:
         positive("width", self.width)
+        choice("preprocessing", self.preprocessing, PREPROCESSINGS)
 
 
 @dataclass
 class ENetSettings:
-    """ENet has no settings: the published network (Paszke et al. 2016)."""
+    """ENet: the published network (Paszke et al. 2016); only its input convention is a setting."""
+
+    preprocessing: str = "unit"
+
+    def __post_init__(self) -> None:
+        choice("preprocessing", self.preprocessing, PREPROCESSINGS)
 
 
 @dataclass

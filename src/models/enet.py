@@ -24,6 +24,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from src.models.layers import BranchTap, unpool
+from src.models.preprocessing import InputConvention
 
 # Table 1: the bottlenecks of stages 2 and 3 after the downsampling one, as (kind, dilation)
 STAGE_2_3_LAYOUT = (
@@ -215,11 +216,12 @@ class ENet(nn.Module):
 
     branch_channels: tuple[int, list[int | None]]
 
-    def __init__(self, num_classes: int, in_channels: int = 3):
+    def __init__(self, num_classes: int, in_channels: int = 3, preprocessing: str = "unit"):
         super().__init__()
         if num_classes < 1:
             raise ValueError(f"num_classes must be positive, got {num_classes}")
         self.num_classes = num_classes
+        self.input_convention = InputConvention(preprocessing)   # RGB in [0, 1] -> the weights' convention
         self.initial = InitialBlock(in_channels, 16)
         self.stage1_down = DownsamplingBottleneck(16, 64, dropout=STAGE_1_DROPOUT)
         self.stage1 = nn.Sequential(*[RegularBottleneck(64, dropout=STAGE_1_DROPOUT) for _ in range(4)])
@@ -241,7 +243,7 @@ class ENet(nn.Module):
         pooling indices (16 ch) and the 1/2-resolution size they were pooled from, then
         (None, (H, W)) for the last step, which has no indices. Runs only the initial block and stage 1."""
         input_size = (x.shape[-2], x.shape[-1])
-        x, indices1, size1 = self.stage1_down(self.initial(x))
+        x, indices1, size1 = self.stage1_down(self.initial(self.input_convention(x)))
         return BranchTap(self.stage1(x), [(indices1, size1), (None, input_size)])
 
     def forward_with_tap(self, x: torch.Tensor) -> tuple[torch.Tensor, BranchTap]:

@@ -9,6 +9,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from src.models.preprocessing import InputConvention
 from src.models.segnet import VGG16_STAGES, scaled_channels
 
 
@@ -35,8 +36,9 @@ class FCN8s(nn.Module):
     as convolutions with dropout; 1x1 score layers on fc7, pool4 and pool3; x2, x2 and x8
     upsampling with the 8s skip fusion. `width` scales every channel count (1.0 = the real one)."""
 
-    def __init__(self, num_classes: int, width: float = 1.0, in_channels: int = 3):
+    def __init__(self, num_classes: int, width: float = 1.0, in_channels: int = 3, preprocessing: str = "unit"):
         super().__init__()
+        self.input_convention = InputConvention(preprocessing)   # RGB in [0, 1] -> the weights' convention
         channels = scaled_channels(width)
         stages, previous = [], in_channels
         for stage_channels, (_, count) in zip(channels, VGG16_STAGES, strict=True):
@@ -64,7 +66,7 @@ class FCN8s(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         height, width = x.shape[-2:]
-        pool3 = self.to_pool3(x)
+        pool3 = self.to_pool3(self.input_convention(x))
         pool4 = self.to_pool4(pool3)
         scores = self.score_fc(self.fc(self.to_pool5(pool4)))
         scores = _crop(self.up_fc(scores), pool4) + self.score_pool4(pool4)

@@ -10,6 +10,7 @@ from torch import nn
 
 from src.errors import DataError
 from src.models.layers import BranchTap, conv_bn_relu, max_pool_with_indices, unpool
+from src.models.preprocessing import InputConvention
 from src.models.weights import read_checkpoint
 
 # (channels, convolutions) of the five VGG16 stages
@@ -27,10 +28,12 @@ class SegNet(nn.Module):
     """Encoder: 13 conv-BN-ReLU layers in five stages, each closed by a 2x2 max-pool that keeps its
     indices. Decoder: per stage, unpool with the stored indices, then conv-BN-ReLU layers mirroring
     the encoder (the last one of a stage narrows to the next stage's width). A final 3x3 conv gives
-    `num_classes` logits (no BN/ReLU). Any input size works: unpooling restores the stored sizes."""
+    `num_classes` logits (no BN/ReLU). Any input size works: unpooling restores the stored sizes.
+    Input: RGB in [0, 1], converted first to the weights' `preprocessing` (src/models/preprocessing.py)."""
 
-    def __init__(self, num_classes: int, width: float = 1.0, in_channels: int = 3):
+    def __init__(self, num_classes: int, width: float = 1.0, in_channels: int = 3, preprocessing: str = "unit"):
         super().__init__()
+        self.input_convention = InputConvention(preprocessing)
         channels = scaled_channels(width)
         counts = [count for _, count in VGG16_STAGES]
         self.encoder = nn.ModuleList()
@@ -58,6 +61,7 @@ class SegNet(nn.Module):
         """What the roughness branch reads (Sec. III-B): pool2's output with the pool2 and pool1
         indices and the sizes they were pooled from. Runs only the first two encoder stages."""
         steps = []
+        x = self.input_convention(x)
         for stage in self.encoder[:2]:
             x = stage(x)
             size = (x.shape[-2], x.shape[-1])
@@ -113,11 +117,21 @@ def load_vgg16_encoder(model: SegNet, state_dict: dict[str, torch.Tensor]) -> in
     return copied
 
 
+def expected_preprocessing(checkpoint: dict, vgg16: bool) -> str:
+    """The input convention a weights file was trained with: its `preprocessing` entry (our
+    checkpoints and the Caffe import write one), else torchvision's for a VGG16 `features.*` state
+    dict and ours (unit) for any other."""
+    return str(checkpoint.get("preprocessing") or checkpoint.get("model_settings", {}).get("preprocessing")
+               or ("imagenet" if vgg16 else "unit"))
+
+
 def load_pretrained(model: SegNet, path: str | Path) -> dict[str, list[str]]:
     """Initialise from a file the user supplies (the study starts from Cityscapes or SUN RGB-D
-    weights): a torchvision VGG16(-BN) state dict, or a project checkpoint / SegNet state dict,
-    of which every tensor whose name and shape match is copied (a classifier for another class
-    count is left out). Loaded with weights_only=True: the file cannot run code."""
+    weights): a torchvision VGG16(-BN) state dict, or a project checkpoint / SegNet state dict
+    (python -m src.models.caffe writes one from the Caffe files), of which every tensor whose name
+    and shape match is copied (a classifier for another class count is left out). The file's input
+    convention must be the model's (models.segnet.preprocessing). Loaded with weights_only=True:
+    the file cannot run code."""
     try:
         checkpoint = read_checkpoint(path)
     except DataError as error:
@@ -125,12 +139,17 @@ def load_pretrained(model: SegNet, path: str | Path) -> dict[str, list[str]]:
     state = checkpoint.get("model", checkpoint)
     if not isinstance(state, dict):
         raise ValueError(f"{path}: not a state dict or checkpoint")
-    if any(key.startswith("features.") for key in state):
+    vgg16 = any(key.startswith("features.") for key in state)
+    expected = expected_preprocessing(checkpoint, vgg16)
+    if expected != model.input_convention.name:
+        raise ValueError(f"{path}: its weights expect '{expected}' input, the network is built for "
+                         f"'{model.input_convention.name}': set models.segnet.preprocessing={expected}")
+    if vgg16:
         load_vgg16_encoder(model, state)
         return {"loaded": ["encoder (VGG16)"], "left_out": []}
     own = model.state_dict()
     loaded = [k for k, v in state.items() if k in own and own[k].shape == v.shape]
     if not any(key.startswith("encoder.") for key in loaded):
-        raise ValueError(f"{path}: no encoder tensor of this SegNet found")
+        raise ValueError(f"{path}: no encoder tensor of this SegNet found (another width?)")
     model.load_state_dict({**own, **{k: state[k] for k in loaded}})
     return {"loaded": loaded, "left_out": sorted(set(state) - set(loaded))}

@@ -1,0 +1,44 @@
+"""The imported weights as a project checkpoint (src/models/weights.py save_weights, atomic): the
+whole SegNet, or for VGG16 the encoder alone, with the sources' names and sha256 in its metadata."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+from torch import nn
+
+from src.models.caffe.load import CaffeImport
+from src.models.segnet import SegNet
+from src.models.weights import save_weights
+
+
+def sha256(path: str | Path) -> str:
+    """The file's sha256, hex."""
+    digest = hashlib.sha256()
+    with Path(path).open("rb") as handle:
+        for chunk in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+class _Encoder(nn.Module):
+    """The encoder alone, so that its state dict keeps SegNet's `encoder.*` names."""
+
+    def __init__(self, model: SegNet):
+        super().__init__()
+        self.encoder = model.encoder
+
+
+def write_checkpoint(path: str | Path, model: SegNet, report: CaffeImport, prototxt: str | Path,
+                     caffemodel: str | Path) -> None:
+    """The imported weights as a project checkpoint ({"model": state dict, ...metadata}, atomically):
+    the whole SegNet, or for VGG16 the encoder alone (so that loading it leaves the decoder as it is)."""
+    encoder_only = report.network == "vgg16"
+    save_weights(Path(path), _Encoder(model) if encoder_only else model, network="segnet",
+                 preprocessing=report.preprocessing, width=report.width, num_classes=report.num_classes,
+                 classifier_reinitialised=report.classifier_reinitialised, encoder_only=encoder_only,
+                 source={"format": "caffe", "network": report.network,
+                         "prototxt": Path(prototxt).name, "prototxt_sha256": sha256(prototxt),
+                         "caffemodel": Path(caffemodel).name, "caffemodel_sha256": sha256(caffemodel)},
+                 notes=list(report.notes))

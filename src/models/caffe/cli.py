@@ -1,0 +1,44 @@
+"""The command line: python -m src.models.caffe --prototxt P --caffemodel W --out ckpt.pt [--classes 6]
+[--network segnet|vgg16] [--preprocessing NAME] [--learn-bn] imports the Caffe files and writes a
+checkpoint for `segmentation_training.pretrained` (src.models.segnet.load_pretrained), atomically,
+with the input convention, the sources' names and sha256 in its metadata."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from src.errors import one_line_errors
+from src.models.caffe.checkpoint import write_checkpoint
+from src.models.caffe.load import NETWORKS, load_caffe
+from src.models.preprocessing import PREPROCESSINGS
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m src.models.caffe",
+                                     description="Import Caffe SegNet / VGG16 weights into a SegNet checkpoint.")
+    parser.add_argument("--prototxt", required=True, type=Path, help="the net definition (deploy / inference)")
+    parser.add_argument("--caffemodel", required=True, type=Path, help="the weights")
+    parser.add_argument("--out", required=True, type=Path, help="the checkpoint to write (.pt)")
+    parser.add_argument("--classes", type=int, default=None,
+                        help="class count (default: the file's); another count re-initialises the classifier")
+    parser.add_argument("--network", choices=NETWORKS, default="segnet",
+                        help="segnet: a SegNet-Tutorial model; vgg16: VGG_ILSVRC_16_layers into the encoder")
+    parser.add_argument("--preprocessing", choices=PREPROCESSINGS, default=None,
+                        help="the input convention (default: caffe_bgr for segnet, caffe_bgr_mean for vgg16)")
+    parser.add_argument("--learn-bn", action="store_true",
+                        help="import bn_mode LEARN layers as gamma/beta with running statistics 0/1")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Import, write the checkpoint, print one line: what was written and the import's summary."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.classes is not None and args.classes < 1:
+        parser.error(f"--classes must be positive, got {args.classes}")
+    with one_line_errors("caffe"):
+        model, _, report = load_caffe(args.prototxt, args.caffemodel, args.network, args.classes,
+                                      preprocessing=args.preprocessing, learn_bn=args.learn_bn)
+        write_checkpoint(args.out, model, report, args.prototxt, args.caffemodel)
+    print(f"wrote {args.out}: {report.summary()}")

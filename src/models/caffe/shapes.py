@@ -1,0 +1,201 @@
+"""The layer geometry this SegNet can hold, and the feature-map sizes through it.
+
+Facts verified in the sources:
+- Convolution (BVLC caffe.proto ConvolutionParameter: kernel_size / pad / stride once, per axis, or
+  as `_h`/`_w`): this SegNet's are 3x3, pad 1, stride 1, dilation 1, group 1.
+- Pooling (caffe-segnet `src/caffe/layers/pooling_layer.cpp`): pooled = ceil((H + 2 pad - k) / s) + 1
+  (reduced by one if the last window would start in the padding), the mask (second top) holding the
+  per-plane flat index h * W + w of each maximum, as our `max_pool_with_indices` (ceil_mode) does.
+- Upsample (caffe-segnet `src/caffe/layers/upsample_layer.cpp`): bottom 0 the values, bottom 1 the
+  mask; output upsample_h x upsample_w when both are given, else H * scale - pad_out_h (likewise W;
+  scale_h/scale_w may replace scale); each value is written at its mask index of the output plane.
+  Our unpooling restores the size the pool saw, so each Upsample's output must equal its pool's
+  input size: checked at the prototxt's input size (input_shape / input_dim / an Input or MemoryData
+  layer; otherwise the size the explicit upsample_h/w imply), a mismatch an error naming the layer."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from src.errors import DataError
+from src.models.caffe.caffemodel import CaffeLayer
+from src.models.caffe.chain import INPUT_TYPES
+from src.models.caffe.prototxt import Message, NetDefinition, as_bool
+
+
+def _ints(params: Message, key: str) -> list[int]:
+    values = []
+    for value in params.all(key):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"{key} {value!r} is not an integer")
+        values.append(value)
+    return values
+
+
+def _pair(params: Message, key: str, default: int) -> tuple[int, int]:
+    """A 2-D parameter given as `key` (once, or per axis in BVLC's repeated form) or `key_h`/`key_w`."""
+    values = _ints(params, key)
+    height = _ints(params, f"{key}_h")
+    width = _ints(params, f"{key}_w")
+    if height or width:
+        return (height[-1] if height else default, width[-1] if width else default)
+    if len(values) > 2:
+        raise ValueError(f"{key} has {len(values)} values, a 2-D layer takes 1 or 2")
+    if not values:
+        return default, default
+    return (values[0], values[-1])
+
+
+def _kernel(params: Message) -> tuple[int, int]:
+    """kernel_size (once or per axis), or kernel_h and kernel_w."""
+    if params.has("kernel_h") or params.has("kernel_w"):
+        return _pair(params, "kernel", 0)
+    return _pair(params, "kernel_size", 0)
+
+
+def check_convolution(layer: CaffeLayer, path: Path) -> tuple[int | None, bool]:
+    """num_output and bias_term of a convolution this SegNet can hold (3x3, pad 1, stride 1)."""
+    params = layer.params.message("convolution_param")
+    try:
+        kernel, pad, stride = _kernel(params), _pair(params, "pad", 0), _pair(params, "stride", 1)
+        dilation = _pair(params, "dilation", 1)
+        group = (_ints(params, "group") or [1])[-1]
+        outputs = (_ints(params, "num_output") or [None])[-1]
+    except ValueError as error:
+        raise DataError(path, f"layer {layer.name}: convolution_param: {error}") from None
+    if kernel != (3, 3) or pad != (1, 1) or stride != (1, 1) or dilation != (1, 1) or group != 1:
+        raise DataError(path, f"layer {layer.name}: kernel {kernel[0]}x{kernel[1]}, pad {pad[0]}x{pad[1]}, "
+                              f"stride {stride[0]}x{stride[1]}, dilation {dilation[0]}, group {group}: this "
+                              "SegNet's convolutions are 3x3, pad 1, stride 1")
+    return outputs, as_bool(params.get("bias_term"), default=True)
+
+
+def check_pooling(layer: CaffeLayer, path: Path) -> None:
+    """DataError unless the pooling is this SegNet's: MAX, 2x2, stride 2, pad 0, ceil mode."""
+    params = layer.params.message("pooling_param")
+    try:
+        kernel, stride, pad = _kernel(params), _pair(params, "stride", 1), _pair(params, "pad", 0)
+    except ValueError as error:
+        raise DataError(path, f"layer {layer.name}: pooling_param: {error}") from None
+    method = str(params.get("pool", "MAX"))
+    if method not in ("MAX", "0") or kernel != (2, 2) or stride != (2, 2) or pad != (0, 0) \
+            or as_bool(params.get("global_pooling")):
+        raise DataError(path, f"layer {layer.name}: {method} pooling, kernel {kernel[0]}x{kernel[1]}, stride "
+                              f"{stride[0]}x{stride[1]}, pad {pad[0]}: this SegNet max-pools 2x2 with stride 2")
+    if str(params.get("round_mode", "CEIL")) not in ("CEIL", "0"):
+        raise DataError(path, f"layer {layer.name}: round_mode {params.get('round_mode')}: this SegNet pools in "
+                              "ceil mode (as Caffe does by default)")
+
+
+def _caffe_pooled(size: tuple[int, int]) -> tuple[int, int]:
+    """Caffe's pooled size for kernel 2, stride 2, pad 0: ceil((H - 2) / 2) + 1 (pooling_layer.cpp)."""
+    return tuple(math.ceil((extent - 2) / 2) + 1 for extent in size)
+
+
+def _torch_pooled(size: tuple[int, int]) -> tuple[int, int]:
+    """PyTorch's max_pool2d(2, 2, ceil_mode=True) size: floor((H - 2 + 1) / 2) + 1, one less if the last
+    window would start outside the input."""
+    out = []
+    for extent in size:
+        pooled = (extent - 2 + 1) // 2 + 1
+        if (pooled - 1) * 2 >= extent:
+            pooled -= 1
+        out.append(pooled)
+    return tuple(out)
+
+
+@dataclass
+class UpsampleRule:
+    """An Upsample layer's output size: `explicit` (upsample_h x upsample_w), else input * scale - pad_out."""
+
+    explicit: tuple[int, int] | None
+    scale: tuple[int, int]
+    pad_out: tuple[int, int]
+
+    def output(self, size: tuple[int, int]) -> tuple[int, int]:
+        if self.explicit is not None:
+            return self.explicit
+        return (size[0] * self.scale[0] - self.pad_out[0], size[1] * self.scale[1] - self.pad_out[1])
+
+
+def upsample_rule(layer: CaffeLayer, path: Path) -> UpsampleRule:
+    """The output-size rule of an Upsample layer this SegNet can hold (unpooling by 2)."""
+    params = layer.params.message("upsample_param")
+    try:
+        height, width = _ints(params, "upsample_h"), _ints(params, "upsample_w")
+        scale = (_ints(params, "scale") or [2])[-1]
+        scale_h, scale_w = (_ints(params, "scale_h") or [scale])[-1], (_ints(params, "scale_w") or [scale])[-1]
+    except ValueError as error:
+        raise DataError(path, f"layer {layer.name}: upsample_param: {error}") from None
+    if height and width:
+        return UpsampleRule((height[-1], width[-1]), (2, 2), (0, 0))
+    pad_out = (int(as_bool(params.get("pad_out_h"))), int(as_bool(params.get("pad_out_w"))))
+    if (scale_h, scale_w) != (2, 2):
+        raise DataError(path, f"layer {layer.name}: scale {scale_h}x{scale_w}: this SegNet unpools by 2")
+    return UpsampleRule(None, (scale_h, scale_w), pad_out)
+
+
+def declared_input_size(definition: NetDefinition, data_blob: str, path: Path
+                        ) -> tuple[tuple[int, int] | None, str]:
+    """The (height, width) the prototxt declares for its input, and where it says so."""
+    shape, source = None, ""
+    if definition.input_shapes:
+        shape, source = definition.input_shapes[0], "input_shape / input_dim"
+    else:
+        for layer in definition.layers:
+            if layer.type not in INPUT_TYPES or data_blob not in layer.top:
+                continue
+            if layer.type == "Input":
+                shapes = layer.params.message("input_param").all("shape")
+                if shapes and isinstance(shapes[0], Message):
+                    shape, source = tuple(shapes[0].all("dim")), f"{layer.name}: input_param"
+            elif layer.type == "MemoryData":
+                memory = layer.params.message("memory_data_param")
+                if memory.has("height") and memory.has("width"):
+                    shape = (1, memory.get("channels", 3), memory.get("height"), memory.get("width"))
+                    source = f"{layer.name}: memory_data_param"
+            break
+    if shape is None:
+        return None, ""
+    if len(shape) != 4 or not all(isinstance(d, int) and d > 0 for d in shape):
+        raise DataError(path, f"input shape {shape} ({source}): expected 4 positive dims, N x C x H x W")
+    if shape[1] != 3:
+        raise DataError(path, f"input shape {shape} ({source}): {shape[1]} channels, this SegNet takes 3 (an image)")
+    return (shape[2], shape[3]), source
+
+
+def implied_input_size(rules: dict[int, UpsampleRule]) -> tuple[int, int] | None:
+    """Without a declared input size: the size the explicit upsample_h/w imply, going outwards from
+    the innermost explicit one (a scale-2 Upsample of stage s gives stage s's pool input from its
+    pool output, which is the next stage's pool input)."""
+    explicit = [stage for stage, rule in rules.items() if rule.explicit is not None]
+    if not explicit:
+        return None
+    stage = min(explicit)
+    size = rules[stage].explicit
+    for outer in range(stage - 1, 0, -1):
+        size = rules[outer].output(size)
+    return size
+
+
+def check_shapes(pairs, size: tuple[int, int], rules: dict[int, UpsampleRule], source: str, path: Path) -> None:
+    """Caffe's shapes from the prototxt's params against our network's at the input `size`."""
+    pooled_from: dict[int, tuple[int, int]] = {}
+    pool_names: dict[int, str] = {}
+    for target, step in pairs:
+        if target.kind == "pool":
+            caffe, ours = _caffe_pooled(size), _torch_pooled(size)
+            if caffe != ours or min(size) < 1:
+                raise DataError(path, f"layer {step.layer.name}: pools {size[0]}x{size[1]} to {caffe[0]}x{caffe[1]}, "
+                                      f"this SegNet to {ours[0]}x{ours[1]}")
+            pooled_from[target.stage], pool_names[target.stage] = size, step.layer.name
+            size = caffe
+        elif target.kind == "upsample":
+            output, expected = rules[target.stage].output(size), pooled_from[target.stage]
+            if output != expected:
+                raise DataError(path, f"layer {step.layer.name}: output {output[0]}x{output[1]}, but "
+                                      f"{pool_names[target.stage]} pooled a {expected[0]}x{expected[1]} map (input "
+                                      f"{source}); this SegNet unpools to the pooled map's size")
+            size = output
