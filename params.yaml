@@ -6,9 +6,12 @@ loss: berhu
 models:
   segnet:
     width: 0.25
-  enet: {}
+    preprocessing: unit
+  enet:
+    preprocessing: unit
   fcn8s:
     width: 0.25
+    preprocessing: unit
 roughness_branch:
   main_kernel: 5
   skip: true
@@ -186,7 +189,7 @@ robot:
     left: 64
     height: 192
     width: 384
-  roughness_threshold_cm: 0.1
+  roughness_threshold_cm: 0.06
   majority_fraction: 0.5
   deformable_classes:
   - sand

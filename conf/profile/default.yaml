@@ -8,8 +8,8 @@ synthesize:
 terrain:
   height: 96
   width: 192
-  # The embedded raw data give ~380 candidates (280 ADE20K + ~100 OpenSurfaces above 10 % terrain); 300
-  # (~80 %) leaves the greedy balance room to choose, as the study's 1380 of the real releases did.
+  # ~380 candidates (280 ADE20K + ~100 OpenSurfaces above 10 % terrain); 300 (~80 %) leaves the greedy
+  # balance room to choose, as the study's 1380 of the real releases did (docs/data.md, "Dataset selection").
   selection: {images: 300}
 models:
   segnet: {width: 0.25}
@@ -22,8 +22,9 @@ roughness_training:
 traverse:
   frame_size: [128, 256]            # ROI 96x192 = terrain 96x192
 robot:
-  # The study's 0.3 cm is on ITS model's output (0.05-1.4 cm predicted for 0-3.7 cm ground truth). The
-  # embedded model predicts 0.005-0.53 cm on GeoMat val (metrics/roughness.json) and at most ~0.2 cm median
-  # on the drive's rough patch, so 0.3 never fires. Same place in our output range as 0.3 in the study's
-  # ((0.3 - 0.05) / (1.4 - 0.05) = 0.185 -> 0.005 + 0.185 * 0.523 = 0.10); footnote 2 allows the rescaling.
-  roughness_threshold_cm: 0.1
+  # The study's 0.3 cm is on ITS model's output (0.05-1.4 cm predicted for 0-3.7 cm ground truth), and
+  # footnote 2 allows rescaling it. The embedded model (sgd-berhu) predicts 0-0.33 cm on GeoMat val
+  # (metrics/roughness.json) and ~0.11 cm median on the drive's rough patch, so 0.3 never fires (none of
+  # its 90 frames seen as rough). Same place in our range as 0.3 in the study's: (0.3 - 0.05) / (1.4 - 0.05)
+  # = 0.185 -> 0.185 x 0.33 = 0.06 (86 of 90 rough frames seen as rough; 0.1 gave 67).
+  roughness_threshold_cm: 0.06
