@@ -20,12 +20,11 @@ from src.atomic import write_json
 from src.config import load_params
 from src.config.data import ADE20K_LAYOUTS, RoughnessSettings, TerrainSettings
 from src.data.geomat import CLASSES, list_patches
-from src.data.roughness_dataset import footprints as footprint_summary
-from src.data.roughness_dataset import ground_truth
-from src.data.terrain_dataset import Source, ade20k_source, opensurfaces_source, read_sample
+from src.data.roughness_dataset import geometry_stats, ground_truth
+from src.data.terrain_dataset import Source, ade20k_source, opensurfaces_source, read_sample, too_little_terrain
 from src.errors import DataError, one_line_errors
 from src.paths import PARAMS
-from src.terrain_classes import NUM_TERRAIN_CLASSES, TERRAIN_LABELS
+from src.terrain_classes import TERRAIN_LABELS
 
 DATASETS = ("ade20k", "opensurfaces", "geomat")
 EXAMPLES = 3                 # files shown per skip reason
@@ -66,10 +65,9 @@ def check_images(source: Source, settings: TerrainSettings, findings: Findings) 
         except DataError as error:
             findings.skip(error)
             continue
-        share = float(np.mean(labels < NUM_TERRAIN_CLASSES))
-        if share < settings.min_terrain_fraction:
-            detail = f"terrain covers {share:.3f} of the image"
-            findings.skip(DataError(sample.image_path, detail), "too little terrain")
+        shortfall = too_little_terrain(labels, settings)
+        if shortfall:
+            findings.skip(DataError(sample.image_path, shortfall), "too little terrain")
             continue
         findings.usable += 1
         counts = np.bincount(labels.ravel(), minlength=len(TERRAIN_LABELS))
@@ -92,8 +90,7 @@ def check_patches(root: str, settings: RoughnessSettings, findings: Findings) ->
             findings.classes[class_name] += 1
             built.append((class_name, truth))
     findings.extra = {"patches_by_split": {split: len(paths) for split, paths in files.items()},
-                      "left_out": left_out, "cameras": dict(sorted(Counter(t.camera for _, t in built).items())),
-                      "footprint_cm": footprint_summary(built) if built else {}}
+                      "left_out": left_out, **geometry_stats(built)}
 
 
 def check(dataset: str, root: str, layout: str | None = None, params_file: str | Path = PARAMS) -> Findings:

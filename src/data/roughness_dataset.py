@@ -116,11 +116,17 @@ def build_roughness_dataset(geomat_root: str, roughness: RoughnessSettings | Map
         }
     return {"splits": summary, "scales": settings.scales, "neighbours": settings.neighbours,
             "patch_size": settings.patch_size, "unit": "cm",
-            "cameras": dict(sorted(Counter(truth.camera for _, truth in geometry).items())),
-            "footprint_cm": footprints(geometry),
+            **geometry_stats(geometry),
             "left_out": left_out,
             "skipped": {"total": len(skipped), "files": skipped,
                         "by_reason": dict(sorted(Counter(item["reason"] for item in skipped).items()))}}
+
+
+def geometry_stats(geometry: list[tuple[str, GroundTruth]]) -> dict:
+    """What the built patches' files said about their geometry: the cameras their Intrinsics
+    described, and their footprints (none when nothing was built)."""
+    return {"cameras": dict(sorted(Counter(truth.camera for _, truth in geometry).items())),
+            "footprint_cm": footprints(geometry) if geometry else {}}
 
 
 def footprints(geometry: list[tuple[str, GroundTruth]]) -> dict:

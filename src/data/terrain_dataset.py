@@ -126,6 +126,12 @@ def read_sample(source: Source, sample: AnnotatedImage, settings: TerrainSetting
     return image, restrict_classes(labels, settings.selection.sources[source.name])
 
 
+def too_little_terrain(labels: np.ndarray, settings: TerrainSettings) -> str | None:
+    """Why an image is filtered out (its terrain share below terrain.min_terrain_fraction), or None."""
+    share = float(np.mean(labels < NUM_TERRAIN_CLASSES))
+    return f"terrain covers {share:.3f} of the image" if share < settings.min_terrain_fraction else None
+
+
 def collect(sources: list[Source], settings: TerrainSettings, pending: Path) -> Collected:
     """Read every sample, map its labels (only the classes `terrain.selection.sources` gives its
     source), keep it if it holds enough terrain, and write it resized (area for the image, nearest
@@ -155,10 +161,10 @@ def collect(sources: list[Source], settings: TerrainSettings, pending: Path) -> 
             except DataError as error:
                 skip(error, "unreadable or invalid file")
                 continue
-            terrain_share = float(np.mean(labels < NUM_TERRAIN_CLASSES))
-            if terrain_share < settings.min_terrain_fraction:
+            shortfall = too_little_terrain(labels, settings)
+            if shortfall:
                 collected.skipped.append({"file": str(sample.image_path), "reason": "too little terrain",
-                                          "detail": f"terrain covers {terrain_share:.3f} of the image"})
+                                          "detail": shortfall})
                 continue
             name = f"{source.name}_{sample.sample_id}"
             if name in collected.origin:

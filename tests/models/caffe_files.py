@@ -128,23 +128,34 @@ def pooled_sizes(size: tuple[int, int]) -> list[tuple[int, int]]:
     return sizes
 
 
-def segnet_specs(size: tuple[int, int], classes: int = 11, channels: tuple[int, ...] = WIDTH_CHANNELS,
-                 form: str = "BN", seed: int = 0) -> list[Spec]:
-    """SegNet-Tutorial's segnet_inference.prototxt layout at `channels`, with random blobs; each
-    Upsample names the size its pool saw (upsample_h/upsample_w)."""
-    rng = np.random.default_rng(seed)
+def encoder_specs(rng: np.random.Generator, channels: tuple[int, ...], form: str | None,
+                  masks: bool) -> tuple[list[Spec], str, int]:
+    """conv1_1 ... conv5_3 (each followed by its `form` norm layers when given, and a ReLU) and
+    pool1 ... pool5 (with a `pool<N>_mask` top when `masks`); returns the specs, the last top and
+    its channels."""
     specs: list[Spec] = []
     previous, inputs = "data", 3
     for stage, count in enumerate(STAGES, start=1):
         for index in range(1, count + 1):
             name = f"conv{stage}_{index}"
             specs.append(_conv(rng, name, previous, inputs, channels[stage - 1]))
-            specs += _norm(rng, name, channels[stage - 1], form)
+            if form:
+                specs += _norm(rng, name, channels[stage - 1], form)
             specs.append(_relu(f"relu{stage}_{index}", name))
             previous, inputs = name, channels[stage - 1]
-        specs.append(Spec(f"pool{stage}", "Pooling", [previous], [f"pool{stage}", f"pool{stage}_mask"],
+        tops = [f"pool{stage}", f"pool{stage}_mask"] if masks else [f"pool{stage}"]
+        specs.append(Spec(f"pool{stage}", "Pooling", [previous], tops,
                           "pooling_param { pool: MAX kernel_size: 2 stride: 2 }"))
         previous = f"pool{stage}"
+    return specs, previous, inputs
+
+
+def segnet_specs(size: tuple[int, int], classes: int = 11, channels: tuple[int, ...] = WIDTH_CHANNELS,
+                 form: str = "BN", seed: int = 0) -> list[Spec]:
+    """SegNet-Tutorial's segnet_inference.prototxt layout at `channels`, with random blobs; each
+    Upsample names the size its pool saw (upsample_h/upsample_w)."""
+    rng = np.random.default_rng(seed)
+    specs, previous, inputs = encoder_specs(rng, channels, form, masks=True)
     sizes = pooled_sizes(size)
     for stage in range(len(STAGES), 0, -1):
         height, width = sizes[stage - 1]
@@ -170,17 +181,7 @@ def vgg16_specs(channels: tuple[int, ...] = WIDTH_CHANNELS, seed: int = 0) -> li
     """VGG_ILSVRC_16_layers' deploy layout (conv1_1 ... conv5_3, no BN, pool1 ... pool5 with one top,
     then fc6/fc7/fc8 with ReLU, Dropout and a Softmax) at `channels`, with random blobs."""
     rng = np.random.default_rng(seed)
-    specs: list[Spec] = []
-    previous, inputs = "data", 3
-    for stage, count in enumerate(STAGES, start=1):
-        for index in range(1, count + 1):
-            name = f"conv{stage}_{index}"
-            specs.append(_conv(rng, name, previous, inputs, channels[stage - 1]))
-            specs.append(_relu(f"relu{stage}_{index}", name))
-            previous, inputs = name, channels[stage - 1]
-        specs.append(Spec(f"pool{stage}", "Pooling", [previous], [f"pool{stage}"],
-                          "pooling_param { pool: MAX kernel_size: 2 stride: 2 }"))
-        previous = f"pool{stage}"
+    specs, previous, _ = encoder_specs(rng, channels, None, masks=False)
     for number, outputs in ((6, 12), (7, 12), (8, 10)):
         name = f"fc{number}"
         weight = rng.normal(0.0, 0.1, (outputs, 20)).astype(np.float32)
