@@ -120,6 +120,41 @@ stages:
         - models/seg/${item}/history.tsv:
             cache: false
 
+  # Fig. C.2: the network fine-tuned from each weights file of init_comparison.weights (the paths are
+  # params: after replacing a file at the same path, dvc repro -f compare_init); with fewer than two
+  # given, models/init/comparison.json says which are missing and nothing trains.
+  compare_init:
+    cmd: python -m stages.compare_init
+    deps:
+      - stages/compare_init.py
+      - src/config
+      - src/stage.py
+      - src/errors.py
+      - src/atomic.py
+      - src/paths.py
+      - src/terrain_classes.py
+      - src/outputs.py
+      - src/train
+      - src/models
+      - src/evaluation/metrics.py
+      - src/evaluation/predictions.py
+      - src/evaluation/baseline.py
+      - src/data/torch_datasets.py
+      - src/data/augmentation.py
+      - src/data/labels.py
+      - src/data/class_lists.py
+      - src/data/images.py
+      - data/terrain
+    params:
+      - seed
+      - device
+      - models
+      - segmentation_training
+      - inference.confidence_threshold
+      - init_comparison
+    outs:
+      - models/init
+
   train_roughness:
     matrix:
       optimizer: [sgd, adam, rmsprop]
@@ -311,7 +346,10 @@ stages:
       - traverse/decisions.jsonl
       - evaluation
       - models/seg/segnet/history.tsv
+      - models/seg/segnet/summary.json
       - models/seg/enet/history.tsv
+      - models/seg/enet/summary.json
+      - models/init
       - models/rough/sgd-berhu/history.tsv
       - models/rough/sgd-berhu/summary.json
       - models/rough/sgd-euclidean/history.tsv

@@ -29,6 +29,11 @@ segmentation_training:
     enabled: true
     flip_probability: 0.25
     photometric_probability: 0.25
+init_comparison:
+  network: segnet
+  weights:
+    cityscapes: null
+    sun_rgbd: null
 roughness_training:
   network: segnet
   epochs: 8

@@ -47,6 +47,13 @@ segmentation_training:
   pretrained: null                # SegNet / VGG16 weights file (Cityscapes or SUN RGB-D in the study)
   augmentation: {enabled: true, flip_probability: 0.25, photometric_probability: 0.25}
 
+# Fig. C.2 (App. C.1): SegNet fine-tuned from each of these weights files (name: path), the rest as in
+# segmentation_training; stage compare_init runs it when two or more are set (python -m src.models.caffe
+# converts the study's Caffe files: docs/training.md, "Initial weights").
+init_comparison:
+  network: segnet
+  weights: {cityscapes: null, sun_rgbd: null}
+
 # Roughness branch training (Sec. III-B, App. B.2.3), on the frozen segmentation network.
 roughness_training:
   network: ${model}               # the network whose weights (models/seg/<network>) the branch reads

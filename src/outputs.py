@@ -255,15 +255,44 @@ class NetworkSettings(TypedDict):
 
     width: NotRequired[float]                 # segnet, fcn8s
     preprocessing: NotRequired[str]           # its weights' input convention; absent before it was a key: unit
+    layout: NotRequired[str]                  # enet: whose published structure (src/models/enet.py)
+
+
+@output
+class FileDigest(TypedDict):
+    file: str                                 # the file's name
+    sha256: str
+
+
+@output
+class PretrainedWeights(FileDigest):
+    """The weights file a network started from (src/models/pretrained.py), and the files it was
+    converted from (python -m src.models.caffe: the prototxt and caffemodel; [] otherwise)."""
+
+    converted_from: list[FileDigest]
 
 
 @output
 class SegmentationSummary(SegmentationEpoch):
-    """models/seg/<network>/summary.json: what the weights are, and their last epoch."""
+    """models/seg/<network>/summary.json: what the weights are, what they started from (None: from
+    scratch), and their last epoch."""
 
     network: str
     num_classes: int
     model_settings: NetworkSettings
+    pretrained: PretrainedWeights | None
+
+
+@output
+class InitComparison(TypedDict):
+    """models/init/comparison.json (stage compare_init, Fig. C.2): the network, the weights files
+    init_comparison.weights names, those given and not, and those trained (each into
+    models/init/<name>/ like models/seg/<network>/; none when fewer than two were given)."""
+
+    network: str
+    given: list[str]
+    not_given: list[str]
+    trained: list[str]
 
 
 @output

@@ -8,3 +8,10 @@ terrain:
   # Fig. 4). The text does not say which class it gave them; road_sidewalk is our pick: a path is a
   # way to walk on, like the sidewalk the study merged with road, while ADE has its own "sand" class.
   path_class: road_sidewalk
+# The study fine-tunes SegNet from its Cityscapes weights and compares them with SUN RGB-D's (Fig. C.2):
+# give the converted files (python -m src.models.caffe, docs/training.md "Initial weights") as
+# init_comparison.weights.cityscapes=... and .sun_rgbd=...; the first is also train_segmentation's start.
+models:
+  segnet: {preprocessing: caffe_bgr}     # SegNet-Tutorial's Caffe models take BGR 0-255
+segmentation_training:
+  pretrained: ${init_comparison.weights.cityscapes}

@@ -22,6 +22,7 @@ from src.config.rules import choice
 from src.config.training import (
     LOSSES,
     OPTIMIZERS,
+    InitComparisonSettings,
     OptimizersSettings,
     RoughnessTrainingSettings,
     SegmentationTrainingSettings,
@@ -44,6 +45,7 @@ class Params:
     roughness_branch: BranchSettings
     inference: InferenceSettings
     segmentation_training: SegmentationTrainingSettings
+    init_comparison: InitComparisonSettings
     roughness_training: RoughnessTrainingSettings
     optimizers: OptimizersSettings
     synthesize: SynthesizeSettings

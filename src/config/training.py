@@ -86,6 +86,24 @@ class SegmentationTrainingSettings:
 
 
 @dataclass
+class InitComparisonSettings:
+    """`init_comparison` (Fig. C.2, App. C.1): SegNet fine-tuned from each weights file of `weights`
+    (a name -> a path; null: not given) with the rest of segmentation_training; the stage
+    compare_init runs it when two or more files are given."""
+
+    network: str = "segnet"                        # the study compared SegNet's initialisations
+    weights: dict[str, str | None] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        choice("network", self.network, TRAINED_NETWORKS)
+
+    @property
+    def given(self) -> dict[str, str]:
+        """The named files that are set, in the order of `weights`."""
+        return {name: path for name, path in self.weights.items() if path}
+
+
+@dataclass
 class RoughnessTrainingSettings:
     """`roughness_training`: the branch on the frozen segmentation network (Sec. III-B, App. B.2.3)."""
 

@@ -22,6 +22,7 @@ from src.config.robot import STATES
 from src.report import thesis
 from src.report.inputs import (
     CONFUSION_MATRICES,
+    INIT_MODELS,
     ROUGHNESS_MODELS,
     ROUGHNESS_SAMPLES,
     SEGMENTATION_MODELS,
@@ -174,13 +175,12 @@ def roughness_examples(inputs: ReportInputs) -> FigureImage:
 
 # ------------------------------------------------------------------------------- Fig. B.4, B.6
 
-def segmentation_curves(inputs: ReportInputs) -> FigureImage:
-    """Fig. B.4 (our variant): validation mean IoU per epoch of both networks."""
+def mean_iou_curves(curves: dict[str, object]) -> str:
+    """Validation mean IoU per epoch of each titled curve (dashed: with the confidence rule), as a PNG URI."""
     with matplotlib.rc_context(STYLE):
         figure = new_figure(6.5, 3.2)
         axes = figure.add_subplot()
-        for network, curve in inputs.segmentation_curves.items():
-            title = thesis.NETWORK_TITLES.get(network, network)
+        for title, curve in curves.items():
             line, = axes.plot(curve["epoch"], curve["val_mean_iou"], marker="o", markersize=3, label=title)
             axes.plot(curve["epoch"], curve["val_mean_iou_thresholded"], linestyle="--", color=line.get_color(),
                       label=f"{title}, confidence rule")
@@ -189,7 +189,13 @@ def segmentation_curves(inputs: ReportInputs) -> FigureImage:
         axes.set_ylabel("validation mean IoU")
         axes.grid(alpha=0.3)
         axes.legend()
-        uri = png_data_uri(figure)
+        return png_data_uri(figure)
+
+
+def segmentation_curves(inputs: ReportInputs) -> FigureImage:
+    """Fig. B.4 (our variant): validation mean IoU per epoch of both networks."""
+    uri = mean_iou_curves({thesis.NETWORK_TITLES.get(network, network): curve
+                           for network, curve in inputs.segmentation_curves.items()})
     return FigureImage("figure-b4", "Validation mean IoU per epoch", "Fig. B.4",
                        f"stage train_segmentation → {SEGMENTATION_MODELS}/<network>/history.tsv",
                        "Validation mean IoU after each epoch (dashed: with the confidence rule). The thesis's "
@@ -197,6 +203,17 @@ def segmentation_curves(inputs: ReportInputs) -> FigureImage:
                        "rate (for the learning rates: python -m src.sweep "
                        "segmentation_training.learning_rate=1e-2,1e-3).",
                        uri, "validation mean IoU per epoch")
+
+
+def init_curves(inputs: ReportInputs) -> FigureImage:
+    """Fig. C.2: validation mean IoU per epoch from each initial weights file (stage compare_init)."""
+    uri = mean_iou_curves({f"from {name}": curve for name, curve in inputs.init_curves.items()})
+    network = thesis.NETWORK_TITLES.get(inputs.init_comparison["network"], inputs.init_comparison["network"])
+    return FigureImage("figure-c2", f"{network}: validation mean IoU per epoch from each initial weights file",
+                       "Fig. C.2", f"stage compare_init → {INIT_MODELS}/<name>/history.tsv",
+                       "Validation mean IoU after each epoch of the fine-tuning from each file (dashed: with the "
+                       "confidence rule); one training per file.", uri,
+                       "validation mean IoU per epoch per initialisation")
 
 
 def roughness_curves(inputs: ReportInputs) -> FigureImage:
@@ -346,5 +363,6 @@ def traverse_timeline(inputs: ReportInputs) -> FigureImage:
 def all_figures(inputs: ReportInputs) -> dict[str, FigureImage]:
     figures = [class_pixel_counts(inputs), segmentation_examples(inputs),
                *(confusion_figure(inputs, network) for network in inputs.networks), segmentation_curves(inputs),
-               roughness_examples(inputs), roughness_curves(inputs), traverse_timeline(inputs)]
+               roughness_examples(inputs), roughness_curves(inputs), traverse_timeline(inputs),
+               *([init_curves(inputs)] if inputs.init_curves else [])]
     return {figure.key: figure for figure in figures}

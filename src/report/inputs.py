@@ -40,13 +40,16 @@ SEGMENTATION_SAMPLES = (paths.EVALUATION / "segmentation_samples.npz").as_posix(
 ROUGHNESS_SAMPLES = (paths.EVALUATION / "roughness_samples.npz").as_posix()
 SEGMENTATION_MODELS = paths.SEGMENTATION_MODELS.as_posix()
 ROUGHNESS_MODELS = paths.ROUGHNESS_MODELS.as_posix()
+INIT_MODELS = paths.INIT_MODELS.as_posix()
+INIT_COMPARISON = paths.INIT_COMPARISON.as_posix()
 TRAVERSE_METRICS = paths.TRAVERSE_METRICS.as_posix()
 TRAVERSE_DECISIONS = paths.TRAVERSE_DECISIONS.as_posix()
 SWEEP_FIXED_COLUMNS = ("job", *outputs.SWEEP_COLUMNS)
 # python -m benchmarks.<name> -> reports/benchmarks/<name>.json: run by hand, not by dvc repro
 BENCHMARK_FILES = {name: (paths.BENCHMARKS / f"{name}.json").as_posix() for name in BENCHMARK_SCHEMAS}
 
-__all__ = ["BENCHMARK_FILES", "CONFUSION_MATRICES", "QUANTIZED_VARIANTS", "ROUGHNESS_MODELS", "ROUGHNESS_SAMPLES",
+__all__ = ["BENCHMARK_FILES", "CONFUSION_MATRICES", "INIT_COMPARISON", "INIT_MODELS", "QUANTIZED_VARIANTS",
+           "ROUGHNESS_MODELS", "ROUGHNESS_SAMPLES",
            "SEGMENTATION_MODELS", "SEGMENTATION_SAMPLES", "TERRAIN_STATS", "TIMING", "TRAINING_STEP_PARTS",
            "TRAVERSE_DECISIONS", "TRAVERSE_METRICS", "WINOGRAD_TRAINED_PATHS", "ReportInputs", "Sweep", "load_inputs",
            "ordered"]
@@ -204,6 +207,10 @@ class ReportInputs:
     segmentation_samples: dict[str, np.ndarray]
     roughness_samples: dict[str, np.ndarray]
     segmentation_curves: dict = field(default_factory=dict)    # network -> DataFrame
+    segmentation_summaries: dict = field(default_factory=dict)  # network -> summary.json
+    init_comparison: dict = field(default_factory=dict)         # models/init/comparison.json (Fig. C.2)
+    init_curves: dict = field(default_factory=dict)             # name -> DataFrame (models/init/<name>/)
+    init_summaries: dict = field(default_factory=dict)          # name -> summary.json
     roughness_curves: dict = field(default_factory=dict)       # <optimizer>-<loss> -> DataFrame
     roughness_summaries: dict = field(default_factory=dict)    # <optimizer>-<loss> -> summary.json
     sweeps: list[Sweep] = field(default_factory=list)
@@ -251,6 +258,13 @@ def load_inputs(root: Path, params: Params | dict, params_file: Path) -> ReportI
     for network in inputs.networks:
         inputs.segmentation_curves[network] = load_tsv(root, f"{SEGMENTATION_MODELS}/{network}/history.tsv",
                                                        SEGMENTATION_CURVE_COLUMNS)
+        inputs.segmentation_summaries[network] = read_output(root, f"{SEGMENTATION_MODELS}/{network}/summary.json",
+                                                             outputs.SegmentationSummary)
+    inputs.init_comparison = read_output(root, INIT_COMPARISON, outputs.InitComparison)
+    for name in inputs.init_comparison["trained"]:
+        inputs.init_curves[name] = load_tsv(root, f"{INIT_MODELS}/{name}/history.tsv", SEGMENTATION_CURVE_COLUMNS)
+        inputs.init_summaries[name] = read_output(root, f"{INIT_MODELS}/{name}/summary.json",
+                                                  outputs.SegmentationSummary)
     for name in inputs.roughness_models:
         inputs.roughness_curves[name] = load_tsv(root, f"{ROUGHNESS_MODELS}/{name}/history.tsv",
                                                  ROUGHNESS_CURVE_COLUMNS)
@@ -261,7 +275,10 @@ def load_inputs(root: Path, params: Params | dict, params_file: Path) -> ReportI
     inputs.sweeps = load_sweeps(root, params.report.sweeps_dir)
     inputs.benchmarks = load_benchmarks(root)
     read = [TERRAIN_STATS, SEGMENTATION_METRICS, ROUGHNESS_METRICS, TIMING, CONFUSION_MATRICES, SEGMENTATION_SAMPLES,
-            ROUGHNESS_SAMPLES, *(f"{SEGMENTATION_MODELS}/{network}/history.tsv" for network in inputs.networks),
+            ROUGHNESS_SAMPLES, *(f"{SEGMENTATION_MODELS}/{network}/{file}" for network in inputs.networks
+                                 for file in ("history.tsv", "summary.json")), INIT_COMPARISON,
+            *(f"{INIT_MODELS}/{name}/{file}" for name in inputs.init_comparison["trained"]
+              for file in ("history.tsv", "summary.json")),
             *(f"{ROUGHNESS_MODELS}/{name}/{file}" for name in inputs.roughness_models
               for file in ("history.tsv", "summary.json")), TRAVERSE_METRICS, TRAVERSE_DECISIONS,
             *(sweep.csv for sweep in inputs.sweeps), *(BENCHMARK_FILES[name] for name in inputs.benchmarks)]

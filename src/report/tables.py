@@ -15,8 +15,11 @@ from src.config.robot import STATES, TERRAINS
 from src.report import thesis
 from src.report.formatting import NOT_COMPARABLE, format_number, quoted_number
 from src.report.inputs import (
+    INIT_COMPARISON,
+    INIT_MODELS,
     ROUGHNESS_METRICS,
     SEGMENTATION_METRICS,
+    SEGMENTATION_MODELS,
     TERRAIN_STATS,
     TIMING,
     TRAVERSE_METRICS,
@@ -161,6 +164,53 @@ def table_b3(inputs: ReportInputs) -> Table:
     return Table("table-b3", "Per-class IoU of SegNet and ENet", "Table B.3",
                  f"stage evaluate → {SEGMENTATION_METRICS} (models.<network>.without_threshold.iou)",
                  tuple(columns), rows, notes)
+
+
+def weights_file_cells(pretrained: dict | None) -> list[Cell]:
+    """The file a network started from, its sha256 and what it was converted from (from scratch: None)."""
+    if pretrained is None:
+        return [label("none: from scratch"), label("—"), label("—")]
+    converted = "; ".join(f"{entry['file']} (sha256 {entry['sha256']})" for entry in pretrained["converted_from"])
+    return [label(pretrained["file"]), label(pretrained["sha256"]), label(converted or "—")]
+
+
+def initial_weights(inputs: ReportInputs) -> Table:
+    """App. C.1: the weights file each trained network started from, by name and sha256."""
+    rows = [[label(thesis.NETWORK_TITLES.get(network, network)),
+             *weights_file_cells(inputs.segmentation_summaries[network]["pretrained"])] for network in inputs.networks]
+    return Table("initial-weights", "Initial weights of the trained networks", "App. C.1",
+                 f"stage train_segmentation → {SEGMENTATION_MODELS}/<network>/summary.json (pretrained)",
+                 ("network", "weights file", "sha256", "converted from"), rows,
+                 ["The study fine-tunes SegNet from its Cityscapes weights (segmentation_training.pretrained; "
+                  "python -m src.models.caffe converts the published Caffe files)."])
+
+
+def figure_c2(inputs: ReportInputs) -> Table:
+    """Fig. C.2: the network fine-tuned from each weights file (stage compare_init), or what it needs."""
+    comparison, rows = inputs.init_comparison, []
+    for name in comparison["trained"]:
+        summary, file = inputs.init_summaries[name], f"{INIT_MODELS}/{name}/summary.json"
+        curve = inputs.init_curves[name]
+        best = int(curve["val_mean_iou"].idxmax())
+        rows.append([label(name), *weights_file_cells(summary["pretrained"]),
+                     ours(summary, file, "val_mean_iou"),
+                     derived(float(curve["val_mean_iou"][best]), 4, f"epoch {int(curve['epoch'][best])} of "
+                                                                     f"{INIT_MODELS}/{name}/history.tsv"),
+                     ours(summary, file, "val_class_average_accuracy")])
+    network = thesis.NETWORK_TITLES.get(comparison["network"], comparison["network"])
+    notes = ["The thesis (App. C.1, Fig. C.2, curves without numbers): Cityscapes initialises SegNet better than "
+             "SUN RGB-D, an indoor dataset less related to terrain."]
+    if rows:
+        notes.append("One training per file: a difference smaller than the spread over seeds is no claim.")
+    else:
+        given = ", ".join(comparison["given"]) or "none"
+        notes.append(f"Not run: it needs two or more weights files (given: {given}). Set "
+                     + " ".join(f"init_comparison.weights.{name}=PATH" for name in comparison["not_given"])
+                     + " (python -m src.models.caffe converts the study's Caffe files), then dvc repro.")
+    return Table("figure-c2", f"{network} fine-tuned from different initial weights (validation set)", "Fig. C.2",
+                 f"stage compare_init → {INIT_COMPARISON}, {INIT_MODELS}/<name>/summary.json, history.tsv",
+                 ("initial weights", "weights file", "sha256", "converted from", "mean IoU, last epoch",
+                  "mean IoU, best epoch", "class-average accuracy, last epoch"), rows, notes)
 
 
 def class_weights(inputs: ReportInputs) -> Table:
@@ -512,6 +562,7 @@ def all_tables(inputs: ReportInputs, report_dir: Path) -> dict[str, Table]:
     """Every table of the report, by key, in the order of the report; `report_dir`: where the page goes
     (the sweep tables are linked relative to it)."""
     tables = [datasets(inputs), selection(inputs), class_weights(inputs), figure_2(inputs), table_b3(inputs),
+              initial_weights(inputs), figure_c2(inputs),
               table_b4(inputs), table_i(inputs), roughness_range(inputs), table_b1(inputs), table_a1(inputs),
               section_vb(inputs), timing_records(inputs), section_vc(inputs), traverse_switches(inputs),
               traverse_roughness(inputs), table_b2(), sweeps_table(inputs, report_dir)]

@@ -12,6 +12,7 @@ from torch import nn
 
 from src.atomic import atomic_directory, write_text
 from src.config import Params, as_params
+from src.models.pretrained import pretrained_source
 from src.outputs import RoughnessEpoch, RoughnessSummary, SegmentationEpoch, SegmentationSummary, check, write_output
 from src.train import distributed
 from src.train.checkpoint import save_weights
@@ -39,9 +40,9 @@ def segmentation_job(network: str, params: Params | dict, terrain_dir: Path, out
     params = as_params(params)
     model, history = train_segmentation(network, params, terrain_dir, checkpoint, progress=progress)
     if distributed.is_main_process():
-        write_training_outputs(output, model, history, {"network": network, "num_classes": model.num_classes,
-                                                        "model_settings": params.models.of(network)},
-                               (SegmentationEpoch, SegmentationSummary))
+        metadata = {"network": network, "num_classes": model.num_classes, "model_settings": params.models.of(network),
+                    "pretrained": pretrained_source(params.segmentation_training.pretrained)}
+        write_training_outputs(output, model, history, metadata, (SegmentationEpoch, SegmentationSummary))
     return history[-1]
 
 

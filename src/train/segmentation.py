@@ -17,6 +17,7 @@ from src.data.torch_datasets import TerrainSegmentationDataset, load_class_weigh
 from src.evaluation.metrics import class_average_accuracy, mean_iou
 from src.evaluation.predictions import segmentation_confusions
 from src.models import freeze_first_n_convs
+from src.models.pretrained import pretrained_source
 from src.models.trained import build_segmentation_network
 from src.terrain_classes import UNLABELLED
 from src.train import distributed
@@ -41,7 +42,8 @@ def segmentation_run(name: str, params: Params, terrain_dir: Path, checkpoint_pa
     train_set = TerrainSegmentationDataset(terrain_dir, "train", settings.augmentation, seed=seed)
     val_set = TerrainSegmentationDataset(terrain_dir, "val")
     run = fingerprint({"network": name, "model": params.models.of(name), "training": asdict(settings),
-                       "seed": seed, "data": (terrain_dir / "stats.json").read_text(encoding="utf-8")})
+                       "pretrained": pretrained_source(settings.pretrained), "seed": seed,
+                       "data": (terrain_dir / "stats.json").read_text(encoding="utf-8")})
     threshold = params.inference.confidence_threshold
 
     def validate() -> dict:

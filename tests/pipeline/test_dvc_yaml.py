@@ -16,8 +16,8 @@ from src.config.models import TRAINED_NETWORKS
 from src.evaluation.run import ROUGHNESS_GRID
 from tests.helpers import REPOSITORY
 
-STAGE_MODULES = ("synthesize", "build_terrain", "build_roughness", "train_segmentation", "train_roughness",
-                 "export_model", "evaluate", "benchmark", "traverse", "report")
+STAGE_MODULES = ("synthesize", "build_terrain", "build_roughness", "train_segmentation", "compare_init",
+                 "train_roughness", "export_model", "evaluate", "benchmark", "traverse", "report")
 
 # In one fresh interpreter: import each stage module with no project module loaded, and list the
 # project files that the import brought in.

@@ -73,8 +73,24 @@ def segmentation_scores(rng: np.random.Generator) -> dict:
             "pixel_accuracy": round(float(rng.uniform(0.3, 0.9)), 6), "iou": iou, "class_accuracy": accuracy}
 
 
-def write_report_inputs(root: Path, sweeps: bool = True, data_source: str = "synthetic") -> dict:
-    """Every input of the report under `root`, in the stages' schemas; returns the JSON payloads."""
+CAFFE_SOURCES = [{"file": "segnet_cityscapes.prototxt", "sha256": "1" * 64},
+                 {"file": "segnet_cityscapes.caffemodel", "sha256": "2" * 64}]
+INIT_FILES = {"cityscapes": {"file": "cityscapes.pt", "sha256": "a" * 64, "converted_from": CAFFE_SOURCES},
+              "sun_rgbd": {"file": "sun_rgbd.pt", "sha256": "b" * 64, "converted_from": []}}
+
+
+def write_segmentation_run(directory: Path, network: str, pretrained: dict | None, rows: list[dict]) -> dict:
+    """history.tsv and summary.json of a segmentation training (train_segmentation, compare_init)."""
+    write_tsv(directory / "history.tsv", rows)
+    summary = {"network": network, "num_classes": 6, "model_settings": {}, "pretrained": pretrained,
+               **{key: value for key, value in rows[-1].items() if key != "seconds"}}   # seconds: TSV only
+    write(directory / "summary.json", outputs.SegmentationSummary, summary)
+    return summary
+
+
+def write_report_inputs(root: Path, sweeps: bool = True, data_source: str = "synthetic", init: bool = True) -> dict:
+    """Every input of the report under `root`, in the stages' schemas; returns the JSON payloads.
+    `init`: the comparison of initial weights (Fig. C.2) ran, from two files."""
     rng = np.random.default_rng(7)   # fixed: the same call gives the same payloads
     root.mkdir(parents=True, exist_ok=True)
     params = yaml.safe_load(compose_params(["profile=smoke", f"data.source={data_source}", "models.segnet.width=0.25",
@@ -149,10 +165,19 @@ def write_report_inputs(root: Path, sweeps: bool = True, data_source: str = "syn
         rows = [{"epoch": epoch, "train_loss": 2 / epoch, "val_mean_iou": 0.1 * epoch,
                  "val_class_average_accuracy": 0.12 * epoch, "val_mean_iou_thresholded": 0.09 * epoch,
                  **({"seconds": 1.5} if index == 0 else {})} for epoch in range(1, 4)]
-        write_tsv(root / f"models/seg/{network}/history.tsv", rows)
-        write(root / f"models/seg/{network}/summary.json", outputs.SegmentationSummary,
-              {"network": network, "num_classes": 6, "model_settings": {},
-               **{key: value for key, value in rows[-1].items() if key != "seconds"}})   # seconds: TSV only
+        write_segmentation_run(root / f"models/seg/{network}", network,
+                               INIT_FILES["cityscapes"] if network == "segnet" else None, rows)
+    given = list(INIT_FILES) if init else ["cityscapes"]
+    comparison = {"network": "segnet", "given": given, "not_given": [name for name in INIT_FILES if name not in given],
+                  "trained": given if init else []}
+    write(root / "models/init/comparison.json", outputs.InitComparison, comparison)
+    init_summaries = {}
+    for number, name in enumerate(comparison["trained"]):
+        rows = [{"epoch": epoch, "train_loss": 1 / epoch, "val_mean_iou": (0.3, 0.5, 0.4)[epoch - 1] - 0.1 * number,
+                 "val_class_average_accuracy": 0.2 * epoch, "val_mean_iou_thresholded": 0.08 * epoch}
+                for epoch in range(1, 4)]
+        init_summaries[f"models/init/{name}/summary.json"] = write_segmentation_run(
+            root / f"models/init/{name}", "segnet", INIT_FILES[name], rows)
     for name in GRID:
         rows = [{"epoch": epoch, "train_loss": 0.2 / epoch, "val_rmse": 0.3 / epoch, "val_rmsle": 0.2 / epoch}
                 for epoch in range(1, 4)]
@@ -179,7 +204,7 @@ def write_report_inputs(root: Path, sweeps: bool = True, data_source: str = "syn
         (table / "results.html").write_text("<table></table>\n", encoding="utf-8")
     return {"data/terrain/stats.json": stats, "metrics/segmentation.json": segmentation,
             "metrics/roughness.json": roughness, "metrics/timing.json": timing, "metrics/traverse.json": traverse,
-            "params": params}
+            "params": params, **init_summaries}
 
 
 TRAVERSE_TRUTH = ["flat"] * 8 + ["rough"] * 6 + ["flat"] * 8 + ["deformable"] * 4 + ["flat"] * 4
@@ -351,7 +376,8 @@ def test_every_number_of_ours_equals_the_metrics_json(rendered):
     parsed = parse(html)
     by_source = cells_by_source(parsed)
     checked = {file: 0 for file in ("metrics/segmentation.json", "metrics/roughness.json", "metrics/timing.json",
-                                    "data/terrain/stats.json", "metrics/traverse.json")}
+                                    "data/terrain/stats.json", "metrics/traverse.json",
+                                    "models/init/cityscapes/summary.json", "models/init/sun_rgbd/summary.json")}
     for source, cells in by_source.items():
         file, _, key = source.partition("#")
         if file not in payloads:
@@ -367,7 +393,7 @@ def test_every_number_of_ours_equals_the_metrics_json(rendered):
             assert math.isclose(float(cell["value_text"]), value, rel_tol=1e-2 if scientific else 0,
                                 abs_tol=0 if scientific else 0.5 * 10 ** -digits + 1e-12), source
         checked[file] += 1
-    assert all(count >= 5 for count in checked.values()), checked
+    assert all(count >= (2 if file.startswith("models/init/") else 5) for file, count in checked.items()), checked
     # every mean / per-class IoU, each B.4 error and each B.1 / A.1 time shown is one of these cells
     segmentation = payloads["metrics/segmentation.json"]
     for network in NETWORKS:
@@ -514,6 +540,39 @@ def test_no_sweeps_is_said_so(tmp_path, figures_drawn_once):
     assert "no sweeps run" in html
 
 
+def test_each_trained_network_names_the_weights_file_it_started_from(rendered):
+    _, _, html = rendered
+    rows = {row[0]["value_text"]: [cell["value_text"] for cell in row[1:]]
+            for row in parse(html).tables["initial-weights"]}
+    assert rows["SegNet"] == ["cityscapes.pt", "a" * 64, f"segnet_cityscapes.prototxt (sha256 {'1' * 64}); "
+                              f"segnet_cityscapes.caffemodel (sha256 {'2' * 64})"]
+    assert rows["ENet"] == ["none: from scratch", "—", "—"]
+
+
+def test_the_init_comparison_shows_each_file_with_its_last_and_best_epoch(rendered):
+    _, payloads, html = rendered
+    rows = {row[0]["value_text"]: row for row in parse(html).tables["figure-c2"]}
+    assert list(rows) == ["cityscapes", "sun_rgbd"]
+    for number, name in enumerate(rows):
+        cells = rows[name]
+        summary = payloads[f"models/init/{name}/summary.json"]
+        assert [cell["value_text"] for cell in cells[1:3]] == [INIT_FILES[name]["file"], INIT_FILES[name]["sha256"]]
+        assert cells[4]["data-source"] == f"models/init/{name}/summary.json#val_mean_iou"
+        assert cells[4]["value_text"] == format_number(summary["val_mean_iou"])        # the last epoch: 0.4 - 0.1 n
+        assert cells[5]["value_text"] == format_number(0.5 - 0.1 * number)            # the best: epoch 2
+        assert "epoch 2 of" in cells[5]["title"]
+    assert "Cityscapes initialises SegNet better" in html and "no claim" in html
+    assert re.search(r'<figure id="figure-c2">\s*<img src="data:image/png;base64,', html)
+
+
+def test_without_two_weights_files_the_init_comparison_says_what_it_needs(tmp_path, figures_drawn_once):
+    write_report_inputs(tmp_path, init=False)
+    html = render(tmp_path)
+    assert parse(html).tables.get("figure-c2", []) == []
+    assert "Not run: it needs two or more weights files (given: cityscapes)" in html
+    assert "init_comparison.weights.sun_rgbd=PATH" in html
+
+
 # ------------------------------------------------------------------------------------------- errors
 
 @pytest.mark.parametrize("relative", ["data/terrain/stats.json", "metrics/segmentation.json", "metrics/roughness.json",
@@ -521,6 +580,8 @@ def test_no_sweeps_is_said_so(tmp_path, figures_drawn_once):
                                       "evaluation/segmentation_samples.npz", "evaluation/roughness_samples.npz",
                                       "models/seg/enet/history.tsv", "models/rough/adam-euclidean/history.tsv",
                                       "models/rough/sgd-berhu/summary.json", "metrics/traverse.json",
+                                      "models/seg/segnet/summary.json", "models/init/comparison.json",
+                                      "models/init/sun_rgbd/history.tsv",
                                       "traverse/decisions.jsonl"])
 def test_a_missing_input_is_one_line_naming_it(report_root, relative):
     (report_root / relative).unlink()

@@ -1,0 +1,40 @@
+"""Stage compare_init (Fig. C.2, App. C.1): init_comparison.network fine-tuned from each weights file
+of init_comparison.weights -> models/init/<name>/ and models/init/comparison.json. With fewer than
+two files given there is nothing to compare: comparison.json says which are missing."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from src import paths
+from src.atomic import atomic_directory
+from src.config import Params
+from src.outputs import InitComparison, write_output
+from src.stage import run_stage
+from src.train.jobs import segmentation_job
+
+
+def compare_init(params: Params) -> dict:
+    """Train one network per given weights file (the rest of segmentation_training unchanged);
+    returns what comparison.json holds."""
+    settings = params.init_comparison
+    given = settings.given
+    trained = list(given) if len(given) >= 2 else []
+    network = settings.network
+    with atomic_directory(paths.INIT_MODELS) as staging:
+        for name in trained:
+            run = replace(params, segmentation_training=replace(params.segmentation_training, pretrained=given[name]))
+            last = segmentation_job(network, run, paths.TERRAIN, staging / name,
+                                    paths.training_checkpoint(paths.INIT_MODELS / name))
+            print(f"compare_init: {network} from {name} ({given[name]}): val mIoU {last['val_mean_iou']:.4f}")
+        comparison = {"network": network, "given": list(given),
+                      "not_given": [name for name in settings.weights if name not in given], "trained": trained}
+        write_output(staging / paths.INIT_COMPARISON.name, InitComparison, comparison)
+    if not trained:
+        print(f"compare_init: nothing to compare ({len(given)} of {len(settings.weights)} weights files given; "
+              "set init_comparison.weights.<name>=PATH for two or more)")
+    return comparison
+
+
+if __name__ == "__main__":
+    run_stage("compare_init", compare_init)
