@@ -17,6 +17,7 @@ INIT_MODELS = MODELS / "init"                           # compare_init: comparis
 INIT_COMPARISON = INIT_MODELS / "comparison.json"
 DEPLOYED = MODELS / "deployed"                          # export_model
 CHECKPOINTS = Path("checkpoints")                       # resumable training state (not a DVC output)
+RUN_CACHE = CHECKPOINTS / "runs"                        # finished trainings by fingerprint (src/train/reuse.py)
 METRICS = Path("metrics")
 SEGMENTATION_METRICS = METRICS / "segmentation.json"    # evaluate
 ROUGHNESS_METRICS = METRICS / "roughness.json"          # evaluate

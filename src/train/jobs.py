@@ -1,7 +1,9 @@
 """One training from settings to its output folder: what a DVC stage and a sweep job both run.
 
 The folder gets, in one atomic step, the weights (model.pt, with the metadata that rebuilds the
-network), the per-epoch curves (history.tsv) and a summary of the last epoch (summary.json)."""
+network), the per-epoch curves (history.tsv) and a summary of the last epoch (summary.json). A
+finished training is kept by its fingerprint, and a training of the same fingerprint is a copy of it
+(src/train/reuse.py)."""
 
 from __future__ import annotations
 
@@ -10,6 +12,7 @@ from pathlib import Path
 
 from torch import nn
 
+from src import paths
 from src.atomic import atomic_directory, write_text
 from src.config import Params, as_params
 from src.models.pretrained import pretrained_source
@@ -17,8 +20,9 @@ from src.outputs import RoughnessEpoch, RoughnessSummary, SegmentationEpoch, Seg
 from src.train import distributed
 from src.train.checkpoint import save_weights
 from src.train.history import history_tsv
-from src.train.roughness import train_roughness
-from src.train.segmentation import train_segmentation
+from src.train.reuse import SWITCH, copy_training, keep_training, kept_summary, kept_training
+from src.train.roughness import roughness_fingerprint, train_roughness
+from src.train.segmentation import segmentation_fingerprint, train_segmentation
 
 
 def write_training_outputs(directory: Path, model: nn.Module, history: list[dict], metadata: dict,
@@ -35,22 +39,33 @@ def write_training_outputs(directory: Path, model: nn.Module, history: list[dict
 
 
 def segmentation_job(network: str, params: Params | dict, terrain_dir: Path, output: Path, checkpoint: Path,
-                     progress: bool = True) -> dict:
-    """Train `network` on terrain_dir into `output` (models/seg/<network>/); returns the last epoch."""
+                     progress: bool = True, cache: Path = paths.RUN_CACHE) -> dict:
+    """Train `network` on terrain_dir into `output` (models/seg/<network>/), or copy the kept training
+    of the same fingerprint (src/train/reuse.py); returns the last epoch."""
     params = as_params(params)
+    key = segmentation_fingerprint(network, params, terrain_dir)
+    if (kept := kept_training(key, cache)) is not None:
+        return reuse(kept, output, network, progress)
     model, history = train_segmentation(network, params, terrain_dir, checkpoint, progress=progress)
     if distributed.is_main_process():
         metadata = {"network": network, "num_classes": model.num_classes, "model_settings": params.models.of(network),
                     "pretrained": pretrained_source(params.segmentation_training.pretrained)}
         write_training_outputs(output, model, history, metadata, (SegmentationEpoch, SegmentationSummary))
+        keep_training(key, output, cache)
     return history[-1]
 
 
 def roughness_job(optimizer: str, loss: str, params: Params | dict, roughness_dir: Path, segmentation_weights: Path,
-                  output: Path, checkpoint: Path, progress: bool = True) -> tuple[dict, dict]:
+                  output: Path, checkpoint: Path, progress: bool = True, cache: Path = paths.RUN_CACHE
+                  ) -> tuple[dict, dict]:
     """Train the `optimizer` x `loss` branch on the network at segmentation_weights into `output`
-    (models/rough/<optimizer>-<loss>/); returns the last epoch and the mean baseline."""
+    (models/rough/<optimizer>-<loss>/), or copy the kept training of the same fingerprint; returns
+    the last epoch and the mean baseline."""
     params = as_params(params)
+    key = roughness_fingerprint(optimizer, loss, params, roughness_dir, segmentation_weights)
+    if (kept := kept_training(key, cache)) is not None:
+        summary = reuse(kept, output, f"{optimizer}-{loss}", progress)
+        return summary, summary["mean_baseline"]
     model, history, baseline = train_roughness(optimizer, loss, params, roughness_dir, segmentation_weights,
                                                checkpoint, progress=progress)
     if distributed.is_main_process():
@@ -58,4 +73,16 @@ def roughness_job(optimizer: str, loss: str, params: Params | dict, roughness_di
                                {"network": params.roughness_training.network, "optimizer": optimizer, "loss": loss,
                                 "branch": asdict(params.roughness_branch)}, (RoughnessEpoch, RoughnessSummary),
                                {"mean_baseline": baseline})
+        keep_training(key, output, cache)
     return history[-1], baseline
+
+
+def reuse(kept: Path, output: Path, label: str, progress: bool) -> dict:
+    """The kept training copied into `output` (by the main process); returns its summary."""
+    if distributed.is_main_process():
+        copy_training(kept, output)
+        if progress:
+            print(f"{label}: reused the finished training {kept} (same settings, data, initial weights, seed, "
+                  f"device and code; {SWITCH}=0 trains again)", flush=True)
+    distributed.synchronise()
+    return kept_summary(kept)

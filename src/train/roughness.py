@@ -28,6 +28,18 @@ from src.train.losses import LOSS_FUNCTIONS
 from src.train.optimizers import build_optimizer
 
 
+def roughness_fingerprint(optimizer_name: str, loss_name: str, params: Params, roughness_dir: Path,
+                          segmentation_weights: Path) -> str:
+    """What decides the bytes of training the branch: its settings, the frozen network's weights (by
+    sha256), the seed, the device, the data and the code."""
+    optimizer = getattr(params.optimizers, optimizer_name, None)     # unknown: build_optimizer says so
+    return fingerprint({"optimizer": asdict(optimizer) if optimizer is not None else optimizer_name,
+                        "loss": loss_name, "training": asdict(params.roughness_training),
+                        "branch": asdict(params.roughness_branch), "seed": params.seed, "device": params.device,
+                        "segmentation": hashlib.sha256(Path(segmentation_weights).read_bytes()).hexdigest(),
+                        "data": (roughness_dir / "stats.json").read_text(encoding="utf-8")})
+
+
 def roughness_run(optimizer_name: str, loss_name: str, params: Params, roughness_dir: Path,
                   segmentation_weights: Path, checkpoint_path: Path
                   ) -> tuple[Run, Callable[[torch.nn.Module, tuple], torch.Tensor], Callable[[], dict], dict]:
@@ -51,10 +63,7 @@ def roughness_run(optimizer_name: str, loss_name: str, params: Params, roughness
     val_set = RoughnessDataset(roughness_dir, "val")
     baseline = mean_baseline(RoughnessDataset(roughness_dir, "train"), val_set)
     model.roughness.start_from_constant(baseline["mean_cm"])   # a fresh run starts at the baseline
-    run = fingerprint({"optimizer": asdict(optimizer_settings), "loss": loss_name, "training": asdict(settings),
-                       "branch": asdict(params.roughness_branch), "seed": seed,
-                       "segmentation": hashlib.sha256(segmentation_weights.read_bytes()).hexdigest(),
-                       "data": (roughness_dir / "stats.json").read_text(encoding="utf-8")})
+    run = roughness_fingerprint(optimizer_name, loss_name, params, roughness_dir, segmentation_weights)
 
     def batch_loss(branch: torch.nn.Module, batch: tuple) -> torch.Tensor:
         images, roughness, valid = batch

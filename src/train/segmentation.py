@@ -26,6 +26,15 @@ from src.train.loop import Run, train_epochs
 from src.train.optimizers import build_optimizer
 
 
+def segmentation_fingerprint(name: str, params: Params, terrain_dir: Path) -> str:
+    """What decides the bytes of training `name` on terrain_dir: the settings, the initial weights
+    (by sha256), the seed, the device, the data and the code."""
+    settings = params.segmentation_training
+    return fingerprint({"network": name, "model": params.models.of(name), "training": asdict(settings),
+                        "pretrained": pretrained_source(settings.pretrained), "seed": params.seed,
+                        "device": params.device, "data": (terrain_dir / "stats.json").read_text(encoding="utf-8")})
+
+
 def segmentation_run(name: str, params: Params, terrain_dir: Path, checkpoint_path: Path
                      ) -> tuple[Run, Callable[[nn.Module, tuple], torch.Tensor], Callable[[], dict]]:
     """What training `name` (segnet, enet) on terrain_dir/{train,val} steps through: the run (network,
@@ -41,9 +50,7 @@ def segmentation_run(name: str, params: Params, terrain_dir: Path, checkpoint_pa
     criterion = nn.CrossEntropyLoss(weight=weights, ignore_index=UNLABELLED).to(device)
     train_set = TerrainSegmentationDataset(terrain_dir, "train", settings.augmentation, seed=seed)
     val_set = TerrainSegmentationDataset(terrain_dir, "val")
-    run = fingerprint({"network": name, "model": params.models.of(name), "training": asdict(settings),
-                       "pretrained": pretrained_source(settings.pretrained), "seed": seed,
-                       "data": (terrain_dir / "stats.json").read_text(encoding="utf-8")})
+    run = segmentation_fingerprint(name, params, terrain_dir)
     threshold = params.inference.confidence_threshold
 
     def validate() -> dict:

@@ -17,7 +17,9 @@ A job (one combination of values) writes into its own directory `<hydra.sweep.di
 it trains segmentation network `model` on `sweep.terrain_dir` into `seg/` (model.pt, history.tsv,
 summary.json) and takes the validation metrics of its last epoch, then trains the roughness branch
 with `optimizer` x `loss` on that network (`rough/`), with `sweep.roughness_dir`. Checkpoints go to
-`checkpoints/`: a job rerun in the same sweep directory resumes where it stopped. `result.json`
+`checkpoints/`: a job rerun in the same sweep directory resumes where it stopped. A training that
+`dvc repro` or an earlier job already finished with the same fingerprint (settings, data, initial
+weights, seed, device, code) is copied from `checkpoints/runs/` instead (src/train/reuse.py). `result.json`
 (SweepResult in src/outputs.py) holds the job's overrides, metrics, seconds and error. A job that
 raises is recorded with error "<Type>: <message>" and null metrics (the traceback is in the job's
 sweep.log) and the other jobs go on; a job that is killed leaves the result.json it writes when it
@@ -79,6 +81,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
+from src import paths
 from src.atomic import atomic_directory, write_json, write_text
 from src.config import SweepParams, as_settings
 from src.config.training import SweepSettings
@@ -181,7 +184,7 @@ def train_and_evaluate(params: SweepParams, job_dir: Path, base: Path, progress:
     if "segmentation" in settings.stages:
         terrain_dir = dataset_directory(settings.terrain_dir, "terrain_dir", base, "build_terrain")
         last = segmentation_job(network, params, terrain_dir, job_dir / "seg", job_dir / "checkpoints" /
-                                "segmentation.pt", progress=progress)
+                                "segmentation.pt", progress=progress, cache=base / paths.RUN_CACHE)
         metrics.update({key: last[key] for key in ("val_mean_iou", "val_class_average_accuracy")})
         log.info("segmentation %s: val mIoU %.4f, class-average accuracy %.4f", network, metrics["val_mean_iou"],
                  metrics["val_class_average_accuracy"])
@@ -194,7 +197,8 @@ def train_and_evaluate(params: SweepParams, job_dir: Path, base: Path, progress:
         optimizer, loss = params.optimizer, params.loss
         roughness_dir = dataset_directory(settings.roughness_dir, "roughness_dir", base, "build_roughness")
         last, baseline = roughness_job(optimizer, loss, params, roughness_dir, weights, job_dir / "rough",
-                                       job_dir / "checkpoints" / "roughness.pt", progress=progress)
+                                       job_dir / "checkpoints" / "roughness.pt", progress=progress,
+                                       cache=base / paths.RUN_CACHE)
         metrics.update(val_rmse=last["val_rmse"], val_rmsle=last["val_rmsle"], baseline_val_rmse=baseline["val_rmse"])
         log.info("roughness %s-%s: val RMSE %.4f cm (mean baseline %.4f), RMSLE %.4f", optimizer, loss,
                  metrics["val_rmse"], metrics["baseline_val_rmse"], metrics["val_rmsle"])

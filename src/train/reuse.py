@@ -1,0 +1,51 @@
+"""Finished trainings reused by the DVC stages and the sweep jobs alike.
+
+A training's folder (model.pt, history.tsv, summary.json: src/train/jobs.py) is kept under
+checkpoints/runs/<fingerprint>/, where the fingerprint covers everything that decides its bytes: the
+settings, the data, the initial weights, the seed, the device and the code (src/train/checkpoint.py).
+A later training of the same fingerprint copies that folder instead of training again. Training is
+deterministic (the same seed and settings give the same bytes, tested), so the copy is exactly what
+the training would write; a sweep over the roughness optimizer no longer retrains the same SegNet for
+every job. Delete checkpoints/ (or set TSRE_REUSE=0) to train everything again."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+from src import paths
+from src.atomic import atomic_directory
+
+TRAINING_FILES = ("model.pt", "history.tsv", "summary.json")
+SWITCH = "TSRE_REUSE"            # "0": train even when a finished training of the same fingerprint is kept
+
+
+def reuse_enabled() -> bool:
+    return os.environ.get(SWITCH, "1") != "0"
+
+
+def copy_training(source: Path, target: Path) -> None:
+    """The three files of a training folder copied into `target`, atomically."""
+    with atomic_directory(target) as staging:
+        for name in TRAINING_FILES:
+            shutil.copyfile(source / name, staging / name)
+
+
+def kept_training(key: str, cache: Path = paths.RUN_CACHE) -> Path | None:
+    """The folder of the finished training of fingerprint `key`, or None when none is kept (or
+    reuse is switched off)."""
+    kept = Path(cache) / key
+    if not reuse_enabled() or not all((kept / name).is_file() for name in TRAINING_FILES):
+        return None
+    return kept
+
+
+def kept_summary(kept: Path) -> dict:
+    return json.loads((kept / "summary.json").read_text(encoding="utf-8"))
+
+
+def keep_training(key: str, output: Path, cache: Path = paths.RUN_CACHE) -> None:
+    """Keep the finished training in `output` under fingerprint `key`, for reuse."""
+    copy_training(output, Path(cache) / key)
