@@ -62,10 +62,11 @@ roughness_training:
   clip_grad_norm: 1.0             # a large early step can push the ReLU head off for good (docs/training.md)
   augmentation: {enabled: true, flip_probability: 0.25, photometric_probability: 0.25}
 
-# The study's roughness lr, 1e-7, is for Caffe's loss summed over 25 x 100 x 100 pixels; the losses
-# here are means over valid pixels, so SGD's equivalent would be 1e-7 x 250,000 = 0.025, but on the
-# embedded default that drives the ReLU head to zero output within an epoch. Of 0.025, 0.005, 0.003
-# and 0.001, only 0.005 beat the mean baseline with both losses in 8 epochs (docs/training.md, "Roughness lr").
+# The study's roughness lr, 1e-7, is for Caffe's EuclideanLoss: the squared errors summed and divided by
+# 2N (N: the batch), so a pixel's gradient is error / N. The losses here are means over the P valid
+# pixels of a batch (gradient 2 error / P), so SGD's equivalent is 1e-7 x P / 2N = 1e-7 x 100 x 100 / 2
+# = 5e-4 for fully valid 100x100 patches. Of 0.025, 0.005, 0.003 and 0.001, only 0.005 beat the mean
+# baseline with both losses in 8 epochs on the embedded default (docs/training.md, "Roughness lr").
 optimizers:
   sgd: {learning_rate: 0.005, momentum: 0.9, weight_decay: 5.0e-4}
   adam: {learning_rate: 1.0e-3, weight_decay: 0.0}
