@@ -86,10 +86,28 @@ def derived(value: float | None, digits: int, note: str) -> Cell:
     return Cell(format_number(value, digits), "derived", value=value, digits=digits, note=note)
 
 
-def difference(our_value: float | None, thesis_value: float | None, digits: int = 4) -> Cell:
-    """ours − thesis; "—" where either is missing."""
+SYNTHETIC_DIFFERENCE = "not comparable: ours on the embedded synthetic data, the thesis's on the real datasets"
+
+
+def on_real_data(inputs: ReportInputs) -> bool:
+    """Whether our numbers come from the real datasets (data.source = real), so that subtracting the
+    thesis's means something."""
+    return inputs.params.data.source == "real"
+
+
+def comparability_notes(inputs: ReportInputs) -> list[str]:
+    if on_real_data(inputs):
+        return []
+    return ["ours − thesis is left out (—): our numbers are from the embedded synthetic data, the thesis's from "
+            "the real datasets, so their difference measures the data, not the method. With data=real it is shown."]
+
+
+def difference(our_value: float | None, thesis_value: float | None, real_data: bool, digits: int = 4) -> Cell:
+    """ours − thesis; "—" where either is missing, or where ours are not from the real data."""
     if our_value is None or thesis_value is None:
         return Cell(NOT_COMPARABLE, "difference")
+    if not real_data:
+        return Cell(NOT_COMPARABLE, "difference", note=SYNTHETIC_DIFFERENCE)
     value = our_value - thesis_value
     return Cell(format_number(value, digits, signed=True), "difference", value=value, digits=digits)
 
@@ -121,7 +139,8 @@ def figure_2(inputs: ReportInputs) -> Table:
                                    ("pixel_accuracy", "pixel accuracy", {})):
             value = quoted.get(network, ThesisValue(None, "not in the thesis"))
             plain = ours(metrics, SEGMENTATION_METRICS, f"models.{network}.without_threshold.{key}")
-            rows.append([label(name), label(title), thesis_cell(value), plain, difference(plain.value, value.value),
+            rows.append([label(name), label(title), thesis_cell(value), plain,
+                         difference(plain.value, value.value, on_real_data(inputs)),
                          ours(metrics, SEGMENTATION_METRICS, f"models.{network}.with_threshold.{key}")])
     return Table("figure-2", "Class-average accuracy and mean IoU, SegNet vs ENet (validation set)", "Fig. 2",
                  f"stage evaluate → {SEGMENTATION_METRICS} (models.<network>.without_threshold / with_threshold)",
@@ -129,7 +148,7 @@ def figure_2(inputs: ReportInputs) -> Table:
                  rows, [f"Ours without the confidence rule; the last column with it (max softmax < {threshold:g} → "
                         "unlabelled, a miss of the true class). The thesis gives Fig. 2 as a bar chart: its mean IoU "
                         "here is the mean of Table B.3's row; its class-average accuracy has no number in the text.",
-                        *threshold_mismatch(inputs)])
+                        *comparability_notes(inputs), *threshold_mismatch(inputs)])
 
 
 def table_b3(inputs: ReportInputs) -> Table:
@@ -144,13 +163,13 @@ def table_b3(inputs: ReportInputs) -> Table:
             quoted = thesis.PER_CLASS_IOU.get(network, {}).get(name, ThesisValue(None, "not in Table B.3"))
             cell = ours(metrics, SEGMENTATION_METRICS, f"models.{network}.without_threshold.iou.{name}",
                         note_if_null=note)
-            row += [thesis_cell(quoted), cell, difference(cell.value, quoted.value)]
+            row += [thesis_cell(quoted), cell, difference(cell.value, quoted.value, on_real_data(inputs))]
         rows.append(row)
     mean_row = [label("mean IoU (classes present)")]
     for network in inputs.networks:
         quoted = thesis.MEAN_IOU.get(network, ThesisValue(None, "not in Table B.3"))
         cell = ours(metrics, SEGMENTATION_METRICS, f"models.{network}.without_threshold.mean_iou")
-        mean_row += [thesis_cell(quoted), cell, difference(cell.value, quoted.value)]
+        mean_row += [thesis_cell(quoted), cell, difference(cell.value, quoted.value, on_real_data(inputs))]
     rows.append(mean_row)
     columns = ["class"]
     for network in inputs.networks:
@@ -158,7 +177,7 @@ def table_b3(inputs: ReportInputs) -> Table:
         columns += [f"{title}: thesis", f"{title}: ours", f"{title}: ours − thesis"]
     absent = metrics["absent_classes"]["names"]
     notes = ["Without the confidence rule. A class absent from the validation ground truth has no IoU (n/a, "
-             "undefined — not 0) and is left out of the mean."]
+             "undefined — not 0) and is left out of the mean.", *comparability_notes(inputs)]
     if absent:
         notes.append(f"Absent from the validation ground truth: {absent}. {note}")
     return Table("table-b3", "Per-class IoU of SegNet and ENet", "Table B.3",
@@ -326,20 +345,20 @@ def table_b4(inputs: ReportInputs) -> Table:
             quoted = thesis.ROUGHNESS_ERRORS.get(name, {}).get(key, ThesisValue(None, "not in Table B.4"))
             cell = (ours(metrics, ROUGHNESS_METRICS, f"models.{name}.{key}") if name in metrics["models"]
                     else not_measured("not trained"))
-            row += [thesis_cell(quoted), cell, difference(cell.value, quoted.value)]
+            row += [thesis_cell(quoted), cell, difference(cell.value, quoted.value, on_real_data(inputs))]
         rows.append(row)
     baseline = [label("mean baseline"), label(f"predict {format_number(metrics['baseline']['mean_cm'])} cm",
                                               "the training mean everywhere")]
     for key in ("rmse", "rmsle"):
         baseline += [Cell("not reported", "thesis", note="Table B.4 has no baseline"),
-                     ours(metrics, ROUGHNESS_METRICS, f"baseline.{key}"), difference(None, None)]
+                     ours(metrics, ROUGHNESS_METRICS, f"baseline.{key}"), difference(None, None, on_real_data(inputs))]
     rows.append(baseline)
     return Table("table-b4", "Roughness: RMSE / RMSLE of optimizer x loss (validation, cm)", "Table B.4",
                  f"stage evaluate → {ROUGHNESS_METRICS} (models.<optimizer>-<loss>, baseline)",
                  ("optimizer", "loss", "RMSE: thesis", "RMSE: ours", "RMSE: ours − thesis",
                   "RMSLE: thesis", "RMSLE: ours", "RMSLE: ours − thesis"), rows,
                  [f"Selected by the params optimizer and loss (what stage export_model deploys): {selected}. A branch "
-                  "worse than the mean baseline has learnt nothing useful."])
+                  "worse than the mean baseline has learnt nothing useful.", *comparability_notes(inputs)])
 
 
 def table_i(inputs: ReportInputs) -> Table:
@@ -376,11 +395,13 @@ def roughness_range(inputs: ReportInputs) -> Table:
                                    f"models.{selected}.predicted_range_cm")):
         for bound, value in zip(("min", "max"), quoted, strict=True):
             cell = ours(metrics, ROUGHNESS_METRICS, f"{prefix}.{bound}")
-            rows.append([label(f"{title}, {bound}"), thesis_cell(value), cell, difference(cell.value, value.value)])
+            rows.append([label(f"{title}, {bound}"), thesis_cell(value), cell,
+                         difference(cell.value, value.value, on_real_data(inputs))])
     return Table("roughness-range", "Roughness range: ground truth vs prediction (validation, cm)", "Sec. IV-B.2",
                  f"stage evaluate → {ROUGHNESS_METRICS} (ground_truth_range_cm, models.{selected}.predicted_range_cm)",
                  ("what", "thesis", "ours", "ours − thesis"), rows,
-                 ["The thesis's model under-estimates: 0–3.7 cm in the ground truth, 0.05–1.4 cm predicted."])
+                 ["The thesis's model under-estimates: 0–3.7 cm in the ground truth, 0.05–1.4 cm predicted.",
+                  *comparability_notes(inputs)])
 
 
 # ------------------------------------------------------------------------------------------ timing

@@ -403,11 +403,24 @@ def test_every_number_of_ours_equals_the_metrics_json(rendered):
         for key in ("rmse", "rmsle"):
             assert f"metrics/roughness.json#models.{name}.{key}" in by_source
     assert "metrics/roughness.json#baseline.rmse" in by_source
-    # differences are ours − thesis, from the unrounded values
+    # on the synthetic data, no difference to the thesis's real-data numbers
     sand = [row for row in parsed.tables["table-b3"] if row[0]["value_text"] == "sand"][0]
-    ours_sand = segmentation["models"]["segnet"]["without_threshold"]["iou"]["sand"]
     assert sand[1]["value_text"] == "0.4203" and sand[1]["class"] == "thesis"
-    assert sand[3]["value_text"] == format_number(ours_sand - 0.4203, 4, signed=True)
+    assert sand[3]["value_text"] == "—" and "not comparable" in sand[3]["title"]
+    for key in ("figure-2", "table-b3", "table-b4", "roughness-range"):
+        differences = [cell for row in parsed.tables[key] for cell in row if cell.get("class") == "difference"]
+        assert differences and all(cell["value_text"] == "—" for cell in differences), key
+    assert "ours − thesis is left out (—)" in html
+
+
+def test_on_real_data_the_difference_to_the_thesis_is_shown(tmp_path, figures_drawn_once):
+    payloads = write_report_inputs(tmp_path, data_source="real")
+    parsed = parse(render(tmp_path))
+    sand = [row for row in parsed.tables["table-b3"] if row[0]["value_text"] == "sand"][0]
+    ours_sand = payloads["metrics/segmentation.json"]["models"]["segnet"]["without_threshold"]["iou"]["sand"]
+    assert sand[3]["value_text"] == format_number(ours_sand - 0.4203, 4, signed=True)   # from the unrounded value
+    rmse = [row for row in parsed.tables["table-b4"] if row[0]["value_text"] == "SGD"]
+    assert any(row[4]["value_text"] != "—" for row in rmse)
 
 
 def test_the_selection_table_sets_the_thesis_sizes_beside_the_shares_before_and_after(rendered):
