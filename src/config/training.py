@@ -132,8 +132,12 @@ class SweepSettings:
     stages: list[str] = field(default_factory=lambda: list(SWEEP_STAGES))
     segmentation_weights: str | None = None        # model.pt of a roughness-only sweep
     threads: int | None = None                     # torch threads per job; None = one per core
+    seeds: int = 3                                 # an experiment's seeds: seed = 0 .. seeds - 1
+    figure: str | None = None                      # the thesis figure / table an experiment reproduces
+    reference: dict[str, str] = field(default_factory=dict)   # swept key -> the setting the others are compared with
 
     def __post_init__(self) -> None:
+        at_least("seeds", self.seeds, 1)
         if not self.stages or any(stage not in SWEEP_STAGES for stage in self.stages):
             raise ConfigError("stages", f"{list(self.stages)}: choose one or both of {', '.join(SWEEP_STAGES)}")
         if "segmentation" in self.stages and self.segmentation_weights:

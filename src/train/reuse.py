@@ -6,7 +6,7 @@ settings, the data, the initial weights, the seed, the device and the code (src/
 A later training of the same fingerprint copies that folder instead of training again. Training is
 deterministic (the same seed and settings give the same bytes, tested), so the copy is exactly what
 the training would write; a sweep over the roughness optimizer no longer retrains the same SegNet for
-every job. Delete checkpoints/ (or set TSRE_REUSE=0) to train everything again."""
+every job. Delete checkpoints/ to train everything again; TSRE_REUSE=0 neither reuses nor keeps."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from src import paths
 from src.atomic import atomic_directory
 
 TRAINING_FILES = ("model.pt", "history.tsv", "summary.json")
-SWITCH = "TSRE_REUSE"            # "0": train even when a finished training of the same fingerprint is kept
+SWITCH = "TSRE_REUSE"            # "0": neither reuse a kept training nor keep one
 
 
 def reuse_enabled() -> bool:
@@ -47,5 +47,6 @@ def kept_summary(kept: Path) -> dict:
 
 
 def keep_training(key: str, output: Path, cache: Path = paths.RUN_CACHE) -> None:
-    """Keep the finished training in `output` under fingerprint `key`, for reuse."""
-    copy_training(output, Path(cache) / key)
+    """Keep the finished training in `output` under fingerprint `key`, for reuse (unless switched off)."""
+    if reuse_enabled():
+        copy_training(output, Path(cache) / key)

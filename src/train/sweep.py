@@ -5,6 +5,10 @@
     python -m src.sweep segmentation_training.learning_rate=1e-2,1e-3         # Fig. B.4
     python -m src.sweep roughness_branch.main_kernel=5,3 roughness_branch.skip=true,false
     python -m src.sweep profile=smoke segmentation_training.epochs=1 roughness_training.epochs=1 loss=berhu,euclidean
+    python -m src.sweep +experiment=freeze                                     # Fig. C.3, over 3 seeds
+
+The study's experiments are configs in conf/experiment/ (docs/training.md, "Experiments"): the
+settings a thesis figure compares and the seeds, with the study's setting as the reference.
 
 Any key of conf/ can be swept with Hydra's syntax (`a=1,2`, `range(...)`, `glob(...)`). The primary
 config is conf/sweep.yaml: params.yaml's tree (conf/config.yaml), the `sweep` table below, and the
@@ -26,7 +30,8 @@ sweep.log) and the other jobs go on; a job that is killed leaves the result.json
 starts, with error "JobIncomplete: ...".
 
 At the end the table `<sweep.reports_dir>/<name>/results.csv` and `results.html` (an HTML fragment:
-one escaped <table>) get one row per job: the job number, one column per swept key, the metrics,
+one escaped <table>) get one row per job (and summary.csv / summary.html one row per setting over
+its seeds, src/train/sweep_summary.py): the job number, one column per swept key, the metrics,
 seconds, error and the job's overrides. `<name>` is `sweep.name`, or made from the overrides
 (e.g. `optimizer=sgd,adam__loss=berhu,euclidean`; keys under `sweep.` and `hydra.` left out). Only
 jobs of this sweep are listed (a sweep id in `<sweep dir>/sweep.json`), not older jobs of a reused
@@ -87,6 +92,7 @@ from src.config import SweepParams, as_settings
 from src.config.training import SweepSettings
 from src.errors import DataError, one_line_errors
 from src.outputs import SWEEP_COLUMNS, SWEEP_METRICS, SweepResult, read_output, write_output
+from src.train.sweep_summary import summarise
 
 log = logging.getLogger(__name__)
 
@@ -289,15 +295,24 @@ def results_frame(rows: list[dict]):
     return pd.DataFrame.from_records(records, columns=["job", *swept, *SWEEP_COLUMNS])
 
 
-def write_table(rows: list[dict], table_dir: Path) -> Path:
-    """results.csv and results.html (one <table>, every value escaped) in `table_dir`, together."""
-    frame = results_frame(rows)
+def html_table(frame, classes: str) -> str:
+    """One <table> of `frame`, every value escaped, missing values empty."""
     shown = frame.astype(object).where(frame.notna(), None).map(lambda value: "" if value is None else value)
-    html = shown.to_html(index=False, escape=True, na_rep="", border=0, classes="sweep-results",
-                         float_format=lambda value: f"{value:.4g}")
+    return shown.to_html(index=False, escape=True, na_rep="", border=0, classes=classes,
+                         float_format=lambda value: f"{value:.4g}") + "\n"
+
+
+def write_table(rows: list[dict], table_dir: Path, reference: dict[str, str] | None = None) -> Path:
+    """results.csv / results.html (one row per job) and summary.csv / summary.html (one row per
+    setting, over its seeds: src/train/sweep_summary.py) in `table_dir`, together."""
+    frame = results_frame(rows)
+    swept = [column for column in frame.columns if column not in ("job", *SWEEP_COLUMNS)]
+    summary = summarise(frame, swept, reference)
     with atomic_directory(table_dir) as staging:
         write_text(staging / "results.csv", frame.to_csv(index=False))
-        write_text(staging / "results.html", html + "\n")
+        write_text(staging / "results.html", html_table(frame, "sweep-results"))
+        write_text(staging / "summary.csv", summary.to_csv(index=False))
+        write_text(staging / "summary.html", html_table(summary, "sweep-summary"))
     return table_dir / "results.csv"
 
 
@@ -310,13 +325,14 @@ def collect(sweep_dir: Path) -> Path:
     except (OSError, ValueError, KeyError, TypeError) as error:
         raise DataError(sweep_dir / SWEEP_FILE, f"not a sweep directory of src.sweep ({error})") from error
     rows, others = read_results(sweep_dir, info.get("id"))
-    path = write_table(rows, table_dir)
+    path = write_table(rows, table_dir, info.get("reference") or {})
     failed = sum(1 for row in rows if row.get("error"))
     summary = f"{len(rows)} jobs, {failed} failed"
     if others:
         summary += f"; {others} results of earlier sweeps in that directory left out"
     log.info("sweep results (%s): %s", summary, path)
-    print(f"sweep results ({summary}): {path} and {path.with_suffix('.html')}", flush=True)
+    print(f"sweep results ({summary}): {path} and {path.with_suffix('.html')}; over the seeds: "
+          f"{path.with_name('summary.csv')}", flush=True)
     print(f"jobs in {sweep_dir}", flush=True)
     return path
 
@@ -331,6 +347,7 @@ class ResultsTable(Callback):
         name = sweep_name(settings, list(config.hydra.overrides.task))
         table_dir = resolve_path(settings.reports_dir, Path.cwd()) / name
         write_json(sweep_dir / SWEEP_FILE, {"id": uuid.uuid4().hex, "name": name, "table_dir": str(table_dir),
+                                            "figure": settings.figure, "reference": dict(settings.reference),
                                             "overrides": list(config.hydra.overrides.task),
                                             "started": datetime.now().isoformat(timespec="seconds")})
 

@@ -78,10 +78,12 @@ def test_another_setting_trains_again(data, params, tmp_path, monkeypatch, chang
         segmentation(params, data, tmp_path / "second", tmp_path / "cache")
 
 
-def test_reuse_switched_off_trains_again(data, params, tmp_path, monkeypatch):
+def test_reuse_switched_off_neither_reuses_nor_keeps(data, params, tmp_path, monkeypatch):
     segmentation(params, data, tmp_path / "first", tmp_path / "cache")
-    monkeypatch.setattr(jobs, "train_segmentation", no_training)
     monkeypatch.setenv("TSRE_REUSE", "0")
+    segmentation(params, data, tmp_path / "off", tmp_path / "off-cache")
+    assert not (tmp_path / "off-cache").exists()
+    monkeypatch.setattr(jobs, "train_segmentation", no_training)
     with pytest.raises(AssertionError, match="trained although"):
         segmentation(params, data, tmp_path / "second", tmp_path / "cache")
 

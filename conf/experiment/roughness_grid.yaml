@@ -1,0 +1,15 @@
+# @package _global_
+# Table B.4: the optimizer x loss grid of the roughness branch, on the SegNet that `dvc repro` trained
+# (sweep.segmentation_weights), over the seeds. The study's pick, SGD + Euclidean, is the reference.
+sweep:
+  name: roughness_grid
+  figure: Table B.4
+  stages: [roughness]
+  segmentation_weights: models/seg/segnet/model.pt
+  reference: {optimizer: sgd, loss: euclidean}
+hydra:
+  sweeper:
+    params:
+      optimizer: sgd,adam,rmsprop
+      loss: berhu,euclidean
+      seed: range(0,${sweep.seeds})

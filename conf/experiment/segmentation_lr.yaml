@@ -1,0 +1,13 @@
+# @package _global_
+# Fig. B.4: SegNet's mean IoU at learning rates 1e-2 and 1e-3 (constant SGD), over the seeds. The
+# study picks 1e-3 (with pretrained weights); the default profile trains from scratch at 1e-2.
+sweep:
+  name: segmentation_lr
+  figure: Fig. B.4
+  stages: [segmentation]
+  reference: {segmentation_training.learning_rate: "1e-3"}
+hydra:
+  sweeper:
+    params:
+      segmentation_training.learning_rate: 1e-2,1e-3
+      seed: range(0,${sweep.seeds})

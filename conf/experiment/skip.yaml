@@ -1,0 +1,14 @@
+# @package _global_
+# Fig. B.6: the roughness branch with and without the up-projections' shortcut (skip) branch, on the
+# SegNet that `dvc repro` trained, over the seeds; the study's branch (with it) is the reference.
+sweep:
+  name: skip
+  figure: Fig. B.6
+  stages: [roughness]
+  segmentation_weights: models/seg/segnet/model.pt
+  reference: {roughness_branch.skip: "true"}
+hydra:
+  sweeper:
+    params:
+      roughness_branch.skip: true,false
+      seed: range(0,${sweep.seeds})
