@@ -9,6 +9,7 @@ models:
     preprocessing: unit
   enet:
     preprocessing: unit
+    layout: torch
   fcn8s:
     width: 0.25
     preprocessing: unit

@@ -26,7 +26,7 @@ loss: berhu                       # roughness loss: berhu | euclidean
 # caffe_bgr (SegNet-Tutorial's Caffe models) | caffe_bgr_mean (the Caffe VGG16). A pretrained file must match it.
 models:
   segnet: {width: 1.0, preprocessing: unit}
-  enet: {preprocessing: unit}
+  enet: {preprocessing: unit, layout: torch}   # layout: torch (ours) | caffe | pytorch_enet (docs/networks.md)
   fcn8s: {width: 1.0, preprocessing: unit}
 
 # The roughness branch (Sec. III-B, App. B.2) and the inference rule (Sec. III-A).

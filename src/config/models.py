@@ -16,6 +16,9 @@ DEVICES = ("cpu", "cuda")
 # the input a network's weights expect (src/models/preprocessing.py): RGB / 255 | torchvision's |
 # Caffe SegNet's BGR 0-255 | the Caffe VGG16's BGR 0-255 minus the ILSVRC mean
 PREPROCESSINGS = ("unit", "imagenet", "caffe_bgr", "caffe_bgr_mean")
+# whose published structure ENet follows (src/models/enet.py ENET_LAYOUTS): the authors' Torch reference
+# (trained here from scratch) | TimoSaemann/ENet's Caffe model | davidtvs/PyTorch-ENet's checkpoints
+ENET_LAYOUT_NAMES = ("torch", "caffe", "pytorch_enet")
 
 
 @dataclass
@@ -33,12 +36,16 @@ class WidthSettings:
 
 @dataclass
 class ENetSettings:
-    """ENet: the published network (Paszke et al. 2016); only its input convention is a setting."""
+    """ENet: the published network (Paszke et al. 2016); `preprocessing`: the input convention of
+    its weights; `layout`: whose published structure it follows, so that those weights load
+    (torch: trained here from scratch; caffe, pytorch_enet: src/models/enet.py)."""
 
     preprocessing: str = "unit"
+    layout: str = "torch"
 
     def __post_init__(self) -> None:
         choice("preprocessing", self.preprocessing, PREPROCESSINGS)
+        choice("layout", self.layout, ENET_LAYOUT_NAMES)
 
 
 @dataclass

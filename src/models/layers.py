@@ -1,7 +1,8 @@
 """Building blocks shared by the networks.
 
 Conventions every network in src/models follows (fold_batchnorm relies on them):
-- a BatchNorm2d always directly follows its Conv2d / ConvTranspose2d inside an nn.Sequential;
+- a BatchNorm2d always directly follows its Conv2d / ConvTranspose2d inside an nn.Sequential; the
+  one exception, a BN with no convolution before it, is a `StandaloneBatchNorm2d`;
 - unpooling goes through `unpool` (a scatter, so the ONNX exporter can translate it: PyTorch has
   no ONNX symbolic for max_unpool2d, pytorch/pytorch#25088)."""
 
@@ -22,6 +23,13 @@ class BranchTap:
 
     features: torch.Tensor
     unpool_steps: list[tuple[torch.Tensor | None, tuple[int, int]]]
+
+
+class StandaloneBatchNorm2d(nn.BatchNorm2d):
+    """A BatchNorm2d with no convolution before it (the published ENets normalise the initial
+    block's max-pooled channels, src/models/enet.py). The same module and state dict as
+    BatchNorm2d; marked so that fold_batchnorm turns it into the per-channel affine map it is in eval
+    mode (a 1x1 depthwise convolution) instead of refusing it as a BN it cannot merge."""
 
 
 def conv_bn_relu(in_channels: int, out_channels: int, kernel_size: int = 3) -> nn.Sequential:

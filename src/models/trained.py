@@ -15,6 +15,8 @@ from src.config import as_settings
 from src.config.models import BranchSettings, ModelsSettings
 from src.errors import ConfigError, DataError
 from src.models import build_model
+from src.models.enet import ENet
+from src.models.enet_weights import load_enet_pretrained
 from src.models.segnet import SegNet, load_pretrained
 from src.models.terrain_model import TerrainModel
 from src.models.weights import load_weights
@@ -25,12 +27,18 @@ from src.terrain_classes import NUM_TERRAIN_CLASSES
 def build_segmentation_network(network: str, models: ModelsSettings | Mapping, pretrained: str | None = None
                                ) -> nn.Module:
     """The network of `models.<network>` for the six terrain classes, initialised from the weights
-    file `pretrained` (segmentation_training.pretrained) if given."""
+    file `pretrained` (segmentation_training.pretrained) if given: SegNet by segnet.load_pretrained,
+    ENet by enet_weights.load_enet_pretrained (PyTorch-ENet's checkpoints, ours, and the Caffe
+    import's); FCN-8s takes none."""
     models = as_settings(ModelsSettings, models, "models")
     model = build_model(network, NUM_TERRAIN_CLASSES, **models.of(network))
     if pretrained:
+        if isinstance(model, ENet):
+            load_enet_pretrained(model, pretrained)            # its DataErrors name the file
+            return model
         if not isinstance(model, SegNet):
-            raise ConfigError("segmentation_training.pretrained", f"weights load into segnet only, not {network}")
+            raise ConfigError("segmentation_training.pretrained",
+                              f"weights load into segnet and enet only, not {network}")
         try:
             load_pretrained(model, pretrained)
         except ValueError as error:     # the message already names the file

@@ -1,18 +1,43 @@
 """Weights files: written atomically with plain metadata; read with `torch.load(weights_only=True)`, so
 a file cannot run code, and loaded into a network only when every tensor fits. One-line DataErrors
-name the file."""
+name the file.
+
+Besides tensors and plain values, the loader accepts a numpy float64 scalar: davidtvs/PyTorch-ENet's
+checkpoints ({'epoch', 'miou', 'state_dict', 'optimizer'}, utils.py save_checkpoint) hold their mean
+IoU as one. Unpickling it takes numpy's `scalar` (which builds a scalar from a dtype and raw bytes),
+`numpy.dtype` and the float64 dtype's class (whose state the pickle sets): exactly these are
+allowed, under the name numpy 2 pickles `scalar` with and the one numpy 1 did; none runs code."""
 
 from __future__ import annotations
 
 import io
 import pickle
+from contextlib import nullcontext
 from pathlib import Path
 
+import numpy as np
 import torch
 from torch import nn
 
 from src.atomic import write_bytes
 from src.errors import DataError
+
+
+def _numpy_scalar_globals() -> list:
+    try:
+        from numpy._core.multiarray import scalar  # numpy >= 2
+    except ImportError:                                     # pragma: no cover - numpy 1.x
+        from numpy.core.multiarray import scalar
+    return [(scalar, "numpy._core.multiarray.scalar"), (scalar, "numpy.core.multiarray.scalar"), np.dtype,
+            type(np.dtype(np.float64))]
+
+
+NUMPY_SCALAR_GLOBALS = _numpy_scalar_globals()
+
+
+def _allow_numpy_scalars():
+    safe_globals = getattr(torch.serialization, "safe_globals", None)   # torch >= 2.5
+    return safe_globals(NUMPY_SCALAR_GLOBALS) if safe_globals is not None else nullcontext()
 
 
 def _refusal(error: pickle.UnpicklingError) -> str:
@@ -27,7 +52,8 @@ def read_checkpoint(path: str | Path) -> dict:
     """A checkpoint (or weights) file as a dict of tensors and plain values; DataError if it is
     not one (random bytes, a pickle that would run code, a truncated or missing file)."""
     try:
-        checkpoint = torch.load(Path(path), map_location="cpu", weights_only=True)
+        with _allow_numpy_scalars():
+            checkpoint = torch.load(Path(path), map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as error:
         raise DataError(path, f"not a PyTorch checkpoint: the safe loader refused it ({_refusal(error)}); a file "
                               "that holds more than tensors and plain values is never loaded") from error

@@ -198,12 +198,15 @@ def vgg16_specs(channels: tuple[int, ...] = WIDTH_CHANNELS, seed: int = 0) -> li
 # -------------------------------------------------------------------------------------------- files
 
 
-def prototxt(specs: list[Spec], size: tuple[int, int] | None, v1: bool = False, name: str = "VGG_ILSVRC_16_layer"
-             ) -> str:
-    """The net definition: `input: "data"` with four input_dim lines (none if `size` is None), then
-    one `layer { ... }` block per spec (V1: `layers { ... }` with enum types)."""
+def prototxt(specs: list[Spec], size: tuple[int, int] | None, v1: bool = False, name: str = "VGG_ILSVRC_16_layer",
+             data: bool = True) -> str:
+    """The net definition: `input: "data"` with four input_dim lines (none if `size` is None: a
+    DenseImageData layer; neither if not `data`: the specs bring their own input layer), then one
+    `layer { ... }` block per spec (V1: `layers { ... }` with enum types)."""
     lines = [f'name: "{name}"  # written by tests/models/caffe_files.py']
-    if size is not None:
+    if not data:
+        pass
+    elif size is not None:
         lines += ['input: "data"', "input_dim: 1", "input_dim: 3", f"input_dim: {size[0]}", f"input_dim: {size[1]}"]
     else:
         lines += ['layer {\n  name: "data"\n  type: "DenseImageData"\n  top: "data"\n  top: "label"\n'

@@ -1,6 +1,7 @@
 """Import of the study's Caffe weights into our PyTorch SegNet, without Caffe: the published SegNet
 models (SegNet-Tutorial's model zoo: the Cityscapes and SUN RGB-D weights the thesis starts from,
-Sec. III-A, App. C.1) and, for the encoder only, the Caffe VGG16 (`VGG_ILSVRC_16_layers`).
+Sec. III-A, App. C.1) and, for the encoder only, the Caffe VGG16 (`VGG_ILSVRC_16_layers`); and
+TimoSaemann/ENet's Cityscapes ENet (App. B.1.2) into our ENet(layout="caffe") (enet.py).
 
 The prototxt gives the structure and the layer parameters, the caffemodel the blobs; layers are
 matched by name (SegNet-Tutorial's: conv1_1 ... conv5_3, each with `<name>_bn`, decoder conv5_3_D ...
@@ -26,11 +27,14 @@ One responsibility a file:
 - batchnorm.py: BN / BatchNorm + Scale values as BatchNorm2d's (caffe-segnet bn_layer.cpp, BVLC
   batch_norm_layer.cpp, SegNet-Tutorial compute_bn_statistics.py);
 - load.py: load_caffe, load_caffe_segnet, load_caffe_vgg16 and their report, CaffeImport;
+- enet.py: load_caffe_enet, TimoSaemann/ENet's layers walked by name onto our ENet (its own geometry
+  checks, dropout and merged-BN forms);
 - checkpoint.py: write_checkpoint; cli.py (and __main__.py): `python -m src.models.caffe`."""
 
 from src.models.caffe.caffemodel import V1_LAYER_TYPES, Blob, CaffeLayer, CaffeModel, read_caffemodel
 from src.models.caffe.checkpoint import sha256, write_checkpoint
 from src.models.caffe.cli import main
+from src.models.caffe.enet import load_caffe_enet
 from src.models.caffe.load import (
     DEFAULT_PREPROCESSING,
     NETWORKS,
@@ -44,7 +48,8 @@ from src.models.caffe.prototxt import Identifier, Message, NetDefinition, as_boo
 
 __all__ = [
     "CLASSIFIER", "DEFAULT_PREPROCESSING", "NETWORKS", "V1_LAYER_TYPES", "Blob", "CaffeImport", "CaffeLayer",
-    "CaffeModel", "Identifier", "Message", "NetDefinition", "Target", "as_bool", "load_caffe", "load_caffe_segnet",
+    "CaffeModel", "Identifier", "Message", "NetDefinition", "Target", "as_bool", "load_caffe", "load_caffe_enet",
+    "load_caffe_segnet",
     "load_caffe_vgg16", "main", "parse_prototxt", "read_caffemodel", "read_prototxt", "segnet_plan", "sha256",
     "write_checkpoint",
 ]

@@ -1,7 +1,8 @@
 """The command line: python -m src.models.caffe --prototxt P --caffemodel W --out ckpt.pt [--classes 6]
-[--network segnet|vgg16] [--preprocessing NAME] [--learn-bn] imports the Caffe files and writes a
-checkpoint for `segmentation_training.pretrained` (src.models.segnet.load_pretrained), atomically,
-with the input convention, the sources' names and sha256 in its metadata."""
+[--network segnet|vgg16|enet] [--preprocessing NAME] [--learn-bn] imports the Caffe files and writes a
+checkpoint for `segmentation_training.pretrained` (src.models.segnet.load_pretrained; ENet:
+src.models.enet_weights.load_enet_pretrained, with models.enet.layout=caffe), atomically, with the
+input convention, the sources' names and sha256 in its metadata."""
 
 from __future__ import annotations
 
@@ -16,16 +17,19 @@ from src.models.preprocessing import PREPROCESSINGS
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m src.models.caffe",
-                                     description="Import Caffe SegNet / VGG16 weights into a SegNet checkpoint.")
+                                     description="Import Caffe SegNet / VGG16 weights into a SegNet checkpoint, or "
+                                                 "TimoSaemann/ENet's into an ENet (layout caffe) one.")
     parser.add_argument("--prototxt", required=True, type=Path, help="the net definition (deploy / inference)")
     parser.add_argument("--caffemodel", required=True, type=Path, help="the weights")
     parser.add_argument("--out", required=True, type=Path, help="the checkpoint to write (.pt)")
     parser.add_argument("--classes", type=int, default=None,
                         help="class count (default: the file's); another count re-initialises the classifier")
     parser.add_argument("--network", choices=NETWORKS, default="segnet",
-                        help="segnet: a SegNet-Tutorial model; vgg16: VGG_ILSVRC_16_layers into the encoder")
+                        help="segnet: a SegNet-Tutorial model; vgg16: VGG_ILSVRC_16_layers into the encoder; "
+                             "enet: TimoSaemann/ENet (enet_deploy.prototxt or enet_deploy_final.prototxt)")
     parser.add_argument("--preprocessing", choices=PREPROCESSINGS, default=None,
-                        help="the input convention (default: caffe_bgr for segnet, caffe_bgr_mean for vgg16)")
+                        help="the input convention (default: caffe_bgr for segnet and enet, caffe_bgr_mean for "
+                             "vgg16)")
     parser.add_argument("--learn-bn", action="store_true",
                         help="import bn_mode LEARN layers as gamma/beta with running statistics 0/1")
     return parser

@@ -1,5 +1,6 @@
 """The import itself: a Caffe SegNet (SegNet-Tutorial's layout) or the Caffe VGG16 (its encoder)
-as our SegNet, with a report of what was read.
+as our SegNet, with a report of what was read; `network` "enet" hands over to enet.py
+(TimoSaemann/ENet's model as our ENet).
 
 - Inputs, as src/models/preprocessing.py has them: SegNet-Tutorial's nets take BGR 0-255 with no mean
   ("caffe_bgr"; their prototxts have no transform_param), VGG_ILSVRC_16_layers BGR 0-255 minus the
@@ -36,22 +37,26 @@ from src.models.caffe.shapes import (
     implied_input_size,
     upsample_rule,
 )
+from src.models.enet import ENet
 from src.models.preprocessing import ILSVRC_MEAN_BGR, PREPROCESSINGS
 from src.models.segnet import VGG16_STAGES, SegNet
 from src.terrain_classes import NUM_TERRAIN_CLASSES
 
-NETWORKS = ("segnet", "vgg16")
-DEFAULT_PREPROCESSING = {"segnet": "caffe_bgr", "vgg16": "caffe_bgr_mean"}
+NETWORKS = ("segnet", "vgg16", "enet")
+# TimoSaemann/ENet: scripts/test_segmentation.py feeds cv2.imread's BGR 0-255 with no mean (enet.py)
+DEFAULT_PREPROCESSING = {"segnet": "caffe_bgr", "vgg16": "caffe_bgr_mean", "enet": "caffe_bgr"}
 
 
 @dataclass
 class CaffeImport:
     """What an import did: the network read, its width and classes, the input convention, the BN
-    forms met, the input size the shapes were checked at, the prototxt layers not imported, notes."""
+    forms met, the input size the shapes were checked at, the prototxt layers not imported, notes;
+    for ENet the layout its weights fill (src/models/enet.py)."""
 
     network: str
     width: float
     preprocessing: str
+    layout: str = ""
     num_classes: int | None = None
     file_classes: int | None = None
     classifier_reinitialised: bool = False
@@ -69,16 +74,18 @@ class CaffeImport:
             classes = f"{self.num_classes} classes (classifier re-initialised; the file has {self.file_classes})"
         else:
             classes = f"{self.num_classes} classes"
-        shapes = (f"shapes checked at {self.input_size[0]}x{self.input_size[1]} ({self.input_source})"
+        checked = "declared input" if self.network == "enet" else "shapes checked at"
+        shapes = (f"{checked} {self.input_size[0]}x{self.input_size[1]} ({self.input_source})"
                   if self.input_size else "shapes not checked (no input size)")
-        parts = [f"{self.network} width {self.width:g}, {classes}", f"{self.tensors} tensors",
+        network = f"{self.network} (layout {self.layout})" if self.layout else f"{self.network} width {self.width:g}"
+        parts = [f"{network}, {classes}", f"{self.tensors} tensors",
                  f"BN: {', '.join(self.batch_norm) or 'none'}", f"input {self.preprocessing}", shapes]
         if self.ignored:
             parts.append(f"not imported: {', '.join(self.ignored)}")
         return "; ".join(parts + self.notes)
 
 
-def _preprocessing(definition: NetDefinition, data_blob: str, network: str, path: Path) -> str:
+def data_preprocessing(definition: NetDefinition, data_blob: str, network: str, path: Path) -> str:
     """The input convention: a data layer's transform_param where it has one, else the network's."""
     for layer in definition.layers:
         if layer.type not in INPUT_TYPES or data_blob not in layer.top:
@@ -102,7 +109,8 @@ def _preprocessing(definition: NetDefinition, data_blob: str, network: str, path
     return DEFAULT_PREPROCESSING[network]
 
 
-def _copy(module: nn.Module, values: dict[str, np.ndarray]) -> int:
+def copy_values(module: nn.Module, values: dict[str, np.ndarray]) -> int:
+    """Copy arrays into the module's tensors of those names (cast, reshaped to theirs); their count."""
     with torch.no_grad():
         for name, value in values.items():
             tensor = getattr(module, name)
@@ -112,16 +120,22 @@ def _copy(module: nn.Module, values: dict[str, np.ndarray]) -> int:
 
 def load_caffe(prototxt: str | Path, caffemodel: str | Path, network: str = "segnet", classes: int | None = None,
                preprocessing: str | None = None, learn_bn: bool = False, seed: int = 0
-               ) -> tuple[SegNet, str, CaffeImport]:
+               ) -> tuple[SegNet | ENet, str, CaffeImport]:
     """A SegNet holding the weights of a Caffe SegNet (`network` "segnet") or, in its encoder, of the
-    Caffe VGG16 ("vgg16"; the decoder keeps its initialisation), in eval mode, with its input
-    convention and a report. `classes` (default: the file's; VGG16: the six terrain classes) other
-    than the file's re-initialises the classifier. Every module the files do not set is initialised
-    from `seed`. A file that does not fit is a one-line DataError naming the file and the layer."""
+    Caffe VGG16 ("vgg16"; the decoder keeps its initialisation), or an ENet holding TimoSaemann/ENet's
+    ("enet": enet.load_caffe_enet), in eval mode, with its input convention and a report. `classes`
+    (default: the file's; VGG16: the six terrain classes) other than the file's re-initialises the
+    classifier. Every module the files do not set is initialised from `seed`. A file that does not
+    fit is a one-line DataError naming the file and the layer."""
     if network not in NETWORKS:
         raise ValueError(f"unknown network '{network}' (known: {', '.join(NETWORKS)})")
     if preprocessing is not None and preprocessing not in PREPROCESSINGS:
         raise ValueError(f"unknown preprocessing '{preprocessing}' (known: {', '.join(PREPROCESSINGS)})")
+    if network == "enet":
+        from src.models.caffe.enet import load_caffe_enet  # enet.py builds on this module's helpers
+
+        return load_caffe_enet(prototxt, caffemodel, classes, preprocessing=preprocessing, learn_bn=learn_bn,
+                               seed=seed)
     prototxt, caffemodel = Path(prototxt), Path(caffemodel)
     definition = read_prototxt(prototxt)
     weights = read_caffemodel(caffemodel)
@@ -148,7 +162,7 @@ def load_caffe(prototxt: str | Path, caffemodel: str | Path, network: str = "seg
     num_classes = classes if classes is not None else (file_classes or NUM_TERRAIN_CLASSES)
     if num_classes < 1:
         raise ValueError(f"classes must be positive, got {num_classes}")
-    chosen = preprocessing or _preprocessing(definition, chain.data_blob, network, prototxt)
+    chosen = preprocessing or data_preprocessing(definition, chain.data_blob, network, prototxt)
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
         model = SegNet(num_classes, width=width, preprocessing=chosen)
@@ -227,7 +241,7 @@ def _import_conv(target: Target, step: ConvStep, weights: CaffeModel, model: Seg
     else:
         values["bias"] = np.zeros(shape[0])
         report.notes.append(f"{target.name}: bias_term false, bias set to 0")
-    copied = _copy(conv, values)
+    copied = copy_values(conv, values)
     if is_classifier:
         return copied
     norm = target.norm
@@ -237,17 +251,17 @@ def _import_conv(target: Target, step: ConvStep, weights: CaffeModel, model: Seg
                                                         prototxt, caffemodel, report.notes)
     if form not in report.batch_norm:
         report.batch_norm.append(form)
-    return copied + _copy(norm, {"weight": weight, "bias": bias, "running_mean": mean, "running_var": variance})
+    return copied + copy_values(norm, {"weight": weight, "bias": bias, "running_mean": mean, "running_var": variance})
 
 
 def load_caffe_segnet(prototxt: str | Path, caffemodel: str | Path, classes: int | None = None, **options
-                      ) -> tuple[SegNet, str, CaffeImport]:
+                      ) -> tuple[SegNet | ENet, str, CaffeImport]:
     """A published Caffe SegNet (SegNet-Tutorial's layout) as our SegNet; see `load_caffe`."""
     return load_caffe(prototxt, caffemodel, "segnet", classes, **options)
 
 
 def load_caffe_vgg16(prototxt: str | Path, caffemodel: str | Path, classes: int | None = None, **options
-                     ) -> tuple[SegNet, str, CaffeImport]:
+                     ) -> tuple[SegNet | ENet, str, CaffeImport]:
     """The Caffe VGG16 (VGG_ILSVRC_16_layers: conv1_1 ... conv5_3; the fc layers are left out) in our
     SegNet's encoder, its BatchNorm2d set to the identity; see `load_caffe`."""
     return load_caffe(prototxt, caffemodel, "vgg16", classes, **options)

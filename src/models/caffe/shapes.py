@@ -55,8 +55,22 @@ def _kernel(params: Message) -> tuple[int, int]:
     return _pair(params, "kernel_size", 0)
 
 
-def check_convolution(layer: CaffeLayer, path: Path) -> tuple[int | None, bool]:
-    """num_output and bias_term of a convolution this SegNet can hold (3x3, pad 1, stride 1)."""
+@dataclass(frozen=True)
+class ConvGeometry:
+    """A Convolution / Deconvolution layer's convolution_param, as (height, width) pairs."""
+
+    outputs: int | None
+    kernel: tuple[int, int]
+    stride: tuple[int, int]
+    pad: tuple[int, int]
+    dilation: tuple[int, int]
+    group: int
+    bias_term: bool
+
+
+def convolution_geometry(layer: CaffeLayer, path: Path) -> ConvGeometry:
+    """The convolution_param of `layer` (BVLC caffe.proto defaults: stride 1, pad 0, dilation 1,
+    group 1, bias_term true)."""
     params = layer.params.message("convolution_param")
     try:
         kernel, pad, stride = _kernel(params), _pair(params, "pad", 0), _pair(params, "stride", 1)
@@ -65,15 +79,23 @@ def check_convolution(layer: CaffeLayer, path: Path) -> tuple[int | None, bool]:
         outputs = (_ints(params, "num_output") or [None])[-1]
     except ValueError as error:
         raise DataError(path, f"layer {layer.name}: convolution_param: {error}") from None
+    return ConvGeometry(outputs, kernel, stride, pad, dilation, group, as_bool(params.get("bias_term"), default=True))
+
+
+def check_convolution(layer: CaffeLayer, path: Path) -> tuple[int | None, bool]:
+    """num_output and bias_term of a convolution this SegNet can hold (3x3, pad 1, stride 1)."""
+    geometry = convolution_geometry(layer, path)
+    kernel, pad, stride, dilation, group = (geometry.kernel, geometry.pad, geometry.stride, geometry.dilation,
+                                            geometry.group)
     if kernel != (3, 3) or pad != (1, 1) or stride != (1, 1) or dilation != (1, 1) or group != 1:
         raise DataError(path, f"layer {layer.name}: kernel {kernel[0]}x{kernel[1]}, pad {pad[0]}x{pad[1]}, "
                               f"stride {stride[0]}x{stride[1]}, dilation {dilation[0]}, group {group}: this "
                               "SegNet's convolutions are 3x3, pad 1, stride 1")
-    return outputs, as_bool(params.get("bias_term"), default=True)
+    return geometry.outputs, geometry.bias_term
 
 
-def check_pooling(layer: CaffeLayer, path: Path) -> None:
-    """DataError unless the pooling is this SegNet's: MAX, 2x2, stride 2, pad 0, ceil mode."""
+def check_pooling(layer: CaffeLayer, path: Path, network: str = "SegNet") -> None:
+    """DataError unless the pooling is this SegNet's (or ENet's): MAX, 2x2, stride 2, pad 0, ceil mode."""
     params = layer.params.message("pooling_param")
     try:
         kernel, stride, pad = _kernel(params), _pair(params, "stride", 1), _pair(params, "pad", 0)
@@ -83,9 +105,9 @@ def check_pooling(layer: CaffeLayer, path: Path) -> None:
     if method not in ("MAX", "0") or kernel != (2, 2) or stride != (2, 2) or pad != (0, 0) \
             or as_bool(params.get("global_pooling")):
         raise DataError(path, f"layer {layer.name}: {method} pooling, kernel {kernel[0]}x{kernel[1]}, stride "
-                              f"{stride[0]}x{stride[1]}, pad {pad[0]}: this SegNet max-pools 2x2 with stride 2")
+                              f"{stride[0]}x{stride[1]}, pad {pad[0]}: this {network} max-pools 2x2 with stride 2")
     if str(params.get("round_mode", "CEIL")) not in ("CEIL", "0"):
-        raise DataError(path, f"layer {layer.name}: round_mode {params.get('round_mode')}: this SegNet pools in "
+        raise DataError(path, f"layer {layer.name}: round_mode {params.get('round_mode')}: this {network} pools in "
                               "ceil mode (as Caffe does by default)")
 
 
@@ -137,7 +159,7 @@ def upsample_rule(layer: CaffeLayer, path: Path) -> UpsampleRule:
     return UpsampleRule(None, (scale_h, scale_w), pad_out)
 
 
-def declared_input_size(definition: NetDefinition, data_blob: str, path: Path
+def declared_input_size(definition: NetDefinition, data_blob: str, path: Path, network: str = "SegNet"
                         ) -> tuple[tuple[int, int] | None, str]:
     """The (height, width) the prototxt declares for its input, and where it says so."""
     shape, source = None, ""
@@ -162,7 +184,7 @@ def declared_input_size(definition: NetDefinition, data_blob: str, path: Path
     if len(shape) != 4 or not all(isinstance(d, int) and d > 0 for d in shape):
         raise DataError(path, f"input shape {shape} ({source}): expected 4 positive dims, N x C x H x W")
     if shape[1] != 3:
-        raise DataError(path, f"input shape {shape} ({source}): {shape[1]} channels, this SegNet takes 3 (an image)")
+        raise DataError(path, f"input shape {shape} ({source}): {shape[1]} channels, this {network} takes 3 (an image)")
     return (shape[2], shape[3]), source
 
 
