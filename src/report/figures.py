@@ -173,7 +173,7 @@ def roughness_examples(inputs: ReportInputs) -> FigureImage:
                        uri, "roughness heat maps, ground truth and prediction")
 
 
-# ------------------------------------------------------------------------------- Fig. B.4, B.6
+# --------------------------------------------------------------------- training curves, Fig. C.2
 
 def mean_iou_curves(curves: dict[str, object]) -> str:
     """Validation mean IoU per epoch of each titled curve (dashed: with the confidence rule), as a PNG URI."""
@@ -193,15 +193,14 @@ def mean_iou_curves(curves: dict[str, object]) -> str:
 
 
 def segmentation_curves(inputs: ReportInputs) -> FigureImage:
-    """Fig. B.4 (our variant): validation mean IoU per epoch of both networks."""
+    """The training curves behind Fig. 2: validation mean IoU per epoch of both networks."""
     uri = mean_iou_curves({thesis.NETWORK_TITLES.get(network, network): curve
                            for network, curve in inputs.segmentation_curves.items()})
-    return FigureImage("figure-b4", "Validation mean IoU per epoch", "Fig. B.4",
+    return FigureImage("curves-networks", "SegNet vs ENet validation curves", "Fig. 2 (its training curves)",
                        f"stage train_segmentation → {SEGMENTATION_MODELS}/<network>/history.tsv",
-                       "Validation mean IoU after each epoch (dashed: with the confidence rule). The thesis's "
-                       "Fig. B.4 compares two learning rates of SegNet; here the two networks at the configured "
-                       "rate (for the learning rates: python -m src.sweep "
-                       "segmentation_training.learning_rate=1e-2,1e-3).",
+                       "Validation mean IoU after each epoch (dashed: with the confidence rule). The thesis has no "
+                       "such figure; its Fig. B.4 compares two learning rates of SegNet: python -m src.sweep "
+                       "+experiment=segmentation_lr.",
                        uri, "validation mean IoU per epoch")
 
 
@@ -217,7 +216,7 @@ def init_curves(inputs: ReportInputs) -> FigureImage:
 
 
 def roughness_curves(inputs: ReportInputs) -> FigureImage:
-    """Fig. B.6 (our variant): validation RMSE per epoch of the optimizer x loss grid, with the baseline."""
+    """The training curves behind Table B.4: validation RMSE per epoch of the optimizer x loss grid."""
     names = list(inputs.roughness_curves)
     baselines = sorted({round(float(inputs.roughness_summaries[name]["mean_baseline"]["val_rmse"]), 6)
                         for name in names})
@@ -236,12 +235,12 @@ def roughness_curves(inputs: ReportInputs) -> FigureImage:
         axes.grid(alpha=0.3)
         axes.legend(fontsize=7, ncols=2)
         uri = png_data_uri(figure)
-    return FigureImage("figure-b6", "Roughness validation RMSE per epoch", "Fig. B.6",
+    return FigureImage("curves-roughness-grid", "Optimizer x loss validation curves", "Table B.4 (its training curves)",
                        f"stage train_roughness → {ROUGHNESS_MODELS}/<optimizer>-<loss>/history.tsv, summary.json "
                        "(mean_baseline)",
                        "Validation RMSE after each epoch for every optimizer x loss; dotted: predicting the training "
-                       "mean. The thesis's Fig. B.6 compares the branch with and without its skip connection (a "
-                       "sweep: python -m src.sweep roughness_branch.skip=true,false).", uri,
+                       "mean. The thesis has no such figure; its Fig. B.6 compares the branch with and without its "
+                       "skip connection: python -m src.sweep +experiment=skip.", uri,
                        "validation RMSE per epoch")
 
 

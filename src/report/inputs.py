@@ -5,6 +5,7 @@ DataError naming the file and the key."""
 from __future__ import annotations
 
 import hashlib
+import json
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -162,6 +163,9 @@ class Sweep:
     html: Path | None             # results.html (absolute), None when absent
     frame: object                 # pandas.DataFrame, one row per job
     swept: tuple[str, ...]
+    summary: object = None        # summary.csv over the seeds (DataFrame), None for an older table
+    info: dict = field(default_factory=dict)   # sweep.json: name, figure, reference, overrides
+    summary_csv: str | None = None
 
 
 def shown_path(path: Path, root: Path) -> str:
@@ -189,8 +193,30 @@ def load_sweeps(root: Path, sweeps_dir: str) -> list[Sweep]:
             raise DataError(relative, f"no column {', '.join(absent)} (not a table of src.sweep)")
         html = path.with_name("results.html")
         swept = tuple(column for column in frame.columns if column not in SWEEP_FIXED_COLUMNS)
-        sweeps.append(Sweep(path.parent.name, relative, html.resolve() if html.is_file() else None, frame, swept))
+        summary, info, summary_csv = load_sweep_summary(path.parent, root)
+        sweeps.append(Sweep(path.parent.name, relative, html.resolve() if html.is_file() else None, frame, swept,
+                            summary, info, summary_csv))
     return sweeps
+
+
+def load_sweep_summary(table_dir: Path, root: Path) -> tuple[object, dict, str | None]:
+    """A sweep table's summary.csv (one row per setting over its seeds) and sweep.json, when there."""
+    import pandas as pd
+
+    summary_path, info_path = table_dir / "summary.csv", table_dir / "sweep.json"
+    if not summary_path.is_file():
+        return None, {}, None
+    relative = shown_path(summary_path, root)
+    try:
+        summary = pd.read_csv(summary_path, keep_default_na=True)
+        info = json.loads(info_path.read_text(encoding="utf-8")) if info_path.is_file() else {}
+    except (OSError, ValueError, pd.errors.ParserError) as error:
+        raise DataError(relative, f"not a readable summary of src.sweep ({one_line(error)})") from error
+    absent = [column for column in ("seeds", "failed", "reference") if column not in summary.columns]
+    if absent or not isinstance(info, dict):
+        raise DataError(relative, f"no column {', '.join(absent)} (not a summary of src.sweep)" if absent
+                        else "its sweep.json is not an object")
+    return summary, info, relative
 
 
 # ---------------------------------------------------------------------------------------- all of it
@@ -281,6 +307,8 @@ def load_inputs(root: Path, params: Params | dict, params_file: Path) -> ReportI
               for file in ("history.tsv", "summary.json")),
             *(f"{ROUGHNESS_MODELS}/{name}/{file}" for name in inputs.roughness_models
               for file in ("history.tsv", "summary.json")), TRAVERSE_METRICS, TRAVERSE_DECISIONS,
-            *(sweep.csv for sweep in inputs.sweeps), *(BENCHMARK_FILES[name] for name in inputs.benchmarks)]
+            *(sweep.csv for sweep in inputs.sweeps),
+            *(sweep.summary_csv for sweep in inputs.sweeps if sweep.summary_csv),
+            *(BENCHMARK_FILES[name] for name in inputs.benchmarks)]
     inputs.files = [(relative, sha256_of(root / relative)) for relative in read]   # root / absolute = absolute
     return inputs

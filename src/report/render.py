@@ -10,6 +10,7 @@ from jinja2 import Environment, FileSystemLoader, StrictUndefined
 
 from src import paths
 from src.config import Params, as_params
+from src.report.experiments import all_experiment_tables
 from src.report.figures import all_figures
 from src.report.inputs import load_inputs
 from src.report.lineage import load_lineage
@@ -45,6 +46,7 @@ def build_report(root: Path, params: Params | dict, params_file: Path, report: s
         generated_at=generated_at or generation_time(),
         rerun=RERUN,
         tables={**all_tables(inputs, report_dir), **performance_tables(inputs)},
+        experiment_tables=all_experiment_tables(inputs),
         lineage=load_lineage(root),
         figures=all_figures(inputs),
         inputs=inputs.files,

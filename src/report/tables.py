@@ -573,7 +573,7 @@ def sweep_rows(sweep: Sweep, report_dir: Path) -> list[list[Cell]]:
 def sweeps_table(inputs: ReportInputs, report_dir: Path) -> Table:
     rows = [row for sweep in inputs.sweeps for row in sweep_rows(sweep, report_dir)]
     sweeps_dir = inputs.params.report.sweeps_dir
-    return Table("sweeps", "Sweeps", "the ablations (Fig. B.4, Table B.4, Fig. B.6, Fig. B.7, Fig. C.3, Fig. 4)",
+    return Table("sweeps", "Sweeps", "the ablations (experiments: Fig. 2, 4, B.4, B.6, B.7, C.3, Table B.4)",
                  f"python -m src.sweep → {sweeps_dir}/<name>/results.csv",
                  ("sweep", "jobs", "failed", "best by", "best value", "job", "settings", "table"), rows,
                  [] if rows else [f"no sweeps run (no {sweeps_dir}/<name>/results.csv)"])

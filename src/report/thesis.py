@@ -115,3 +115,46 @@ ROBOT_STATES = {
 }
 ROBOT_RULE = ("the majority of the ROI's pixels above the threshold → bent; after rough → flat, keep rolling bent "
               "for a speed-dependent time (Sec. V-C)")
+
+
+# The conclusions the study's ablations draw, each as "`better` beats `than` on `metric`", for the
+# experiments of conf/experiment/ (python -m src.sweep +experiment=<name>) to support or contradict.
+@dataclass(frozen=True)
+class Claim:
+    experiment: str
+    statement: str
+    reference: str
+    metric: str                       # a metric of the sweep tables (src/outputs.py SweepMetrics)
+    higher_is_better: bool
+    better: dict[str, str]            # swept key -> value of the setting the thesis prefers
+    than: dict[str, str]
+
+
+CLAIMS = (
+    Claim("networks", "SegNet segments better than ENet", "Fig. 2, Table B.3", "val_mean_iou", True,
+          {"model": "segnet"}, {"model": "enet"}),
+    Claim("roughness_grid", "SGD beats Adam (berHu)", "Table B.4, App. B.2.3", "val_rmse", False,
+          {"optimizer": "sgd", "loss": "berhu"}, {"optimizer": "adam", "loss": "berhu"}),
+    Claim("roughness_grid", "SGD beats RMSProp (berHu)", "Table B.4, App. B.2.3", "val_rmse", False,
+          {"optimizer": "sgd", "loss": "berhu"}, {"optimizer": "rmsprop", "loss": "berhu"}),
+    Claim("augmentation", "the photometric augmentation improves the segmentation", "Fig. 4, App. C.2",
+          "val_mean_iou", True, {"segmentation_training.augmentation.photometric_probability": "0.25"},
+          {"segmentation_training.augmentation.photometric_probability": "0.0"}),
+    Claim("segmentation_lr", "lr 1e-3 reaches a higher mean IoU than 1e-2", "Fig. B.4, App. B.1.3", "val_mean_iou",
+          True, {"segmentation_training.learning_rate": "1e-3"}, {"segmentation_training.learning_rate": "1e-2"}),
+    Claim("freeze", "freezing the first convolution beats fine-tuning every layer", "App. C.1, Fig. C.3",
+          "val_mean_iou", True, {"segmentation_training.freeze_first_convs": "1"},
+          {"segmentation_training.freeze_first_convs": "0"}),
+    Claim("freeze", "freezing the second convolution too underfits", "App. C.1, Fig. C.3", "val_mean_iou", True,
+          {"segmentation_training.freeze_first_convs": "1"}, {"segmentation_training.freeze_first_convs": "2"}),
+    Claim("skip", "the shortcut branch lowers the roughness error (faster convergence)", "Fig. B.6, App. B.2.2",
+          "val_rmse", False, {"roughness_branch.skip": "true"}, {"roughness_branch.skip": "false"}),
+    Claim("kernel_lr", "a 5x5 first kernel captures roughness better than 3x3 (the thesis judged it by eye; "
+          "here by RMSE)", "Fig. B.7, App. B.2.2", "val_rmse", False,
+          {"roughness_branch.main_kernel": "5", "optimizers.sgd.learning_rate": "5e-4"},
+          {"roughness_branch.main_kernel": "3", "optimizers.sgd.learning_rate": "5e-4"}),
+    Claim("kernel_lr", "1e-6 (5e-3 here) has a lower RMSE than 1e-7 (5e-4 here), though the thesis prefers 1e-7's "
+          "predictions", "App. B.2.3, Fig. B.7", "val_rmse", False,
+          {"roughness_branch.main_kernel": "5", "optimizers.sgd.learning_rate": "5e-3"},
+          {"roughness_branch.main_kernel": "5", "optimizers.sgd.learning_rate": "5e-4"}),
+)

@@ -302,13 +302,16 @@ def html_table(frame, classes: str) -> str:
                          float_format=lambda value: f"{value:.4g}") + "\n"
 
 
-def write_table(rows: list[dict], table_dir: Path, reference: dict[str, str] | None = None) -> Path:
-    """results.csv / results.html (one row per job) and summary.csv / summary.html (one row per
-    setting, over its seeds: src/train/sweep_summary.py) in `table_dir`, together."""
+def write_table(rows: list[dict], table_dir: Path, info: dict | None = None) -> Path:
+    """results.csv / results.html (one row per job), summary.csv / summary.html (one row per
+    setting, over its seeds: src/train/sweep_summary.py) and the sweep's sweep.json (`info`: its
+    name, thesis figure, reference setting, overrides) in `table_dir`, together."""
+    info = info or {}
     frame = results_frame(rows)
     swept = [column for column in frame.columns if column not in ("job", *SWEEP_COLUMNS)]
-    summary = summarise(frame, swept, reference)
+    summary = summarise(frame, swept, info.get("reference") or {})
     with atomic_directory(table_dir) as staging:
+        write_json(staging / SWEEP_FILE, info)
         write_text(staging / "results.csv", frame.to_csv(index=False))
         write_text(staging / "results.html", html_table(frame, "sweep-results"))
         write_text(staging / "summary.csv", summary.to_csv(index=False))
@@ -325,7 +328,7 @@ def collect(sweep_dir: Path) -> Path:
     except (OSError, ValueError, KeyError, TypeError) as error:
         raise DataError(sweep_dir / SWEEP_FILE, f"not a sweep directory of src.sweep ({error})") from error
     rows, others = read_results(sweep_dir, info.get("id"))
-    path = write_table(rows, table_dir, info.get("reference") or {})
+    path = write_table(rows, table_dir, info)
     failed = sum(1 for row in rows if row.get("error"))
     summary = f"{len(rows)} jobs, {failed} failed"
     if others:

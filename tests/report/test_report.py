@@ -88,6 +88,29 @@ def write_segmentation_run(directory: Path, network: str, pretrained: dict | Non
     return summary
 
 
+# Two experiments run by hand (python -m src.sweep +experiment=<name>): setting -> val mIoU per seed
+EXPERIMENT_RUNS = {
+    "freeze": ("Fig. C.3", "segmentation_training.freeze_first_convs",
+               {"0": [0.40, 0.42, 0.44], "1": [0.50, 0.52, 0.54], "2": [0.49, 0.53, 0.57]}),
+    "networks": ("Fig. 2", "model", {"segnet": [0.30, 0.31, 0.32], "enet": [0.35, 0.36, 0.37]}),
+}
+EXPERIMENT_REFERENCES = {"freeze": {"segmentation_training.freeze_first_convs": "1"}, "networks": {"model": "segnet"}}
+
+
+def write_experiment(table_dir: Path, name: str, figure: str, key: str, values: dict[str, list[float]]) -> None:
+    """The tables of an experiment sweep through src.sweep's own writer (results, summary, sweep.json)."""
+    from src.train.sweep import write_table
+
+    rows = []
+    for setting, scores in values.items():
+        for seed, score in enumerate(scores):
+            rows.append({"job": len(rows), "overrides": [f"{key}={setting}", f"seed={seed}", f"+experiment={name}"],
+                         "metrics": {"val_mean_iou": score, "val_class_average_accuracy": score + 0.1, "val_rmse": None,
+                                     "val_rmsle": None, "baseline_val_rmse": None},
+                         "seconds": 1.0, "error": None, "sweep_id": "s", "dir": str(len(rows))})
+    write_table(rows, table_dir, {"name": name, "figure": figure, "reference": EXPERIMENT_REFERENCES[name]})
+
+
 def write_report_inputs(root: Path, sweeps: bool = True, data_source: str = "synthetic", init: bool = True) -> dict:
     """Every input of the report under `root`, in the stages' schemas; returns the JSON payloads.
     `init`: the comparison of initial weights (Fig. C.2) ran, from two files."""
@@ -202,6 +225,8 @@ def write_report_inputs(root: Path, sweeps: bool = True, data_source: str = "syn
             "1,adam,0.45,0.52,0.19,0.1,0.13,13.1,,optimizer=adam\n"
             "2,rmsprop,,,,,,1.0,ValueError: boom,optimizer=rmsprop\n", encoding="utf-8")
         (table / "results.html").write_text("<table></table>\n", encoding="utf-8")
+        for name, (figure, key, values) in EXPERIMENT_RUNS.items():
+            write_experiment(root / "reports/sweeps" / name, name, figure, key, values)
     return {"data/terrain/stats.json": stats, "metrics/segmentation.json": segmentation,
             "metrics/roughness.json": roughness, "metrics/timing.json": timing, "metrics/traverse.json": traverse,
             "params": params, **init_summaries}
@@ -363,8 +388,8 @@ def test_the_report_holds_every_study_table_with_its_thesis_reference(rendered):
                       "thesis: Table B.1", "thesis: Table A.1", "thesis: Sec. V-B", "thesis: Sec. IV-B.2",
                       "thesis: Sec. V-C"):
         assert reference in html
-    for figure in ("figure-d1", "figure-3", "figure-5", "figure-b4", "figure-b6", "confusion-segnet", "confusion-enet",
-                   "figure-9"):
+    for figure in ("figure-d1", "figure-3", "figure-5", "curves-networks", "curves-roughness-grid", "confusion-segnet",
+                   "confusion-enet", "figure-9"):
         assert re.search(rf'<figure id="{figure}">\s*<img src="data:image/png;base64,', html), figure
     # each table says where its numbers come from
     assert html.count('<p class="source">Our numbers: stage ') >= 10
@@ -395,7 +420,6 @@ def test_every_number_of_ours_equals_the_metrics_json(rendered):
         checked[file] += 1
     assert all(count >= (2 if file.startswith("models/init/") else 5) for file, count in checked.items()), checked
     # every mean / per-class IoU, each B.4 error and each B.1 / A.1 time shown is one of these cells
-    segmentation = payloads["metrics/segmentation.json"]
     for network in NETWORKS:
         for name in CLASSES:
             assert f"metrics/segmentation.json#models.{network}.without_threshold.iou.{name}" in by_source
@@ -537,14 +561,41 @@ def test_the_report_is_deterministic_apart_from_the_date(rendered):
 def test_sweeps_are_summarised_and_linked(rendered):
     parsed = parse(rendered[2])
     rows = parsed.tables["sweeps"]
-    assert {row[0]["value_text"] for row in rows} == {"optimizer=sgd,adam"}
-    by_metric = {row[3]["value_text"]: row for row in rows}
+    assert {row[0]["value_text"] for row in rows} == {"optimizer=sgd,adam", *EXPERIMENT_RUNS}
+    by_metric = {row[3]["value_text"]: row for row in rows if row[0]["value_text"] == "optimizer=sgd,adam"}
     assert set(by_metric) == {"val_mean_iou (max)", "val_rmse (min)"}
     iou = by_metric["val_mean_iou (max)"]
     assert iou[1]["value_text"] == "3" and iou[2]["value_text"] == "1"     # 3 jobs, 1 failed
     assert iou[4]["value_text"] == "0.4500" and iou[5]["value_text"] == "1" and iou[6]["value_text"] == "optimizer=adam"
     assert by_metric["val_rmse (min)"][4]["value_text"] == "0.1900"
     assert "sweeps/optimizer=sgd,adam/results.html" in parsed.urls
+
+
+def test_each_experiment_shows_mean_and_std_over_its_seeds_against_the_reference(rendered):
+    _, _, html = rendered
+    tables = parse(html).tables
+    rows = {row[0]["value_text"]: [cell["value_text"] for cell in row] for row in tables["experiment-freeze"]}
+    assert list(rows) == ["0", "1", "2"]
+    # seeds, failed, then mean IoU: ours, − reference, beyond the spread
+    assert rows["0"][1:6] == ["3", "0", "0.4200 ± 0.0200", "-0.1000", "yes"]
+    assert rows["1"][1:6] == ["3", "0", "0.5200 ± 0.0200", "—", "—"]
+    assert rows["2"][1:6] == ["3", "0", "0.5300 ± 0.0400", "+0.0100", "no"]
+    networks = {row[0]["value_text"]: [cell["value_text"] for cell in row] for row in tables["experiment-networks"]}
+    assert networks["segnet"][3] == thesis.MEAN_IOU["segnet"].printed == "0.4678"       # the thesis beside ours
+    assert networks["segnet"][4] == "0.3100 ± 0.0100"
+    assert "thesis: Fig. C.3" in html and "+experiment=freeze" in html
+
+
+def test_the_study_conclusions_are_supported_contradicted_or_not_decided_by_the_seed_spread(rendered):
+    _, _, html = rendered
+    verdicts = {(row[0]["value_text"], row[1]["value_text"]): row[-1]["value_text"]
+                for row in parse(html).tables["study-conclusions"]}
+    assert verdicts[("freeze", "freezing the first convolution beats fine-tuning every layer")] == "supports"
+    assert verdicts[("freeze", "freezing the second convolution too underfits")] == \
+        "not decided: within the seed spread"
+    assert verdicts[("networks", "SegNet segments better than ENet")] == "contradicts"
+    assert verdicts[("skip", "the shortcut branch lowers the roughness error (faster convergence)")] == \
+        "not run: python -m src.sweep +experiment=skip"
 
 
 def test_no_sweeps_is_said_so(tmp_path, figures_drawn_once):
@@ -714,8 +765,9 @@ def test_sweeps_outside_the_repository_are_found_and_linked(report_root, tmp_pat
     params = yaml.safe_load((report_root / "params.yaml").read_text())
     params["report"]["sweeps_dir"] = str(outside)
     parsed = parse(build_report(report_root, params, report_root / "params.yaml", generated_at=GENERATED_AT))
-    assert parsed.tables["sweeps"][0][0]["value_text"] == "optimizer=sgd,adam"
+    assert "optimizer=sgd,adam" in {row[0]["value_text"] for row in parsed.tables["sweeps"]}
     assert "../../elsewhere/optimizer=sgd,adam/results.html" in parsed.urls
+    assert parsed.tables["experiment-freeze"]                 # the summaries are found there too
 
 
 # ------------------------------------------------------------------------------------ robot (Sec. V-C)
