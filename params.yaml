@@ -16,6 +16,7 @@ models:
 roughness_branch:
   main_kernel: 5
   skip: true
+  block: thesis
 inference:
   confidence_threshold: 0.4
 segmentation_training:

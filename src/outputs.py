@@ -299,6 +299,7 @@ class InitComparison(TypedDict):
 class BranchSettings(TypedDict):
     main_kernel: int
     skip: bool
+    block: str
 
 
 @output

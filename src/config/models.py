@@ -12,6 +12,7 @@ TRAINED_NETWORKS = ("segnet", "enet")                 # what the pipeline trains
 WITH_ROUGHNESS = ("segnet_roughness", "enet_roughness")   # a network with the roughness branch (Fig. 1)
 MODEL_NAMES = SEGMENTATION_NETWORKS + WITH_ROUGHNESS
 BRANCH_KERNELS = (5, 3)                               # the up-projections' first kernel: study, Fig. B.7
+BRANCH_BLOCKS = ("thesis", "fcrn")                    # the up-projection as App. B.2.2 has it | as FCRN has it
 DEVICES = ("cpu", "cuda")
 # the input a network's weights expect (src/models/preprocessing.py): RGB / 255 | torchvision's |
 # Caffe SegNet's BGR 0-255 | the Caffe VGG16's BGR 0-255 minus the ILSVRC mean
@@ -67,9 +68,11 @@ class BranchSettings:
 
     main_kernel: int = 5          # first convolution of each up-projection's main path (Fig. B.7: 3)
     skip: bool = True             # the up-projections' shortcut path (Fig. B.6: without)
+    block: str = "thesis"         # thesis: ReLU after both main convs, no BN on the shortcut | fcrn
 
     def __post_init__(self) -> None:
         choice("main_kernel", self.main_kernel, BRANCH_KERNELS)
+        choice("block", self.block, BRANCH_BLOCKS)
 
 
 @dataclass

@@ -8,30 +8,38 @@ from torch import nn
 
 from src.models.layers import BranchTap, unpool, unpool_top_left
 
+BLOCKS = ("thesis", "fcrn")
+
 
 class UpProjection(nn.Module):
     """Up-projection block (App. B.2.2, Fig. B.5; FCRN, Laina et al. 2016), with the study's change:
     unpooling by the stored pooling indices instead of FCRN's top-left placement.
 
-    unpool -> main: k x k conv, BN, ReLU, 3x3 conv, BN; shortcut: 3x3 conv, BN; sum; ReLU.
-    `main_kernel` 5 is the study's choice, 3 its ablation (Fig. B.7); `skip=False` drops the
-    shortcut (Fig. B.6)."""
+    block "thesis" (App. B.2.2: "two convolutional layers, each followed by BN and ReLU, while the
+    short-cut branch has a convolutional layer of its own"): unpool -> main: k x k conv, BN, ReLU,
+    3x3 conv, BN, ReLU; shortcut: 3x3 conv; sum; ReLU.
+    block "fcrn" (FCRN's block): main: k x k conv, BN, ReLU, 3x3 conv, BN; shortcut: 3x3 conv, BN;
+    sum; ReLU. `main_kernel` 5 is the study's choice, 3 its ablation (Fig. B.7); `skip=False`
+    drops the shortcut (Fig. B.6)."""
 
-    def __init__(self, in_channels: int, out_channels: int, main_kernel: int = 5, skip: bool = True):
+    def __init__(self, in_channels: int, out_channels: int, main_kernel: int = 5, skip: bool = True,
+                 block: str = "thesis"):
         super().__init__()
         if main_kernel not in (3, 5):
             raise ValueError(f"main_kernel must be 3 or 5, got {main_kernel}")
+        if block not in BLOCKS:
+            raise ValueError(f"block must be one of {', '.join(BLOCKS)}, got {block!r}")
+        thesis = block == "thesis"
         self.main = nn.Sequential(
             nn.Conv2d(in_channels, out_channels, main_kernel, padding=main_kernel // 2, bias=False),
             nn.BatchNorm2d(out_channels),
             nn.ReLU(inplace=True),
             nn.Conv2d(out_channels, out_channels, 3, padding=1, bias=False),
             nn.BatchNorm2d(out_channels),
+            *([nn.ReLU(inplace=True)] if thesis else []),
         )
-        self.shortcut = nn.Sequential(
-            nn.Conv2d(in_channels, out_channels, 3, padding=1, bias=False),
-            nn.BatchNorm2d(out_channels),
-        ) if skip else None
+        shortcut = [nn.Conv2d(in_channels, out_channels, 3, padding=1, bias=thesis)]
+        self.shortcut = nn.Sequential(*shortcut, *([] if thesis else [nn.BatchNorm2d(out_channels)])) if skip else None
 
     def forward(self, x: torch.Tensor, indices: torch.Tensor | None, size: tuple[int, int]) -> torch.Tensor:
         x = unpool_top_left(x, size) if indices is None else unpool(x, indices, size)
@@ -43,11 +51,12 @@ class UpProjection(nn.Module):
 
 class RoughnessBranch(nn.Module):
     """3x3 conv + ReLU -> up-projection -> 1x1 conv + ReLU -> up-projection -> 3x3 conv + ReLU to
-    one channel at the input size (Sec. III-B). Widths follow the tap: each unpooling by indices
-    needs as many channels as the indices have (`unpool_channels`; None = top-left unpooling)."""
+    one channel at the input size (Sec. III-B); `block`: the up-projections' form (UpProjection).
+    Widths follow the tap: each unpooling by indices needs as many channels as the indices have
+    (`unpool_channels`; None = top-left unpooling)."""
 
     def __init__(self, feature_channels: int, unpool_channels: list[int | None], main_kernel: int = 5,
-                 skip: bool = True):
+                 skip: bool = True, block: str = "thesis"):
         super().__init__()
         if len(unpool_channels) != 2:
             raise ValueError("the branch has two up-projections: give two unpool channel counts")
@@ -55,9 +64,9 @@ class RoughnessBranch(nn.Module):
         second = unpool_channels[1] or first
         last = max(second // 2, 8)
         self.reduce = nn.Sequential(nn.Conv2d(feature_channels, first, 3, padding=1), nn.ReLU(inplace=True))
-        self.up_first = UpProjection(first, second, main_kernel, skip)
+        self.up_first = UpProjection(first, second, main_kernel, skip, block)
         self.pool_features = nn.Sequential(nn.Conv2d(second, second, 1), nn.ReLU(inplace=True))
-        self.up_second = UpProjection(second, last, main_kernel, skip)
+        self.up_second = UpProjection(second, last, main_kernel, skip, block)
         self.head = nn.Sequential(nn.Conv2d(last, 1, 3, padding=1), nn.ReLU(inplace=True))
 
     @torch.no_grad()

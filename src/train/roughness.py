@@ -53,7 +53,8 @@ def roughness_run(optimizer_name: str, loss_name: str, params: Params, roughness
     torch.manual_seed(seed)
     segmentation = build_segmentation_network(network, params.models)
     load_weights(segmentation_weights, segmentation, f"{network} network")
-    model = TerrainModel(segmentation, params.roughness_branch.main_kernel, params.roughness_branch.skip)
+    branch = params.roughness_branch
+    model = TerrainModel(segmentation, branch.main_kernel, branch.skip, branch.block)
     model.freeze_segmentation()
     choice("loss", loss_name, LOSSES)
     optimizer_settings = getattr(params.optimizers, optimizer_name, None)

@@ -152,8 +152,8 @@ def test_top_left_unpooling_places_each_value_at_its_cell_corner():
 
 @pytest.mark.parametrize("build", [lambda: SegNet(6, width=0.125), lambda: FCN8s(6, width=0.0625),
                                    lambda: ENet(6), lambda: TerrainModel(SegNet(6, width=0.125)),
-                                   lambda: TerrainModel(ENet(6))], ids=["segnet", "fcn8s", "enet",
-                                                                         "segnet_roughness", "enet_roughness"])
+                                   lambda: TerrainModel(ENet(6)), lambda: TerrainModel(ENet(6), block="fcrn")],
+                         ids=["segnet", "fcn8s", "enet", "segnet_roughness", "enet_roughness", "enet_roughness_fcrn"])
 def test_folding_keeps_the_outputs(build):
     # Seeded: folding changes float32 rounding, so a max-pool window whose two largest values agree
     # to ~1e-7 may pick another argmax; with a fixed seed the test is the same on every run.
@@ -225,6 +225,24 @@ def test_up_projection_ablation_switches():
         UpProjection(16, 8, main_kernel=7)
     model = TerrainModel(SegNet(6, width=0.125), main_kernel=3, skip=False).eval()
     assert model(torch.randn(1, 3, 32, 48))[1].shape == (1, 32, 48)
+
+
+def test_the_up_projection_as_the_thesis_and_as_fcrn_have_it():
+    thesis, fcrn = UpProjection(16, 8, block="thesis"), UpProjection(16, 8, block="fcrn")
+    # App. B.2.2: ReLU after both main convolutions, the shortcut a convolution of its own (no BN)
+    assert isinstance(thesis.main[-1], nn.ReLU) and isinstance(fcrn.main[-1], nn.BatchNorm2d)
+    assert [type(m) for m in thesis.shortcut] == [nn.Conv2d] and thesis.shortcut[0].bias is not None
+    assert [type(m) for m in fcrn.shortcut] == [nn.Conv2d, nn.BatchNorm2d] and fcrn.shortcut[0].bias is None
+    assert parameters(thesis) - parameters(fcrn) == 8 - 2 * 8            # a bias instead of BN's weight and bias
+    with torch.no_grad():
+        thesis.eval()
+        main = thesis.main(torch.randn(2, 16, 10, 12))
+    assert (main >= 0).all()
+    with pytest.raises(ValueError, match="block"):
+        UpProjection(16, 8, block="resnet")
+    for block in ("thesis", "fcrn"):
+        model = build_model("enet_roughness", 6, block=block).eval()
+        assert model(torch.randn(1, 3, 33, 47))[1].shape == (1, 33, 47)
 
 
 def test_confidence_threshold_maps_low_confidence_pixels_to_unlabelled():

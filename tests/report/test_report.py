@@ -207,7 +207,7 @@ def write_report_inputs(root: Path, sweeps: bool = True, data_source: str = "syn
         write_tsv(root / f"models/rough/{name}/history.tsv", rows)
         write(root / f"models/rough/{name}/summary.json", outputs.RoughnessSummary,
               {"network": "segnet", "optimizer": name.split("-")[0], "loss": name.split("-")[1],
-               "branch": {"main_kernel": 5, "skip": True}, **rows[-1],
+               "branch": {"main_kernel": 5, "skip": True, "block": "thesis"}, **rows[-1],
                "mean_baseline": {"mean_cm": 0.1243, "val_rmse": 0.131377, "val_rmsle": 0.107347}})
 
     traverse, decisions = traverse_outputs()

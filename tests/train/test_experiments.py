@@ -26,7 +26,7 @@ from tests.helpers import REPOSITORY
 
 EXPERIMENTS = sorted(path.stem for path in (CONFIG_DIR / "experiment").glob("*.yaml"))
 FIGURES = {"networks": "Fig. 2", "roughness_grid": "Table B.4", "augmentation": "Fig. 4", "segmentation_lr": "Fig. B.4",
-           "freeze": "Fig. C.3", "skip": "Fig. B.6", "kernel_lr": "Fig. B.7"}
+           "freeze": "Fig. C.3", "skip": "Fig. B.6", "kernel_lr": "Fig. B.7", "block": "App. B.2.2"}
 METRIC = "val_mean_iou"
 
 
