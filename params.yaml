@@ -196,7 +196,7 @@ robot:
     left: 64
     height: 192
     width: 384
-  roughness_threshold_cm: 0.06
+  roughness_threshold_cm: 0.12
   majority_fraction: 0.5
   deformable_classes:
   - sand

@@ -23,8 +23,9 @@ traverse:
   frame_size: [128, 256]            # ROI 96x192 = terrain 96x192
 robot:
   # The study's 0.3 cm is on ITS model's output (0.05-1.4 cm predicted for 0-3.7 cm ground truth), and
-  # footnote 2 allows rescaling it. The embedded model (sgd-berhu) predicts 0-0.33 cm on GeoMat val
-  # (metrics/roughness.json) and ~0.11 cm median on the drive's rough patch, so 0.3 never fires (none of
-  # its 90 frames seen as rough). Same place in our range as 0.3 in the study's: (0.3 - 0.05) / (1.4 - 0.05)
-  # = 0.185 -> 0.185 x 0.33 = 0.06 (86 of 90 rough frames seen as rough; 0.1 gave 67).
-  roughness_threshold_cm: 0.06
+  # footnote 2 allows rescaling it. The embedded model (sgd-berhu) predicts 0-0.63 cm on GeoMat val
+  # (metrics/roughness.json) and ~0.24 cm median on the drive's rough patch, so 0.3 never fires (none of
+  # its 90 frames seen as rough). Same
+  # place in our range as 0.3 in the study's: (0.3 - 0.05) / (1.4 - 0.05) = 0.185 -> 0.185 x 0.63 = 0.12
+  # (docs/robot.md has the frames each value sees as rough).
+  roughness_threshold_cm: 0.12
