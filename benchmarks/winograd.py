@@ -1,15 +1,15 @@
 """Where Winograd F(2x2, 3x3) pays, and what it costs in accuracy (src/inference/winograd.py).
 
     python -m benchmarks.winograd [--size 256x512] [--runs 10] [--warmup 2] [--threads N]
-        [--params params.yaml] [--terrain data/terrain] [--models-dir models]
+        [--channels IN:OUT,...] [--params params.yaml] [--terrain data/terrain] [--models-dir models]
         [--out reports/benchmarks/winograd.json]
 
-Layers: every distinct 3x3 convolution of the study-width SegNet (App. B.1.2) at --size, as
-(in, out channels, height, width) with its count, timed as a compiled conv + ReLU (inductor, freezing,
-channels_last: the `compiled` path) and as its Winograd version compiled the same way, interleaved
-(src/inference/timing.py). Each also records both outputs' max |error| against a float64
-convolution. This is where src.inference.winograd.pays_off comes from: the layers that win are the
-wide ones.
+Layers: every distinct 3x3 convolution of the study-width SegNet (App. B.1.2) at --size (--channels:
+only those of the given in:out channels), as (in, out channels, height, width) with its count, timed
+as a compiled conv + ReLU (inductor, freezing, channels_last: the `compiled` path) and as its Winograd
+version compiled the same way, interleaved (src/inference/timing.py). Each also records both
+outputs' max |error| against a float64 convolution. This is where src.inference.winograd.pays_off
+comes from: the layers that win are the wide ones.
 
 Trained: the pipeline's trained SegNet (models/seg/segnet/model.pt, params.yaml's width) with EVERY
 supported convolution made a Winograd one (a stricter case than the deployed rule), compiled, against
@@ -189,11 +189,25 @@ def format_tables(result: dict) -> str:
     return "\n".join(lines)
 
 
+def channel_pairs(text: str) -> set[tuple[int, int]]:
+    """--channels: comma-separated IN:OUT pairs of channel counts."""
+    try:
+        pairs = {tuple(int(count) for count in pair.split(":")) for pair in text.split(",")}
+    except ValueError:
+        pairs = set()
+    if not pairs or any(len(pair) != 2 for pair in pairs):
+        raise argparse.ArgumentTypeError(f"--channels takes IN:OUT pairs such as 64:64,512:512, got {text!r}")
+    return pairs
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = argument_parser("winograd", __doc__)
     parser.add_argument("--size", default="256x512", help="input size of the layer timings")
     parser.add_argument("--runs", type=int, default=10)
     parser.add_argument("--warmup", type=int, default=2)
+    parser.add_argument("--channels", type=channel_pairs, default=None,
+                        help="time only the layer shapes of these IN:OUT channels, e.g. 3:64,512:512 (default: "
+                             "every shape; each is compiled twice, some seconds each: a short run)")
     add_threads_option(parser)
     parser.add_argument("--params", type=Path, default=PARAMS_FILE)
     parser.add_argument("--terrain", type=Path, default=paths.TERRAIN)
@@ -210,6 +224,10 @@ def main(argv: list[str] | None = None) -> dict:
         params = load_params(args.params)
         with torch_threads(args.threads) as threads:
             shapes = layer_shapes(build_model(NETWORK, NUM_TERRAIN_CLASSES).eval(), height, width)
+            if args.channels is not None:
+                shapes = Counter({shape: count for shape, count in shapes.items() if shape[:2] in args.channels})
+                if not shapes:
+                    raise SystemExit(f"--channels: no {NETWORK} layer has these channels at {args.size}")
             layers = []
             for shape, count in shapes.items():
                 layers.append(measure_layer(shape, count, args.runs, args.warmup))

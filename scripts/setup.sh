@@ -8,9 +8,12 @@ stamp="$venv/.installed"
 
 # System libraries: Open3D needs libusb-1.0 (and libgomp) at import time. Debian's chromium is for the
 # report's browser test (tests/test_report_browser.py: it fails in CI without it, skips elsewhere).
+# ldconfig is read once, into a variable: `ldconfig -p | grep -q` can fail under pipefail (grep quits at the
+# first match, ldconfig gets SIGPIPE) and would call a present library missing, and apt-get each time.
+libraries="$(ldconfig -p 2>/dev/null || true)"
 missing=()
 for lib in libusb-1.0.so.0:libusb-1.0-0 libgomp.so.1:libgomp1; do
-  ldconfig -p | grep -q "${lib%%:*}" || missing+=("${lib##*:}")
+  grep -qF "${lib%%:*}" <<<"$libraries" || missing+=("${lib##*:}")
 done
 optional=()
 [ -x /usr/bin/chromium ] || optional+=(chromium)
@@ -29,9 +32,9 @@ fi
 if [ -f "$stamp" ] && [ "$stamp" -nt pyproject.toml ]; then exit 0; fi
 python3 -m venv "$venv"
 "$venv/bin/python" -m pip install -q --upgrade pip 2>&1 | grep -v "^WARNING: Location" || true
-# torch first, from the CPU wheel, so the project's torch>= requirement is already met.
-"$venv/bin/pip" install -q torch==2.13.0 2>&1 | grep -v "^WARNING: Location" || true
-"$venv/bin/pip" install -q -e ".[dev,deploy]" 2>&1 | grep -v "^WARNING: Location" || true
-"$venv/bin/python" -c "import torch, open3d, cv2, dvc, hydra" || { echo "setup: the install is broken" >&2; exit 1; }
+# One resolve: the CPU wheel torch==2.13.0 pinned beside the project (its torch>= requirement is met by it).
+"$venv/bin/pip" install -q torch==2.13.0 -e ".[dev,deploy]" 2>&1 | grep -v "^WARNING: Location" || true
+version="$("$venv/bin/python" -c "import open3d, cv2, dvc, hydra, torch; print(torch.__version__)")" \
+  || { echo "setup: the install is broken" >&2; exit 1; }
 touch "$stamp"
-echo "setup: $venv ready (torch $("$venv/bin/python" -c 'import torch; print(torch.__version__)'))"
+echo "setup: $venv ready (torch $version)"

@@ -1,8 +1,23 @@
-"""Shared fixtures: the smoke profile's parameters and raw data synthesized once per session."""
+"""Shared fixtures: the smoke profile's parameters and raw data synthesized once per session.
+
+OMP_WAIT_POLICY=PASSIVE (unless set): torch's OpenMP threads sleep instead of spinning when they wait,
+here and in every process the tests start (stages, dvc, scripts). Same threads, same bytes; on the CI
+machine's two shared cores a spinning thread steals the core its partner needs and the smoke trainings
+ran several times slower (a smoke `dvc repro` took 319 s instead of 85 s with another process busy)."""
 
 from __future__ import annotations
 
-from pathlib import Path
+import os
+import sys
+
+if "torch" in sys.modules:        # libgomp reads the setting when torch loads it: before any test imports torch
+    import warnings
+
+    warnings.warn("torch was imported before tests/conftest.py: OMP_WAIT_POLICY=PASSIVE applies to subprocesses only",
+                  stacklevel=1)
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+from pathlib import Path  # noqa: E402
 
 import pytest
 import yaml

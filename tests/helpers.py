@@ -51,6 +51,14 @@ def copy_repository(target: Path, source: Path = REPOSITORY) -> Path:
     return target
 
 
+def copy_workspace(source: Path, target: Path) -> Path:
+    """A copy of a built workspace (a copy_repository after `dvc repro`): its files, git repository,
+    DVC cache, dvc.lock and checkpoints/, with their modes and times, at `target`. A test that changes a
+    build works on such a copy: nothing has to be built or trained again in it."""
+    shutil.copytree(source, target, symlinks=True)
+    return target
+
+
 def example(schema: object, values: object = None) -> object:
     """A value of `schema` (a TypedDict of src/outputs.py, or a type inside one): the given `values`
     where they are given, the type's plainest value (0, "", False, [], {}, the first Literal, None)

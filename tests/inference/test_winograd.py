@@ -4,6 +4,7 @@ replaced, and the records of `python -m benchmarks.winograd`. No assertion on ti
 
 from __future__ import annotations
 
+import argparse
 import json
 
 import pytest
@@ -95,16 +96,37 @@ def test_the_compiled_network_with_winograd_gives_eager_outputs():
         torch.testing.assert_close(compiled(image), model(image), rtol=0, atol=1e-4)
 
 
+def test_the_script_lists_every_layer_shape_with_its_count():
+    """The shapes the script times (all of them by default; the test below times three of them)."""
+    segnet = build_model("segnet", 6).eval()
+    shapes = winograd.layer_shapes(segnet, 16, 32)
+    assert sum(shapes.values()) == sum(map(supports, segnet.modules())) == 26
+    assert len(shapes) == 13 and shapes[(512, 512, 2, 4)] == 4 and shapes[(512, 512, 1, 2)] == 6
+    assert shapes[(3, 64, 16, 32)] == 1 and shapes[(64, 6, 16, 32)] == 1       # the first and last layers
+    assert winograd.channel_pairs("3:64,512:512") == {(3, 64), (512, 512)}
+    for bad in ("3x64", "3:64:1", "", "a:b"):
+        with pytest.raises(argparse.ArgumentTypeError, match="--channels takes IN:OUT pairs"):
+            winograd.channel_pairs(bad)
+
+
 @pytest.mark.slow
-def test_the_script_times_every_layer_shape_and_compares_the_trained_network(tiny_segmentation_workspace, tmp_path):
+def test_the_script_times_the_layer_shapes_and_compares_the_trained_network(tiny_segmentation_workspace, tmp_path):
+    """Every step of the script, with the layer timings of three of the 13 shapes (--channels; each shape is
+    compiled twice, seconds each): the first layer (3 input channels, not replaced) and the deepest ones
+    (512:512 at 2x4 and 1x2, replaced)."""
     workspace = tiny_segmentation_workspace
     output = tmp_path / "winograd.json"
     result = winograd.main(["--size", "16x32", "--runs", "1", "--warmup", "0", "--threads", "1",
+                             "--channels", "3:64,512:512",
                              "--params", str(workspace / "params.yaml"), "--terrain", str(workspace / "terrain"),
                              "--models-dir", str(workspace / "models"), "--out", str(output)])
     assert json.loads(output.read_text()) == json.loads(json.dumps(result))
-    segnet = build_model("segnet", 6)
-    assert sum(layer["layers"] for layer in result["layers"]) == sum(map(supports, segnet.modules())) == 26
+    shapes = winograd.layer_shapes(build_model("segnet", 6).eval(), 16, 32)
+    timed = [(layer["in_channels"], layer["out_channels"], layer["size"], layer["layers"])
+             for layer in result["layers"]]
+    assert timed == [(3, 64, "16x32", shapes[(3, 64, 16, 32)]), (512, 512, "2x4", shapes[(512, 512, 2, 4)]),
+                     (512, 512, "1x2", shapes[(512, 512, 1, 2)])]
+    assert [layer["replaced"] for layer in result["layers"]] == [False, True, True]
     for layer in result["layers"]:
         assert layer["replaced"] == pays_off(nn.Conv2d(layer["in_channels"], layer["out_channels"], 3, padding=1))
         assert layer["direct_ms"] > 0 and layer["winograd_ms"] > 0

@@ -1,5 +1,6 @@
-"""Sharing results between machines: build the smoke pipeline once, `dvc push` it to a local-folder
-remote, and a fresh `git clone` + `dvc pull` gets the same bytes with nothing left to rebuild."""
+"""Sharing results between machines: the smoke pipeline built (a copy of the session's build,
+tests/pipeline/conftest.py), `dvc push` to a local-folder remote, and a fresh `git clone` + `dvc pull`
+gets the same bytes with nothing left to rebuild."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.helpers import copy_repository, run, tree_digest
+from tests.helpers import copy_workspace, run, tree_digest
 
 OUTPUTS = ("data/raw", "data/terrain", "data/roughness")
 # an identity and no signing, so that commits work on a bare CI machine and on a developer's alike
@@ -22,7 +23,7 @@ def commit(repository: Path, message: str, *paths: str) -> None:
 
 
 @pytest.mark.slow
-def test_pushed_results_pull_into_a_fresh_clone_with_nothing_to_rebuild(tmp_path):
+def test_pushed_results_pull_into_a_fresh_clone_with_nothing_to_rebuild(smoke_build, tmp_path):
     # each "machine" gets its own DVC site cache and no user- or system-wide DVC config (a developer's
     # default remote or shared cache must not leak in)
     no_config = tmp_path / "dvc-config"
@@ -31,22 +32,20 @@ def test_pushed_results_pull_into_a_fresh_clone_with_nothing_to_rebuild(tmp_path
     first_machine = {**config, "DVC_SITE_CACHE_DIR": str(tmp_path / "site-cache-1")}
     second_machine = {**config, "DVC_SITE_CACHE_DIR": str(tmp_path / "site-cache-2")}
 
-    # 1. the project in a new git repository, committed, then with the smoke profile's params.yaml
-    original = copy_repository(tmp_path / "original")
-    commit(original, "The project")
-    run([sys.executable, "-m", "src.params", "profile=smoke"], original)
-    commit(original, "Smoke profile")
+    # 1. the project built with the smoke profile (a copy of the session's build) and committed: its code,
+    # params.yaml, dvc.lock, the .gitignore files DVC wrote and the summaries / curves kept in git
+    original = copy_workspace(smoke_build.repository, tmp_path / "original")
+    commit(original, "The project, built with the smoke profile")
+    assert "up to date" in run([*DVC, "status"], original, first_machine)
 
-    # 2. build, push to a shared folder, commit what the collaborator needs: dvc.lock and the remote
-    built = run([*DVC, "repro"], original, first_machine)
-    assert "Running stage 'build_roughness'" in built
+    # 2. push to a shared folder, commit what the collaborator needs: dvc.lock and the remote
     remote = tmp_path / "dvc-remote"
     run([*DVC, "remote", "add", "-d", "shared", str(remote)], original, first_machine)
     run([*DVC, "push"], original, first_machine)
     assert any(path.is_file() for path in (remote / "files").rglob("*")), "dvc push stored nothing"
     cloud = run([*DVC, "status", "--cloud"], original, first_machine)
     assert "in sync" in cloud, cloud
-    # dvc.lock, .dvc/config, the .gitignore files DVC wrote and the summaries / curves kept in git
+    # .dvc/config, which names the remote
     commit(original, "Smoke results in the shared remote")
     assert run(["git", "status", "--porcelain"], original) == "", "something the clone needs is not committed"
 

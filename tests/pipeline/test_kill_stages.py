@@ -1,5 +1,6 @@
 """Reliability end to end: SIGKILL of `dvc repro` in the middle of each long stage other than
-train_segmentation (that one is in test_reproducibility.py), on one smoke copy of the repository.
+train_segmentation (that one is in test_reproducibility.py), on one copy of the session's smoke build
+(tests/pipeline/conftest.py).
 
 For each stage: `dvc repro --force --single-item <stage>` in a process group of its own, killed with
 SIGKILL once the stage is visibly mid-run; then no output of the stage is half-written (each is
@@ -28,7 +29,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from tests.helpers import copy_repository, run
+from tests.helpers import copy_workspace, run
 
 ROUGHNESS = "train_roughness@sgd-berhu"                  # the first entry of the optimizer x loss matrix
 CHECKPOINT = Path("checkpoints/rough/sgd-berhu/last.pt")
@@ -82,11 +83,9 @@ def _leftovers(repository: Path) -> list[str]:
 
 
 @pytest.fixture(scope="module")
-def built(tmp_path_factory) -> tuple[Path, dict[str, dict[str, str | None]]]:
-    """A smoke copy built up to the four stages, and each stage's outputs from that uninterrupted run."""
-    target = copy_repository(tmp_path_factory.mktemp("killed") / "tsre")
-    run([sys.executable, "-m", "src.params", "profile=smoke"], target)
-    run([sys.executable, "-m", "dvc", "repro", *STAGES], target)
+def built(smoke_build, tmp_path_factory) -> tuple[Path, dict[str, dict[str, str | None]]]:
+    """A copy of the built smoke workspace, and each of the four stages' outputs from that uninterrupted run."""
+    target = copy_workspace(smoke_build.repository, tmp_path_factory.mktemp("killed") / "tsre")
     return target, {stage: _contents(target, stage) for stage in STAGES}
 
 
@@ -132,8 +131,9 @@ def test_sigkill_mid_stage_then_repro_finishes_with_the_same_bytes(built, stage)
     complete = uninterrupted[stage]
     assert all(complete.values()), f"the uninterrupted build left an output of {stage} missing"
     for _ in range(3):          # the kill must land before the stage has written its outputs; retry if not
-        if stage == ROUGHNESS:
+        if stage == ROUGHNESS:     # the last checkpoint, and the kept training it would copy instead of training
             shutil.rmtree((repository / CHECKPOINT).parent, ignore_errors=True)
+            shutil.rmtree(repository / "checkpoints/runs", ignore_errors=True)
         log = _kill_mid_run(repository, stage)
         assert f"Running stage '{stage}'" in log, log
         if not _finished(repository, stage, complete):

@@ -1,32 +1,24 @@
 """End to end: `dvc repro` on a copy of the repository (smoke profile) runs every stage, a second
-`dvc repro` has nothing to do, and `dvc exp run -S optimizer=adam` only re-deploys, re-drives and re-reports."""
+`dvc repro` has nothing to do, and `dvc exp run -S optimizer=adam` only re-deploys, re-drives and re-reports.
+The build is the session's one (tests/pipeline/conftest.py: smoke_build); the experiment runs in a copy of it."""
 
 from __future__ import annotations
 
 import json
 import sys
-from pathlib import Path
 
 import pytest
 
-from tests.helpers import copy_repository, run
+from tests.helpers import copy_workspace, run
 
 STAGES = ("synthesize", "build_terrain", "build_roughness", "train_segmentation@segnet", "train_segmentation@enet",
           *(f"train_roughness@{o}-{loss}" for o in ("sgd", "adam", "rmsprop") for loss in ("berhu", "euclidean")),
           "export_model", "evaluate", "benchmark", "traverse", "report")
 
 
-@pytest.fixture(scope="module")
-def repository_copy(tmp_path_factory) -> Path:
-    """The project, as if nothing had been built yet, composed for the smoke profile."""
-    target = copy_repository(tmp_path_factory.mktemp("clone") / "tsre")
-    run([sys.executable, "-m", "src.params", "profile=smoke"], target)
-    return target
-
-
 @pytest.mark.slow
-def test_dvc_repro_builds_the_data_stages_then_does_nothing(repository_copy):
-    first = run([sys.executable, "-m", "dvc", "repro"], repository_copy)
+def test_dvc_repro_builds_the_data_stages_then_does_nothing(smoke_build):
+    repository_copy, first = smoke_build.repository, smoke_build.output     # the first `dvc repro` of the copy
     for stage in STAGES:
         assert f"Running stage '{stage}'" in first
     assert "build_terrain: wrote data/terrain/train" in first
@@ -50,10 +42,12 @@ def test_dvc_repro_builds_the_data_stages_then_does_nothing(repository_copy):
 
 
 @pytest.mark.slow
-def test_dvc_exp_run_selects_another_branch_without_retraining(repository_copy):
+def test_dvc_exp_run_selects_another_branch_without_retraining(smoke_build, tmp_path):
     """`-S optimizer=adam -S loss=euclidean` changes the deployed model and what uses it (DVC recomposes params.yaml
     from conf/ with the -S overrides, so the profile is named again)."""
-    run([sys.executable, "-m", "dvc", "repro"], repository_copy)
+    repository_copy = copy_workspace(smoke_build.repository, tmp_path / "tsre")     # built: nothing to retrain
+    before = json.loads((repository_copy / "models/deployed/summary.json").read_text())
+    assert before["source"] == "models/rough/sgd-berhu/model.pt"
     run(["git", "add", "-A"], repository_copy)
     run(["git", "-c", "user.name=test", "-c", "user.email=test@example.invalid", "commit", "-qm", "smoke"],
         repository_copy)

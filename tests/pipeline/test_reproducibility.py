@@ -1,4 +1,4 @@
-"""Reliability end to end, on one smoke copy of the repository:
+"""Reliability end to end, on one copy of the session's smoke build (tests/pipeline/conftest.py):
 
 * reproducibility: `dvc repro --force` (checkpoints removed, so everything is retrained) gives
   bitwise-identical outputs and equal dvc.lock hashes for every stage except the ones in EXEMPT;
@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from tests.helpers import copy_repository, run
+from tests.helpers import copy_workspace, run
 
 # Stages whose outputs legitimately differ between two runs of the same code, params and data.
 EXEMPT = {
@@ -31,12 +31,9 @@ OUTPUT_ROOTS = ("data", "models", "metrics", "reports", "evaluation")
 
 
 @pytest.fixture(scope="module")
-def built(tmp_path_factory) -> Path:
-    """A smoke copy of the project, built once with `dvc repro`."""
-    target = copy_repository(tmp_path_factory.mktemp("reproducible") / "tsre")
-    run([sys.executable, "-m", "src.params", "profile=smoke"], target)
-    run([sys.executable, "-m", "dvc", "repro"], target)
-    return target
+def built(smoke_build, tmp_path_factory) -> Path:
+    """A smoke copy of the project, built with `dvc repro`: a copy of the session's build, to change."""
+    return copy_workspace(smoke_build.repository, tmp_path_factory.mktemp("reproducible") / "tsre")
 
 
 def _lock_outputs(repository: Path) -> dict[str, dict[str, str]]:
@@ -68,10 +65,12 @@ def test_forced_rerun_gives_the_same_bytes_except_the_timing_benchmark(built):
     assert set(EXEMPT) <= set(first)
     compared = [path for stage, outs in first.items() if stage not in EXEMPT for path in outs]
     before = _file_digests(built, compared)
-    shutil.rmtree(built / "checkpoints")          # else the trainings would just reload their last epoch
+    # else the trainings would just reload their last epoch, or copy their kept run (checkpoints/runs/)
+    shutil.rmtree(built / "checkpoints")
     output = run([sys.executable, "-m", "dvc", "repro", "--force"], built)
     for stage in first:
         assert f"Running stage '{stage}'" in output
+    assert "reused the finished training" not in output, "a training was copied, not run again"
     second = _lock_outputs(built)
     assert set(second) == set(first)
     changed = sorted(path for path, digest in _file_digests(built, compared).items() if before.get(path) != digest)
@@ -111,6 +110,7 @@ def test_sigkill_mid_training_then_repro_resumes_and_finishes(built):
     checkpoint = built / "checkpoints/seg/segnet/last.pt"
     for _ in range(3):    # the kill must land before the last epoch is checkpointed; retry if it did not
         shutil.rmtree(checkpoint.parent, ignore_errors=True)
+        shutil.rmtree(built / "checkpoints/runs", ignore_errors=True)    # else it copies the kept training
         _kill_when_checkpointed(built, checkpoint)
         killed_at = int(read_checkpoint(checkpoint)["epoch"])
         if killed_at < epochs:

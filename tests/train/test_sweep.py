@@ -188,10 +188,13 @@ def datasets(tmp_path_factory, smoke_params, raw_root) -> dict[str, Path]:
     return {"terrain": root / "terrain", "roughness": root / "roughness"}
 
 
-def sweep(datasets: dict[str, Path], out: Path, *overrides: str, cwd: Path = REPOSITORY,
+def sweep(datasets: dict[str, Path], out: Path, *overrides: str, cwd: Path | None = None,
           own_directory: bool = True) -> tuple[str, Path]:
-    """Run `python -m src.sweep` in `cwd` with one epoch per training, the jobs in out/jobs (or in the
-    default sweep directory) and the table under out/reports; returns its stdout and the results.csv."""
+    """Run `python -m src.sweep` in `cwd` (default: `out`) with one epoch per training, the jobs in out/jobs
+    (or in the default sweep directory) and the table under out/reports; returns its stdout and the
+    results.csv. The kept trainings (<cwd>/checkpoints/runs/) stay in the test's own folder: none comes
+    from the working tree or from another test."""
+    cwd = out if cwd is None else cwd
     jobs = [f"hydra.sweep.dir={out / 'jobs'}"] if own_directory else []
     command = [sys.executable, "-m", "src.sweep", *ONE_EPOCH, *jobs, f"sweep.terrain_dir={datasets['terrain']}",
                f"sweep.roughness_dir={datasets['roughness']}", f"sweep.reports_dir={out / 'reports'}", *overrides]
