@@ -337,6 +337,7 @@ stages:
       - src/terrain_classes.py
       - src/outputs.py
       - src/report
+      - src/train/sweep_summary.py   # the report's experiment verdicts use the sweeps' own spread rule
       - src/colours.py
       - data/terrain/stats.json
       - metrics/segmentation.json
