@@ -32,7 +32,7 @@ One responsibility a file:
 - checkpoint.py: write_checkpoint; cli.py (and __main__.py): `python -m src.models.caffe`."""
 
 from src.models.caffe.caffemodel import V1_LAYER_TYPES, Blob, CaffeLayer, CaffeModel, read_caffemodel
-from src.models.caffe.checkpoint import sha256, write_checkpoint
+from src.models.caffe.checkpoint import write_checkpoint
 from src.models.caffe.cli import main
 from src.models.caffe.enet import load_caffe_enet
 from src.models.caffe.load import (
@@ -50,6 +50,6 @@ __all__ = [
     "CLASSIFIER", "DEFAULT_PREPROCESSING", "NETWORKS", "V1_LAYER_TYPES", "Blob", "CaffeImport", "CaffeLayer",
     "CaffeModel", "Identifier", "Message", "NetDefinition", "Target", "as_bool", "load_caffe", "load_caffe_enet",
     "load_caffe_segnet",
-    "load_caffe_vgg16", "main", "parse_prototxt", "read_caffemodel", "read_prototxt", "segnet_plan", "sha256",
+    "load_caffe_vgg16", "main", "parse_prototxt", "read_caffemodel", "read_prototxt", "segnet_plan",
     "write_checkpoint",
 ]

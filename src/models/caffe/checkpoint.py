@@ -4,24 +4,15 @@ names and sha256 in its metadata."""
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
 from torch import nn
 
 from src.models.caffe.load import CaffeImport
 from src.models.enet import ENet
+from src.models.pretrained import file_sha256
 from src.models.segnet import SegNet
 from src.models.weights import save_weights
-
-
-def sha256(path: str | Path) -> str:
-    """The file's sha256, hex."""
-    digest = hashlib.sha256()
-    with Path(path).open("rb") as handle:
-        for chunk in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
 
 
 class _Encoder(nn.Module):
@@ -39,8 +30,8 @@ def write_checkpoint(path: str | Path, model: SegNet | ENet, report: CaffeImport
     or the whole ENet with `layout` (as in `model_settings`, which enet_weights.load_enet_pretrained
     checks against models.enet)."""
     source = {"format": "caffe", "network": report.network,
-              "prototxt": Path(prototxt).name, "prototxt_sha256": sha256(prototxt),
-              "caffemodel": Path(caffemodel).name, "caffemodel_sha256": sha256(caffemodel)}
+              "prototxt": Path(prototxt).name, "prototxt_sha256": file_sha256(prototxt),
+              "caffemodel": Path(caffemodel).name, "caffemodel_sha256": file_sha256(caffemodel)}
     common = {"preprocessing": report.preprocessing, "num_classes": report.num_classes,
               "classifier_reinitialised": report.classifier_reinitialised, "source": source,
               "notes": list(report.notes)}
