@@ -196,6 +196,53 @@ stages:
       - models/rough/${item.optimizer}-${item.loss}/history.tsv:
           cache: false
 
+  # The study's experiments (conf/experiment/<name>.yaml; docs/training.md, "Experiments"): each setting
+  # over experiments.seeds seeds, at the sizes experiments.<part> gives, -> experiments/<name>/ (results.csv
+  # with each job's seconds, summary.csv over the seeds, sweep.json). Trainings of the same fingerprint
+  # are copied, not repeated (src/train/reuse.py). `block` (not a thesis figure) runs by hand only.
+  experiment:
+    foreach: [networks, augmentation, segmentation_lr, freeze, roughness_grid, skip, kernel_lr, features]
+    do:
+      cmd: python -m stages.experiment --name ${item}
+      deps:
+        - stages/experiment.py
+        - conf/experiment/${item}.yaml
+        - conf/sweep.yaml
+        - src/config
+        - src/stage.py
+        - src/errors.py
+        - src/atomic.py
+        - src/paths.py
+        - src/terrain_classes.py
+        - src/outputs.py
+        - src/train
+        - src/models
+        - src/evaluation/metrics.py
+        - src/evaluation/predictions.py
+        - src/evaluation/baseline.py
+        - src/data/torch_datasets.py
+        - src/data/augmentation.py
+        - src/data/labels.py
+        - src/data/class_lists.py
+        - src/data/images.py
+        - data/terrain
+        - data/roughness
+        - models/seg/segnet/model.pt   # the network the roughness experiments' branches read
+      params:
+        - device
+        - model
+        - optimizer
+        - loss
+        - models
+        - roughness_branch
+        - inference.confidence_threshold
+        - segmentation_training
+        - roughness_training
+        - optimizers
+        - experiments
+      outs:
+        - experiments/${item}
+
   # The model the robot runs: `model` + the `optimizer`-`loss` branch (dvc exp run -S optimizer=adam).
   export_model:
     cmd: python -m stages.export_model
@@ -351,6 +398,14 @@ stages:
       - models/seg/enet/history.tsv
       - models/seg/enet/summary.json
       - models/init
+      - experiments/networks
+      - experiments/augmentation
+      - experiments/segmentation_lr
+      - experiments/freeze
+      - experiments/roughness_grid
+      - experiments/skip
+      - experiments/kernel_lr
+      - experiments/features
       - models/rough/sgd-berhu/history.tsv
       - models/rough/sgd-berhu/summary.json
       - models/rough/sgd-euclidean/history.tsv

@@ -45,6 +45,7 @@ roughness_training:
     enabled: true
     flip_probability: 0.25
     photometric_probability: 0.25
+  features: segmentation
 optimizers:
   sgd:
     learning_rate: 0.005
@@ -57,6 +58,13 @@ optimizers:
     learning_rate: 0.0001
     momentum: 0.0
     weight_decay: 0.0
+experiments:
+  seeds: 3
+  segmentation:
+  - segmentation_training.epochs=4
+  - models.segnet.width=0.125
+  roughness:
+  - roughness_training.epochs=3
 synthesize:
   ade20k:
     train_images: 240

@@ -62,6 +62,8 @@ roughness_training:
   batch_size: 25
   clip_grad_norm: 1.0             # a large early step can push the ReLU head off for good (docs/training.md)
   augmentation: {enabled: true, flip_probability: 0.25, photometric_probability: 0.25}
+  features: segmentation          # segmentation (the study) | scratch: the network's layers under the branch
+                                  #   learn with it from random weights, no appearance features (Fig. 6)
 
 # The study's roughness lr, 1e-7, is for Caffe's EuclideanLoss: the squared errors summed and divided by
 # 2N (N: the batch), so a pixel's gradient is error / N. The losses here are means over the P valid
@@ -72,6 +74,16 @@ optimizers:
   sgd: {learning_rate: 0.005, momentum: 0.9, weight_decay: 5.0e-4}
   adam: {learning_rate: 1.0e-3, weight_decay: 0.0}
   rmsprop: {learning_rate: 1.0e-4, momentum: 0.0, weight_decay: 0.0}
+
+# The study's experiments (conf/experiment/<name>.yaml: Fig. 2, 4, 6, B.4, B.6, B.7, C.3, Table B.4), each
+# setting over seeds 0 .. seeds - 1 (docs/training.md, "Experiments"). Stage experiment@<name> runs one on
+# this configuration and adds to every point the overrides of each part the experiment trains: the sizes
+# that fit the profile's time budget (the report lists them); python -m src.sweep +experiment=<name> runs
+# it by hand at the sizes given on its command line.
+experiments:
+  seeds: 3
+  segmentation: []                # e.g. [segmentation_training.epochs=6, models.segnet.width=0.125]
+  roughness: []
 
 # Stage synthesize: the embedded default, written in the public on-disk formats (docs/data.md).
 synthesize:

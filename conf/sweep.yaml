@@ -14,9 +14,8 @@ sweep:
   segmentation_weights: null        # model.pt for a roughness-only sweep, e.g. models/seg/segnet/model.pt
   threads: null                     # torch threads per job; null = torch's default (one per core)
   # The study's experiments (conf/experiment/, python -m src.sweep +experiment=<name>) run each setting
-  # with seeds 0 .. seeds-1; summary.csv gives mean +- std over them and compares each setting with
-  # `reference` (swept key -> value; default: the first setting).
-  seeds: 3
+  # with seeds 0 .. experiments.seeds - 1; summary.csv gives mean +- std over them and compares each
+  # setting with `reference` (swept key -> value; default: the first setting).
   figure: null                      # the thesis figure / table the sweep reproduces (set by an experiment)
   reference: {}
 

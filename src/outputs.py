@@ -247,6 +247,7 @@ class RoughnessEpoch(TypedDict):
     train_loss: float
     val_rmse: float
     val_rmsle: float
+    val_range_ratio: float          # 99th percentile predicted / true (Fig. 6, Sec. IV-B.2)
 
 
 @output
@@ -334,6 +335,7 @@ class SweepMetrics(TypedDict):
     val_class_average_accuracy: float | None
     val_rmse: float | None
     val_rmsle: float | None
+    val_range_ratio: float | None
     baseline_val_rmse: float | None
 
 

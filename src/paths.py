@@ -29,6 +29,7 @@ TRAVERSE_METRICS = METRICS / "traverse.json"
 REPORT = Path("reports/index.html")                     # report
 BENCHMARKS = Path("reports/benchmarks")                 # python -m benchmarks.<name> (by hand)
 SWEEPS = Path("reports/sweeps")                         # python -m src.sweep
+EXPERIMENTS = Path("experiments")                       # experiment@<name>: the study's experiments' tables
 
 
 def segmentation_model(network: str, models: Path = MODELS) -> Path:
@@ -44,3 +45,13 @@ def roughness_model(optimizer: str, loss: str, models: Path = MODELS) -> Path:
 def training_checkpoint(folder: Path) -> Path:
     """checkpoints/<seg|rough>/<name>/last.pt for the training that writes `folder` (models/<...>/<name>)."""
     return CHECKPOINTS / folder.parent.name / folder.name / "last.pt"
+
+
+def experiment_table(name: str) -> Path:
+    """experiments/<name>/: results.csv, summary.csv, their HTML and sweep.json of experiment@<name>."""
+    return EXPERIMENTS / name
+
+
+def experiment_jobs(name: str) -> Path:
+    """checkpoints/experiments/<name>/<job>/: the jobs of experiment@<name> (resumable, not an output)."""
+    return CHECKPOINTS / EXPERIMENTS.name / name

@@ -44,6 +44,25 @@ def raw_root(tmp_path_factory, smoke_params) -> Path:
     return root
 
 
+@pytest.fixture(scope="session")
+def smoke_data(tmp_path_factory, raw_root, smoke_params) -> Path:
+    """terrain/ and roughness/ (build_terrain's and build_roughness's outputs) of the smoke profile,
+    built once per session from raw_root; tests must not modify them."""
+    from src.atomic import write_json
+    from src.data.roughness_dataset import build_roughness_dataset
+    from src.data.terrain_dataset import build_terrain_dataset
+
+    root = tmp_path_factory.mktemp("smoke-data")
+    (root / "terrain").mkdir()
+    stats = build_terrain_dataset(
+        {**smoke_params["data"], "ade20k_root": str(raw_root / "ade20k" / "ADEChallengeData2016"),
+         "opensurfaces_root": str(raw_root / "opensurfaces")}, smoke_params["terrain"], 0, root / "terrain")
+    write_json(root / "terrain" / "stats.json", stats)
+    write_json(root / "roughness" / "stats.json",
+               build_roughness_dataset(str(raw_root / "geomat"), smoke_params["roughness"], root / "roughness"))
+    return root
+
+
 @pytest.fixture
 def raw_copy(tmp_path, raw_root) -> Path:
     """A private, modifiable copy of the synthesized raw data."""

@@ -10,4 +10,4 @@ hydra:
   sweeper:
     params:
       segmentation_training.augmentation.photometric_probability: 0.25,0.0
-      seed: range(0,${sweep.seeds})
+      seed: range(0,${experiments.seeds})

@@ -12,4 +12,4 @@ hydra:
   sweeper:
     params:
       roughness_branch.block: thesis,fcrn
-      seed: range(0,${sweep.seeds})
+      seed: range(0,${experiments.seeds})

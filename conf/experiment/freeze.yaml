@@ -10,4 +10,4 @@ hydra:
   sweeper:
     params:
       segmentation_training.freeze_first_convs: 0,1,2
-      seed: range(0,${sweep.seeds})
+      seed: range(0,${experiments.seeds})

@@ -14,4 +14,4 @@ hydra:
     params:
       roughness_branch.main_kernel: 5,3
       optimizers.sgd.learning_rate: 5e-4,5e-3
-      seed: range(0,${sweep.seeds})
+      seed: range(0,${experiments.seeds})

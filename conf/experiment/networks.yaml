@@ -9,4 +9,4 @@ hydra:
   sweeper:
     params:
       model: segnet,enet
-      seed: range(0,${sweep.seeds})
+      seed: range(0,${experiments.seeds})

@@ -12,4 +12,4 @@ hydra:
     params:
       optimizer: sgd,adam,rmsprop
       loss: berhu,euclidean
-      seed: range(0,${sweep.seeds})
+      seed: range(0,${experiments.seeds})

@@ -10,4 +10,4 @@ hydra:
   sweeper:
     params:
       segmentation_training.learning_rate: 1e-2,1e-3
-      seed: range(0,${sweep.seeds})
+      seed: range(0,${experiments.seeds})

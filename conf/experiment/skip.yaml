@@ -11,4 +11,4 @@ hydra:
   sweeper:
     params:
       roughness_branch.skip: true,false
-      seed: range(0,${sweep.seeds})
+      seed: range(0,${experiments.seeds})

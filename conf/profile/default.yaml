@@ -19,6 +19,14 @@ segmentation_training:
   learning_rate: 1.0e-2           # no pretrained weights here: from scratch, the higher rate of Fig. B.4
 roughness_training:
   epochs: 8
+# The experiments' points at a quarter of the pipeline's training (measured on 2 cores, docs/training.md
+# "Experiments"): 15 SegNet + 3 ENet and 33 branch trainings of their own (shared points train once) in
+# ~15 min, so that `make repro` stays within 30 min. At 4 epochs from scratch the networks barely start
+# to segment, and 3 branch epochs stay near the mean baseline: most differences will be within the seed
+# spread, which the report says; `experiments.segmentation=[]` trains every point as the pipeline does.
+experiments:
+  segmentation: [segmentation_training.epochs=4, models.segnet.width=0.125]
+  roughness: [roughness_training.epochs=3]
 traverse:
   frame_size: [128, 256]            # ROI 96x192 = terrain 96x192
 robot:

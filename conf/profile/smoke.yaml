@@ -27,5 +27,9 @@ benchmark:
   runs: 2
 evaluate:
   samples: 2
+experiments:                      # two seeds (a spread), one epoch per point
+  seeds: 2
+  segmentation: [segmentation_training.epochs=1]
+  roughness: [roughness_training.epochs=1]
 traverse:
   frame_size: [44, 88]              # ROI 33x66 ~ terrain 32x64

@@ -22,6 +22,7 @@ from src.config.rules import choice
 from src.config.training import (
     LOSSES,
     OPTIMIZERS,
+    ExperimentsSettings,
     InitComparisonSettings,
     OptimizersSettings,
     RoughnessTrainingSettings,
@@ -48,6 +49,7 @@ class Params:
     init_comparison: InitComparisonSettings
     roughness_training: RoughnessTrainingSettings
     optimizers: OptimizersSettings
+    experiments: ExperimentsSettings
     synthesize: SynthesizeSettings
     terrain: TerrainSettings
     roughness: RoughnessSettings

@@ -12,6 +12,11 @@ from src.config.rules import at_least, choice, positive
 from src.errors import ConfigError
 
 LOSSES = ("berhu", "euclidean")                    # the roughness losses of Table B.4
+ROUGHNESS_FEATURES = ("segmentation", "scratch")    # what the branch reads (Fig. 6)
+# The experiments (conf/experiment/) `dvc repro` runs and the report reads (dvc.yaml's experiment foreach):
+# every thesis figure; `block` decided a default (docs/networks.md) and runs by hand.
+PIPELINE_EXPERIMENTS = ("networks", "augmentation", "segmentation_lr", "freeze", "roughness_grid", "skip",
+                        "kernel_lr", "features")
 SWEEP_STAGES = ("segmentation", "roughness")
 
 
@@ -112,13 +117,29 @@ class RoughnessTrainingSettings:
     batch_size: int
     clip_grad_norm: float | None = None            # None: no clipping (conf/ sets 1.0, see docs/training.md)
     augmentation: AugmentationSettings = field(default_factory=AugmentationSettings)
+    features: str = "segmentation"                 # ROUGHNESS_FEATURES: the trained network's, or none (scratch)
 
     def __post_init__(self) -> None:
         choice("network", self.network, TRAINED_NETWORKS)
+        choice("features", self.features, ROUGHNESS_FEATURES)
         at_least("epochs", self.epochs, 1)
         at_least("batch_size", self.batch_size, 1)
         if self.clip_grad_norm is not None:
             positive("clip_grad_norm", self.clip_grad_norm)
+
+
+@dataclass
+class ExperimentsSettings:
+    """`experiments`: the study's experiments (conf/experiment/) run over seeds 0 .. seeds - 1; the stage
+    experiment@<name> adds the overrides of each part the experiment trains to every point (the
+    profile sizes them to its time budget)."""
+
+    seeds: int = 3
+    segmentation: list[str] = field(default_factory=list)   # e.g. ["segmentation_training.epochs=6"]
+    roughness: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        at_least("seeds", self.seeds, 1)
 
 
 @dataclass
@@ -132,12 +153,10 @@ class SweepSettings:
     stages: list[str] = field(default_factory=lambda: list(SWEEP_STAGES))
     segmentation_weights: str | None = None        # model.pt of a roughness-only sweep
     threads: int | None = None                     # torch threads per job; None = one per core
-    seeds: int = 3                                 # an experiment's seeds: seed = 0 .. seeds - 1
     figure: str | None = None                      # the thesis figure / table an experiment reproduces
     reference: dict[str, str] = field(default_factory=dict)   # swept key -> the setting the others are compared with
 
     def __post_init__(self) -> None:
-        at_least("seeds", self.seeds, 1)
         if not self.stages or any(stage not in SWEEP_STAGES for stage in self.stages):
             raise ConfigError("stages", f"{list(self.stages)}: choose one or both of {', '.join(SWEEP_STAGES)}")
         if "segmentation" in self.stages and self.segmentation_weights:

@@ -1,6 +1,6 @@
 """Evaluation metrics (App. D.3): the confusion matrix and the segmentation scores built on it
-(per-class IoU, mean IoU, class-average accuracy; D.3.1), and RMSE / RMSLE of roughness (D.3.2).
-Metrics know nothing of networks: they take arrays."""
+(per-class IoU, mean IoU, class-average accuracy; D.3.1), RMSE / RMSLE of roughness (D.3.2) and how
+much its predicted range shrinks (Sec. IV-B.2). Metrics know nothing of networks: they take arrays."""
 
 from __future__ import annotations
 
@@ -78,3 +78,14 @@ def rmsle(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray | None = None) -> f
     """sqrt(mean((log(1 + pred) - log(1 + gt))^2)) over the valid pixels (values must be > -1)."""
     pred, gt = _valid_pairs(pred, gt, mask)
     return float(np.sqrt(np.mean((np.log1p(pred) - np.log1p(gt)) ** 2)))
+
+
+def range_ratio(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray | None = None, quantile: float = 0.99) -> float:
+    """The predictions' `quantile` over the ground truth's, over the valid pixels: how much the
+    regressor shrinks the range of roughness (Sec. IV-B.2: the study's 0-3.7 cm came out as
+    0.05-1.4 cm, about 0.38; 1 = not shrunk). A quantile, not the maximum, so one pixel does not decide."""
+    pred, gt = _valid_pairs(pred, gt, mask)
+    top = float(np.quantile(gt, quantile))
+    if top <= 0:
+        raise ValueError(f"the ground truth's {quantile:.0%} quantile is {top}: no range to compare with")
+    return float(np.quantile(pred, quantile)) / top

@@ -365,6 +365,10 @@ class ENet(nn.Module):
         x, indices1, size1 = self.stage1_down(self.initial(self.input_convention(x)))
         return BranchTap(self.stage1(x), [(indices1, size1), (None, input_size)])
 
+    def tap_layers(self) -> list[nn.Module]:
+        """The layers `tap` runs: what learns with the branch when it is trained from scratch (Fig. 6)."""
+        return [self.input_convention, self.initial, self.stage1_down, self.stage1]
+
     def forward_with_tap(self, x: torch.Tensor) -> tuple[torch.Tensor, BranchTap]:
         """Logits (N, num_classes, H, W) and the roughness branch's tap from one pass."""
         tap = self.tap(x)

@@ -69,6 +69,10 @@ class SegNet(nn.Module):
             steps.insert(0, (indices, size))
         return BranchTap(x, steps)
 
+    def tap_layers(self) -> list[nn.Module]:
+        """The layers `tap` runs: what learns with the branch when it is trained from scratch (Fig. 6)."""
+        return [self.input_convention, *self.encoder[:2]]
+
     def forward_with_tap(self, x: torch.Tensor) -> tuple[torch.Tensor, BranchTap]:
         """Logits and the roughness branch's tap from one pass."""
         tap = self.tap(x)

@@ -33,11 +33,33 @@ class TerrainModel(nn.Module):
         self._segmentation_frozen = True
         self.segmentation.eval()
 
+    def train_tap_from_scratch(self) -> None:
+        """Fig. 6's comparison: no appearance features. The segmentation network keeps its random
+        weights, and the layers under the tap learn together with the branch; the rest of the network
+        never runs for roughness, so it stays as it is."""
+        for parameter in self.segmentation.parameters():
+            parameter.requires_grad_(False)
+        for layer in self.segmentation.tap_layers():
+            for parameter in layer.parameters():
+                parameter.requires_grad_(True)
+
     def train(self, mode: bool = True) -> TerrainModel:
         super().train(mode)
         if self._segmentation_frozen:
             self.segmentation.eval()
         return self
+
+
+class RoughnessPath(nn.Module):
+    """Image -> roughness through a TerrainModel's tap and branch: the module that learns when the
+    layers under the tap train with the branch (TerrainModel.train_tap_from_scratch)."""
+
+    def __init__(self, model: TerrainModel):
+        super().__init__()
+        self.model = model
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        return self.model.roughness(self.model.segmentation.tap(images))
 
 
 def labels_from_logits(logits: torch.Tensor, threshold: float = 0.4) -> torch.Tensor:

@@ -9,13 +9,14 @@ from __future__ import annotations
 import math
 
 from src.report import thesis
+from src.report.cells import Cell, Table, label, thesis_cell
 from src.report.formatting import NOT_COMPARABLE, format_number
 from src.report.inputs import ReportInputs, Sweep
-from src.report.tables import Cell, Table, label, thesis_cell
 from src.train.sweep_summary import SEED, same_value
 
 SHOWN_METRICS = (("val_mean_iou", "mean IoU"), ("val_class_average_accuracy", "class-average accuracy"),
-                 ("val_rmse", "RMSE (cm)"), ("val_rmsle", "RMSLE"))
+                 ("val_rmse", "RMSE (cm)"), ("val_rmsle", "RMSLE"),
+                 ("val_range_ratio", "range ratio (99th percentile predicted / true)"))
 COMMAND = "python -m src.sweep +experiment={}"
 
 
@@ -28,8 +29,21 @@ def number(value: object) -> float | None:
 
 
 def experiment_sweeps(inputs: ReportInputs) -> dict[str, Sweep]:
-    """The sweep tables with a summary over their seeds, by name."""
-    return {sweep.name: sweep for sweep in inputs.sweeps if sweep.summary is not None}
+    """The experiments `dvc repro` ran, then the sweeps by hand with a summary over their seeds under
+    another name (e.g. `block`), by name."""
+    found = {sweep.name: sweep for sweep in inputs.experiments}
+    found.update({sweep.name: sweep for sweep in inputs.sweeps
+                  if sweep.summary is not None and sweep.name not in found})
+    return found
+
+
+def origin(sweep: Sweep) -> str:
+    """How the table was made: its stage and sizes, or the sweep command."""
+    stage = sweep.info.get("stage")
+    if not stage:
+        return f"{COMMAND.format(sweep.name)} → {sweep.summary_csv}"
+    sizes = " ".join(sweep.info.get("sizes") or []) or "the profile's sizes"
+    return f"dvc repro {stage} ({sizes}) → {sweep.summary_csv}"
 
 
 def setting_keys(sweep: Sweep) -> list[str]:
@@ -55,7 +69,28 @@ def mean_std_cell(sweep: Sweep, row, metric: str) -> Cell:
     text = format_number(mean) if std is None else f"{format_number(mean)} ± {format_number(std)}"
     setting = ", ".join(f"{key}={row[key]}" for key in setting_keys(sweep))
     return Cell(text, "ours", f"{sweep.summary_csv}#{setting}:{metric}_mean", mean, 4,
-                note=f"{int(row['seeds'])} seed(s)" + ("" if std is not None else "; no spread with one seed"))
+                note=f"{int(row['seeds'])} seed(s)" + ("" if std is not None else "; no spread with one seed")
+                + (f" at {' '.join(sweep.info['sizes'])}" if sweep.info.get("sizes") else ""))
+
+
+def over_seeds(inputs: ReportInputs, name: str, setting: dict[str, str], metric: str) -> Cell:
+    """Our mean ± std over the seeds of `setting` (swept key -> value) in experiment `name`: what the
+    headline tables (Fig. 2, Table B.4) show beside their single run."""
+    sweep = experiment_sweeps(inputs).get(name)
+    row = None if sweep is None else matching_row(sweep, setting)
+    if row is None or f"{metric}_mean" not in row or number(row[f"{metric}_mean"]) is None:
+        return Cell(NOT_COMPARABLE, "ours", note=f"not in experiment {name}")
+    return mean_std_cell(sweep, row, metric)
+
+
+def seeds_note(inputs: ReportInputs, name: str) -> str:
+    """Where a headline table's "over the seeds" column comes from, and at which sizes."""
+    sweep = experiment_sweeps(inputs).get(name)
+    if sweep is None:
+        return f"Over the seeds: experiment {name} was not run."
+    sizes = " ".join(sweep.info.get("sizes") or [])
+    return (f"Over the seeds: mean ± sample std of experiment {name} ({sweep.summary_csv})"
+            + (f", every point trained at {sizes}, so below the single run's sizes" if sizes else "") + ".")
 
 
 def spread_cell(row, metric: str) -> Cell:
@@ -104,10 +139,17 @@ def experiment_table(sweep: Sweep) -> Table:
                       spread_cell(row, metric)]
         rows.append(cells)
     figure = sweep.info.get("figure") or "no thesis figure named"
+    notes = ["Mean ± sample std over the seeds; the reference is the study's setting. A difference is a claim "
+             "only where it exceeds the seed spread (the mean ± std intervals do not overlap)."]
+    if sweep.info.get("sizes"):
+        notes.append(f"Every point trained at {' '.join(sweep.info['sizes'])} (experiments.* of the profile, to fit "
+                     "its time budget): smaller than the pipeline's own trainings above.")
+    seconds = sweep.frame["seconds"].map(number).dropna() if "seconds" in sweep.frame else []
+    if len(seconds):
+        notes.append(f"{len(seconds)} jobs in {seconds.sum():.0f} s (a job that copied a finished training of the same "
+                     "fingerprint takes about a second).")
     return Table(f"experiment-{sweep.name}", f"{figure}: experiment {sweep.name}, over the seeds", figure,
-                 f"{COMMAND.format(sweep.name)} → {sweep.summary_csv}", tuple(columns), rows,
-                 ["Mean ± sample std over the seeds; the reference is the study's setting. A difference is a claim "
-                  "only where it exceeds the seed spread (the mean ± std intervals do not overlap)."])
+                 origin(sweep), tuple(columns), rows, notes)
 
 
 def verdict(claim: thesis.Claim, sweeps: dict[str, Sweep]) -> tuple[Cell, Cell, Cell, str]:
@@ -115,7 +157,7 @@ def verdict(claim: thesis.Claim, sweeps: dict[str, Sweep]) -> tuple[Cell, Cell, 
     sweep = sweeps.get(claim.experiment)
     missing = (Cell(NOT_COMPARABLE), Cell(NOT_COMPARABLE), Cell(NOT_COMPARABLE))
     if sweep is None:
-        return (*missing, f"not run: {COMMAND.format(claim.experiment)}")
+        return (*missing, f"not run: {COMMAND.format(claim.experiment)} (or dvc repro experiment@{claim.experiment})")
     better, than = matching_row(sweep, claim.better), matching_row(sweep, claim.than)
     if better is None or than is None:
         return (*missing, "not decided: the sweep does not have both settings")
@@ -145,8 +187,9 @@ def conclusions_table(inputs: ReportInputs) -> Table:
                      label(f"{metric}, {'higher' if claim.higher_is_better else 'lower'} is better"),
                      better, than, difference, label(decided)])
     return Table("study-conclusions", "The study's conclusions, tested over the seeds",
-                 "Fig. 2, 4, B.4, B.6, B.7, C.3, Table B.4",
-                 "python -m src.sweep +experiment=<name> → reports/sweeps/<name>/summary.csv",
+                 "Fig. 2, 4, 6, B.4, B.6, B.7, C.3, Table B.4",
+                 "dvc repro experiment@<name> → experiments/<name>/summary.csv (or python -m src.sweep "
+                 "+experiment=<name> → reports/sweeps/<name>/)",
                  ("experiment", "the thesis concludes", "metric", "its preferred setting", "the other setting",
                   "difference", "our runs"), rows,
                  ["Supports / contradicts only where the difference exceeds the seed spread (the two mean ± std "

@@ -15,7 +15,7 @@ import numpy as np
 from src import outputs, paths
 from src.config import Params, as_params
 from src.config.models import TRAINED_NETWORKS
-from src.config.training import LOSSES, OPTIMIZERS
+from src.config.training import LOSSES, OPTIMIZERS, PIPELINE_EXPERIMENTS
 from src.errors import DataError
 from src.outputs import (
     BENCHMARK_SCHEMAS,
@@ -156,7 +156,8 @@ def load_tsv(root: Path, relative: str, columns: tuple[str, ...]):
 
 @dataclass(frozen=True)
 class Sweep:
-    """One reports/sweeps/<name>/results.csv (python -m src.sweep): its jobs and where its table is."""
+    """One sweep table (reports/sweeps/<name>/ of python -m src.sweep, or experiments/<name>/ of the stage
+    experiment): its jobs and where its table is."""
 
     name: str
     csv: str                      # as shown: relative to the repository when inside it
@@ -178,25 +179,29 @@ def shown_path(path: Path, root: Path) -> str:
 
 def load_sweeps(root: Path, sweeps_dir: str) -> list[Sweep]:
     """Every sweep table under `sweeps_dir`, by name; none is normal (no sweep run)."""
+    directory = root / sweeps_dir
+    return [load_sweep(root, path.parent)
+            for path in (sorted(directory.glob("*/results.csv")) if directory.is_dir() else [])]
+
+
+def load_sweep(root: Path, table_dir: Path) -> Sweep:
+    """The table of one sweep or experiment: table_dir/results.csv, and its summary and sweep.json."""
     import pandas as pd
 
-    directory = root / sweeps_dir
-    sweeps = []
-    for path in sorted(directory.glob("*/results.csv")) if directory.is_dir() else []:
-        relative = shown_path(path, root)
-        try:
-            frame = pd.read_csv(path, keep_default_na=True)
-        except (OSError, ValueError, pd.errors.ParserError) as error:
-            raise DataError(relative, f"not a readable CSV table ({one_line(error)})") from error
-        absent = [column for column in ("job", "error") if column not in frame.columns]
-        if absent:
-            raise DataError(relative, f"no column {', '.join(absent)} (not a table of src.sweep)")
-        html = path.with_name("results.html")
-        swept = tuple(column for column in frame.columns if column not in SWEEP_FIXED_COLUMNS)
-        summary, info, summary_csv = load_sweep_summary(path.parent, root)
-        sweeps.append(Sweep(path.parent.name, relative, html.resolve() if html.is_file() else None, frame, swept,
-                            summary, info, summary_csv))
-    return sweeps
+    path = table_dir / "results.csv"
+    relative = shown_path(path, root)
+    try:
+        frame = pd.read_csv(path, keep_default_na=True)
+    except (OSError, ValueError, pd.errors.ParserError) as error:
+        raise DataError(relative, f"not a readable CSV table ({one_line(error)})") from error
+    absent = [column for column in ("job", "error") if column not in frame.columns]
+    if absent:
+        raise DataError(relative, f"no column {', '.join(absent)} (not a table of src.sweep)")
+    html = path.with_name("results.html")
+    swept = tuple(column for column in frame.columns if column not in SWEEP_FIXED_COLUMNS)
+    summary, info, summary_csv = load_sweep_summary(table_dir, root)
+    return Sweep(table_dir.name, relative, html.resolve() if html.is_file() else None, frame, swept,
+                 summary, info, summary_csv)
 
 
 def load_sweep_summary(table_dir: Path, root: Path) -> tuple[object, dict, str | None]:
@@ -239,7 +244,8 @@ class ReportInputs:
     init_summaries: dict = field(default_factory=dict)          # name -> summary.json
     roughness_curves: dict = field(default_factory=dict)       # <optimizer>-<loss> -> DataFrame
     roughness_summaries: dict = field(default_factory=dict)    # <optimizer>-<loss> -> summary.json
-    sweeps: list[Sweep] = field(default_factory=list)
+    sweeps: list[Sweep] = field(default_factory=list)           # reports/sweeps/<name>/ (python -m src.sweep)
+    experiments: list[Sweep] = field(default_factory=list)      # experiments/<name>/ (stage experiment)
     traverse: dict = field(default_factory=dict)                # metrics/traverse.json
     traverse_decisions: list[dict] = field(default_factory=list)   # traverse/decisions.jsonl, one per frame
     benchmarks: dict = field(default_factory=dict)              # name -> reports/benchmarks/<name>.json
@@ -299,6 +305,7 @@ def load_inputs(root: Path, params: Params | dict, params_file: Path) -> ReportI
     inputs.traverse = read_output(root, TRAVERSE_METRICS, outputs.TraverseMetrics)
     inputs.traverse_decisions = load_decisions(root, inputs.traverse["frames"])
     inputs.sweeps = load_sweeps(root, params.report.sweeps_dir)
+    inputs.experiments = [load_sweep(root, root / paths.experiment_table(name)) for name in PIPELINE_EXPERIMENTS]
     inputs.benchmarks = load_benchmarks(root)
     read = [TERRAIN_STATS, SEGMENTATION_METRICS, ROUGHNESS_METRICS, TIMING, CONFUSION_MATRICES, SEGMENTATION_SAMPLES,
             ROUGHNESS_SAMPLES, *(f"{SEGMENTATION_MODELS}/{network}/{file}" for network in inputs.networks
@@ -307,8 +314,8 @@ def load_inputs(root: Path, params: Params | dict, params_file: Path) -> ReportI
               for file in ("history.tsv", "summary.json")),
             *(f"{ROUGHNESS_MODELS}/{name}/{file}" for name in inputs.roughness_models
               for file in ("history.tsv", "summary.json")), TRAVERSE_METRICS, TRAVERSE_DECISIONS,
-            *(sweep.csv for sweep in inputs.sweeps),
-            *(sweep.summary_csv for sweep in inputs.sweeps if sweep.summary_csv),
+            *(sweep.csv for sweep in [*inputs.experiments, *inputs.sweeps]),
+            *(sweep.summary_csv for sweep in [*inputs.experiments, *inputs.sweeps] if sweep.summary_csv),
             *(BENCHMARK_FILES[name] for name in inputs.benchmarks)]
     inputs.files = [(relative, sha256_of(root / relative)) for relative in read]   # root / absolute = absolute
     return inputs

@@ -5,6 +5,7 @@ and a file that is not there is said so."""
 
 from __future__ import annotations
 
+from src.report.cells import Cell, Table, label, not_measured, ours
 from src.report.formatting import NOT_COMPARABLE
 from src.report.inputs import (
     BENCHMARK_FILES,
@@ -14,7 +15,6 @@ from src.report.inputs import (
     WINOGRAD_TRAINED_PATHS,
     ReportInputs,
 )
-from src.report.tables import Cell, Table, label, not_measured, ours
 
 PERFORMANCE_DOC = "docs/performance.md"     # the targets and how each is measured
 FP32_PATHS = ("folded", "folded_channels_last", "compiled", "compiled_winograd", "onnxruntime")

@@ -4,16 +4,27 @@ the HTML), so every number of the report can be traced to what a stage wrote."""
 
 from __future__ import annotations
 
-import functools
 import math
 import numbers
 import os
-from dataclasses import dataclass, field
 from pathlib import Path
 
 from src.config.robot import STATES, TERRAINS
 from src.report import thesis
-from src.report.formatting import NOT_COMPARABLE, format_number, quoted_number
+from src.report.cells import (
+    Cell,
+    Table,
+    comparability_notes,
+    derived,
+    difference,
+    label,
+    not_measured,
+    on_real_data,
+    ours,
+    thesis_cell,
+)
+from src.report.experiments import over_seeds, seeds_note
+from src.report.formatting import NOT_COMPARABLE, format_number
 from src.report.inputs import (
     INIT_COMPARISON,
     INIT_MODELS,
@@ -29,92 +40,6 @@ from src.report.inputs import (
 )
 from src.report.thesis import ThesisValue
 from src.terrain_classes import TERRAIN_CLASSES, TERRAIN_LABELS
-
-
-@dataclass(frozen=True)
-class Cell:
-    """One table cell. role: label | thesis | ours | difference | derived | quoted."""
-
-    text: str
-    role: str = "label"
-    source: str = ""            # "<file>#<dotted key>" of an "ours" number
-    value: float | None = None  # the number before formatting
-    digits: int | None = None
-    scientific: bool = False
-    note: str = ""
-    href: str = ""
-
-
-@dataclass(frozen=True)
-class Table:
-    key: str
-    title: str
-    reference: str              # the thesis's table / figure / section
-    source: str                 # the stage and file our numbers come from
-    columns: tuple[str, ...]
-    rows: list[list[Cell]]
-    notes: list[str] = field(default_factory=list)
-
-
-# ------------------------------------------------------------------------------------------- cells
-
-def label(text: object, note: str = "") -> Cell:
-    return Cell(str(text), note=note)
-
-
-def thesis_cell(quoted: ThesisValue, role: str = "thesis") -> Cell:
-    """A thesis value as printed there; role "quoted" for prior work that nothing here reruns."""
-    return Cell(quoted_number(quoted.value, quoted.printed), role, value=quoted.value, note=quoted.reference)
-
-
-def at(data: dict | list, dotted: str) -> object:
-    """data["a"][0]["b"] for "a.0.b": a value of a file src.report.inputs has already checked."""
-    return functools.reduce(lambda node, key: node[int(key)] if isinstance(node, list) else node[key],
-                            dotted.split("."), data)
-
-
-def ours(data: dict, file: str, dotted: str, digits: int = 4, note_if_null: str = "", scientific: bool = False) -> Cell:
-    """Our number at `dotted` in `file` (already checked by src.report.inputs); null -> "n/a"."""
-    value = at(data, dotted)
-    value = None if value is None else float(value)
-    return Cell(format_number(value, digits, scientific=scientific), "ours", f"{file}#{dotted}", value, digits,
-                scientific, note_if_null if value is None else "")
-
-
-def derived(value: float | None, digits: int, note: str) -> Cell:
-    """A number computed here from others (a ratio, a sum); `note` says from what."""
-    return Cell(format_number(value, digits), "derived", value=value, digits=digits, note=note)
-
-
-SYNTHETIC_DIFFERENCE = "not comparable: ours on the embedded synthetic data, the thesis's on the real datasets"
-
-
-def on_real_data(inputs: ReportInputs) -> bool:
-    """Whether our numbers come from the real datasets (data.source = real), so that subtracting the
-    thesis's means something."""
-    return inputs.params.data.source == "real"
-
-
-def comparability_notes(inputs: ReportInputs) -> list[str]:
-    if on_real_data(inputs):
-        return []
-    return ["ours − thesis is left out (—): our numbers are from the embedded synthetic data, the thesis's from "
-            "the real datasets, so their difference measures the data, not the method. With data=real it is shown."]
-
-
-def difference(our_value: float | None, thesis_value: float | None, real_data: bool, digits: int = 4) -> Cell:
-    """ours − thesis; "—" where either is missing, or where ours are not from the real data."""
-    if our_value is None or thesis_value is None:
-        return Cell(NOT_COMPARABLE, "difference")
-    if not real_data:
-        return Cell(NOT_COMPARABLE, "difference", note=SYNTHETIC_DIFFERENCE)
-    value = our_value - thesis_value
-    return Cell(format_number(value, digits, signed=True), "difference", value=value, digits=digits)
-
-
-def not_measured(note: str = "") -> Cell:
-    return Cell(NOT_COMPARABLE, "ours", note=note)
-
 
 # ------------------------------------------------------------------------------------ segmentation
 
@@ -141,14 +66,16 @@ def figure_2(inputs: ReportInputs) -> Table:
             plain = ours(metrics, SEGMENTATION_METRICS, f"models.{network}.without_threshold.{key}")
             rows.append([label(name), label(title), thesis_cell(value), plain,
                          difference(plain.value, value.value, on_real_data(inputs)),
-                         ours(metrics, SEGMENTATION_METRICS, f"models.{network}.with_threshold.{key}")])
+                         ours(metrics, SEGMENTATION_METRICS, f"models.{network}.with_threshold.{key}"),
+                         over_seeds(inputs, "networks", {"model": network}, f"val_{key}")])
     return Table("figure-2", "Class-average accuracy and mean IoU, SegNet vs ENet (validation set)", "Fig. 2",
                  f"stage evaluate → {SEGMENTATION_METRICS} (models.<network>.without_threshold / with_threshold)",
-                 ("network", "metric", "thesis", "ours", "ours − thesis", f"ours, confidence ≥ {threshold:g}"),
+                 ("network", "metric", "thesis", "ours", "ours − thesis", f"ours, confidence ≥ {threshold:g}",
+                  "ours over the seeds"),
                  rows, [f"Ours without the confidence rule; the last column with it (max softmax < {threshold:g} → "
                         "unlabelled, a miss of the true class). The thesis gives Fig. 2 as a bar chart: its mean IoU "
                         "here is the mean of Table B.3's row; its class-average accuracy has no number in the text.",
-                        *comparability_notes(inputs), *threshold_mismatch(inputs)])
+                        seeds_note(inputs, "networks"), *comparability_notes(inputs), *threshold_mismatch(inputs)])
 
 
 def table_b3(inputs: ReportInputs) -> Table:
@@ -345,20 +272,24 @@ def table_b4(inputs: ReportInputs) -> Table:
             quoted = thesis.ROUGHNESS_ERRORS.get(name, {}).get(key, ThesisValue(None, "not in Table B.4"))
             cell = (ours(metrics, ROUGHNESS_METRICS, f"models.{name}.{key}") if name in metrics["models"]
                     else not_measured("not trained"))
-            row += [thesis_cell(quoted), cell, difference(cell.value, quoted.value, on_real_data(inputs))]
+            row += [thesis_cell(quoted), cell, difference(cell.value, quoted.value, on_real_data(inputs)),
+                    over_seeds(inputs, "roughness_grid", dict(zip(("optimizer", "loss"), name.split("-"), strict=True)),
+                               f"val_{key}")]
         rows.append(row)
     baseline = [label("mean baseline"), label(f"predict {format_number(metrics['baseline']['mean_cm'])} cm",
                                               "the training mean everywhere")]
     for key in ("rmse", "rmsle"):
         baseline += [Cell("not reported", "thesis", note="Table B.4 has no baseline"),
-                     ours(metrics, ROUGHNESS_METRICS, f"baseline.{key}"), difference(None, None, on_real_data(inputs))]
+                     ours(metrics, ROUGHNESS_METRICS, f"baseline.{key}"), difference(None, None, on_real_data(inputs)),
+                     Cell(NOT_COMPARABLE, "ours", note="the same data: the same baseline")]
     rows.append(baseline)
     return Table("table-b4", "Roughness: RMSE / RMSLE of optimizer x loss (validation, cm)", "Table B.4",
                  f"stage evaluate → {ROUGHNESS_METRICS} (models.<optimizer>-<loss>, baseline)",
-                 ("optimizer", "loss", "RMSE: thesis", "RMSE: ours", "RMSE: ours − thesis",
-                  "RMSLE: thesis", "RMSLE: ours", "RMSLE: ours − thesis"), rows,
+                 ("optimizer", "loss", "RMSE: thesis", "RMSE: ours", "RMSE: ours − thesis", "RMSE: ours over the seeds",
+                  "RMSLE: thesis", "RMSLE: ours", "RMSLE: ours − thesis", "RMSLE: ours over the seeds"), rows,
                  [f"Selected by the params optimizer and loss (what stage export_model deploys): {selected}. A branch "
-                  "worse than the mean baseline has learnt nothing useful.", *comparability_notes(inputs)])
+                  "worse than the mean baseline has learnt nothing useful.", seeds_note(inputs, "roughness_grid"),
+                  *comparability_notes(inputs)])
 
 
 def table_i(inputs: ReportInputs) -> Table:
@@ -573,7 +504,7 @@ def sweep_rows(sweep: Sweep, report_dir: Path) -> list[list[Cell]]:
 def sweeps_table(inputs: ReportInputs, report_dir: Path) -> Table:
     rows = [row for sweep in inputs.sweeps for row in sweep_rows(sweep, report_dir)]
     sweeps_dir = inputs.params.report.sweeps_dir
-    return Table("sweeps", "Sweeps", "the ablations (experiments: Fig. 2, 4, B.4, B.6, B.7, C.3, Table B.4)",
+    return Table("sweeps", "Sweeps by hand", "any ablation (the study's experiments are in their own section)",
                  f"python -m src.sweep → {sweeps_dir}/<name>/results.csv",
                  ("sweep", "jobs", "failed", "best by", "best value", "job", "settings", "table"), rows,
                  [] if rows else [f"no sweeps run (no {sweeps_dir}/<name>/results.csv)"])

@@ -157,4 +157,7 @@ CLAIMS = (
           "predictions", "App. B.2.3, Fig. B.7", "val_rmse", False,
           {"roughness_branch.main_kernel": "5", "optimizers.sgd.learning_rate": "5e-3"},
           {"roughness_branch.main_kernel": "5", "optimizers.sgd.learning_rate": "5e-4"}),
+    Claim("features", "the appearance features lessen the under-estimation of roughness (the predicted range "
+          "shrinks less than from scratch)", "Sec. IV-B.2, Fig. 6", "val_range_ratio", True,
+          {"roughness_training.features": "segmentation"}, {"roughness_training.features": "scratch"}),
 )

@@ -30,8 +30,10 @@ def source_hash() -> str:
 
 
 def fingerprint(settings: dict) -> str:
-    """A short hash of what defines a run: its JSON-serialisable settings (and data), and the code."""
-    payload = json.dumps({"settings": settings, "code": source_hash()}, sort_keys=True, default=str)
+    """A short hash of what defines a run: its JSON-serialisable settings (and data), the code, and
+    torch's thread count (the CPU kernels' sums, hence the last bits of the weights, depend on it)."""
+    payload = json.dumps({"settings": settings, "code": source_hash(), "threads": torch.get_num_threads()},
+                         sort_keys=True, default=str)
     return hashlib.sha256(payload.encode()).hexdigest()[:16]
 
 

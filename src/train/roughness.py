@@ -1,5 +1,6 @@
 """Training the roughness module (Sec. III-B, App. B.2.3): the segmentation network's weights are
-loaded and frozen, only the branch on its early features learns, with berHu or Euclidean loss over
+loaded and frozen, only the branch on its early features learns (or, for Fig. 6, the branch and the
+layers under it learn from scratch, without the appearance features), with berHu or Euclidean loss over
 the valid pixels and SGD, Adam or RMSProp (Table B.4). Validation RMSE / RMSLE after every epoch,
 beside the predict-the-training-mean baseline; checkpoints and resume as for segmentation."""
 
@@ -17,9 +18,9 @@ from src.config.rules import choice
 from src.config.training import LOSSES
 from src.data.torch_datasets import RoughnessDataset
 from src.evaluation.baseline import mean_baseline
-from src.evaluation.metrics import rmse, rmsle
+from src.evaluation.metrics import range_ratio, rmse, rmsle
 from src.evaluation.predictions import roughness_predictions
-from src.models.terrain_model import TerrainModel
+from src.models.terrain_model import RoughnessPath, TerrainModel
 from src.models.trained import build_segmentation_network
 from src.train import distributed
 from src.train.checkpoint import fingerprint, load_weights
@@ -52,13 +53,19 @@ def roughness_run(optimizer_name: str, loss_name: str, params: Params, roughness
     distributed.start(device)
     torch.manual_seed(seed)
     segmentation = build_segmentation_network(network, params.models)
-    load_weights(segmentation_weights, segmentation, f"{network} network")
     branch = params.roughness_branch
     model = TerrainModel(segmentation, branch.main_kernel, branch.skip, branch.block)
-    model.freeze_segmentation()
+    scratch = settings.features == "scratch"
+    if not scratch:                                # the study: the branch on the trained network's features
+        load_weights(segmentation_weights, segmentation, f"{network} network")
+        model.freeze_segmentation()
+        trained = model.roughness
+    else:                                          # Fig. 6: from scratch, without appearance features
+        model.train_tap_from_scratch()
+        trained = RoughnessPath(model)
     choice("loss", loss_name, LOSSES)
     optimizer_settings = getattr(params.optimizers, optimizer_name, None)
-    optimizer = build_optimizer(optimizer_name, model.roughness.parameters(), optimizer_settings)
+    optimizer = build_optimizer(optimizer_name, [p for p in model.parameters() if p.requires_grad], optimizer_settings)
     loss_function = LOSS_FUNCTIONS[loss_name]
     train_set = RoughnessDataset(roughness_dir, "train", settings.augmentation, seed=seed)
     val_set = RoughnessDataset(roughness_dir, "val")
@@ -66,17 +73,20 @@ def roughness_run(optimizer_name: str, loss_name: str, params: Params, roughness
     model.roughness.start_from_constant(baseline["mean_cm"])   # a fresh run starts at the baseline
     run = roughness_fingerprint(optimizer_name, loss_name, params, roughness_dir, segmentation_weights)
 
-    def batch_loss(branch: torch.nn.Module, batch: tuple) -> torch.Tensor:
+    def batch_loss(learning: torch.nn.Module, batch: tuple) -> torch.Tensor:
         images, roughness, valid = batch
+        if scratch:                                    # the layers under the tap learn too
+            return loss_function(learning(images), roughness, valid)
         with torch.no_grad():
             tap = model.segmentation.tap(images)       # frozen: only the branch learns
-        return loss_function(branch(tap), roughness, valid)
+        return loss_function(learning(tap), roughness, valid)
 
     def validate() -> dict:
         predicted, truth, valid = roughness_predictions(model, val_set)
-        return {"val_rmse": rmse(predicted, truth, valid), "val_rmsle": rmsle(predicted, truth, valid)}
+        return {"val_rmse": rmse(predicted, truth, valid), "val_rmsle": rmsle(predicted, truth, valid),
+                "val_range_ratio": range_ratio(predicted, truth, valid)}
 
-    return (Run(f"{optimizer_name}-{loss_name}", model, model.roughness, optimizer, train_set, settings.epochs,
+    return (Run(f"{optimizer_name}-{loss_name}", model, trained, optimizer, train_set, settings.epochs,
                 settings.batch_size, seed, checkpoint_path, run, settings.clip_grad_norm, device),
             batch_loss, validate, baseline)
 

@@ -205,7 +205,8 @@ def train_and_evaluate(params: SweepParams, job_dir: Path, base: Path, progress:
         last, baseline = roughness_job(optimizer, loss, params, roughness_dir, weights, job_dir / "rough",
                                        job_dir / "checkpoints" / "roughness.pt", progress=progress,
                                        cache=base / paths.RUN_CACHE)
-        metrics.update(val_rmse=last["val_rmse"], val_rmsle=last["val_rmsle"], baseline_val_rmse=baseline["val_rmse"])
+        metrics.update(val_rmse=last["val_rmse"], val_rmsle=last["val_rmsle"], val_range_ratio=last["val_range_ratio"],
+                       baseline_val_rmse=baseline["val_rmse"])
         log.info("roughness %s-%s: val RMSE %.4f cm (mean baseline %.4f), RMSLE %.4f", optimizer, loss,
                  metrics["val_rmse"], metrics["baseline_val_rmse"], metrics["val_rmsle"])
     return {key: None if value is None else float(value) for key, value in metrics.items()}
@@ -220,16 +221,24 @@ def sweep_id(sweep_dir: Path) -> str | None:
 
 
 def run_job(cfg: DictConfig) -> dict:
-    """One job: train and evaluate, write result.json; never raises for a failure of the job itself."""
-    started = time.perf_counter()
+    """One job of a Hydra sweep: its number, overrides and directory from Hydra, then execute_job."""
     hydra_cfg = HydraConfig.get()
-    job_dir = Path(hydra_cfg.runtime.output_dir)
     number = OmegaConf.select(hydra_cfg, "job.num", default=None)   # unset in a single run (hydra.mode=RUN)
-    result = {"job": number, "overrides": list(hydra_cfg.overrides.task), "metrics": None, "seconds": None,
-              "error": INCOMPLETE, "sweep_id": sweep_id(Path(hydra_cfg.sweep.dir).absolute())}
+    return execute_job(cfg, Path(hydra_cfg.runtime.output_dir), launch_directory(),
+                       {"job": number, "overrides": list(hydra_cfg.overrides.task),
+                        "sweep_id": sweep_id(Path(hydra_cfg.sweep.dir).absolute())})
+
+
+def execute_job(cfg: DictConfig, job_dir: Path, base: Path, job: dict) -> dict:
+    """Train and evaluate the job of configuration `cfg` in job_dir (relative paths from `base`) and
+    write its result.json (`job`: its job number, overrides and sweep_id, then the metrics, seconds and
+    error); never raises for a failure of the job itself."""
+    started = time.perf_counter()
+    result = {**job, "metrics": None, "seconds": None, "error": INCOMPLETE}
+    number = job.get("job")
     write_output(job_dir / RESULT_FILE, SweepResult, result)   # what a killed job leaves behind
     try:
-        metrics = train_and_evaluate(as_settings(SweepParams, cfg), job_dir, launch_directory())
+        metrics = train_and_evaluate(as_settings(SweepParams, cfg), job_dir, base)
         diverged = [key for key, value in metrics.items() if value is not None and not math.isfinite(value)]
         result["metrics"] = {key: None if key in diverged else value for key, value in metrics.items()}
         result["error"] = (f"NonFiniteMetric: {', '.join(diverged)} not finite (the training diverged)"

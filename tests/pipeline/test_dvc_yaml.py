@@ -13,11 +13,13 @@ import yaml
 
 from src import paths
 from src.config.models import TRAINED_NETWORKS
+from src.config.training import PIPELINE_EXPERIMENTS
 from src.evaluation.run import ROUGHNESS_GRID
+from src.train.experiment import experiment_names
 from tests.helpers import REPOSITORY
 
 STAGE_MODULES = ("synthesize", "build_terrain", "build_roughness", "train_segmentation", "compare_init",
-                 "train_roughness", "export_model", "evaluate", "benchmark", "traverse", "report")
+                 "train_roughness", "experiment", "export_model", "evaluate", "benchmark", "traverse", "report")
 
 # In one fresh interpreter: import each stage module with no project module loaded, and list the
 # project files that the import brought in.
@@ -84,7 +86,15 @@ def test_the_outputs_are_the_paths_the_code_writes():
                                                                     paths.EVALUATION)}
     assert outputs(pipeline["benchmark"]) == {paths.TIMING.as_posix()}
     assert outputs(pipeline["traverse"]) == {paths.TRAVERSE.as_posix(), paths.TRAVERSE_METRICS.as_posix()}
+    assert outputs(pipeline["experiment"]) == {paths.experiment_table("${item}").as_posix()}
     assert outputs(pipeline["report"]) == {paths.REPORT.as_posix()}
+
+
+def test_the_pipeline_runs_the_experiments_the_report_reads():
+    pipeline = stages()
+    assert tuple(pipeline["experiment"]["foreach"]) == PIPELINE_EXPERIMENTS
+    assert set(PIPELINE_EXPERIMENTS) <= set(experiment_names())
+    assert {paths.experiment_table(name).as_posix() for name in PIPELINE_EXPERIMENTS} <= set(pipeline["report"]["deps"])
 
 
 def test_the_trained_grid_is_the_one_the_code_evaluates():

@@ -1,7 +1,8 @@
 """Reliability end to end, on one copy of the session's smoke build (tests/pipeline/conftest.py):
 
 * reproducibility: `dvc repro --force` (checkpoints removed, so everything is retrained) gives
-  bitwise-identical outputs and equal dvc.lock hashes for every stage except the ones in EXEMPT;
+  bitwise-identical outputs and equal dvc.lock hashes for every stage except the ones in EXEMPT (and
+  the experiments' tables, equal but for the seconds each job took);
 * faults: `dvc repro` killed with SIGKILL in the middle of train_segmentation, then `dvc repro` again,
   finishes, resumes from the last checkpoint, gives the same bytes as the uninterrupted run, and
   leaves no staging file behind."""
@@ -20,6 +21,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from src import paths
 from tests.helpers import copy_workspace, run
 
 # Stages whose outputs legitimately differ between two runs of the same code, params and data.
@@ -27,7 +29,9 @@ EXEMPT = {
     "benchmark": "metrics/timing.json holds measured inference times, which vary from run to run",
     "report": "reports/index.html embeds metrics/timing.json and the date it was built",
 }
-OUTPUT_ROOTS = ("data", "models", "metrics", "reports", "evaluation")
+# The experiments' tables hold each job's seconds (results.csv / .html): compared without that column.
+TIMED_TABLES = "experiment@"
+OUTPUT_ROOTS = ("data", "models", "metrics", "reports", "evaluation", "experiments")
 
 
 @pytest.fixture(scope="module")
@@ -54,6 +58,22 @@ def _file_digests(repository: Path, paths) -> dict[str, str]:
     return digests
 
 
+def _without_seconds(digests: dict[str, str], repository: Path) -> dict[str, str]:
+    """`digests` with each experiment results table replaced by the digest of its rows without the
+    seconds column, and its HTML rendering of the same rows left out."""
+    import pandas as pd
+
+    kept = {}
+    for path, digest in digests.items():
+        if path.startswith(paths.EXPERIMENTS.as_posix()) and path.endswith("results.html"):
+            continue
+        if path.startswith(paths.EXPERIMENTS.as_posix()) and path.endswith("results.csv"):
+            rows = pd.read_csv(repository / path).drop(columns="seconds").to_csv(index=False)
+            digest = hashlib.sha256(rows.encode()).hexdigest()
+        kept[path] = digest
+    return kept
+
+
 def _staging_leftovers(repository: Path) -> list[str]:
     return [p.relative_to(repository).as_posix() for root in OUTPUT_ROOTS
             for p in (repository / root).rglob(".*tmp-*")]
@@ -64,19 +84,21 @@ def test_forced_rerun_gives_the_same_bytes_except_the_timing_benchmark(built):
     first = _lock_outputs(built)
     assert set(EXEMPT) <= set(first)
     compared = [path for stage, outs in first.items() if stage not in EXEMPT for path in outs]
-    before = _file_digests(built, compared)
-    # else the trainings would just reload their last epoch, or copy their kept run (checkpoints/runs/)
+    before = _without_seconds(_file_digests(built, compared), built)
+    # else the trainings would just reload their last epoch, or copy a kept run (checkpoints/runs/),
+    # as the experiments' shared points do within one `dvc repro` (TSRE_REUSE=0: each trains itself)
     shutil.rmtree(built / "checkpoints")
-    output = run([sys.executable, "-m", "dvc", "repro", "--force"], built)
+    output = run([sys.executable, "-m", "dvc", "repro", "--force"], built, env={"TSRE_REUSE": "0"})
     for stage in first:
         assert f"Running stage '{stage}'" in output
     assert "reused the finished training" not in output, "a training was copied, not run again"
     second = _lock_outputs(built)
     assert set(second) == set(first)
-    changed = sorted(path for path, digest in _file_digests(built, compared).items() if before.get(path) != digest)
-    assert not changed, f"not reproducible: {changed}"
+    after = _without_seconds(_file_digests(built, compared), built)
+    changed = sorted(path for path, digest in after.items() if before.get(path) != digest)
+    assert not changed and set(after) == set(before), f"not reproducible: {changed}"
     for stage in first:
-        if stage not in EXEMPT:
+        if stage not in EXEMPT and not stage.startswith(TIMED_TABLES):
             assert second[stage] == first[stage], f"dvc.lock hashes of {stage} differ"
     assert not _staging_leftovers(built)
 

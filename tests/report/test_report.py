@@ -21,8 +21,8 @@ from src import outputs
 from src.errors import DataError
 from src.params import compose_params
 from src.report import build_report, thesis
+from src.report.cells import at
 from src.report.formatting import format_number
-from src.report.tables import at
 
 CLASSES = ["sand", "wood", "stone", "metal", "road_sidewalk", "grass"]
 NETWORKS = ["segnet", "enet"]
@@ -88,27 +88,63 @@ def write_segmentation_run(directory: Path, network: str, pretrained: dict | Non
     return summary
 
 
-# Two experiments run by hand (python -m src.sweep +experiment=<name>): setting -> val mIoU per seed
+# The experiments stage experiment@<name> wrote (experiments/<name>/): name -> (figure, metric, the
+# reference setting, setting -> the metric per seed); a setting is its overrides.
+SIZES_OF_POINTS = ["segmentation_training.epochs=4"]
 EXPERIMENT_RUNS = {
-    "freeze": ("Fig. C.3", "segmentation_training.freeze_first_convs",
-               {"0": [0.40, 0.42, 0.44], "1": [0.50, 0.52, 0.54], "2": [0.49, 0.53, 0.57]}),
-    "networks": ("Fig. 2", "model", {"segnet": [0.30, 0.31, 0.32], "enet": [0.35, 0.36, 0.37]}),
+    "networks": ("Fig. 2", "val_mean_iou", "model=segnet",
+                 {"model=segnet": [0.30, 0.31, 0.32], "model=enet": [0.35, 0.36, 0.37]}),
+    "augmentation": ("Fig. 4", "val_mean_iou", "segmentation_training.augmentation.photometric_probability=0.25",
+                     {"segmentation_training.augmentation.photometric_probability=0.25": [0.3, 0.4, 0.5],
+                      "segmentation_training.augmentation.photometric_probability=0.0": [0.35, 0.45, 0.55]}),
+    "segmentation_lr": ("Fig. B.4", "val_mean_iou", "segmentation_training.learning_rate=1e-3",
+                        {"segmentation_training.learning_rate=0.01": [0.3, 0.3, 0.3],
+                         "segmentation_training.learning_rate=0.001": [0.1, 0.1, 0.1]}),
+    "freeze": ("Fig. C.3", "val_mean_iou", "segmentation_training.freeze_first_convs=1",
+               {"segmentation_training.freeze_first_convs=0": [0.40, 0.42, 0.44],
+                "segmentation_training.freeze_first_convs=1": [0.50, 0.52, 0.54],
+                "segmentation_training.freeze_first_convs=2": [0.49, 0.53, 0.57]}),
+    "roughness_grid": ("Table B.4", "val_rmse", "optimizer=sgd loss=berhu",
+                       {f"optimizer={name.split('-')[0]} loss={name.split('-')[1]}": [0.12 + 0.01 * i, 0.13 + 0.01 * i]
+                        for i, name in enumerate(GRID)}),
+    "skip": ("Fig. B.6", "val_rmse", "roughness_branch.skip=true",
+             {"roughness_branch.skip=True": [0.12, 0.13], "roughness_branch.skip=False": [0.125, 0.135]}),
+    "kernel_lr": ("Fig. B.7", "val_rmse", "roughness_branch.main_kernel=5 optimizers.sgd.learning_rate=5e-4",
+                  {f"roughness_branch.main_kernel={k} optimizers.sgd.learning_rate={lr}": [0.12, 0.14]
+                   for k in (5, 3) for lr in ("0.0005", "0.005")}),
+    "features": ("Fig. 6", "val_range_ratio", "roughness_training.features=segmentation",
+                 {"roughness_training.features=segmentation": [0.30, 0.32, 0.31],
+                  "roughness_training.features=scratch": [0.10, 0.11, 0.12]}),
 }
-EXPERIMENT_REFERENCES = {"freeze": {"segmentation_training.freeze_first_convs": "1"}, "networks": {"model": "segnet"}}
+# Experiments run by hand (python -m src.sweep +experiment=<name>, reports/sweeps/<name>/): `block` is no
+# pipeline experiment; this `freeze` is not shown under Fig. C.3, the pipeline's is.
+HAND_EXPERIMENTS = {
+    "block": ("App. B.2.2", "val_rmse", "roughness_branch.block=thesis",
+              {"roughness_branch.block=thesis": [0.128, 0.131], "roughness_branch.block=fcrn": [0.132, 0.14]}),
+    "freeze": ("Fig. C.3", "val_mean_iou", "segmentation_training.freeze_first_convs=1",
+               {"segmentation_training.freeze_first_convs=1": [0.9, 0.9]}),
+}
 
 
-def write_experiment(table_dir: Path, name: str, figure: str, key: str, values: dict[str, list[float]]) -> None:
-    """The tables of an experiment sweep through src.sweep's own writer (results, summary, sweep.json)."""
+def write_experiment(table_dir: Path, name: str, run: tuple, pipeline: bool) -> None:
+    """The tables of an experiment through src.sweep's own writer (results, summary, sweep.json): as
+    stage experiment@<name> writes them (`pipeline`), or as a sweep by hand."""
     from src.train.sweep import write_table
 
+    figure, metric, reference, values = run
     rows = []
     for setting, scores in values.items():
         for seed, score in enumerate(scores):
-            rows.append({"job": len(rows), "overrides": [f"{key}={setting}", f"seed={seed}", f"+experiment={name}"],
-                         "metrics": {"val_mean_iou": score, "val_class_average_accuracy": score + 0.1, "val_rmse": None,
-                                     "val_rmsle": None, "baseline_val_rmse": None},
-                         "seconds": 1.0, "error": None, "sweep_id": "s", "dir": str(len(rows))})
-    write_table(rows, table_dir, {"name": name, "figure": figure, "reference": EXPERIMENT_REFERENCES[name]})
+            metrics = dict.fromkeys(outputs.SWEEP_METRICS)
+            metrics.update({metric: score, "val_class_average_accuracy": score + 0.1} if metric == "val_mean_iou"
+                           else {metric: score})
+            rows.append({"job": len(rows), "overrides": [*(SIZES_OF_POINTS if pipeline else []), *setting.split(),
+                                                         f"seed={seed}"],
+                         "metrics": metrics, "seconds": 2.0, "error": None, "sweep_id": None, "dir": str(len(rows))})
+    info = {"name": name, "figure": figure, "reference": dict(item.split("=") for item in reference.split())}
+    if pipeline:
+        info.update(stage=f"experiment@{name}", sizes=SIZES_OF_POINTS, seeds=3)
+    write_table(rows, table_dir, info)
 
 
 def write_report_inputs(root: Path, sweeps: bool = True, data_source: str = "synthetic", init: bool = True) -> dict:
@@ -202,8 +238,8 @@ def write_report_inputs(root: Path, sweeps: bool = True, data_source: str = "syn
         init_summaries[f"models/init/{name}/summary.json"] = write_segmentation_run(
             root / f"models/init/{name}", "segnet", INIT_FILES[name], rows)
     for name in GRID:
-        rows = [{"epoch": epoch, "train_loss": 0.2 / epoch, "val_rmse": 0.3 / epoch, "val_rmsle": 0.2 / epoch}
-                for epoch in range(1, 4)]
+        rows = [{"epoch": epoch, "train_loss": 0.2 / epoch, "val_rmse": 0.3 / epoch, "val_rmsle": 0.2 / epoch,
+                 "val_range_ratio": 0.1 * epoch} for epoch in range(1, 4)]
         write_tsv(root / f"models/rough/{name}/history.tsv", rows)
         write(root / f"models/rough/{name}/summary.json", outputs.RoughnessSummary,
               {"network": "segnet", "optimizer": name.split("-")[0], "loss": name.split("-")[1],
@@ -225,8 +261,10 @@ def write_report_inputs(root: Path, sweeps: bool = True, data_source: str = "syn
             "1,adam,0.45,0.52,0.19,0.1,0.13,13.1,,optimizer=adam\n"
             "2,rmsprop,,,,,,1.0,ValueError: boom,optimizer=rmsprop\n", encoding="utf-8")
         (table / "results.html").write_text("<table></table>\n", encoding="utf-8")
-        for name, (figure, key, values) in EXPERIMENT_RUNS.items():
-            write_experiment(root / "reports/sweeps" / name, name, figure, key, values)
+        for name, run in HAND_EXPERIMENTS.items():
+            write_experiment(root / "reports/sweeps" / name, name, run, pipeline=False)
+    for name, run in EXPERIMENT_RUNS.items():
+        write_experiment(root / "experiments" / name, name, run, pipeline=True)
     return {"data/terrain/stats.json": stats, "metrics/segmentation.json": segmentation,
             "metrics/roughness.json": roughness, "metrics/timing.json": timing, "metrics/traverse.json": traverse,
             "params": params, **init_summaries}
@@ -561,7 +599,7 @@ def test_the_report_is_deterministic_apart_from_the_date(rendered):
 def test_sweeps_are_summarised_and_linked(rendered):
     parsed = parse(rendered[2])
     rows = parsed.tables["sweeps"]
-    assert {row[0]["value_text"] for row in rows} == {"optimizer=sgd,adam", *EXPERIMENT_RUNS}
+    assert {row[0]["value_text"] for row in rows} == {"optimizer=sgd,adam", *HAND_EXPERIMENTS}
     by_metric = {row[3]["value_text"]: row for row in rows if row[0]["value_text"] == "optimizer=sgd,adam"}
     assert set(by_metric) == {"val_mean_iou (max)", "val_rmse (min)"}
     iou = by_metric["val_mean_iou (max)"]
@@ -575,7 +613,7 @@ def test_each_experiment_shows_mean_and_std_over_its_seeds_against_the_reference
     _, _, html = rendered
     tables = parse(html).tables
     rows = {row[0]["value_text"]: [cell["value_text"] for cell in row] for row in tables["experiment-freeze"]}
-    assert list(rows) == ["0", "1", "2"]
+    assert list(rows) == ["0", "1", "2"]                       # the pipeline's, not the sweep by hand
     # seeds, failed, then mean IoU: ours, − reference, beyond the spread
     assert rows["0"][1:6] == ["3", "0", "0.4200 ± 0.0200", "-0.1000", "yes"]
     assert rows["1"][1:6] == ["3", "0", "0.5200 ± 0.0200", "—", "—"]
@@ -583,7 +621,22 @@ def test_each_experiment_shows_mean_and_std_over_its_seeds_against_the_reference
     networks = {row[0]["value_text"]: [cell["value_text"] for cell in row] for row in tables["experiment-networks"]}
     assert networks["segnet"][3] == thesis.MEAN_IOU["segnet"].printed == "0.4678"       # the thesis beside ours
     assert networks["segnet"][4] == "0.3100 ± 0.0100"
-    assert "thesis: Fig. C.3" in html and "+experiment=freeze" in html
+    assert "thesis: Fig. C.3" in html and "dvc repro experiment@freeze (segmentation_training.epochs=4)" in html
+    assert "Every point trained at segmentation_training.epochs=4" in html and "9 jobs in 18 s" in html
+    assert tables["experiment-block"]                          # by hand, under its own name
+
+
+def test_the_headline_tables_show_the_seed_statistics_beside_the_single_run(rendered):
+    tables = parse(rendered[2]).tables
+    figure = {(row[0]["value_text"], row[1]["value_text"]): row[-1]["value_text"] for row in tables["figure-2"]}
+    assert figure[("SegNet", "mean IoU")] == "0.3100 ± 0.0100"
+    assert figure[("ENet", "class-average accuracy")] == "0.4600 ± 0.0100"
+    assert figure[("SegNet", "pixel accuracy")] == "—"
+    grid = {(row[0]["value_text"], row[1]["value_text"]): [cell["value_text"] for cell in row]
+            for row in tables["table-b4"]}
+    index = GRID.index("sgd-berhu")
+    assert grid[("SGD", "berHu")][5] == f"{0.125 + 0.01 * index:.4f} ± 0.0071"    # its two seeds' mean, sample std
+    assert grid[("mean baseline", "predict 0.1243 cm")][5] == "—"
 
 
 def test_the_study_conclusions_are_supported_contradicted_or_not_decided_by_the_seed_spread(rendered):
@@ -595,7 +648,17 @@ def test_the_study_conclusions_are_supported_contradicted_or_not_decided_by_the_
         "not decided: within the seed spread"
     assert verdicts[("networks", "SegNet segments better than ENet")] == "contradicts"
     assert verdicts[("skip", "the shortcut branch lowers the roughness error (faster convergence)")] == \
-        "not run: python -m src.sweep +experiment=skip"
+        "not decided: within the seed spread"
+    assert verdicts[("features", "the appearance features lessen the under-estimation of roughness (the predicted "
+                                 "range shrinks less than from scratch)")] == "supports"
+    assert verdicts[("segmentation_lr", "lr 1e-3 reaches a higher mean IoU than 1e-2")] == "contradicts"
+
+
+def test_a_claim_whose_experiment_did_not_run_says_how_to_run_it():
+    from src.report.experiments import verdict
+
+    *_, decided = verdict(thesis.CLAIMS[0], {})
+    assert decided == "not run: python -m src.sweep +experiment=networks (or dvc repro experiment@networks)"
 
 
 def test_no_sweeps_is_said_so(tmp_path, figures_drawn_once):

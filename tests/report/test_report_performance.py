@@ -15,8 +15,8 @@ import yaml
 from src.atomic import write_json
 from src.errors import DataError
 from src.outputs import BENCHMARK_SCHEMAS, Timing, TimingRecord
+from src.report.cells import at
 from src.report.formatting import format_number
-from src.report.tables import at
 from tests.helpers import example
 from tests.report.test_report import cells_by_source, parse, render, write, write_report_inputs
 

@@ -17,16 +17,15 @@ from hydra import compose, initialize_config_dir
 from hydra.core.global_hydra import GlobalHydra
 from omegaconf import OmegaConf
 
-from src.atomic import write_json
 from src.config import SweepParams, as_settings
-from src.data.roughness_dataset import build_roughness_dataset
 from src.train.sweep import CONFIG_DIR
 from src.train.sweep_summary import exceeds_spread, same_value, summarise
 from tests.helpers import REPOSITORY
 
 EXPERIMENTS = sorted(path.stem for path in (CONFIG_DIR / "experiment").glob("*.yaml"))
 FIGURES = {"networks": "Fig. 2", "roughness_grid": "Table B.4", "augmentation": "Fig. 4", "segmentation_lr": "Fig. B.4",
-           "freeze": "Fig. C.3", "skip": "Fig. B.6", "kernel_lr": "Fig. B.7", "block": "App. B.2.2"}
+           "freeze": "Fig. C.3", "skip": "Fig. B.6", "kernel_lr": "Fig. B.7", "features": "Fig. 6",
+           "block": "App. B.2.2"}
 METRIC = "val_mean_iou"
 
 
@@ -38,7 +37,8 @@ def jobs(values: dict[str, list[float]], key: str = "setting", errors: dict[tupl
             error = (errors or {}).get((setting, seed))
             rows.append({"job": len(rows), key: setting, "seed": str(seed), METRIC: None if error else value,
                          "val_class_average_accuracy": None, "val_rmse": None, "val_rmsle": None,
-                         "baseline_val_rmse": None, "seconds": 1.0, "error": error, "overrides": ""})
+                         "val_range_ratio": None, "baseline_val_rmse": None, "seconds": 1.0, "error": error,
+                         "overrides": ""})
     return pd.DataFrame.from_records(rows)
 
 
@@ -104,7 +104,7 @@ def test_each_experiment_composes_into_a_valid_sweep_over_its_settings_and_the_s
     assert set(EXPERIMENTS) == set(FIGURES)
     config = composed(name)
     params = OmegaConf.to_container(config.hydra.sweeper.params, resolve=True)
-    assert swept_values(params["seed"]) == ["0", "1", "2"]                       # sweep.seeds = 3
+    assert swept_values(params["seed"]) == ["0", "1", "2"]                       # experiments.seeds = 3
     for key in params:
         assert OmegaConf.select(config, key, default="absent") != "absent", f"{name}: {key} is no config key"
     plain = OmegaConf.masked_copy(config, [key for key in config if key != "hydra"])
@@ -112,26 +112,17 @@ def test_each_experiment_composes_into_a_valid_sweep_over_its_settings_and_the_s
     assert settings.sweep.name == name and settings.sweep.figure == FIGURES[name]
     for key, value in settings.sweep.reference.items():
         assert any(same_value(v, value) for v in swept_values(params[key])), f"{name}: {key}={value} is not swept"
-    assert swept_values(OmegaConf.to_container(composed(name, "sweep.seeds=5").hydra.sweeper.params,
+    assert swept_values(OmegaConf.to_container(composed(name, "experiments.seeds=5").hydra.sweeper.params,
                                                resolve=True)["seed"]) == ["0", "1", "2", "3", "4"]
 
 
 # ---------------------------------------------------------------------------------------- smoke runs
 
 @pytest.fixture(scope="module")
-def workspace(tmp_path_factory, raw_root, smoke_params, tiny_segmentation_workspace) -> Path:
-    """The smoke datasets and a SegNet's weights at models/seg/segnet/model.pt, where the roughness
+def workspace(tmp_path_factory, tiny_segmentation_workspace) -> Path:
+    """Where the experiments run: a SegNet's weights at models/seg/segnet/model.pt, where the roughness
     experiments read it."""
-    from src.data.terrain_dataset import build_terrain_dataset
-
     root = tmp_path_factory.mktemp("experiments")
-    (root / "terrain").mkdir()
-    stats = build_terrain_dataset(
-        {**smoke_params["data"], "ade20k_root": str(raw_root / "ade20k" / "ADEChallengeData2016"),
-         "opensurfaces_root": str(raw_root / "opensurfaces")}, smoke_params["terrain"], 0, root / "terrain")
-    write_json(root / "terrain" / "stats.json", stats)
-    write_json(root / "roughness" / "stats.json",
-               build_roughness_dataset(str(raw_root / "geomat"), smoke_params["roughness"], root / "roughness"))
     (root / "models" / "seg" / "segnet").mkdir(parents=True)
     (root / "models" / "seg" / "segnet" / "model.pt").write_bytes(
         (tiny_segmentation_workspace / "models" / "seg" / "segnet" / "model.pt").read_bytes())
@@ -140,11 +131,11 @@ def workspace(tmp_path_factory, raw_root, smoke_params, tiny_segmentation_worksp
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", EXPERIMENTS)
-def test_each_experiment_runs_and_summarises_its_settings_over_the_seeds(workspace, name):
-    command = [sys.executable, "-m", "src.sweep", f"+experiment={name}", "profile=smoke", "sweep.seeds=2",
+def test_each_experiment_runs_and_summarises_its_settings_over_the_seeds(workspace, smoke_data, name):
+    command = [sys.executable, "-m", "src.sweep", f"+experiment={name}", "profile=smoke", "experiments.seeds=2",
                "segmentation_training.epochs=1", "roughness_training.epochs=1", "optimizer=sgd", "loss=berhu",
-               f"hydra.sweep.dir={workspace / 'jobs' / name}", f"sweep.terrain_dir={workspace / 'terrain'}",
-               f"sweep.roughness_dir={workspace / 'roughness'}", f"sweep.reports_dir={workspace / 'reports'}"]
+               f"hydra.sweep.dir={workspace / 'jobs' / name}", f"sweep.terrain_dir={smoke_data / 'terrain'}",
+               f"sweep.roughness_dir={smoke_data / 'roughness'}", f"sweep.reports_dir={workspace / 'reports'}"]
     if name == "roughness_grid":
         command = [part for part in command if part not in ("optimizer=sgd", "loss=berhu")]
     environment = {**os.environ, "OMP_NUM_THREADS": "1", "HYDRA_FULL_ERROR": "1", "TSRE_REUSE": "0",

@@ -10,25 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from src.atomic import write_json
-from src.data.roughness_dataset import build_roughness_dataset
 from src.train import jobs
 from src.train.reuse import TRAINING_FILES
-
-
-@pytest.fixture(scope="module")
-def data(tmp_path_factory, raw_root, smoke_params) -> Path:
-    from src.data.terrain_dataset import build_terrain_dataset
-
-    root = tmp_path_factory.mktemp("reuse-data")
-    (root / "terrain").mkdir()
-    stats = build_terrain_dataset(
-        {**smoke_params["data"], "ade20k_root": str(raw_root / "ade20k" / "ADEChallengeData2016"),
-         "opensurfaces_root": str(raw_root / "opensurfaces")}, smoke_params["terrain"], 0, root / "terrain")
-    write_json(root / "terrain" / "stats.json", stats)
-    write_json(root / "roughness" / "stats.json",
-               build_roughness_dataset(str(raw_root / "geomat"), smoke_params["roughness"], root / "roughness"))
-    return root
 
 
 @pytest.fixture
@@ -47,18 +30,18 @@ def no_training(*_args, **_kwargs):
     raise AssertionError("trained although a finished training of the same fingerprint was kept")
 
 
-def segmentation(params: dict, data: Path, out: Path, cache: Path) -> dict:
-    return jobs.segmentation_job("segnet", params, data / "terrain", out, out.parent / f"{out.name}.pt",
+def segmentation(params: dict, smoke_data: Path, out: Path, cache: Path) -> dict:
+    return jobs.segmentation_job("segnet", params, smoke_data / "terrain", out, out.parent / f"{out.name}.pt",
                                  progress=False, cache=cache)
 
 
-def test_a_segmentation_training_of_the_same_fingerprint_is_a_copy_of_the_kept_one(data, params, tmp_path,
+def test_a_segmentation_training_of_the_same_fingerprint_is_a_copy_of_the_kept_one(smoke_data, params, tmp_path,
                                                                                   monkeypatch, capsys):
-    first = segmentation(params, data, tmp_path / "first", tmp_path / "cache")
-    fresh = segmentation(params, data, tmp_path / "fresh", tmp_path / "other-cache")     # trained again
+    first = segmentation(params, smoke_data, tmp_path / "first", tmp_path / "cache")
+    fresh = segmentation(params, smoke_data, tmp_path / "fresh", tmp_path / "other-cache")     # trained again
     assert digests(tmp_path / "fresh") == digests(tmp_path / "first")                    # deterministic
     monkeypatch.setattr(jobs, "train_segmentation", no_training)
-    reused = jobs.segmentation_job("segnet", params, data / "terrain", tmp_path / "reused", tmp_path / "r.pt",
+    reused = jobs.segmentation_job("segnet", params, smoke_data / "terrain", tmp_path / "reused", tmp_path / "r.pt",
                                    progress=True, cache=tmp_path / "cache")
     assert digests(tmp_path / "reused") == digests(tmp_path / "first")
     assert reused["val_mean_iou"] == first["val_mean_iou"] == fresh["val_mean_iou"]
@@ -70,33 +53,34 @@ def test_a_segmentation_training_of_the_same_fingerprint_is_a_copy_of_the_kept_o
     lambda p: p["segmentation_training"].update(learning_rate=0.5),
     lambda p: p["models"]["segnet"].update(width=0.25),
 ])
-def test_another_setting_trains_again(data, params, tmp_path, monkeypatch, change):
-    segmentation(params, data, tmp_path / "first", tmp_path / "cache")
+def test_another_setting_trains_again(smoke_data, params, tmp_path, monkeypatch, change):
+    segmentation(params, smoke_data, tmp_path / "first", tmp_path / "cache")
     monkeypatch.setattr(jobs, "train_segmentation", no_training)
     change(params)
     with pytest.raises(AssertionError, match="trained although"):
-        segmentation(params, data, tmp_path / "second", tmp_path / "cache")
+        segmentation(params, smoke_data, tmp_path / "second", tmp_path / "cache")
 
 
-def test_reuse_switched_off_neither_reuses_nor_keeps(data, params, tmp_path, monkeypatch):
-    segmentation(params, data, tmp_path / "first", tmp_path / "cache")
+def test_reuse_switched_off_neither_reuses_nor_keeps(smoke_data, params, tmp_path, monkeypatch):
+    segmentation(params, smoke_data, tmp_path / "first", tmp_path / "cache")
     monkeypatch.setenv("TSRE_REUSE", "0")
-    segmentation(params, data, tmp_path / "off", tmp_path / "off-cache")
+    segmentation(params, smoke_data, tmp_path / "off", tmp_path / "off-cache")
     assert not (tmp_path / "off-cache").exists()
     monkeypatch.setattr(jobs, "train_segmentation", no_training)
     with pytest.raises(AssertionError, match="trained although"):
-        segmentation(params, data, tmp_path / "second", tmp_path / "cache")
+        segmentation(params, smoke_data, tmp_path / "second", tmp_path / "cache")
 
 
-def test_a_roughness_training_is_reused_only_on_the_same_segmentation_weights(data, params, tmp_path, monkeypatch):
+def test_a_roughness_training_is_reused_only_on_the_same_segmentation_weights(smoke_data, params, tmp_path,
+                                                                              monkeypatch):
     cache = tmp_path / "cache"
-    segmentation(params, data, tmp_path / "seg", cache)
+    segmentation(params, smoke_data, tmp_path / "seg", cache)
     other = copy.deepcopy(params)
     other["seed"] = 3
-    segmentation(other, data, tmp_path / "other-seg", cache)
+    segmentation(other, smoke_data, tmp_path / "other-seg", cache)
 
     def roughness(weights: Path, out: str) -> tuple[dict, dict]:
-        return jobs.roughness_job("sgd", "berhu", params, data / "roughness", weights, tmp_path / out,
+        return jobs.roughness_job("sgd", "berhu", params, smoke_data / "roughness", weights, tmp_path / out,
                                   tmp_path / f"{out}.pt", progress=False, cache=cache)
 
     first, baseline = roughness(tmp_path / "seg" / "model.pt", "rough")

@@ -41,7 +41,8 @@ from src.train.sweep import (
 from tests.helpers import REPOSITORY
 
 ONE_EPOCH = ("profile=smoke", "segmentation_training.epochs=1", "roughness_training.epochs=1")
-METRICS = ("val_mean_iou", "val_class_average_accuracy", "val_rmse", "val_rmsle", "baseline_val_rmse")
+METRICS = ("val_mean_iou", "val_class_average_accuracy", "val_rmse", "val_rmsle", "val_range_ratio",
+           "baseline_val_rmse")
 
 
 def sweep_config(*overrides: str, hydra: bool = False):
@@ -111,7 +112,7 @@ def test_the_table_lists_this_sweeps_jobs_escapes_values_and_shows_failures(tmp_
     table = pd.read_csv(csv)
     assert list(table.columns) == ["job", "sweep.note", *METRICS, "seconds", "error", "overrides"]
     assert table["sweep.note"].tolist()[:3] == ["<script>x</script>", "plain", "killed"]   # swept; optimizer is not
-    assert table.loc[0, list(METRICS)].tolist() == [0.5] * 5 and pd.isna(table.loc[0, "error"])
+    assert table.loc[0, list(METRICS)].tolist() == [0.5] * 6 and pd.isna(table.loc[0, "error"])
     assert table.loc[1, "error"].startswith("ConfigError: ") and table.loc[1, list(METRICS)].isna().all()
     assert table.loc[2, "error"].startswith("JobIncomplete: ") and table.loc[3, "error"].startswith("UnreadableResult")
 

@@ -14,8 +14,6 @@ from pathlib import Path
 import pytest
 import torch
 
-from src.atomic import write_json
-from src.data.roughness_dataset import build_roughness_dataset
 from src.data.torch_datasets import RoughnessDataset, TerrainSegmentationDataset
 from src.models import build_model
 from src.models.segnet import SegNet
@@ -26,23 +24,6 @@ from src.train.roughness import train_roughness
 from src.train.segmentation import train_segmentation
 
 REPOSITORY = Path(__file__).resolve().parents[2]
-
-
-@pytest.fixture(scope="module")
-def data(tmp_path_factory, raw_root, smoke_params) -> Path:
-    """data/terrain and data/roughness of the smoke profile, built once for this module."""
-    from src.data.terrain_dataset import build_terrain_dataset
-
-    root = tmp_path_factory.mktemp("data")
-    raw = raw_root
-    (root / "terrain").mkdir()
-    stats = build_terrain_dataset(
-        {**smoke_params["data"], "ade20k_root": str(raw / "ade20k" / "ADEChallengeData2016"),
-         "opensurfaces_root": str(raw / "opensurfaces")}, smoke_params["terrain"], 0, root / "terrain")
-    write_json(root / "terrain" / "stats.json", stats)
-    stats = build_roughness_dataset(str(raw / "geomat"), smoke_params["roughness"], root / "roughness")
-    write_json(root / "roughness" / "stats.json", stats)
-    return root
 
 
 def _params(smoke_params: dict, **training) -> dict:
@@ -56,27 +37,27 @@ def _equal_states(a: dict, b: dict) -> bool:
 
 
 @pytest.mark.parametrize("network", ["segnet", "enet"])
-def test_one_epoch_smoke_train(data, smoke_params, tmp_path, network):
-    model, history = train_segmentation(network, _params(smoke_params, epochs=1), data / "terrain",
+def test_one_epoch_smoke_train(smoke_data, smoke_params, tmp_path, network):
+    model, history = train_segmentation(network, _params(smoke_params, epochs=1), smoke_data / "terrain",
                                         tmp_path / "last.pt", progress=False)
     assert len(history) == 1 and 0.0 <= history[0]["val_mean_iou"] <= 1.0
     assert history[0]["train_loss"] > 0 and read_checkpoint(tmp_path / "last.pt")["epoch"] == 1
 
 
-def test_roughness_training_reads_frozen_segmentation_weights(data, smoke_params, tmp_path):
+def test_roughness_training_reads_frozen_segmentation_weights(smoke_data, smoke_params, tmp_path):
     params = copy.deepcopy(smoke_params)
     params["roughness_training"]["epochs"] = 1
     segmentation = build_model("segnet", 6, **params["models"]["segnet"])
     save_weights(tmp_path / "segnet.pt", segmentation)
-    model, history, baseline = train_roughness("sgd", "berhu", params, data / "roughness", tmp_path / "segnet.pt",
+    model, history, baseline = train_roughness("sgd", "berhu", params, smoke_data / "roughness", tmp_path / "segnet.pt",
                                                tmp_path / "last.pt", progress=False)
     assert _equal_states(model.segmentation.state_dict(), segmentation.state_dict())   # frozen: unchanged
     assert history[0]["val_rmse"] > 0 and baseline["val_rmse"] > 0
 
 
-def test_segmentation_loss_decreases_on_a_fixed_batch(data):
+def test_segmentation_loss_decreases_on_a_fixed_batch(smoke_data):
     torch.manual_seed(0)
-    images, labels = next(iter(torch.utils.data.DataLoader(TerrainSegmentationDataset(data / "terrain", "train"),
+    images, labels = next(iter(torch.utils.data.DataLoader(TerrainSegmentationDataset(smoke_data / "terrain", "train"),
                                                            batch_size=4)))
     model = SegNet(6, width=0.125)
     optimizer = torch.optim.SGD(model.parameters(), lr=0.05, momentum=0.9)
@@ -91,9 +72,10 @@ def test_segmentation_loss_decreases_on_a_fixed_batch(data):
     assert losses[-1] < 0.5 * losses[0]
 
 
-def test_roughness_branch_loss_decreases_on_a_fixed_batch(data):
+def test_roughness_branch_loss_decreases_on_a_fixed_batch(smoke_data):
     torch.manual_seed(0)
-    images, roughness, valid = next(iter(torch.utils.data.DataLoader(RoughnessDataset(data / "roughness", "train"),
+    train_split = RoughnessDataset(smoke_data / "roughness", "train")
+    images, roughness, valid = next(iter(torch.utils.data.DataLoader(train_split,
                                                                      batch_size=8)))
     model = TerrainModel(SegNet(6, width=0.125))
     model.freeze_segmentation()
@@ -111,14 +93,15 @@ def test_roughness_branch_loss_decreases_on_a_fixed_batch(data):
     assert losses[-1] < 0.8 * losses[0]          # the first loss is the predict-the-mean one
 
 
-def test_same_seed_same_params_give_bitwise_identical_weights_and_metrics(data, smoke_params, tmp_path):
+def test_same_seed_same_params_give_bitwise_identical_weights_and_metrics(smoke_data, smoke_params, tmp_path):
     params = _params(smoke_params, epochs=2)
-    runs = [train_segmentation("enet", params, data / "terrain", tmp_path / f"{i}.pt", progress=False) for i in (0, 1)]
+    runs = [train_segmentation("enet", params, smoke_data / "terrain", tmp_path / f"{i}.pt", progress=False)
+            for i in (0, 1)]
     assert _equal_states(runs[0][0].state_dict(), runs[1][0].state_dict())
     assert runs[0][1] == runs[1][1]              # the history holds no wall-clock time
     other = _params(smoke_params, epochs=2)
     other["seed"] = 1
-    third, _ = train_segmentation("enet", other, data / "terrain", tmp_path / "seed1.pt", progress=False)
+    third, _ = train_segmentation("enet", other, smoke_data / "terrain", tmp_path / "seed1.pt", progress=False)
     assert not _equal_states(third.state_dict(), runs[0][0].state_dict())
 
 
@@ -133,7 +116,7 @@ torch.save(model.state_dict(), sys.argv[4])
 
 
 @pytest.mark.slow
-def test_killed_run_resumes_to_the_same_weights(data, smoke_params, tmp_path):
+def test_killed_run_resumes_to_the_same_weights(smoke_data, smoke_params, tmp_path):
     import yaml
 
     params = _params(smoke_params, epochs=4)
@@ -141,7 +124,7 @@ def test_killed_run_resumes_to_the_same_weights(data, smoke_params, tmp_path):
     environment = {**os.environ, "PYTHONPATH": str(REPOSITORY)}
 
     def command(checkpoint: str, out: str) -> list[str]:
-        return [sys.executable, "-c", RUNNER, str(tmp_path / "params.yaml"), str(data / "terrain"),
+        return [sys.executable, "-c", RUNNER, str(tmp_path / "params.yaml"), str(smoke_data / "terrain"),
                 str(tmp_path / checkpoint), str(tmp_path / out)]
 
     subprocess.run(command("straight.pt", "straight_final.pt"), env=environment, check=True)
@@ -168,6 +151,12 @@ def test_a_checkpoint_of_other_settings_or_code_is_not_resumed(tmp_path, monkeyp
     checkpoints.save_checkpoint(tmp_path / "last.pt", model, optimizer, 3, [{"epoch": 3}], run)
     assert checkpoints.resume(tmp_path / "last.pt", model, optimizer, run)[0] == 3
     assert checkpoints.resume(tmp_path / "last.pt", model, optimizer, checkpoints.fingerprint({"lr": 0.2})) == (0, [])
+    threads = torch.get_num_threads()
+    try:                                       # another thread count sums in another order: another run
+        torch.set_num_threads(threads + 1)
+        assert checkpoints.fingerprint({"lr": 0.1}) != run
+    finally:
+        torch.set_num_threads(threads)
     monkeypatch.setattr(checkpoints, "source_hash", lambda: "other code")
     assert checkpoints.fingerprint({"lr": 0.1}) != run
 
