@@ -285,15 +285,25 @@ class SegmentationSummary(SegmentationEpoch):
 
 
 @output
+class InitSeedResult(TypedDict):
+    """One seed of a weights file in models/init/comparison.json: its last epoch's validation scores."""
+
+    seed: int
+    val_mean_iou: float
+    val_class_average_accuracy: float
+
+
+@output
 class InitComparison(TypedDict):
     """models/init/comparison.json (stage compare_init, Fig. C.2): the network, the weights files
-    init_comparison.weights names, those given and not, and those trained (each into
-    models/init/<name>/ like models/seg/<network>/; none when fewer than two were given)."""
+    init_comparison.weights names, those given and not, those trained (seed 0 into models/init/<name>/
+    like models/seg/<network>/; none when fewer than two were given) and every seed's scores per file."""
 
     network: str
     given: list[str]
     not_given: list[str]
     trained: list[str]
+    results: dict[str, list[InitSeedResult]]
 
 
 @output

@@ -1,6 +1,7 @@
 """Stage compare_init (Fig. C.2, App. C.1): init_comparison.network fine-tuned from each weights file
-of init_comparison.weights -> models/init/<name>/ and models/init/comparison.json. With fewer than
-two files given there is nothing to compare: comparison.json says which are missing."""
+of init_comparison.weights, over seeds 0 .. experiments.seeds - 1 -> models/init/<name>/ (seed 0's
+training) and models/init/comparison.json (every seed's last-epoch scores). With fewer than two files
+given there is nothing to compare: comparison.json says which are missing."""
 
 from __future__ import annotations
 
@@ -13,22 +14,33 @@ from src.outputs import InitComparison, write_output
 from src.stage import run_stage
 from src.train.jobs import segmentation_job
 
+SCORES = ("val_mean_iou", "val_class_average_accuracy")
+
 
 def compare_init(params: Params) -> dict:
-    """Train one network per given weights file (the rest of segmentation_training unchanged);
-    returns what comparison.json holds."""
+    """Train one network per given weights file and seed (the rest of segmentation_training
+    unchanged); returns what comparison.json holds."""
     settings = params.init_comparison
     given = settings.given
     trained = list(given) if len(given) >= 2 else []
-    network = settings.network
+    network, seeds = settings.network, range(params.experiments.seeds)
+    results: dict[str, list[dict]] = {}
     with atomic_directory(paths.INIT_MODELS) as staging:
         for name in trained:
-            run = replace(params, segmentation_training=replace(params.segmentation_training, pretrained=given[name]))
-            last = segmentation_job(network, run, paths.TERRAIN, staging / name,
-                                    paths.training_checkpoint(paths.INIT_MODELS / name))
-            print(f"compare_init: {network} from {name} ({given[name]}): val mIoU {last['val_mean_iou']:.4f}")
+            results[name] = []
+            for seed in seeds:
+                run = replace(params, seed=seed, segmentation_training=replace(params.segmentation_training,
+                                                                               pretrained=given[name]))
+                # seed 0 is the run the report draws; the others' folders stay with the checkpoints
+                output = staging / name if seed == 0 else paths.CHECKPOINTS / "init" / name / f"seed-{seed}"
+                last = segmentation_job(network, run, paths.TERRAIN, output,
+                                        paths.training_checkpoint(paths.INIT_MODELS / f"{name}-seed-{seed}"))
+                results[name].append({"seed": seed, **{key: last[key] for key in SCORES}})
+                print(f"compare_init: {network} from {name} ({given[name]}), seed {seed}: "
+                      f"val mIoU {last['val_mean_iou']:.4f}")
         comparison = {"network": network, "given": list(given),
-                      "not_given": [name for name in settings.weights if name not in given], "trained": trained}
+                      "not_given": [name for name in settings.weights if name not in given], "trained": trained,
+                      "results": results}
         write_output(staging / paths.INIT_COMPARISON.name, InitComparison, comparison)
     if not trained:
         print(f"compare_init: nothing to compare ({len(given)} of {len(settings.weights)} weights files given; "

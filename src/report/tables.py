@@ -40,6 +40,7 @@ from src.report.inputs import (
 )
 from src.report.thesis import ThesisValue
 from src.terrain_classes import TERRAIN_CLASSES, TERRAIN_LABELS
+from src.train.sweep_summary import exceeds_spread, mean_and_std
 
 # ------------------------------------------------------------------------------------ segmentation
 
@@ -142,12 +143,13 @@ def figure_c2(inputs: ReportInputs) -> Table:
                      ours(summary, file, "val_mean_iou"),
                      derived(float(curve["val_mean_iou"][best]), 4, f"epoch {int(curve['epoch'][best])} of "
                                                                      f"{INIT_MODELS}/{name}/history.tsv"),
-                     ours(summary, file, "val_class_average_accuracy")])
+                     ours(summary, file, "val_class_average_accuracy"), init_over_seeds(comparison, name)])
     network = thesis.NETWORK_TITLES.get(comparison["network"], comparison["network"])
     notes = ["The thesis (App. C.1, Fig. C.2, curves without numbers): Cityscapes initialises SegNet better than "
              "SUN RGB-D, an indoor dataset less related to terrain."]
     if rows:
-        notes.append("One training per file: a difference smaller than the spread over seeds is no claim.")
+        notes.append(f"The curves and the first columns are seed 0's training. Over the seeds: "
+                     f"{init_spread(comparison)}")
     else:
         given = ", ".join(comparison["given"]) or "none"
         notes.append(f"Not run: it needs two or more weights files (given: {given}). Set "
@@ -156,7 +158,32 @@ def figure_c2(inputs: ReportInputs) -> Table:
     return Table("figure-c2", f"{network} fine-tuned from different initial weights (validation set)", "Fig. C.2",
                  f"stage compare_init → {INIT_COMPARISON}, {INIT_MODELS}/<name>/summary.json, history.tsv",
                  ("initial weights", "weights file", "sha256", "converted from", "mean IoU, last epoch",
-                  "mean IoU, best epoch", "class-average accuracy, last epoch"), rows, notes)
+                  "mean IoU, best epoch", "class-average accuracy, last epoch", "mean IoU over the seeds"), rows, notes)
+
+
+def init_scores(comparison: dict, name: str) -> tuple[float | None, float | None, int]:
+    """(mean, sample std, seeds) of the last-epoch val mIoU of weights file `name` over its seeds."""
+    values = [result["val_mean_iou"] for result in comparison["results"].get(name, [])]
+    return (*mean_and_std(values), len(values))
+
+
+def init_over_seeds(comparison: dict, name: str) -> Cell:
+    mean, std, seeds = init_scores(comparison, name)
+    if mean is None:
+        return not_measured()
+    text = format_number(mean) if std is None else f"{format_number(mean)} ± {format_number(std)}"
+    return Cell(text, "ours", f"{INIT_COMPARISON}#results.{name}", mean, 4, note=f"{seeds} seed(s), last epoch")
+
+
+def init_spread(comparison: dict) -> str:
+    """Whether the first two files' mean IoU differ by more than their seed spreads together."""
+    first, second = comparison["trained"][:2]
+    (mean_a, std_a, _), (mean_b, std_b, _) = init_scores(comparison, first), init_scores(comparison, second)
+    difference = mean_a - mean_b
+    exceeds = exceeds_spread(difference, std_a, std_b)
+    verdict = ("no spread with one seed, so no claim" if exceeds is None else
+               "beyond the seed spread" if exceeds else "within the seed spread, so no claim")
+    return f"{first} − {second} = {format_number(difference, signed=True)} mean IoU, {verdict}."
 
 
 def class_weights(inputs: ReportInputs) -> Table:

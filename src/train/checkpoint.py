@@ -19,12 +19,21 @@ from src.models.weights import load_weights, read_checkpoint, save_weights
 __all__ = ["fingerprint", "load_weights", "read_checkpoint", "resume", "save_checkpoint", "save_weights"]
 
 _SOURCE = Path(__file__).resolve().parents[1]     # src/
+# What training never runs (a test checks that no training module imports them): editing the report,
+# the robot policy or the inference tools keeps the checkpoints and the kept trainings valid.
+NOT_TRAINING = ("report", "robot", "inference")
+
+
+def training_sources() -> list[Path]:
+    """The Python files under src/ that a training may run: all but the packages of NOT_TRAINING."""
+    return [path for path in sorted(_SOURCE.rglob("*.py"))
+            if path.relative_to(_SOURCE).parts[0] not in NOT_TRAINING]
 
 
 def source_hash() -> str:
-    """A hash of the project's Python sources: a checkpoint written by other code is not resumed."""
+    """A hash of the code training runs: a checkpoint written by other code is not resumed."""
     digest = hashlib.sha256()
-    for path in sorted(_SOURCE.rglob("*.py")):
+    for path in training_sources():
         digest.update(path.relative_to(_SOURCE).as_posix().encode() + path.read_bytes())
     return digest.hexdigest()
 

@@ -26,7 +26,8 @@ def same_value(value: object, wanted: object) -> bool:
         return str(value).lower() == str(wanted).lower()
 
 
-def _statistics(values: list[float]) -> tuple[float | None, float | None]:
+def mean_and_std(values: list[float]) -> tuple[float | None, float | None]:
+    """The mean and the sample standard deviation (n - 1); no std for one value, nothing for none."""
     if not values:
         return None, None
     mean = sum(values) / len(values)
@@ -58,7 +59,7 @@ def summarise(frame, swept: list[str], reference: dict[str, str] | None = None):
         record = {**dict(zip(keys, setting, strict=True)), "seeds": len(good), "failed": len(rows) - len(good)}
         for metric in SWEEP_METRICS:
             values = [float(row[metric]) for row in good if pd.notna(row[metric]) and math.isfinite(float(row[metric]))]
-            record[f"{metric}_mean"], record[f"{metric}_std"] = _statistics(values)
+            record[f"{metric}_mean"], record[f"{metric}_std"] = mean_and_std(values)
         records.append(record)
     wanted = reference or {}
     chosen = next((record for record in records

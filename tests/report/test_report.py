@@ -228,7 +228,10 @@ def write_report_inputs(root: Path, sweeps: bool = True, data_source: str = "syn
                                INIT_FILES["cityscapes"] if network == "segnet" else None, rows)
     given = list(INIT_FILES) if init else ["cityscapes"]
     comparison = {"network": "segnet", "given": given, "not_given": [name for name in INIT_FILES if name not in given],
-                  "trained": given if init else []}
+                  "trained": given if init else [],
+                  "results": {name: [{"seed": seed, "val_mean_iou": 0.4 - 0.1 * number + 0.01 * seed,
+                                      "val_class_average_accuracy": 0.6} for seed in range(3)]
+                              for number, name in enumerate(given if init else [])}}
     write(root / "models/init/comparison.json", outputs.InitComparison, comparison)
     init_summaries = {}
     for number, name in enumerate(comparison["trained"]):
@@ -688,7 +691,10 @@ def test_the_init_comparison_shows_each_file_with_its_last_and_best_epoch(render
         assert cells[4]["value_text"] == format_number(summary["val_mean_iou"])        # the last epoch: 0.4 - 0.1 n
         assert cells[5]["value_text"] == format_number(0.5 - 0.1 * number)            # the best: epoch 2
         assert "epoch 2 of" in cells[5]["title"]
-    assert "Cityscapes initialises SegNet better" in html and "no claim" in html
+        assert cells[7]["value_text"] == f"{0.41 - 0.1 * number:.4f} ± 0.0100"         # seeds 0.4 - 0.1 n + 0.01 k
+    assert "Cityscapes initialises SegNet better" in html
+    # 0.41 - 0.31 = 0.1 > 0.01 + 0.01
+    assert "cityscapes − sun_rgbd = +0.1000 mean IoU, beyond the seed spread" in html
     assert re.search(r'<figure id="figure-c2">\s*<img src="data:image/png;base64,', html)
 
 

@@ -43,6 +43,7 @@ def params_with(smoke_params: dict, weights: dict) -> object:
     params = copy.deepcopy(smoke_params)
     params["segmentation_training"]["epochs"] = 1
     params["init_comparison"]["weights"] = weights
+    params["experiments"]["seeds"] = 2
     return as_params(params)
 
 
@@ -50,9 +51,15 @@ def test_each_file_trains_its_own_network_named_by_its_sha256(workspace, smoke_p
     monkeypatch.chdir(workspace)
     weights = {"cityscapes": str(workspace / "first.pt"), "sun_rgbd": str(workspace / "second.pt")}
     comparison = compare_init(params_with(smoke_params, weights))
+    results = comparison.pop("results")
     assert comparison == {"network": "segnet", "given": ["cityscapes", "sun_rgbd"], "not_given": [],
                           "trained": ["cityscapes", "sun_rgbd"]}
-    assert json.loads(Path("models/init/comparison.json").read_text()) == comparison
+    assert json.loads(Path("models/init/comparison.json").read_text()) == {**comparison, "results": results}
+    assert [[result["seed"] for result in results[name]] for name in weights] == [[0, 1], [0, 1]]
+    first = results["cityscapes"]
+    assert first[0]["val_mean_iou"] == json.loads(Path("models/init/cityscapes/summary.json").read_text())[
+        "val_mean_iou"]                                        # the folder holds seed 0's training
+    assert Path("checkpoints/init/cityscapes/seed-1/model.pt").is_file()
     trained = {}
     for name, path in weights.items():
         summary = json.loads(Path(f"models/init/{name}/summary.json").read_text())
@@ -70,7 +77,8 @@ def test_with_fewer_than_two_files_nothing_trains_and_the_missing_one_is_named(w
     (tmp_path / "data").symlink_to(workspace / "data")
     comparison = compare_init(params_with(smoke_params, {"cityscapes": str(workspace / "first.pt"),
                                                          "sun_rgbd": None}))
-    assert comparison == {"network": "segnet", "given": ["cityscapes"], "not_given": ["sun_rgbd"], "trained": []}
+    assert comparison == {"network": "segnet", "given": ["cityscapes"], "not_given": ["sun_rgbd"], "trained": [],
+                          "results": {}}
     assert sorted(p.name for p in (tmp_path / "models" / "init").iterdir()) == ["comparison.json"]
 
 

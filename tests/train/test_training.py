@@ -4,6 +4,7 @@ a run killed mid-way that resumes to the same weights as an uninterrupted one.""
 from __future__ import annotations
 
 import copy
+import json
 import os
 import signal
 import subprocess
@@ -159,6 +160,20 @@ def test_a_checkpoint_of_other_settings_or_code_is_not_resumed(tmp_path, monkeyp
         torch.set_num_threads(threads)
     monkeypatch.setattr(checkpoints, "source_hash", lambda: "other code")
     assert checkpoints.fingerprint({"lr": 0.1}) != run
+
+
+def test_the_code_hash_covers_every_module_a_training_imports():
+    """The fingerprint leaves src/report, src/robot and src/inference out: no training may import them."""
+    from src.train import checkpoint as checkpoints
+
+    script = ("import sys, json; import src.train.jobs, src.train.sweep, src.train.experiment, "
+              "stages.train_segmentation, stages.train_roughness, stages.compare_init, stages.experiment; "
+              "print(json.dumps([m.__file__ for k, m in sys.modules.items() if k.split('.')[0] == 'src']))")
+    loaded = json.loads(subprocess.run([sys.executable, "-c", script], cwd=REPOSITORY, capture_output=True,
+                                       text=True, check=True).stdout)
+    hashed = {path.resolve() for path in checkpoints.training_sources()}
+    missing = sorted(str(path) for path in map(Path, loaded) if Path(path).resolve() not in hashed)
+    assert not missing, f"training imports code the fingerprint does not hash: {missing}"
 
 
 def test_pretrained_file_that_is_not_a_checkpoint_is_a_one_line_data_error(smoke_params, tmp_path):
