@@ -9,9 +9,10 @@ job numbers match a hand sweep). params.yaml says everything else: the profile, 
 `experiments.roughness`: overrides the profile sets so that the whole set fits `make repro`'s budget;
 the table's sweep.json and the report name them). params.yaml's values are resolved, so a swept key
 does not move a key that interpolates it in conf/ (only `roughness_training.network: ${model}` does
-there, and a job trains the branch on its own `model` anyway). The points run one after the other, each in
-checkpoints/experiments/<name>/<job>/ (resumed after a kill); a training that another point, another
-experiment or `dvc repro` already finished with the same fingerprint is copied (src/train/reuse.py)."""
+there, and a job trains the branch on its own `model` anyway). The points run one after the other,
+each in checkpoints/experiments/<name>/<job>/ (resumed after a kill); a training that another point,
+another experiment or `dvc repro` already finished with the same fingerprint is copied
+(src/train/reuse.py). A job that fails is a row with its error, as in a sweep, and the others go on."""
 
 from __future__ import annotations
 
@@ -113,6 +114,9 @@ def run_experiment(name: str, params: DictConfig, table_dir: Path, work_dir: Pat
         print(f"experiment {name}: job {number + 1} done in {result['seconds']:.1f} s"
               + (f" ({result['error']})" if result["error"] else ""), flush=True)
         rows.append({**result, "dir": str(number)})
+    failed = sum(1 for row in rows if row["error"])
+    print(f"experiment {name}: {len(rows)} jobs in {sum(row['seconds'] for row in rows):.0f} s, {failed} failed"
+          + (" (their errors are in results.csv; the summary counts them)" if failed else ""), flush=True)
     info = {"name": name, "figure": config.sweep.figure, "reference": dict(config.sweep.reference),
             "stage": f"experiment@{name}", "sizes": [f"{key}={text}" for key, text, _ in fixed],
             "seeds": config.experiments.seeds, "table_dir": table_dir.as_posix()}

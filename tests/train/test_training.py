@@ -56,6 +56,26 @@ def test_roughness_training_reads_frozen_segmentation_weights(smoke_data, smoke_
     assert history[0]["val_rmse"] > 0 and baseline["val_rmse"] > 0
 
 
+def test_from_scratch_the_layers_under_the_tap_learn_with_the_branch_and_no_weights_are_read(smoke_data, smoke_params,
+                                                                                             tmp_path):
+    from src.config import as_params
+    from src.models.trained import build_segmentation_network
+
+    params = copy.deepcopy(smoke_params)
+    params["roughness_training"].update(epochs=1, features="scratch")
+    torch.manual_seed(params["seed"])                 # the random start the training draws
+    untrained = build_segmentation_network("segnet", as_params(params).models)
+    weights = tmp_path / "segnet.pt"
+    save_weights(weights, build_model("segnet", 6, **params["models"]["segnet"]))   # must not be loaded
+    model, history, _ = train_roughness("sgd", "berhu", params, smoke_data / "roughness", weights,
+                                        tmp_path / "last.pt", progress=False)
+    after, before = model.segmentation.state_dict(), untrained.state_dict()
+    tap = {name for name in after if name.startswith(("encoder.0.", "encoder.1."))}
+    assert tap and all(not torch.equal(after[name], before[name]) for name in tap if name.endswith("weight"))
+    assert all(torch.equal(after[name], before[name]) for name in after if name not in tap)   # never ran
+    assert 0 <= history[0]["val_range_ratio"] < 10
+
+
 def test_segmentation_loss_decreases_on_a_fixed_batch(smoke_data):
     torch.manual_seed(0)
     images, labels = next(iter(torch.utils.data.DataLoader(TerrainSegmentationDataset(smoke_data / "terrain", "train"),
