@@ -228,11 +228,8 @@ stages:
         - data/terrain
         - data/roughness
         - models/seg/segnet/model.pt   # the network the roughness experiments' branches read
-      params:
+      params:                          # not model / optimizer / loss: each experiment fixes its own
         - device
-        - model
-        - optimizer
-        - loss
         - models
         - roughness_branch
         - inference.confidence_threshold

@@ -1,6 +1,7 @@
 # @package _global_
 # Fig. 4: segmentation with and without the photometric augmentation (brightness and contrast,
 # I = a I0 + b; the flips stay on), over the seeds; the study's setting (on) is the reference.
+model: segnet                     # the figure's network, whatever `model` deploys
 sweep:
   name: augmentation
   figure: Fig. 4

@@ -1,6 +1,7 @@
 # @package _global_
 # Table B.4: the optimizer x loss grid of the roughness branch, on the SegNet that `dvc repro` trained
 # (sweep.segmentation_weights), over the seeds. The thesis's best, SGD + berHu, is the reference.
+model: segnet                     # the branches on models/seg/segnet, whatever `model` deploys
 sweep:
   name: roughness_grid
   figure: Table B.4

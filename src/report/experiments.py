@@ -186,15 +186,20 @@ def conclusions_table(inputs: ReportInputs) -> Table:
         rows.append([label(claim.experiment), label(claim.statement, claim.reference),
                      label(f"{metric}, {'higher' if claim.higher_is_better else 'lower'} is better"),
                      better, than, difference, label(decided)])
+    notes = ["Supports / contradicts only where the difference exceeds the seed spread (the two mean ± std "
+             "intervals do not overlap); on the embedded default the data are synthetic, so a contradiction says as "
+             "much about the data as about the method."]
+    sized = [name for name, sweep in sweeps.items() if sweep.info.get("sizes")]
+    if sized:
+        notes.append(f"Experiments {', '.join(sized)} trained their points at the profile's smaller sizes (each "
+                     "table names them): a verdict there is about those short trainings, not the study's.")
     return Table("study-conclusions", "The study's conclusions, tested over the seeds",
                  "Fig. 2, 4, 6, B.4, B.6, B.7, C.3, Table B.4",
                  "dvc repro experiment@<name> → experiments/<name>/summary.csv (or python -m src.sweep "
                  "+experiment=<name> → reports/sweeps/<name>/)",
                  ("experiment", "the thesis concludes", "metric", "its preferred setting", "the other setting",
                   "difference", "our runs"), rows,
-                 ["Supports / contradicts only where the difference exceeds the seed spread (the two mean ± std "
-                  "intervals do not overlap); on the embedded default the data are synthetic, so a contradiction "
-                  "says as much about the data as about the method."])
+                 notes)
 
 
 def all_experiment_tables(inputs: ReportInputs) -> list[Table]:

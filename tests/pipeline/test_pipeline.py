@@ -9,10 +9,12 @@ import sys
 
 import pytest
 
+from src.config.training import PIPELINE_EXPERIMENTS
 from tests.helpers import copy_workspace, run
 
 STAGES = ("synthesize", "build_terrain", "build_roughness", "train_segmentation@segnet", "train_segmentation@enet",
           *(f"train_roughness@{o}-{loss}" for o in ("sgd", "adam", "rmsprop") for loss in ("berhu", "euclidean")),
+          *(f"experiment@{name}" for name in PIPELINE_EXPERIMENTS),
           "export_model", "evaluate", "benchmark", "traverse", "report")
 
 
@@ -35,6 +37,9 @@ def test_dvc_repro_builds_the_data_stages_then_does_nothing(smoke_build):
     metrics = run([sys.executable, "-m", "dvc", "metrics", "show"], repository_copy)
     assert "metrics/segmentation.json" in metrics and "metrics/roughness.json" in metrics
     assert "<html" in (repository_copy / "reports/index.html").read_text(encoding="utf-8")
+    for name in PIPELINE_EXPERIMENTS:
+        table = (repository_copy / "experiments" / name / "summary.csv").read_text(encoding="utf-8")
+        assert table.count("\n") >= 3, name                    # a header and two or more settings
 
     second = run([sys.executable, "-m", "dvc", "repro"], repository_copy)
     assert "Running stage" not in second
