@@ -655,7 +655,7 @@ def test_the_study_conclusions_are_supported_contradicted_or_not_decided_by_the_
     assert verdicts[("features", "the appearance features lessen the under-estimation of roughness (the predicted "
                                  "range shrinks less than from scratch)")] == "supports"
     assert verdicts[("segmentation_lr", "lr 1e-3 reaches a higher mean IoU than 1e-2")] == "contradicts"
-    assert "trained their points at the profile's smaller sizes" in html
+    assert "trained their points at the profile&#39;s smaller sizes" in html
 
 
 def test_a_claim_whose_experiment_did_not_run_says_how_to_run_it():
