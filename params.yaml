@@ -17,6 +17,7 @@ roughness_branch:
   main_kernel: 5
   skip: true
   block: thesis
+  resolution: full
 inference:
   confidence_threshold: 0.4
 segmentation_training:

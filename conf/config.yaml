@@ -34,6 +34,7 @@ roughness_branch:
   main_kernel: 5                  # first conv of each up-projection's main branch: 5 (study) or 3 (Fig. B.7)
   skip: true                      # the up-projections' shortcut branch (Fig. B.6)
   block: thesis                   # thesis (App. B.2.2: ReLU after both main convs, no BN on the shortcut) | fcrn
+  resolution: full                # full (the study) | half: no full-resolution layers, output upsampled (real time)
 inference:
   confidence_threshold: 0.4       # max softmax probability below this -> unlabelled (6)
 

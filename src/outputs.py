@@ -311,6 +311,7 @@ class BranchSettings(TypedDict):
     main_kernel: int
     skip: bool
     block: str
+    resolution: NotRequired[str]              # absent before it was a key: full
 
 
 @output
@@ -519,6 +520,9 @@ class InferenceRecord(TypedDict, total=False):
     max_abs_diff_vs_eager: float
     label_agreement_vs_eager: float
     speedup_vs_eager: float
+    speedup_vs_reference: float                  # with --reference: the peer's time / this path's, same rounds
+    reference_file: str                          # the peer's record: its file and the model it was timed with
+    timed_with: str
     compile_s: float
     compiler: str
     winograd: str
@@ -669,19 +673,31 @@ class RoughnessBenchmark(TypedDict):
 @output
 class RealtimeStages(TypedDict):
     read: Times
+    wait: Times
     network: Times
     policy: Times
 
 
 @output
+class RealtimeTotal(Times):
+    ms_p99: float                             # the 99th percentile of the frames' times
+
+
+@output
 class RealtimeRecord(TypedDict):
+    """One network x path x way of reading: its frames' times, or the error that stopped it."""
+
     network: str
     path: str
-    stages: RealtimeStages
-    total: Times
-    camera_fps: float
-    share_of_camera_rate: float
-    speedup_needed_for_camera_rate: float
+    reading: str                              # ahead (a reader thread decodes the next frame) | inline
+    frames: NotRequired[Count]                # frames timed (fewer than --runs when --max-seconds ran out)
+    stages: NotRequired[RealtimeStages]
+    total: NotRequired[RealtimeTotal]
+    camera_fps: NotRequired[float]
+    share_of_camera_rate: NotRequired[float]
+    speedup_needed_for_camera_rate: NotRequired[float]
+    p99_within_camera_period: NotRequired[bool]
+    error: NotRequired[str]
 
 
 @output
@@ -699,11 +715,38 @@ class RealtimeBenchmark(TypedDict):
     size: list[int]
     runs: int
     warmup: int
+    max_seconds: float
     threads: dict[str, int]
     versions: dict[str, str]
     load_average_1min: LoadAverage
     note: str
     records: list[RealtimeRecord]
+
+
+@output
+class SoakBenchmark(TypedDict):
+    """reports/benchmarks/soak.json (python -m benchmarks.soak): src.inference's memory over a long video."""
+
+    command: str
+    model: str
+    backend: str
+    frame: list[int]
+    size: list[int]
+    frames: Count
+    warmup_frames: Count
+    sample_every: Count
+    rss_mb: list[tuple[int, float]]           # (frames done, resident MB)
+    rss_after_warmup_mb: float
+    rss_last_mb: float
+    rss_max_mb: float
+    growth_mb: float
+    slope_mb_per_1000_frames: float
+    target_growth_mb: float
+    within_target: bool
+    wall_s: float
+    device: str
+    threads: int
+    torch: str
 
 
 @output
@@ -769,7 +812,7 @@ TRAINING_STEP_PARTS = tuple(StepParts.__annotations__)
 WINOGRAD_TRAINED_PATHS = tuple(WinogradPaths.__annotations__)
 BENCHMARK_SCHEMAS = {"inference": list[InferenceRecord], "quantization": list[QuantizationRecord],
                      "training": TrainingBenchmark, "roughness": RoughnessBenchmark, "realtime": RealtimeBenchmark,
-                     "winograd": WinogradBenchmark}
+                     "winograd": WinogradBenchmark, "soak": SoakBenchmark}
 
 
 # --------------------------------------------------------------------------------- checking, reading, writing

@@ -13,6 +13,7 @@ WITH_ROUGHNESS = ("segnet_roughness", "enet_roughness")   # a network with the r
 MODEL_NAMES = SEGMENTATION_NETWORKS + WITH_ROUGHNESS
 BRANCH_KERNELS = (5, 3)                               # the up-projections' first kernel: study, Fig. B.7
 BRANCH_BLOCKS = ("thesis", "fcrn")                    # the up-projection as App. B.2.2 has it | as FCRN has it
+BRANCH_RESOLUTIONS = ("full", "half")                 # the branch upsamples to the input | to half of it, then bilinear
 DEVICES = ("cpu", "cuda")
 # the input a network's weights expect (src/models/preprocessing.py): RGB / 255 | torchvision's |
 # Caffe SegNet's BGR 0-255 | the Caffe VGG16's BGR 0-255 minus the ILSVRC mean
@@ -69,10 +70,12 @@ class BranchSettings:
     main_kernel: int = 5          # first convolution of each up-projection's main path (Fig. B.7: 3)
     skip: bool = True             # the up-projections' shortcut path (Fig. B.6: without)
     block: str = "thesis"         # thesis: ReLU after both main convs, no BN on the shortcut | fcrn
+    resolution: str = "full"      # full: the study's two up-projections | half: one, then bilinear (real time)
 
     def __post_init__(self) -> None:
         choice("main_kernel", self.main_kernel, BRANCH_KERNELS)
         choice("block", self.block, BRANCH_BLOCKS)
+        choice("resolution", self.resolution, BRANCH_RESOLUTIONS)
 
 
 @dataclass

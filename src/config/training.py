@@ -14,7 +14,8 @@ from src.errors import ConfigError
 LOSSES = ("berhu", "euclidean")                    # the roughness losses of Table B.4
 ROUGHNESS_FEATURES = ("segmentation", "scratch")    # what the branch reads (Fig. 6)
 # The experiments (conf/experiment/) `dvc repro` runs and the report reads (dvc.yaml's experiment foreach):
-# every thesis figure; `block` decided a default (docs/networks.md) and runs by hand.
+# every thesis figure; `block` decided a default (docs/networks.md) and `enet_branch` the ENet branch's
+# resolution (docs/performance.md): those two run by hand.
 PIPELINE_EXPERIMENTS = ("networks", "augmentation", "segmentation_lr", "freeze", "roughness_grid", "skip",
                         "kernel_lr", "features")
 SWEEP_STAGES = ("segmentation", "roughness")

@@ -16,9 +16,9 @@ from src.models.terrain_model import TerrainModel
 def build_model(name: str, num_classes: int, **kw) -> nn.Module:
     """`segnet`, `enet`, `fcn8s`, or `segnet_roughness` / `enet_roughness` (the network with the
     roughness branch: a TerrainModel). Keywords: `width` (segnet, fcn8s), `layout` (enet: whose
-    published structure, src/models/enet.py), `preprocessing`, `main_kernel`, `skip` and `block` (the
-    branch's ablations and its up-projections' form)."""
-    branch = {key: kw.pop(key) for key in ("main_kernel", "skip", "block") if key in kw}
+    published structure, src/models/enet.py), `preprocessing`, and the branch's `main_kernel`, `skip`,
+    `block` and `resolution` (its ablations, its up-projections' form, how far it upsamples)."""
+    branch = {key: kw.pop(key) for key in ("main_kernel", "skip", "block", "resolution") if key in kw}
     base = name.removesuffix("_roughness")
     if name not in MODEL_NAMES:
         raise ValueError(f"unknown model '{name}': choose one of {', '.join(MODEL_NAMES)}")

@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import torch
 from torch import nn
+from torch.nn import functional
 
 from src.models.layers import BranchTap, unpool, unpool_top_left
 
 BLOCKS = ("thesis", "fcrn")
+RESOLUTIONS = ("full", "half")
 
 
 class UpProjection(nn.Module):
@@ -53,20 +55,32 @@ class RoughnessBranch(nn.Module):
     """3x3 conv + ReLU -> up-projection -> 1x1 conv + ReLU -> up-projection -> 3x3 conv + ReLU to
     one channel at the input size (Sec. III-B); `block`: the up-projections' form (UpProjection).
     Widths follow the tap: each unpooling by indices needs as many channels as the indices have
-    (`unpool_channels`; None = top-left unpooling)."""
+    (`unpool_channels`; None = top-left unpooling).
+
+    `resolution` "half" (not the study's: a lighter branch for real time, docs/performance.md) leaves
+    out the second up-projection: the head reads the first one's output at half the input resolution
+    and its one channel is upsampled bilinearly to the input size. On ENet that drops the layers at
+    full resolution, 60% of the branch's FLOPs; roughness is a property of a surface patch, smooth
+    at the scale of one pixel of the half-resolution map."""
 
     def __init__(self, feature_channels: int, unpool_channels: list[int | None], main_kernel: int = 5,
-                 skip: bool = True, block: str = "thesis"):
+                 skip: bool = True, block: str = "thesis", resolution: str = "full"):
         super().__init__()
         if len(unpool_channels) != 2:
             raise ValueError("the branch has two up-projections: give two unpool channel counts")
+        if resolution not in RESOLUTIONS:
+            raise ValueError(f"resolution must be one of {', '.join(RESOLUTIONS)}, got {resolution!r}")
         first = unpool_channels[0] or feature_channels
         second = unpool_channels[1] or first
-        last = max(second // 2, 8)
+        self.resolution = resolution
         self.reduce = nn.Sequential(nn.Conv2d(feature_channels, first, 3, padding=1), nn.ReLU(inplace=True))
         self.up_first = UpProjection(first, second, main_kernel, skip, block)
         self.pool_features = nn.Sequential(nn.Conv2d(second, second, 1), nn.ReLU(inplace=True))
-        self.up_second = UpProjection(second, last, main_kernel, skip, block)
+        if resolution == "full":
+            last = max(second // 2, 8)
+            self.up_second = UpProjection(second, last, main_kernel, skip, block)
+        else:
+            last, self.up_second = second, None
         self.head = nn.Sequential(nn.Conv2d(last, 1, 3, padding=1), nn.ReLU(inplace=True))
 
     @torch.no_grad()
@@ -83,5 +97,8 @@ class RoughnessBranch(nn.Module):
         (first_indices, first_size), (second_indices, second_size) = tap.unpool_steps
         x = self.reduce(tap.features)
         x = self.pool_features(self.up_first(x, first_indices, first_size))
+        if self.up_second is None:   # bilinear weights are convex: the output stays non-negative
+            return functional.interpolate(self.head(x), size=second_size, mode="bilinear",
+                                          align_corners=False)[:, 0]
         x = self.up_second(x, second_indices, second_size)
         return self.head(x)[:, 0]

@@ -14,11 +14,13 @@ class TerrainModel(nn.Module):
     """A segmentation network with a roughness branch on its tap. forward -> (logits, roughness),
     roughness (N, H, W) in the unit it was trained in (cm), non-negative (final ReLU)."""
 
-    def __init__(self, segmentation: nn.Module, main_kernel: int = 5, skip: bool = True, block: str = "thesis"):
+    def __init__(self, segmentation: nn.Module, main_kernel: int = 5, skip: bool = True, block: str = "thesis",
+                 resolution: str = "full"):
+        """The branch's keywords are params.yaml's `roughness_branch` (RoughnessBranch)."""
         super().__init__()
         feature_channels, unpool_channels = segmentation.branch_channels
         self.segmentation = segmentation
-        self.roughness = RoughnessBranch(feature_channels, unpool_channels, main_kernel, skip, block)
+        self.roughness = RoughnessBranch(feature_channels, unpool_channels, main_kernel, skip, block, resolution)
         self._segmentation_frozen = False
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

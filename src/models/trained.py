@@ -6,6 +6,7 @@ branch (Table B.4). Training, evaluation and the benchmarks read them through he
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import asdict
 from pathlib import Path
 
 import torch
@@ -80,7 +81,7 @@ def load_terrain_model(network: str, optimizer: str, loss: str, models: ModelsSe
     """The combined model (`network` + the roughness branch of `branch`) at `path`, in eval mode."""
     branch = as_settings(BranchSettings, branch, "roughness_branch")
     torch.manual_seed(seed)
-    model = TerrainModel(build_segmentation_network(network, models), branch.main_kernel, branch.skip, branch.block)
+    model = TerrainModel(build_segmentation_network(network, models), **asdict(branch))
     metadata = load_weights(path, model, f"{network} + roughness branch model")
     check_metadata(path, metadata, {"network": network, "optimizer": optimizer, "loss": loss})
     return model.eval()

@@ -54,7 +54,7 @@ def roughness_run(optimizer_name: str, loss_name: str, params: Params, roughness
     torch.manual_seed(seed)
     segmentation = build_segmentation_network(network, params.models)
     branch = params.roughness_branch
-    model = TerrainModel(segmentation, branch.main_kernel, branch.skip, branch.block)
+    model = TerrainModel(segmentation, **asdict(branch))
     scratch = settings.features == "scratch"
     if not scratch:                                # the study: the branch on the trained network's features
         load_weights(segmentation_weights, segmentation, f"{network} network")

@@ -152,8 +152,10 @@ def test_top_left_unpooling_places_each_value_at_its_cell_corner():
 
 @pytest.mark.parametrize("build", [lambda: SegNet(6, width=0.125), lambda: FCN8s(6, width=0.0625),
                                    lambda: ENet(6), lambda: TerrainModel(SegNet(6, width=0.125)),
-                                   lambda: TerrainModel(ENet(6)), lambda: TerrainModel(ENet(6), block="fcrn")],
-                         ids=["segnet", "fcn8s", "enet", "segnet_roughness", "enet_roughness", "enet_roughness_fcrn"])
+                                   lambda: TerrainModel(ENet(6)), lambda: TerrainModel(ENet(6), block="fcrn"),
+                                   lambda: TerrainModel(ENet(6), resolution="half")],
+                         ids=["segnet", "fcn8s", "enet", "segnet_roughness", "enet_roughness", "enet_roughness_fcrn",
+                              "enet_roughness_half"])
 def test_folding_keeps_the_outputs(build):
     # Seeded: folding changes float32 rounding, so a max-pool window whose two largest values agree
     # to ~1e-7 may pick another argmax; with a fixed seed the test is the same on every run.
@@ -243,6 +245,31 @@ def test_the_up_projection_as_the_thesis_and_as_fcrn_have_it():
     for block in ("thesis", "fcrn"):
         model = build_model("enet_roughness", 6, block=block).eval()
         assert model(torch.randn(1, 3, 33, 47))[1].shape == (1, 33, 47)
+
+
+@pytest.mark.parametrize("network", ["segnet_roughness", "enet_roughness"])
+def test_the_half_resolution_branch_is_the_first_up_projection_upsampled(network):
+    """resolution "half": no second up-projection; the head's map at half the input size, upsampled
+    bilinearly to the input size (odd sizes included), non-negative, at fewer FLOPs."""
+    torch.manual_seed(0)
+    settings = {"width": 0.125} if network.startswith("segnet") else {}
+    full = build_model(network, 6, **settings).eval()
+    half = build_model(network, 6, resolution="half", **settings).eval()
+    assert half.roughness.up_second is None
+    x = torch.randn(2, 3, 33, 47)
+    with torch.inference_mode():
+        tap = half.segmentation.forward_with_tap(x)[1]
+        branch = half.roughness
+        at_half = branch.head(branch.pool_features(branch.up_first(branch.reduce(tap.features),
+                                                                   *tap.unpool_steps[0])))
+        logits, roughness = half(x)
+    assert at_half.shape[-2:] == tap.unpool_steps[0][1]
+    assert logits.shape == (2, 6, 33, 47) and roughness.shape == (2, 33, 47) and (roughness >= 0).all()
+    expected = F.interpolate(at_half, size=(33, 47), mode="bilinear", align_corners=False)[:, 0]
+    assert torch.allclose(roughness, expected)
+    assert timing.count_gflops(half, x) < timing.count_gflops(full, x)
+    with pytest.raises(ValueError, match="resolution"):
+        build_model(network, 6, resolution="quarter", **settings)
 
 
 def test_confidence_threshold_maps_low_confidence_pixels_to_unlabelled():
