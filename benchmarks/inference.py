@@ -5,7 +5,7 @@
         [--paths eager,folded,folded_channels_last,compiled,compiled_winograd,onnxruntime,
                  onnxruntime_int8]
         [--runs 10] [--warmup 3] [--threads N] [--device cpu|cuda] [--compile-timeout 300]
-        [--out reports/benchmarks/inference.json]
+        [--reference LABEL FILE] [--out reports/benchmarks/inference.json]
 
 Batch 1, eval mode, torch.inference_mode; warm-up runs, then timed rounds that run every path once in
 turn (interleaved, so a slow spell of the machine hits all paths alike): the median, min and max per
@@ -26,7 +26,15 @@ src.models.export.export_onnx, run by onnxruntime's CPUExecutionProvider with al
 and intra-op threads = the torch thread count; onnxruntime_int8: that graph statically quantised
 (src/models/quantize.py, calibrated on seeded random inputs; its accuracy on the trained networks:
 `python -m benchmarks.quantization`). A path that fails (or whose compilation runs
-past --compile-timeout) becomes a record with "skipped": "<reason>" and no times.
+past --compile-timeout) becomes a record with "skipped": "<reason>" and no times. Without --paths every
+path runs (CUDA: the torch ones; the onnxruntime paths are skipped there), so a plain run shows the real best.
+
+--reference LABEL FILE: a peer's network, e.g. `--reference public-enet PyTorch-ENet/models/enet.py` (a Python
+file defining class ENet(num_classes), as the public PyTorch-ENet does; FILE:CLASS names another class),
+built with 6 classes and BN randomised alike, timed eager in the same interleaved rounds as every model x
+size: its record has "model": LABEL, "reference_file" and "timed_with" (the model of those rounds), and
+every path of that model records "speedup_vs_reference", the median of the same-round reference / path
+ratios. Nothing of the peer's code is part of this project: the file is the user's.
 The measuring code is src/inference/timing.py, shared with the `benchmark` stage (metrics/timing.json)."""
 
 from __future__ import annotations
@@ -71,6 +79,7 @@ from src.terrain_classes import NUM_TERRAIN_CLASSES
 COMPILED_PATHS = ("compiled", "compiled_winograd")
 PATHS = (*TIMED_PATHS, *COMPILED_PATHS, "onnxruntime", "onnxruntime_int8")
 ONNX_PATHS = ("onnxruntime", "onnxruntime_int8")
+REFERENCE = "peer"                 # the --reference network among a case's interleaved functions (no path's name)
 CALIBRATION_INPUTS = 4
 INT8_ACCURACY = ("untrained weights here (calibrated on random inputs): the val mIoU loss of int8 on the trained "
                  "networks is measured by `python -m benchmarks.quantization` (reports/benchmarks/quantization.json)")
@@ -80,23 +89,30 @@ class CompileTimeout(Exception):
     """torch.compile's first call ran past the allowed time."""
 
 
-def main(argv: list[str] | None = None) -> list[dict]:
-    parser = argument_parser("inference", __doc__)
-    parser.add_argument("--models", default=",".join(MODEL_NAMES))
-    parser.add_argument("--sizes", default="256x512,192x384")
-    parser.add_argument("--paths", default=",".join(TIMED_PATHS))
-    parser.add_argument("--runs", type=int, default=10)
-    parser.add_argument("--warmup", type=int, default=3)
-    add_threads_option(parser)
-    parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
-    parser.add_argument(
+def parser() -> argparse.ArgumentParser:
+    arguments = argument_parser("inference", __doc__)
+    arguments.add_argument("--models", default=",".join(MODEL_NAMES))
+    arguments.add_argument("--sizes", default="256x512,192x384")
+    arguments.add_argument("--paths", default=",".join(PATHS))
+    arguments.add_argument("--runs", type=int, default=10)
+    arguments.add_argument("--warmup", type=int, default=3)
+    add_threads_option(arguments)
+    arguments.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    arguments.add_argument(
         "--compile-timeout",
         type=float,
         default=300.0,
         help="seconds torch.compile's first call may take before a compiled path is skipped",
     )
-    add_out_option(parser, "inference")
-    args = parser.parse_args(argv)
+    arguments.add_argument("--reference", nargs=2, metavar=("LABEL", "FILE"),
+                        help="a peer's network to time alongside: a Python file defining class ENet(num_classes) "
+                             "(FILE:CLASS for another class), e.g. public-enet PyTorch-ENet/models/enet.py")
+    add_out_option(arguments, "inference")
+    return arguments
+
+
+def main(argv: list[str] | None = None) -> list[dict]:
+    args = parser().parse_args(argv)
     unknown = [path for path in args.paths.split(",") if path not in PATHS]
     if unknown:
         raise SystemExit(f"unknown path '{unknown[0]}': choose {', '.join(PATHS)}")
@@ -105,12 +121,35 @@ def main(argv: list[str] | None = None) -> list[dict]:
         device = select_device(args.device)
     except ValueError as error:
         raise SystemExit(str(error)) from None
+    reference = None if args.reference is None else (args.reference[0], load_reference(args.reference[1]))
     with torch_threads(args.threads) as threads:
-        records = measure(args, device, machine(threads, device))
+        records = measure(args, device, machine(threads, device), reference)
     write_output(args.out, BENCHMARK_SCHEMAS["inference"], records)
     common = records[0]
     print(f"wrote {args.out} ({common['device']}, {common['threads']} threads, torch {common['torch']})")
     return records
+
+
+def load_reference(spec: str) -> Callable[[int], torch.nn.Module]:
+    """The network class of --reference's FILE[:CLASS] (default class ENet), imported from that file;
+    a missing file, a file that does not import, or no such class end the run with one line."""
+    import importlib.util
+
+    file, _, name = spec.partition(":")
+    name, path = name or "ENet", Path(file)
+    if not path.is_file():
+        raise SystemExit(f"error: {path}: --reference: no such file")
+    module_spec = importlib.util.spec_from_file_location(f"tsre_reference_{path.stem}", path)
+    module = importlib.util.module_from_spec(module_spec)
+    try:
+        module_spec.loader.exec_module(module)
+    except Exception as error:  # the user's file: any error it raises is reported, in one line
+        raise SystemExit(f"error: {path}: --reference: importing it failed ({type(error).__name__}: "
+                         f"{str(error).strip().splitlines()[0] if str(error).strip() else ''})") from None
+    network = getattr(module, name, None)
+    if not (isinstance(network, type) and issubclass(network, torch.nn.Module)):
+        raise SystemExit(f"error: {path}: --reference: defines no torch.nn.Module class {name} (FILE:CLASS names one)")
+    return network
 
 
 @contextlib.contextmanager
@@ -197,12 +236,15 @@ def prepare(
 
 
 def measure_case(base: torch.nn.Module, example: torch.Tensor, args: argparse.Namespace, device: torch.device,
-                 threads: int) -> list[dict]:
+                 threads: int, reference: torch.nn.Module | None = None) -> tuple[list[dict], list[float] | None]:
     """One record body per path for one network and input: the paths that could be prepared are timed
-    interleaved (src.inference.timing.time_interleaved), with max_abs_diff_vs_eager and speedup_vs_eager; a path
-    that fails to prepare or run is {"path", "skipped": reason}."""
+    interleaved (src.inference.timing.time_interleaved), with max_abs_diff_vs_eager and speedup_vs_eager (and
+    speedup_vs_reference with a `reference` network timed eager in the same rounds, whose times come second); a
+    path that fails to prepare or run is {"path", "skipped": reason}."""
     forwards, extras, skipped = {}, {}, {}
     outputs: dict[str, object] = {}
+    if reference is not None:
+        forwards[REFERENCE] = lambda: reference(example)
     with tempfile.TemporaryDirectory(prefix="tsre-bench-") as workdir:
         for path in args.paths.split(","):
             try:
@@ -228,8 +270,10 @@ def measure_case(base: torch.nn.Module, example: torch.Tensor, args: argparse.Na
             result["label_agreement_vs_eager"] = label_agreement(outputs[path], eager_output)
             if "eager" in times:
                 result["speedup_vs_eager"] = speedup(times[path], times["eager"])
+        if reference is not None:
+            result["speedup_vs_reference"] = speedup(times[path], times[REFERENCE])
         results.append(result)
-    return results
+    return results, times.get(REFERENCE)
 
 
 def _keeping(forward: Callable[[], object], outputs: dict, path: str) -> Callable[[], None]:
@@ -239,8 +283,13 @@ def _keeping(forward: Callable[[], object], outputs: dict, path: str) -> Callabl
     return call
 
 
-def measure(args: argparse.Namespace, device: torch.device, common: dict) -> list[dict]:
+def measure(args: argparse.Namespace, device: torch.device, common: dict,
+            reference: tuple[str, Callable[[int], torch.nn.Module]] | None = None) -> list[dict]:
     records = [{"model": "reference", **reference_throughput(args.runs, device), **common}]
+    peer = None
+    if reference is not None:
+        torch.manual_seed(0)
+        peer = randomise_batchnorm(reference[1](NUM_TERRAIN_CLASSES).eval(), seed=0).to(device)
     print(
         f"{'model':<18} {'size':<8} {'path':<22} {'ms median':>10} {'min':>8} {'max':>8} {'fps':>7} {'GFLOPs':>8}"
         f" {'max|diff|':>9} {'speedup':>7}"
@@ -250,10 +299,18 @@ def measure(args: argparse.Namespace, device: torch.device, common: dict) -> lis
         for size, shape in zip(args.sizes.split(","), parse_sizes(args.sizes), strict=True):
             example = torch.randn(1, 3, *shape, generator=torch.Generator().manual_seed(1)).to(device)
             flops = count_gflops(base, example)
-            for result in measure_case(base, example, args, device, common["threads"]):
+            results, peer_times = measure_case(base, example, args, device, common["threads"], peer)
+            for result in results:
                 records.append({"model": name, "size": size, **result, "gflops": round(flops, 2),
                                 "params": count_parameters(base), **common})
                 print_row(name, size, result, flops)
+            if peer is not None:
+                label, peer_flops = reference[0], count_gflops(peer, example)
+                result = {"path": "eager", **summarise_times(peer_times), "reference_file": args.reference[1],
+                          "timed_with": name}
+                records.append({"model": label, "size": size, **result, "gflops": round(peer_flops, 2),
+                                "params": count_parameters(peer), **common})
+                print_row(label, size, result, peer_flops)
     return records
 
 

@@ -2,18 +2,22 @@
 CoM policy, against the 30 fps of its Kinect v1 camera.
 
     python -m benchmarks.realtime [--networks segnet_roughness,enet_roughness] [--paths eager,folded,compiled,onnx]
-        [--size 192x384] [--frame 256x512] [--runs 30] [--warmup 5] [--threads N]
-        [--out reports/benchmarks/realtime.json]
+        [--reading ahead,inline] [--size 192x384] [--frame 256x512] [--runs 600] [--max-seconds 120]
+        [--warmup 5] [--threads N] [--out reports/benchmarks/realtime.json]
 
 Per network (the study's full width, 6 classes, untrained weights with seeded BN statistics: time
 does not depend on the weights) and path (eager PyTorch; BN folded into the convolutions, App. A;
 the folded network compiled by torch.compile, src.inference.compiled, compiling in the warm-up frames;
 the folded network exported to ONNX as stage export_model does and run by onnxruntime), frames come
 from a synthetic MJPG video written to a temporary file, so reading and decoding are in the path.
-Each frame goes through src.inference.pipeline, the code `python -m src.inference` runs: ROI crop (the
-bottom 192x384 of a 256x512 frame), resize to --size (a no-op at the defaults), network + confidence
-rule, observe + CoMPolicy.step. Warm-up frames, then --runs timed frames (src.inference.timing.time_runs):
-the median, min and max ms and the fps of the median, per stage and in total. Torch, onnxruntime
+Each frame goes through src.inference.pipeline, the code `python -m src.inference` runs: frames read
+ahead by a thread of their own (src.inference.read_ahead: decoding the next frame overlaps this one's
+network; --reading inline reads each in turn, for comparison), ROI crop (the bottom 192x384 of a 256x512
+frame), resize to --size (a no-op at the defaults), network + confidence rule, observe + CoMPolicy.step.
+Warm-up frames, then up to --runs timed frames (fewer when a path has used --max-seconds, so a slow
+network does not take the afternoon; "frames" says how many): the median, min and max ms and the fps of
+the median per stage (read: decoding; wait: what the path waited for the frame) and in total, with the
+total's 99th percentile, judged against the camera's frame period (33.3 ms). Torch, onnxruntime
 (intra-op) and OpenCV threads are pinned to --threads and recorded, with the machine and its load
 average (other processes on the same cores slow every path down). Writes --out atomically."""
 
@@ -23,6 +27,7 @@ import argparse
 import os
 import platform
 import tempfile
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -36,8 +41,9 @@ from src.config.models import WITH_ROUGHNESS
 from src.config.robot import PolicySettings
 from src.inference.backends import CompiledBackend, OnnxBackend, PyTorchBackend
 from src.inference.pipeline import Pipeline
+from src.inference.read_ahead import read_ahead
 from src.inference.sources import open_video
-from src.inference.timing import device_name, randomise_batchnorm, summarise_times, time_runs
+from src.inference.timing import device_name, randomise_batchnorm, summarise_times
 from src.models import build_model
 from src.models.export import export_onnx
 from src.models.fold import fold_batchnorm
@@ -46,8 +52,10 @@ from src.sizes import parse_size
 from src.terrain_classes import NUM_TERRAIN_CLASSES
 
 PATHS = ("eager", "folded", "compiled", "onnx")
-STAGES = ("read", "network", "policy")
+READINGS = ("ahead", "inline")
+STAGES = ("read", "wait", "network", "policy")
 CAMERA_FPS = 30.0            # Kinect v1 on CENTAURO (Sec. V-B)
+CAMERA_PERIOD_MS = 1e3 / CAMERA_FPS
 THRESHOLD = 0.4
 
 
@@ -75,28 +83,46 @@ def backend_for(model: torch.nn.Module, network: str, path: str, size: tuple[int
     return OnnxBackend(graph, threads, metadata)
 
 
+def percentile(values: list[float], share: float) -> float:
+    """The `share` quantile of `values` (numpy's linear interpolation), in ms to 2 decimals."""
+    return round(float(np.percentile(values, share * 100)), 2)
+
+
 def measure_path(backend, settings: PolicySettings, video: Path, size: tuple[int, int], runs: int,
-                 warmup: int) -> dict:
-    """Time `runs` frames of `video` through the whole path after `warmup` frames."""
-    frames = iter(open_video(video))
+                 warmup: int, max_seconds: float, reading: str) -> dict:
+    """Time up to `runs` frames of `video` through the whole path after `warmup` frames, stopping
+    once the timed frames took `max_seconds`: each frame from asking for it to the policy's decision."""
+    source = open_video(video)
+    frames = iter(read_ahead(source) if reading == "ahead" else source)
     pipeline = Pipeline(backend, settings, size)
     latencies: list[dict] = []
-
-    def one_frame() -> None:
-        latencies.append(pipeline.process(next(frames)).record["latency_ms"])
-
-    with torch.inference_mode():
-        totals = time_runs(one_frame, runs, warmup)
-    timed = latencies[warmup:]
-    stages = {stage: summarise_times([entry[stage] for entry in timed]) for stage in STAGES}
-    return {"stages": stages, "total": summarise_times(totals)}
+    totals: list[float] = []
+    elapsed_ms = 0.0
+    try:
+        with torch.inference_mode():
+            for index in range(warmup + runs):
+                started = time.perf_counter()
+                latency = pipeline.process(next(frames)).record["latency_ms"]
+                if index >= warmup:
+                    totals.append((time.perf_counter() - started) * 1e3)
+                    latencies.append(latency)
+                    elapsed_ms += totals[-1]
+                    if elapsed_ms > max_seconds * 1e3:
+                        break
+    finally:
+        close = getattr(frames, "close", None)
+        if close is not None:
+            close()
+    stages = {stage: summarise_times([entry[stage] for entry in latencies]) for stage in STAGES}
+    return {"frames": len(totals), "stages": stages,
+            "total": {**summarise_times(totals), "ms_p99": percentile(totals, 0.99)}}
 
 
 def measure(args: argparse.Namespace, settings: PolicySettings, log: Callable[[str], None] = print) -> dict:
     size, frame = args.size, args.frame
     records = []
-    header = (f"{'network':<18} {'path':<7} {'read':>7} {'network':>9} {'policy':>7} {'total ms':>9} "
-              f"{'min':>7} {'max':>7} {'fps':>6}  vs 30 fps")
+    header = (f"{'network':<18} {'path':<8} {'reading':<7} {'frames':>6} {'read':>6} {'wait':>6} {'network':>8} "
+              f"{'policy':>6} {'total ms':>8} {'p99':>7} {'max':>7} {'fps':>6}  vs 30 fps")
     log(header)
     log("-" * len(header))
     with tempfile.TemporaryDirectory(prefix="realtime-") as scratch:
@@ -106,28 +132,39 @@ def measure(args: argparse.Namespace, settings: PolicySettings, log: Callable[[s
             torch.manual_seed(0)
             model = randomise_batchnorm(build_model(network, NUM_TERRAIN_CLASSES), seed=0).eval()
             for path in args.paths.split(","):
-                record = {"network": network, "path": path}
-                try:
-                    backend = backend_for(model, network, path, size, args.threads, scratch)
-                    record.update(measure_path(backend, settings, video, size, args.runs, args.warmup))
-                except Exception as error:  # report a path that does not work and go on with the others
-                    record["error"] = f"{type(error).__name__}: {str(error).strip().splitlines()[0][:200]}"
-                    log(f"{network:<18} {path:<7} failed: {record['error']}")
-                    records.append(record)
-                    continue
-                fps = record["total"]["fps"]
-                record["camera_fps"] = CAMERA_FPS
-                record["share_of_camera_rate"] = round(fps / CAMERA_FPS, 3)
-                record["speedup_needed_for_camera_rate"] = round(max(1.0, CAMERA_FPS / fps), 2)
-                records.append(record)
-                stages, total = record["stages"], record["total"]
-                log(f"{network:<18} {path:<7} {stages['read']['ms_median']:>7.1f} "
-                    f"{stages['network']['ms_median']:>9.1f} {stages['policy']['ms_median']:>7.1f} "
-                    f"{total['ms_median']:>9.1f} {total['ms_min']:>7.1f} {total['ms_max']:>7.1f} {fps:>6.2f}  "
-                    + ("meets it" if fps >= CAMERA_FPS else
-                       f"{record['share_of_camera_rate']:.0%} of it, {record['speedup_needed_for_camera_rate']:.1f}x "
-                       "short"))
-    return {"records": records, "size": list(size), "frame": list(frame), "runs": args.runs, "warmup": args.warmup}
+                for reading in args.reading.split(","):
+                    records.append(measure_record(args, settings, model, network, path, reading, video, scratch, log))
+    return {"records": records, "size": list(size), "frame": list(frame), "runs": args.runs, "warmup": args.warmup,
+            "max_seconds": args.max_seconds}
+
+
+def measure_record(args: argparse.Namespace, settings: PolicySettings, model: torch.nn.Module, network: str,
+                   path: str, reading: str, video: Path, scratch: Path, log: Callable[[str], None]) -> dict:
+    """One network x path x reading: its times and how they compare with the camera, or its error."""
+    record = {"network": network, "path": path, "reading": reading}
+    try:
+        backend = backend_for(model, network, path, args.size, args.threads, scratch)
+        record.update(measure_path(backend, settings, video, args.size, args.runs, args.warmup, args.max_seconds,
+                                   reading))
+    except Exception as error:  # report a path that does not work and go on with the others
+        record["error"] = f"{type(error).__name__}: {str(error).strip().splitlines()[0][:200]}"
+        log(f"{network:<18} {path:<8} {reading:<7} failed: {record['error']}")
+        return record
+    total = record["total"]
+    fps = total["fps"]
+    record["camera_fps"] = CAMERA_FPS
+    record["share_of_camera_rate"] = round(fps / CAMERA_FPS, 3)
+    record["speedup_needed_for_camera_rate"] = round(max(1.0, CAMERA_FPS / fps), 2)
+    record["p99_within_camera_period"] = total["ms_p99"] <= CAMERA_PERIOD_MS
+    stages = record["stages"]
+    log(f"{network:<18} {path:<8} {reading:<7} {record['frames']:>6} {stages['read']['ms_median']:>6.1f} "
+        f"{stages['wait']['ms_median']:>6.1f} {stages['network']['ms_median']:>8.1f} "
+        f"{stages['policy']['ms_median']:>6.1f} {total['ms_median']:>8.1f} {total['ms_p99']:>7.1f} "
+        f"{total['ms_max']:>7.1f} {fps:>6.2f}  "
+        + ("meets it" if fps >= CAMERA_FPS else
+           f"{record['share_of_camera_rate']:.0%} of it, {record['speedup_needed_for_camera_rate']:.1f}x short")
+        + ("" if record["p99_within_camera_period"] else f"; p99 over {CAMERA_PERIOD_MS:.1f} ms"))
+    return record
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -137,18 +174,22 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--size", type=parse_size, default="192x384",
                         help="network input HEIGHTxWIDTH (the robot's ROI)")
     parser.add_argument("--frame", type=parse_size, default="256x512", help="camera frame HEIGHTxWIDTH in the video")
-    parser.add_argument("--runs", type=int, default=30)
+    parser.add_argument("--reading", default="ahead", help="ahead (the reader thread src.inference uses), inline, or both")
+    parser.add_argument("--runs", type=int, default=600, help="frames timed per path (the p99 needs hundreds)")
+    parser.add_argument("--max-seconds", type=float, default=120.0,
+                        help="stop timing a path once its frames took this long (a slow network times fewer)")
     parser.add_argument("--warmup", type=int, default=5)
     add_threads_option(parser)
     add_out_option(parser, "realtime")
     args = parser.parse_args(argv)
     unknown = [name for name in args.networks.split(",") if name not in WITH_ROUGHNESS]
     unknown += [name for name in args.paths.split(",") if name not in PATHS]
+    unknown += [name for name in args.reading.split(",") if name not in READINGS]
     if unknown:
-        raise SystemExit(f"unknown network or path '{unknown[0]}': networks {', '.join(WITH_ROUGHNESS)}; "
-                         f"paths {', '.join(PATHS)}")
-    if args.runs < 1 or args.warmup < 0 or args.threads < 1:
-        raise SystemExit("--runs and --threads must be >= 1, --warmup >= 0")
+        raise SystemExit(f"unknown network, path or reading '{unknown[0]}': networks {', '.join(WITH_ROUGHNESS)}; "
+                         f"paths {', '.join(PATHS)}; readings {', '.join(READINGS)}")
+    if args.runs < 1 or args.warmup < 0 or args.threads < 1 or args.max_seconds <= 0:
+        raise SystemExit("--runs and --threads must be >= 1, --warmup >= 0, --max-seconds > 0")
     import onnxruntime
 
     with one_line("realtime"):

@@ -107,6 +107,7 @@ def run(args: argparse.Namespace) -> dict:
     from src.inference.backends import open_backend
     from src.inference.overlays import ROUGHNESS_SCALE_MAX_CM, label_overlay, roughness_heatmap
     from src.inference.pipeline import Pipeline
+    from src.inference.read_ahead import read_ahead
     from src.inference.sources import open_source, quiet_native_logs
 
     quiet_native_logs()
@@ -128,7 +129,7 @@ def run(args: argparse.Namespace) -> dict:
         with open(staging / "frames.jsonl", "w", encoding="utf-8") as lines, \
                 tqdm(total=source.count, file=sys.stderr, unit="frame", desc=source.path.name,
                      disable=True if source.kind == "image" else None) as progress:
-            for frame in source:
+            for frame in read_ahead(source):      # decoding the next frame overlaps this one's network
                 result = pipeline.process(frame)
                 name = f"{frame.index:06d}"
                 write_png(staging / f"{name}_labels.png", label_overlay(result.network_input, result.labels))

@@ -4,7 +4,10 @@ src.robot.policy.roi_box), resize it to the network's input size (any size: the 
 convolutional), predict labels and roughness, summarise the ROI and step the stateful CoM policy.
 
 `Pipeline.process(frame)` returns the frame's JSON record (schema in `FRAME_RECORD_KEYS`, documented
-in docs/robot.md) and the pictures the CLI writes."""
+in docs/robot.md) and the pictures the CLI writes. Its latency: read (decoding the frame), wait (how
+long the path waited for it: the read time, or less when the frame was read ahead while the network
+worked on the last one, src.inference.read_ahead), network, policy, and total = wait + network + policy,
+what the frame costs the path."""
 
 from __future__ import annotations
 
@@ -91,12 +94,13 @@ class Pipeline:
         decision = self.policy.step(observation)
         decided = time.perf_counter()
         network_ms, policy_ms = (predicted - started) * 1e3, (decided - predicted) * 1e3
+        wait_ms = frame.read_ms if frame.wait_ms is None else frame.wait_ms
         record = {
             "frame": frame.index, "source": frame.source, "roi": [int(value) for value in box],
             "class_fractions": {name: round(float(share), 5) for name, share in observation.class_fractions.items()},
             "roughness_cm": roughness_summary(roughness, observation.rough_fraction),
             "decision": dataclasses.asdict(decision),
-            "latency_ms": {"read": round(frame.read_ms, 3), "network": round(network_ms, 3),
-                           "policy": round(policy_ms, 3), "total": round(frame.read_ms + network_ms + policy_ms, 3)},
+            "latency_ms": {"read": round(frame.read_ms, 3), "wait": round(wait_ms, 3), "network": round(network_ms, 3),
+                           "policy": round(policy_ms, 3), "total": round(wait_ms + network_ms + policy_ms, 3)},
         }
         return FrameResult(record, network_input, labels, roughness)

@@ -39,6 +39,7 @@ class Frame:
     source: str | int          # the image's file name, or the frame number in the video
     image: np.ndarray          # HxWx3 RGB uint8
     read_ms: float             # reading and decoding the frame
+    wait_ms: float | None = None   # read ahead (src.inference.read_ahead): how long the path waited for it
 
 
 @dataclass

@@ -23,9 +23,13 @@ TRAINED_STAND_IN = {"folded": "folded", "folded_channels_last": "folded", "compi
                     "compiled_winograd": "compiled_winograd_everywhere"}
 INT8_PATH = "onnxruntime_int8"
 CAMERA_FPS = 30.0
+CAMERA_PERIOD_MS = 1e3 / CAMERA_FPS
 ROBOT_MODEL, ROBOT_SIZE = "enet_roughness", "192x384"
+ROBOT_TARGET_FPS, PEER_SPEEDUP = 60.0, 2.0    # real time with margin: twice the camera; twice the public ENet
+P99_FRAMES = 600                              # frames a p99 is judged over
+SOAK_GROWTH_MB = 5.0
 SEGNET_SIZE = "256x512"
-SEGNET_FP32_SPEEDUP, SEGNET_INT8_SPEEDUP, INT8_MAX_LOSS_POINTS = 1.3, 1.8, 1.0
+SEGNET_FP32_SPEEDUP, SEGNET_INT8_SPEEDUP, INT8_MAX_LOSS_POINTS = 1.3, 3.0, 1.0
 FP32_TOLERANCE = 1e-4
 DATA_LOADING_SHARE = 0.10
 
@@ -112,13 +116,35 @@ def inference_targets(inputs: ReportInputs) -> list[list[Cell]]:
     records = inputs.benchmarks.get("inference")
     if records is None:
         return []
+    return [*robot_network_targets(records, inputs), *segnet_targets(records, inputs)]
+
+
+def robot_network_targets(records: list, inputs: ReportInputs) -> list[list[Cell]]:
+    """ENet + roughness at the robot's size: its best fp32 path at twice the camera's rate, at least twice as
+    fast as the public ENet's eager segmentation timed in the same rounds, and ENet's int8 path."""
     file, rows = BENCHMARK_FILES["inference"], []
-    robot = measured_paths(records).get((ROBOT_MODEL, ROBOT_SIZE), {})
-    best = best_fp32(records, robot)
-    if best is not None:
-        fps = records[best]["fps"]
-        rows.append([label(f"ENet + roughness at {ROBOT_SIZE}, best fp32 path ≥ {CAMERA_FPS:g} fps (the camera)"),
-                     ours(records, file, f"{best}.fps", 2), label(records[best]["path"]), yes_no(fps >= CAMERA_FPS)])
+    best = best_fp32(records, measured_paths(records).get((ROBOT_MODEL, ROBOT_SIZE), {}))
+    if best is None:
+        return rows
+    record = records[best]
+    rows.append([label(f"ENet + roughness at {ROBOT_SIZE}, best fp32 path ≤ {1e3 / ROBOT_TARGET_FPS:.1f} ms median "
+                       f"(≥ {ROBOT_TARGET_FPS:g} fps)"), ours(records, file, f"{best}.ms_median", 1),
+                 label(record["path"]), yes_no(record["ms_median"] <= 1e3 / ROBOT_TARGET_FPS)])
+    peer = next((r for r in records if r.get("timed_with") == ROBOT_MODEL and r.get("size") == ROBOT_SIZE), None)
+    target = label(f"the same ≥ {PEER_SPEEDUP:g}x the public ENet (segmentation only, eager), same rounds")
+    if peer is None or "speedup_vs_reference" not in record:
+        rows.append([target, not_measured(), label("python -m benchmarks.inference --reference public-enet FILE"),
+                     label("not measured")])
+    else:
+        rows.append([target, ours(records, file, f"{best}.speedup_vs_reference", 2),
+                     label(f"{record['path']} vs {peer['model']} ({peer['reference_file']})"),
+                     yes_no(record["speedup_vs_reference"] >= PEER_SPEEDUP)])
+    rows.extend(int8_target(records, inputs, "enet", ROBOT_SIZE))
+    return rows
+
+
+def segnet_targets(records: list, inputs: ReportInputs) -> list[list[Cell]]:
+    file, rows = BENCHMARK_FILES["inference"], []
     segnet = measured_paths(records).get(("segnet", SEGNET_SIZE), {})
     best = best_fp32(records, segnet)
     if best is not None and "speedup_vs_eager" in records[best]:
@@ -127,15 +153,58 @@ def inference_targets(inputs: ReportInputs) -> list[list[Cell]]:
                      ours(records, file, f"{best}.speedup_vs_eager", 2), label(record["path"]),
                      yes_no(record["speedup_vs_eager"] >= SEGNET_FP32_SPEEDUP)])
         rows.append(tolerance_target(inputs, records, best))
-    int8 = segnet.get(INT8_PATH)
-    if int8 is not None and "speedup_vs_eager" in records[int8]:
-        loss = next((q for q in inputs.benchmarks.get("quantization", []) if q["model"] == "segnet"), None)
-        met = records[int8]["speedup_vs_eager"] >= SEGNET_INT8_SPEEDUP and loss is not None and loss["int8_kept"]
-        accuracy = ("val mIoU loss not measured (python -m benchmarks.quantization)" if loss is None else
-                    f"val mIoU loss {loss['int8_mean_iou_loss_points']:.2f} points (limit {INT8_MAX_LOSS_POINTS:g})")
-        rows.append([label(f"SegNet at {SEGNET_SIZE}, int8 ≥ {SEGNET_INT8_SPEEDUP:g}x eager, losing ≤ "
-                           f"{INT8_MAX_LOSS_POINTS:g} mIoU point"), ours(records, file, f"{int8}.speedup_vs_eager", 2),
-                     label(accuracy), yes_no(met)])
+    rows.extend(int8_target(records, inputs, "segnet", SEGNET_SIZE))
+    return rows
+
+
+def int8_target(records: list, inputs: ReportInputs, model: str, size: str) -> list[list[Cell]]:
+    """SegNet: int8 ≥ 3x eager; ENet: int8 faster than its best fp32 path; both losing ≤ 1 val mIoU point
+    on the trained network (benchmarks/quantization.py)."""
+    file, paths = BENCHMARK_FILES["inference"], measured_paths(records).get((model, size), {})
+    int8 = paths.get(INT8_PATH)
+    if int8 is None or "speedup_vs_eager" not in records[int8]:
+        return []
+    loss = next((q for q in inputs.benchmarks.get("quantization", []) if q["model"] == model), None)
+    accuracy = ("val mIoU loss not measured (python -m benchmarks.quantization)" if loss is None else
+                f"val mIoU loss {loss['int8_mean_iou_loss_points']:.2f} points (limit {INT8_MAX_LOSS_POINTS:g})")
+    kept = loss is not None and loss["int8_kept"]
+    if model == "segnet":
+        met = records[int8]["speedup_vs_eager"] >= SEGNET_INT8_SPEEDUP and kept
+        return [[label(f"SegNet at {size}, int8 ≥ {SEGNET_INT8_SPEEDUP:g}x eager, losing ≤ {INT8_MAX_LOSS_POINTS:g} "
+                       "mIoU point"), ours(records, file, f"{int8}.speedup_vs_eager", 2), label(accuracy),
+                 yes_no(met)]]
+    best = best_fp32(records, paths)
+    faster = best is not None and records[int8]["ms_median"] < records[best]["ms_median"]
+    where = f"{accuracy}; best fp32: {records[best]['path']} {records[best]['ms_median']:.1f} ms" if best is not None \
+        else accuracy
+    return [[label(f"{model} at {size}, int8 faster than its best fp32 path, losing ≤ {INT8_MAX_LOSS_POINTS:g} mIoU "
+                   "point"), ours(records, file, f"{int8}.ms_median", 1), label(where), yes_no(faster and kept)]]
+
+
+def robot_path_targets(inputs: ReportInputs) -> list[list[Cell]]:
+    """The robot's whole per-frame path (benchmarks/realtime.py) at p99 within the camera's frame period, and
+    src.inference's memory over a long video (benchmarks/soak.py)."""
+    rows = []
+    realtime = inputs.benchmarks.get("realtime")
+    if realtime is not None:
+        file = BENCHMARK_FILES["realtime"]
+        timed = [index for index, record in enumerate(realtime["records"])
+                 if record["network"] == ROBOT_MODEL and "total" in record and "ms_p99" in record["total"]]
+        if timed:
+            best = min(timed, key=lambda index: realtime["records"][index]["total"]["ms_p99"])
+            record = realtime["records"][best]
+            frames = record.get("frames", 0)
+            rows.append([label(f"the robot's whole path (read, ROI, ENet + roughness, policy), p99 over ≥ {P99_FRAMES} "
+                               f"frames ≤ {CAMERA_PERIOD_MS:.1f} ms"), ours(realtime, file, f"records.{best}.total.ms_p99", 1),
+                         label(f"{record['path']}, reading {record.get('reading', 'inline')}, {frames} frames"),
+                         yes_no(frames >= P99_FRAMES and record["total"]["ms_p99"] <= CAMERA_PERIOD_MS)])
+    soak = inputs.benchmarks.get("soak")
+    if soak is not None:
+        rows.append([label(f"src.inference over a long video: RSS growth after the warm-up ≤ {SOAK_GROWTH_MB:g} MB"),
+                     ours(soak, BENCHMARK_FILES["soak"], "growth_mb", 1),
+                     label(f"{soak['frames']} frames, {soak['backend']}, {soak['model']}; "
+                           f"{soak['slope_mb_per_1000_frames']:+.2f} MB per 1000 frames"),
+                     yes_no(soak["growth_mb"] <= SOAK_GROWTH_MB)])
     return rows
 
 
@@ -209,7 +278,7 @@ def other_targets(inputs: ReportInputs) -> list[list[Cell]]:
 
 
 def targets_table(inputs: ReportInputs) -> Table:
-    rows = [*inference_targets(inputs), *folding_target(inputs), *other_targets(inputs)]
+    rows = [*inference_targets(inputs), *robot_path_targets(inputs), *folding_target(inputs), *other_targets(inputs)]
     return Table("performance-targets", "Performance targets", PERFORMANCE_DOC, "the benchmark files below and stage "
                  f"benchmark → {TIMING}", ("target", "measured", "where", "met"), rows,
                  [] if rows else ["No benchmark results yet: run the scripts in benchmarks/."])
@@ -252,18 +321,38 @@ def training_table(inputs: ReportInputs) -> Table:
 
 
 def realtime_table(inputs: ReportInputs) -> Table:
-    columns = ("network", "path", "frame ms (median)", "fps", "camera fps")
+    columns = ("network", "path", "reading", "frames", "frame ms (median)", "p99 ms", "fps", "camera fps")
     realtime = inputs.benchmarks.get("realtime")
     if realtime is None:
         return not_run("realtime", "The robot's per-frame path", "realtime", columns)
-    file = BENCHMARK_FILES["realtime"]
-    rows = [[label(record["network"]), label(record["path"]),
-             ours(realtime, file, f"records.{index}.total.ms_median", 1),
-             ours(realtime, file, f"records.{index}.total.fps", 2),
-             ours(realtime, file, f"records.{index}.camera_fps", 0)]
-            for index, record in enumerate(realtime["records"])]
+    file, rows = BENCHMARK_FILES["realtime"], []
+    for index, record in enumerate(realtime["records"]):
+        head = [label(record["network"]), label(record["path"]), label(record.get("reading", "inline"))]
+        if "total" not in record:
+            rows.append([*head, label(f"failed: {record.get('error', 'no times')}"),
+                         *(not_measured() for _ in columns[4:])])
+            continue
+        total = f"records.{index}.total"
+        rows.append([*head, label(record.get("frames", realtime["runs"])), ours(realtime, file, f"{total}.ms_median", 1),
+                     ours(realtime, file, f"{total}.ms_p99", 1) if "ms_p99" in record["total"] else not_measured(),
+                     ours(realtime, file, f"{total}.fps", 2), ours(realtime, file, f"records.{index}.camera_fps", 0)])
     return Table("realtime", "The robot's per-frame path: read, ROI, network, policy", "Sec. V-B",
                  source("realtime", realtime), columns, rows, [str(realtime["note"])] if realtime.get("note") else [])
+
+
+def soak_table(inputs: ReportInputs) -> Table:
+    columns = ("model", "backend", "frames", "RSS after warm-up MB", "RSS last MB", "growth MB", "MB per 1000 frames")
+    soak = inputs.benchmarks.get("soak")
+    if soak is None:
+        return not_run("soak", "Memory of src.inference over a long video", "soak", columns)
+    file = BENCHMARK_FILES["soak"]
+    row = [label(soak["model"]), label(soak["backend"]), ours(soak, file, "frames", 0),
+           *(ours(soak, file, key, digits) for key, digits in (("rss_after_warmup_mb", 1), ("rss_last_mb", 1),
+                                                               ("growth_mb", 1), ("slope_mb_per_1000_frames", 2)))]
+    return Table("soak", "Memory of src.inference over a long video", "Sec. V-B", source("soak", soak), columns, [row],
+                 [f"`{soak['command']}` in a child process, its VmRSS sampled every {soak['sample_every']} frames; "
+                  f"growth counts from frame {soak['warmup_frames']} (after compiling and the allocator's first "
+                  "pools)."])
 
 
 def winograd_tables(inputs: ReportInputs) -> list[Table]:
@@ -315,5 +404,5 @@ def winograd_tables(inputs: ReportInputs) -> list[Table]:
 
 def performance_tables(inputs: ReportInputs) -> dict[str, Table]:
     tables = [targets_table(inputs), inference_table(inputs), quantization_table(inputs), *winograd_tables(inputs),
-              training_table(inputs), realtime_table(inputs)]
+              training_table(inputs), realtime_table(inputs), soak_table(inputs)]
     return {table.key: table for table in tables}

@@ -95,7 +95,9 @@ def check_schema(record: dict) -> None:
     assert tuple(record) == FRAME_RECORD_KEYS
     assert set(record["roughness_cm"]) == {"mean", "p50", "p90", "max", "rough_fraction"}
     assert set(record["decision"]) == {"state", "com_height_m", "support_polygon_m2", "terrain", "reason"}
-    assert set(record["latency_ms"]) == {"read", "network", "policy", "total"}
+    assert set(record["latency_ms"]) == {"read", "wait", "network", "policy", "total"}
+    latency = record["latency_ms"]
+    assert latency["total"] == pytest.approx(latency["wait"] + latency["network"] + latency["policy"], abs=2e-3)
     assert set(record["class_fractions"]) == {"sand", "wood", "stone", "metal", "road_sidewalk", "grass",
                                               "unlabelled"}
     assert sum(record["class_fractions"].values()) == pytest.approx(1.0, abs=1e-3)
@@ -429,16 +431,30 @@ def test_the_former_name_src_infer_still_runs(deployed, tmp_path):
 def test_the_realtime_benchmark_runs_and_records_every_stage(tmp_path, capsys):
     """`python -m benchmarks.realtime` on a tiny frame: schema and thread records only, never its times."""
     out = tmp_path / "realtime.json"
-    result = realtime.main(["--networks", "enet_roughness", "--paths", "folded,onnx", "--runs", "2", "--warmup", "1",
-                            "--size", "32x64", "--frame", "48x96", "--threads", "1", "--out", str(out)])
+    result = realtime.main(["--networks", "enet_roughness", "--paths", "folded,onnx", "--reading", "ahead,inline",
+                            "--runs", "3", "--warmup", "1", "--size", "32x64", "--frame", "48x96", "--threads", "1",
+                            "--out", str(out)])
     assert json.loads(out.read_text()) == result
-    assert [record["path"] for record in result["records"]] == ["folded", "onnx"]
+    assert [(record["path"], record["reading"]) for record in result["records"]] == [
+        ("folded", "ahead"), ("folded", "inline"), ("onnx", "ahead"), ("onnx", "inline")]
     for record in result["records"]:
         assert "error" not in record, record
-        assert set(record["stages"]) == {"read", "network", "policy"}
-        assert record["total"]["ms_median"] >= record["stages"]["network"]["ms_median"]
+        assert record["frames"] == 3 and set(record["stages"]) == {"read", "wait", "network", "policy"}
+        total = record["total"]
+        assert total["ms_median"] >= record["stages"]["network"]["ms_median"]
+        assert total["ms_median"] <= total["ms_p99"] <= total["ms_max"]
+        assert record["p99_within_camera_period"] == (total["ms_p99"] <= 1e3 / 30)
     assert result["threads"] == {"torch": 1, "onnxruntime_intra_op": 1, "opencv": 1}
     assert "vs 30 fps" in capsys.readouterr().out
+
+
+def test_the_realtime_benchmark_stops_a_path_once_its_time_is_used(tmp_path):
+    result = realtime.main(["--networks", "enet_roughness", "--paths", "folded", "--runs", "50", "--warmup", "0",
+                            "--max-seconds", "0.001", "--size", "32x64", "--frame", "48x96", "--threads", "1",
+                            "--out", str(tmp_path / "realtime.json")])
+    assert result["records"][0]["frames"] == 1 and result["max_seconds"] == 0.001
+    with pytest.raises(SystemExit, match="unknown network, path or reading 'sideways'"):
+        realtime.main(["--reading", "sideways", "--out", str(tmp_path / "x.json")])
 
 
 def test_params_needs_only_the_robot_section_and_its_errors_name_the_key(deployed, smoke_params, tmp_path, capfd):

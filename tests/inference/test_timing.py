@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -155,6 +156,47 @@ def test_the_script_still_writes_its_records(tmp_path):
     assert records[2]["label_agreement_vs_eager"] == 1.0
     assert records[2]["max_abs_diff_vs_eager"] < 1e-4
     assert records[1]["threads"] == 1
+
+
+def test_a_plain_run_times_every_path():
+    assert inference.parser().parse_args([]).paths.split(",") == list(inference.PATHS)
+
+
+PEER_FILE = """
+from torch import nn
+
+
+class ENet(nn.Module):                       # the public ENets are built as ENet(num_classes)
+    def __init__(self, num_classes):
+        super().__init__()
+        self.layers = nn.Sequential(nn.Conv2d(3, 8, 3, padding=1), nn.BatchNorm2d(8), nn.ReLU(),
+                                    nn.Conv2d(8, num_classes, 1))
+
+    def forward(self, x):
+        return self.layers(x)
+"""
+
+
+def test_a_reference_network_is_timed_in_the_same_rounds(tmp_path):
+    peer = tmp_path / "enet.py"
+    peer.write_text(PEER_FILE)
+    arguments = ["--models", "enet", "--sizes", "32x64", "--paths", "eager,folded", "--runs", "2", "--warmup", "1",
+                 "--threads", "1"]
+    records = inference.main([*arguments, "--reference", "public-enet", str(peer),
+                              "--out", str(tmp_path / "inference.json")])
+    assert [(r["model"], r.get("path")) for r in records] == [("reference", None), ("enet", "eager"),
+                                                              ("enet", "folded"), ("public-enet", "eager")]
+    peer_record = records[3]
+    assert peer_record["reference_file"] == str(peer) and peer_record["timed_with"] == "enet"
+    assert peer_record["params"] == 3 * 8 * 9 + 8 + 2 * 8 + 8 * 6 + 6 and peer_record["ms_median"] > 0
+    assert all(record["speedup_vs_reference"] > 0 for record in records[1:3])
+    (tmp_path / "broken.py").write_text("import not_a_module\n")
+    for spec, message in ((str(tmp_path / "missing.py"), "no such file"),
+                          (str(tmp_path / "broken.py"), "importing it failed (ModuleNotFoundError"),
+                          (f"{peer}:SegNet", "defines no torch.nn.Module class SegNet")):
+        with pytest.raises(SystemExit, match=re.escape(message)):
+            inference.main([*arguments, "--reference", "peer", spec, "--out", str(tmp_path / "x.json")])
+    assert not (tmp_path / "x.json").exists()
 
 
 def test_the_onnxruntime_paths_are_timed_and_compared_and_a_failing_path_is_skipped(tmp_path, monkeypatch):

@@ -27,8 +27,14 @@ INFERENCE = [
      "ms_max": 50.0, "fps": 21.28},
     {"model": "enet_roughness", "size": "192x384", "path": "compiled", "ms_median": 31.0, "ms_min": 30.0,
      "ms_max": 33.0, "fps": 32.26, "speedup_vs_eager": 1.52, "max_abs_diff_vs_eager": 2e-6,
-     "label_agreement_vs_eager": 1.0},
+     "label_agreement_vs_eager": 1.0, "speedup_vs_reference": 1.33},
     {"model": "enet_roughness", "size": "192x384", "path": "onnxruntime", "skipped": "RuntimeError: no <b>ORT</b>"},
+    {"model": "public-enet", "size": "192x384", "path": "eager", "ms_median": 41.2, "ms_min": 40.0, "ms_max": 43.0,
+     "fps": 24.27, "reference_file": "PyTorch-ENet/models/enet.py", "timed_with": "enet_roughness"},
+    {"model": "enet", "size": "192x384", "path": "compiled", "ms_median": 14.0, "ms_min": 13.0, "ms_max": 15.0,
+     "fps": 71.4, "speedup_vs_eager": 2.1, "max_abs_diff_vs_eager": 1e-6},
+    {"model": "enet", "size": "192x384", "path": "onnxruntime_int8", "ms_median": 21.0, "ms_min": 20.0, "ms_max": 22.0,
+     "fps": 47.6, "speedup_vs_eager": 1.4, "max_abs_diff_vs_eager": 0.3},
     {"model": "segnet", "size": "256x512", "path": "eager", "ms_median": 660.0, "ms_min": 650.0, "ms_max": 700.0,
      "fps": 1.52},
     {"model": "segnet", "size": "256x512", "path": "folded", "ms_median": 640.0, "ms_min": 630.0, "ms_max": 650.0,
@@ -42,12 +48,13 @@ INFERENCE = [
      "ms_max": 360.0, "fps": 2.86, "speedup_vs_eager": 1.9, "max_abs_diff_vs_eager": 0.2,
      "label_agreement_vs_eager": 0.9812},
 ]
-QUANTIZATION = [{"model": "segnet", "size": "256x512", "int8_mean_iou_loss_points": 0.73, "max_loss_points": 1.0,
-                 "int8_kept": True, "device": "test CPU",
+QUANTIZATION = [{"model": model, "size": "256x512", "int8_mean_iou_loss_points": loss, "max_loss_points": 1.0,
+                 "int8_kept": loss <= 1.0, "device": "test CPU",
                  "scores": {v: {"without_threshold": {"mean_iou": m}} for v, m in
-                            (("eager", 0.4967), ("onnxruntime", 0.4967), ("onnxruntime_int8", 0.4894))},
+                            (("eager", 0.4967), ("onnxruntime", 0.4967), ("onnxruntime_int8", 0.4967 - loss / 100))},
                  "times": {"eager": {"ms_median": 150.0}, "onnxruntime": {"ms_median": 140.0},
-                           "onnxruntime_int8": {"ms_median": 80.0, "speedup_vs_eager": 1.87}}}]
+                           "onnxruntime_int8": {"ms_median": 80.0, "speedup_vs_eager": 1.87}}}
+                for model, loss in (("segnet", 0.73), ("enet", 1.54))]
 TRAINING = {"device": "test CPU", "records": [
     {"training": name, "stage": stage, "ms_per_step": ms, "data_loading_share": share, "samples_per_s": 3.9,
      "parts": {part: {"share": value} for part, value in zip(("data", "to_device", "forward_loss", "backward",
@@ -57,7 +64,13 @@ TRAINING = {"device": "test CPU", "records": [
                                    ("roughness", "train_roughness@sgd-berhu", 1111.0, 0.006))]}
 ROUGHNESS = {"patches": 2255, "points_per_s": 986034, "seconds": 22.4, "projected_2255_s": 22.4, "target_s": 30.0}
 REALTIME = {"device": "test CPU", "note": "per frame", "records": [
-    {"network": "enet_roughness", "path": "onnx", "camera_fps": 30.0, "total": {"ms_median": 44.2, "fps": 22.6}}]}
+    {"network": "enet_roughness", "path": "onnx", "reading": "ahead", "frames": 600, "camera_fps": 30.0,
+     "total": {"ms_median": 44.2, "fps": 22.6, "ms_p99": 52.0}},
+    {"network": "enet_roughness", "path": "compiled", "reading": "ahead", "frames": 600, "camera_fps": 30.0,
+     "total": {"ms_median": 27.0, "fps": 37.0, "ms_p99": 31.5}},
+    {"network": "enet_roughness", "path": "eager", "reading": "inline", "error": "RuntimeError: no frames"}]}
+SOAK = {"frames": 10000, "backend": "compiled", "model": "untrained enet + roughness branch", "growth_mb": 1.2,
+        "slope_mb_per_1000_frames": 0.05, "device": "test CPU"}
 WINOGRAD = {"size": "256x512", "wide_channels": 256, "device": "test CPU", "layers": [
     {"in_channels": c, "out_channels": k, "size": size, "layers": n, "replaced": c >= 256 and k >= 256,
      "direct_ms": d, "winograd_ms": w, "winograd_speedup": round(d / w, 2), "direct_max_error": 3e-6,
@@ -73,7 +86,7 @@ WINOGRAD = {"size": "256x512", "wide_channels": 256, "device": "test CPU", "laye
                               ("folded", 0.4, 0.99998, 119, 1.1e-5), ("compiled", 0.5, 0.99997, 120, 2e-5),
                               ("compiled_winograd_everywhere", 0.3, 0.99996, 121, 9e-6))}}}
 BENCHMARKS = {"inference": INFERENCE, "quantization": QUANTIZATION, "training": TRAINING, "roughness": ROUGHNESS,
-              "realtime": REALTIME, "winograd": WINOGRAD}
+              "realtime": REALTIME, "winograd": WINOGRAD, "soak": SOAK}
 
 
 def write_benchmarks(root) -> dict:
@@ -121,16 +134,25 @@ def test_the_targets_are_judged_from_the_measured_numbers(with_benchmarks):
     root, payloads, html = with_benchmarks
     rows = {row[0]: row[1:] for row in _rows(parse(html), "performance-targets")}
     by_start = {start: next(v for k, v in rows.items() if k.startswith(start)) for start in
-                ("ENet + roughness", "SegNet at 256x512, best fp32", "SegNet, that path", "SegNet at 256x512, int8",
-                 "BN folding", "roughness ground truth", "training")}
-    assert by_start["ENet + roughness"] == ["32.26", "compiled", "yes"]
+                ("ENet + roughness", "the same ≥ 2x the public ENet", "enet at 192x384, int8",
+                 "SegNet at 256x512, best fp32", "SegNet, that path", "SegNet at 256x512, int8",
+                 "the robot's whole path", "src.inference over a long video", "BN folding", "roughness ground truth",
+                 "training")}
+    assert by_start["ENet + roughness"] == ["31.0", "compiled", "no"]              # over 16.7 ms
+    assert by_start["the same ≥ 2x the public ENet"] == [
+        "1.33", "compiled vs public-enet (PyTorch-ENet/models/enet.py)", "no"]
+    assert by_start["enet at 192x384, int8"] == [
+        "21.0", "val mIoU loss 1.54 points (limit 1); best fp32: compiled 14.0 ms", "no"]
+    # the best p99 of the timed records (an error record is passed over)
+    assert by_start["the robot's whole path"] == ["31.5", "compiled, reading ahead, 600 frames", "yes"]
+    assert by_start["src.inference over a long video"][::2] == ["1.2", "yes"]
     assert by_start["SegNet at 256x512, best fp32"] == ["1.41", "compiled_winograd", "yes"]
     tolerance = by_start["SegNet, that path"]       # judged on the trained network's stand-in for that path
     assert tolerance[0] == "9.0e-06" and tolerance[2] == "yes, where the pooling agrees"
     assert tolerance[1].startswith("trained SegNet, compiled_winograd_everywhere: max |Δ| on the 121 of 137 val")
     assert "on the other 16, a near-tie picked a neighbour: max |Δ| 3.0e-01, 99.9960% of all logits" in tolerance[1]
     assert "(folding alone: 18 such images, max |Δ| 4.0e-01)" in tolerance[1]
-    assert by_start["SegNet at 256x512, int8"] == ["1.90", "val mIoU loss 0.73 points (limit 1)", "yes"]
+    assert by_start["SegNet at 256x512, int8"] == ["1.90", "val mIoU loss 0.73 points (limit 1)", "no"]   # < 3x
     folded = [r["speedup_vs_eager"] for r in payloads["metrics/timing.json"]["records"] if "speedup_vs_eager" in r]
     assert by_start["BN folding"][0] == format_number(min(folded), 3)   # the fixture's networks all have BN
     assert by_start["BN folding"][2] == ("yes" if min(folded) >= 1 else "no")
