@@ -2,7 +2,7 @@
 
     python -m benchmarks.inference [--models segnet,enet,fcn8s,segnet_roughness,enet_roughness]
         [--sizes 256x512,192x384]
-        [--paths eager,folded,folded_channels_last,compiled,compiled_winograd,onnxruntime,
+        [--paths eager,folded,folded_channels_last,compiled,compiled_winograd,aot_compiled,onnxruntime,
                  onnxruntime_int8]
         [--runs 10] [--warmup 3] [--threads N] [--device cpu|cuda] [--compile-timeout 300]
         [--reference LABEL FILE] [--out reports/benchmarks/inference.json]
@@ -21,7 +21,9 @@ with freezing: weights as constants, prepacked for oneDNN) of the folded network
 (compile time recorded as "compile_s"); compiled_winograd: the same with the wide convolutions (>= 256
 channels on one side, >= 128 on the other) computed as Winograd F(2x2, 3x3) GEMMs
 (src/inference/winograd.py; where that pays and what it costs in accuracy on the trained network:
-`python -m benchmarks.winograd`); onnxruntime: the folded network exported with
+`python -m benchmarks.winograd`); aot_compiled: the folded channels_last network compiled ahead of time by
+AOTInductor (src.inference.compiled.AheadOfTimeNetwork: the same inductor kernels, called from C++ without
+Dynamo's guards or Python between them); onnxruntime: the folded network exported with
 src.models.export.export_onnx, run by onnxruntime's CPUExecutionProvider with all graph optimisations
 and intra-op threads = the torch thread count; onnxruntime_int8: that graph statically quantised
 (src/models/quantize.py, calibrated on seeded random inputs; its accuracy on the trained networks:
@@ -52,7 +54,7 @@ import torch
 from benchmarks.common import add_out_option, add_threads_option, argument_parser, machine, parse_sizes
 from src.config.evaluation import TIMED_PATHS
 from src.config.models import MODEL_NAMES
-from src.inference.compiled import CompiledNetwork
+from src.inference.compiled import AheadOfTimeNetwork, CompiledNetwork
 from src.inference.timing import (
     count_gflops,
     count_parameters,
@@ -76,7 +78,7 @@ from src.models.quantize import quantize_int8
 from src.outputs import BENCHMARK_SCHEMAS, write_output
 from src.terrain_classes import NUM_TERRAIN_CLASSES
 
-COMPILED_PATHS = ("compiled", "compiled_winograd")
+COMPILED_PATHS = ("compiled", "compiled_winograd", "aot_compiled")
 PATHS = (*TIMED_PATHS, *COMPILED_PATHS, "onnxruntime", "onnxruntime_int8")
 ONNX_PATHS = ("onnxruntime", "onnxruntime_int8")
 REFERENCE = "peer"                 # the --reference network among a case's interleaved functions (no path's name)
@@ -189,7 +191,8 @@ def prepare(
         x = example.contiguous(memory_format=memory_format)
         return (lambda: network(x)), extra
     if path in COMPILED_PATHS:
-        network = CompiledNetwork(base, winograd="wide" if path == "compiled_winograd" else "none")
+        network = (AheadOfTimeNetwork(base) if path == "aot_compiled" else
+                   CompiledNetwork(base, winograd="wide" if path == "compiled_winograd" else "none"))
         if path == "compiled_winograd" and not any(isinstance(m, WinogradConv2d) for m in network.modules()):
             raise ValueError("no convolution wide enough for Winograd (src.inference.winograd.pays_off): it would "
                              "be the compiled path")
@@ -197,7 +200,8 @@ def prepare(
         with deadline(compile_timeout), torch.inference_mode():
             network(example)  # compiles
         extra["compile_s"] = round(time.perf_counter() - started, 1)
-        extra["compiler"] = "inductor, freezing, channels_last (src/inference/compiled.py)"
+        extra["compiler"] = (f"{'AOTInductor' if path == 'aot_compiled' else 'inductor'}, freezing, channels_last "
+                             "(src/inference/compiled.py)")
         if path == "compiled_winograd":
             extra["winograd"] = (f"F(2x2, 3x3) for 3x3 convolutions with >= {WIDE_CHANNELS} channels on one side "
                                  f"and >= {NARROW_CHANNELS} on the other")

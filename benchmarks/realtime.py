@@ -1,13 +1,14 @@
 """Real time (thesis Sec. V-B): frames per second of the robot's whole path, frame read -> networks ->
 CoM policy, against the 30 fps of its Kinect v1 camera.
 
-    python -m benchmarks.realtime [--networks segnet_roughness,enet_roughness] [--paths eager,folded,compiled,onnx]
+    python -m benchmarks.realtime [--networks segnet_roughness,enet_roughness] [--paths eager,folded,compiled,aot,onnx]
         [--reading ahead,inline] [--size 192x384] [--frame 256x512] [--runs 600] [--max-seconds 120]
         [--warmup 5] [--threads N] [--out reports/benchmarks/realtime.json]
 
 Per network (the study's full width, 6 classes, untrained weights with seeded BN statistics: time
 does not depend on the weights) and path (eager PyTorch; BN folded into the convolutions, App. A;
-the folded network compiled by torch.compile, src.inference.compiled, compiling in the warm-up frames;
+the folded network compiled by torch.compile or ahead of time by AOTInductor, src.inference.compiled,
+compiling in the warm-up frames;
 the folded network exported to ONNX as stage export_model does and run by onnxruntime), frames come
 from a synthetic MJPG video written to a temporary file, so reading and decoding are in the path.
 Each frame goes through src.inference.pipeline, the code `python -m src.inference` runs: frames read
@@ -39,7 +40,7 @@ from benchmarks.common import add_out_option, add_threads_option, argument_parse
 from src.config import load_params
 from src.config.models import WITH_ROUGHNESS
 from src.config.robot import PolicySettings
-from src.inference.backends import CompiledBackend, OnnxBackend, PyTorchBackend
+from src.inference.backends import AheadOfTimeBackend, CompiledBackend, OnnxBackend, PyTorchBackend
 from src.inference.pipeline import Pipeline
 from src.inference.read_ahead import read_ahead
 from src.inference.sources import open_video
@@ -51,7 +52,7 @@ from src.outputs import BENCHMARK_SCHEMAS, write_output
 from src.sizes import parse_size
 from src.terrain_classes import NUM_TERRAIN_CLASSES
 
-PATHS = ("eager", "folded", "compiled", "onnx")
+PATHS = ("eager", "folded", "compiled", "aot", "onnx")
 READINGS = ("ahead", "inline")
 STAGES = ("read", "wait", "network", "policy")
 CAMERA_FPS = 30.0            # Kinect v1 on CENTAURO (Sec. V-B)
@@ -79,6 +80,8 @@ def backend_for(model: torch.nn.Module, network: str, path: str, size: tuple[int
         return PyTorchBackend(model, metadata, fold=path == "folded")
     if path == "compiled":
         return CompiledBackend(model, metadata)
+    if path == "aot":
+        return AheadOfTimeBackend(model, metadata)
     graph = export_onnx(fold_batchnorm(model), scratch / f"{network}.onnx", *size, dynamic=True)
     return OnnxBackend(graph, threads, metadata)
 

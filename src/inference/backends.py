@@ -8,6 +8,9 @@ roughness (N, H, W) in cm. Any H x W: the networks are fully convolutional.
 - `CompiledBackend`: the same, the folded network compiled by torch.compile (src.inference.compiled:
   inductor with freezing, channels_last, Winograd for the wide convolutions); the first frame
   of each size compiles.
+- `AheadOfTimeBackend`: the folded network compiled ahead of time by AOTInductor
+  (src.inference.compiled.AheadOfTimeNetwork: no Dynamo guards or Python between the kernels, the
+  fastest fp32 path for ENet on the CPU); the first frame of each size compiles.
 - `OnnxBackend`: models/deployed/model.onnx (written beside model.pt by stage export_model, BN
   folded, dynamic sizes) through onnxruntime on the CPU; the same confidence rule
   (labels_from_logits) on its logits. An ONNX graph carries no threshold or class count, so they are
@@ -26,7 +29,7 @@ import numpy as np
 import torch
 
 from src.errors import DataError
-from src.inference.compiled import CompiledNetwork
+from src.inference.compiled import AheadOfTimeNetwork, CompiledNetwork
 from src.models.deployed import load_deployed
 from src.models.export import INPUT_NAME
 from src.models.fold import fold_batchnorm
@@ -34,7 +37,7 @@ from src.models.terrain_model import labels_from_logits, predict
 from src.models.weights import read_checkpoint
 from src.terrain_classes import NUM_TERRAIN_CLASSES
 
-BACKENDS = ("auto", "pytorch", "compiled", "onnx")
+BACKENDS = ("auto", "pytorch", "compiled", "aot", "onnx")
 OUTPUT_NAMES = ("logits", "roughness")
 METADATA_KEYS = ("network", "num_classes", "confidence_threshold")
 
@@ -92,6 +95,17 @@ class CompiledBackend(PyTorchBackend):
     @staticmethod
     def prepare(model: torch.nn.Module, fold: bool) -> torch.nn.Module:   # noqa: ARG004 (always folded)
         return CompiledNetwork(model, winograd="wide")
+
+
+class AheadOfTimeBackend(PyTorchBackend):
+    """The PyTorch backend with the folded network compiled ahead of time (AOTInductor); the first frame
+    of each size compiles."""
+
+    name = "aot"
+
+    @staticmethod
+    def prepare(model: torch.nn.Module, fold: bool) -> torch.nn.Module:   # noqa: ARG004 (always folded)
+        return AheadOfTimeNetwork(model)
 
 
 def onnx_metadata(path: Path) -> dict:
@@ -172,4 +186,4 @@ def open_backend(path: str | Path, backend: str = "auto", threads: int | None = 
     path, backend = model_file(Path(path), backend)
     if backend == "onnx":
         return OnnxBackend(path, threads)
-    return (CompiledBackend if backend == "compiled" else PyTorchBackend).load(path)
+    return {"compiled": CompiledBackend, "aot": AheadOfTimeBackend}.get(backend, PyTorchBackend).load(path)

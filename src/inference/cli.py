@@ -3,13 +3,14 @@ its camera stream (thesis Sec. V-B/V-C): per frame the ROI in front of the wheel
 192x384 of a 256x512 frame, scaled for other sizes), the network at --size, the CoM policy.
 
     python -m src.inference INPUT --model models/deployed/model.pt [--out DIR] [--size 192x384]
-        [--backend auto|pytorch|compiled|onnx] [--jsonl-stdout] [--params params.yaml]
+        [--backend auto|pytorch|compiled|aot|onnx] [--jsonl-stdout] [--params params.yaml]
 
 INPUT: an image file (.png .jpg .jpeg .bmp .tif .tiff .webp), a folder of them (sorted by name; other
 entries are counted and reported), or a video file OpenCV can read. --model: models/deployed/model.pt
 or model.onnx (the pair stage export_model writes); --backend picks which of the two runs (auto: the
 file named; the ONNX graph takes its threshold and class count from summary.json beside it); compiled
-runs model.pt through torch.compile (the fastest fp32 path on a CPU; its first frame compiles).
+runs model.pt through torch.compile, aot through AOTInductor (the fastest fp32 paths on a CPU; the first
+frame of each size compiles).
 
 Writes, under --out (default outputs/infer/<INPUT name>/, replaced as a whole on success, never left
 half-written): per frame NNNNNN_labels.png (class overlay on the ROI, the report's colours) and

@@ -17,7 +17,7 @@ from src.report.inputs import (
 )
 
 PERFORMANCE_DOC = "docs/performance.md"     # the targets and how each is measured
-FP32_PATHS = ("folded", "folded_channels_last", "compiled", "compiled_winograd", "onnxruntime")
+FP32_PATHS = ("folded", "folded_channels_last", "compiled", "compiled_winograd", "aot_compiled", "onnxruntime")
 # the path of benchmarks/winograd.py's trained-network comparison that stands in for a timed path
 TRAINED_STAND_IN = {"folded": "folded", "folded_channels_last": "folded", "compiled": "compiled",
                     "compiled_winograd": "compiled_winograd_everywhere"}
@@ -95,12 +95,14 @@ def inference_table(inputs: ReportInputs) -> Table:
              "interleaved, the speed-up is the median of same-round eager ÷ path ratios. Paths: folded (BN merged, "
              "App. A), folded_channels_last, compiled (torch.compile, inductor with freezing), compiled_winograd "
              "(the same with the wide convolutions, ≥ 256 channels on one side and ≥ 128 on the other, as Winograd "
-             "F(2x2, 3x3) GEMMs), onnxruntime, and "
+             "F(2x2, 3x3) GEMMs), aot_compiled (AOTInductor: the folded network compiled ahead of time, no Dynamo "
+             "guards or Python between its kernels), onnxruntime, and "
              "onnxruntime_int8 (static quantisation; its accuracy: the quantisation table). Untrained networks with "
              "randomised BN are a hard case for agreement: SegNet's max-unpooling moves a value where a pooling "
              "window nearly ties, so its max |Δ| is large but local; the share of pixels labelled as eager says "
              "what it costs. FCN-8s has no batch norm: its folded path is the eager network, so its folded speed-up "
-             "shows how far apart two timings of the same work land on this machine."]
+             "shows how far apart two timings of the same work land on this machine. A row with a reference file "
+             "(--reference) is a peer's network, timed eager in the same rounds as the model it names."]
     if reference:
         notes.append(f"This machine in the same run: fp32 GEMM {reference.get('gemm_gflops_per_s')} GFLOP/s, 3x3 "
                      f"convolution {reference.get('conv3x3_gflops_per_s')} GFLOP/s, {reference.get('threads')} "

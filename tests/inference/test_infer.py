@@ -184,6 +184,17 @@ def test_onnx_and_pytorch_give_the_same_decisions(deployed, tmp_path, capfd):
             assert onnx_line["roughness_cm"][key] == pytest.approx(torch_line["roughness_cm"][key], abs=1e-4)
 
 
+@pytest.mark.slow
+def test_the_aot_backend_gives_the_pytorch_outputs(deployed):
+    """AOTInductor: compiled ahead of time per input size (tens of seconds), the same outputs."""
+    eager, ahead = open_backend(deployed / "model.pt", "pytorch"), open_backend(deployed / "model.pt", "aot")
+    assert ahead.name == "aot"
+    images = np.random.default_rng(0).random((1, 3, 48, 96), dtype=np.float32)
+    (labels, roughness), (aot_labels, aot_roughness) = eager.predict(images), ahead.predict(images)
+    assert (aot_labels == labels).mean() > 0.999
+    assert np.abs(aot_roughness - roughness).max() < 1e-4
+
+
 def test_the_compiled_backend_gives_the_pytorch_decisions(deployed, tmp_path, capfd):
     clip = video(tmp_path / "drive.avi", count=3)
     results = {}
