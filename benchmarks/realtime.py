@@ -15,10 +15,12 @@ Each frame goes through src.inference.pipeline, the code `python -m src.inferenc
 ahead by a thread of their own (src.inference.read_ahead: decoding the next frame overlaps this one's
 network; --reading inline reads each in turn, for comparison), ROI crop (the bottom 192x384 of a 256x512
 frame), resize to --size (a no-op at the defaults), network + confidence rule, observe + CoMPolicy.step.
-Warm-up frames, then up to --runs timed frames (fewer when a path has used --max-seconds, so a slow
-network does not take the afternoon; "frames" says how many): the median, min and max ms and the fps of
-the median per stage (read: decoding; wait: what the path waited for the frame) and in total, with the
-total's 99th percentile, judged against the camera's frame period (33.3 ms). Torch, onnxruntime
+Warm-up frames, then up to --runs timed frames per path, the paths of a network interleaved frame by frame
+in an order shuffled each round (a slow spell of the machine lands on all of them alike; each path reads
+its own pass of the video), a path stopping early when it has used --max-seconds, so a slow network does
+not take the afternoon ("frames" says how many): the median, min and max ms and the fps of the median per
+stage (read: decoding; wait: what the path waited for the frame) and in total, with the total's 99th
+percentile, judged against the camera's frame period (33.3 ms). Torch, onnxruntime
 (intra-op) and OpenCV threads are pinned to --threads and recorded, with the machine and its load
 average (other processes on the same cores slow every path down). Writes --out atomically."""
 
@@ -27,6 +29,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import random
 import tempfile
 import time
 from collections.abc import Callable
@@ -91,34 +94,59 @@ def percentile(values: list[float], share: float) -> float:
     return round(float(np.percentile(values, share * 100)), 2)
 
 
-def measure_path(backend, settings: PolicySettings, video: Path, size: tuple[int, int], runs: int,
-                 warmup: int, max_seconds: float, reading: str) -> dict:
-    """Time up to `runs` frames of `video` through the whole path after `warmup` frames, stopping
-    once the timed frames took `max_seconds`: each frame from asking for it to the policy's decision."""
-    source = open_video(video)
-    frames = iter(read_ahead(source) if reading == "ahead" else source)
-    pipeline = Pipeline(backend, settings, size)
-    latencies: list[dict] = []
-    totals: list[float] = []
-    elapsed_ms = 0.0
-    try:
-        with torch.inference_mode():
-            for index in range(warmup + runs):
-                started = time.perf_counter()
-                latency = pipeline.process(next(frames)).record["latency_ms"]
-                if index >= warmup:
-                    totals.append((time.perf_counter() - started) * 1e3)
-                    latencies.append(latency)
-                    elapsed_ms += totals[-1]
-                    if elapsed_ms > max_seconds * 1e3:
-                        break
-    finally:
-        close = getattr(frames, "close", None)
+class TimedPath:
+    """One network x path x reading over its own pass of the video: frames timed one at a time, from
+    asking for the frame to the policy's decision, until --runs frames or --max-seconds."""
+
+    def __init__(self, record: dict, backend, settings: PolicySettings, video: Path, size: tuple[int, int]):
+        self.record, self.pipeline = record, Pipeline(backend, settings, size)
+        source = open_video(video)
+        self.frames = iter(read_ahead(source) if record["reading"] == "ahead" else source)
+        self.latencies: list[dict] = []
+        self.totals: list[float] = []
+        self.elapsed_ms = 0.0
+
+    def step(self, timed: bool = True) -> None:
+        started = time.perf_counter()
+        latency = self.pipeline.process(next(self.frames)).record["latency_ms"]
+        if timed:
+            self.totals.append((time.perf_counter() - started) * 1e3)
+            self.latencies.append(latency)
+            self.elapsed_ms += self.totals[-1]
+
+    def close(self) -> None:
+        close = getattr(self.frames, "close", None)
         if close is not None:
             close()
-    stages = {stage: summarise_times([entry[stage] for entry in latencies]) for stage in STAGES}
-    return {"frames": len(totals), "stages": stages,
-            "total": {**summarise_times(totals), "ms_p99": percentile(totals, 0.99)}}
+
+    def summary(self) -> dict:
+        stages = {stage: summarise_times([entry[stage] for entry in self.latencies]) for stage in STAGES}
+        return {"frames": len(self.totals), "stages": stages,
+                "total": {**summarise_times(self.totals), "ms_p99": percentile(self.totals, 0.99)}}
+
+
+def time_paths(paths: list[TimedPath], runs: int, warmup: int, max_seconds: float) -> None:
+    """Warm each path up (its first frame compiles), then rounds that time one frame of every path
+    still running, in an order shuffled each round (seeded): a slow spell of the machine lands on all
+    paths alike, and no path always follows the same other (whose threads or caches it would inherit).
+    A path stops after `runs` frames or once its timed frames took `max_seconds`; one that fails is given
+    its error and dropped."""
+    def guarded(path: TimedPath, timed: bool) -> bool:
+        try:
+            path.step(timed)
+            return True
+        except Exception as error:  # report a path that stops working and go on with the others
+            path.record["error"] = f"{type(error).__name__}: {str(error).strip().splitlines()[0][:200]}"
+            return False
+
+    running = [path for path in paths if all(guarded(path, timed=False) for _ in range(warmup))]
+    order = random.Random(0)
+    for _ in range(runs):
+        if not running:
+            break
+        for path in order.sample(running, len(running)):
+            if not guarded(path, timed=True) or path.elapsed_ms > max_seconds * 1e3:
+                running.remove(path)
 
 
 def measure(args: argparse.Namespace, settings: PolicySettings, log: Callable[[str], None] = print) -> dict:
@@ -134,25 +162,39 @@ def measure(args: argparse.Namespace, settings: PolicySettings, log: Callable[[s
         for network in args.networks.split(","):
             torch.manual_seed(0)
             model = randomise_batchnorm(build_model(network, NUM_TERRAIN_CLASSES), seed=0).eval()
+            timed: list[TimedPath] = []
+            network_records = []
             for path in args.paths.split(","):
                 for reading in args.reading.split(","):
-                    records.append(measure_record(args, settings, model, network, path, reading, video, scratch, log))
+                    record = {"network": network, "path": path, "reading": reading}
+                    network_records.append(record)
+                    try:
+                        backend = backend_for(model, network, path, size, args.threads, scratch)
+                        timed.append(TimedPath(record, backend, settings, video, size))
+                    except Exception as error:  # a path that cannot be built is reported, the others run
+                        record["error"] = f"{type(error).__name__}: {str(error).strip().splitlines()[0][:200]}"
+            try:
+                with torch.inference_mode():
+                    time_paths(timed, args.runs, args.warmup, args.max_seconds)
+            finally:
+                for path in timed:
+                    path.close()
+            for path in timed:
+                if "error" not in path.record:
+                    path.record.update(path.summary())
+            for record in network_records:
+                log_record(record, log)
+            records.extend(network_records)
     return {"records": records, "size": list(size), "frame": list(frame), "runs": args.runs, "warmup": args.warmup,
             "max_seconds": args.max_seconds}
 
 
-def measure_record(args: argparse.Namespace, settings: PolicySettings, model: torch.nn.Module, network: str,
-                   path: str, reading: str, video: Path, scratch: Path, log: Callable[[str], None]) -> dict:
-    """One network x path x reading: its times and how they compare with the camera, or its error."""
-    record = {"network": network, "path": path, "reading": reading}
-    try:
-        backend = backend_for(model, network, path, args.size, args.threads, scratch)
-        record.update(measure_path(backend, settings, video, args.size, args.runs, args.warmup, args.max_seconds,
-                                   reading))
-    except Exception as error:  # report a path that does not work and go on with the others
-        record["error"] = f"{type(error).__name__}: {str(error).strip().splitlines()[0][:200]}"
+def log_record(record: dict, log: Callable[[str], None]) -> None:
+    """Add the comparison with the camera to a timed record and print its row (or its error)."""
+    network, path, reading = record["network"], record["path"], record["reading"]
+    if "error" in record:
         log(f"{network:<18} {path:<8} {reading:<7} failed: {record['error']}")
-        return record
+        return
     total = record["total"]
     fps = total["fps"]
     record["camera_fps"] = CAMERA_FPS
@@ -167,7 +209,6 @@ def measure_record(args: argparse.Namespace, settings: PolicySettings, model: to
         + ("meets it" if fps >= CAMERA_FPS else
            f"{record['share_of_camera_rate']:.0%} of it, {record['speedup_needed_for_camera_rate']:.1f}x short")
         + ("" if record["p99_within_camera_period"] else f"; p99 over {CAMERA_PERIOD_MS:.1f} ms"))
-    return record
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -177,7 +218,8 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--size", type=parse_size, default="192x384",
                         help="network input HEIGHTxWIDTH (the robot's ROI)")
     parser.add_argument("--frame", type=parse_size, default="256x512", help="camera frame HEIGHTxWIDTH in the video")
-    parser.add_argument("--reading", default="ahead", help="ahead (the reader thread src.inference uses), inline, or both")
+    parser.add_argument("--reading", default="ahead",
+                        help="ahead (the reader thread src.inference uses), inline, or both: ahead,inline")
     parser.add_argument("--runs", type=int, default=600, help="frames timed per path (the p99 needs hundreds)")
     parser.add_argument("--max-seconds", type=float, default=120.0,
                         help="stop timing a path once its frames took this long (a slow network times fewer)")

@@ -66,7 +66,7 @@ def untrained_model(network: str, path: Path) -> Path:
     return path
 
 
-def slope_per_thousand(samples: list[tuple[int, float]]) -> float:
+def slope_per_thousand(samples: list[list[float]]) -> float:
     """MB per 1000 frames of the least-squares line through (frame, MB) `samples` (0 for < 2 samples)."""
     if len(samples) < 2:
         return 0.0
@@ -78,7 +78,7 @@ def soak(command: list[str], threads: int, warmup_frames: int, sample_every: int
     """Run `command` (src.inference with --jsonl-stdout) on `threads` threads, sampling its RSS; raise
     if it fails."""
     started = time.perf_counter()
-    samples: list[tuple[int, float]] = []
+    samples: list[list[float]] = []              # [frames done, MB], as the JSON holds them
     frames = 0
     with tempfile.TemporaryFile("w+", encoding="utf-8") as errors:
         child = subprocess.Popen(command, cwd=REPOSITORY, stdout=subprocess.PIPE, stderr=errors, text=True,
@@ -86,7 +86,7 @@ def soak(command: list[str], threads: int, warmup_frames: int, sample_every: int
         for _ in child.stdout:
             frames += 1
             if frames % sample_every == 0 or frames == warmup_frames:
-                samples.append((frames, round(resident_mb(child.pid), 2)))
+                samples.append([frames, round(resident_mb(child.pid), 2)])
                 if frames % (sample_every * 10) == 0:
                     print(f"  frame {frames}: {samples[-1][1]:.1f} MB", flush=True)
         if child.wait() != 0:

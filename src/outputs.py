@@ -735,7 +735,7 @@ class SoakBenchmark(TypedDict):
     frames: Count
     warmup_frames: Count
     sample_every: Count
-    rss_mb: list[tuple[int, float]]           # (frames done, resident MB)
+    rss_mb: list[list[float]]                 # [frames done, resident MB]
     rss_after_warmup_mb: float
     rss_last_mb: float
     rss_max_mb: float

@@ -141,6 +141,8 @@ class OnnxBackend:
         check_class_count(path, self.num_classes)
         options = onnxruntime.SessionOptions()
         options.log_severity_level = 3          # errors only: no warnings on the terminal
+        # no spinning: an idle pool that spins after each frame steals the cores the frame reader needs
+        options.add_session_config_entry("session.intra_op.allow_spinning", "0")
         if threads:
             options.intra_op_num_threads, options.inter_op_num_threads = threads, 1
         try:

@@ -64,5 +64,7 @@ class AheadOfTimeNetwork(nn.Module):
         shape = tuple(images.shape)
         if shape not in self._compiled:
             self._compiled[shape] = self._compile(images)
-        outputs = self._compiled[shape](images)
+        outputs = self._compiled[shape](images)      # a tensor, or a list of them for several outputs
+        if isinstance(outputs, torch.Tensor):
+            return outputs
         return outputs[0] if len(outputs) == 1 else tuple(outputs)

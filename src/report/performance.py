@@ -197,7 +197,8 @@ def robot_path_targets(inputs: ReportInputs) -> list[list[Cell]]:
             record = realtime["records"][best]
             frames = record.get("frames", 0)
             rows.append([label(f"the robot's whole path (read, ROI, ENet + roughness, policy), p99 over ≥ {P99_FRAMES} "
-                               f"frames ≤ {CAMERA_PERIOD_MS:.1f} ms"), ours(realtime, file, f"records.{best}.total.ms_p99", 1),
+                               f"frames ≤ {CAMERA_PERIOD_MS:.1f} ms"),
+                         ours(realtime, file, f"records.{best}.total.ms_p99", 1),
                          label(f"{record['path']}, reading {record.get('reading', 'inline')}, {frames} frames"),
                          yes_no(frames >= P99_FRAMES and record["total"]["ms_p99"] <= CAMERA_PERIOD_MS)])
     soak = inputs.benchmarks.get("soak")
@@ -335,7 +336,8 @@ def realtime_table(inputs: ReportInputs) -> Table:
                          *(not_measured() for _ in columns[4:])])
             continue
         total = f"records.{index}.total"
-        rows.append([*head, label(record.get("frames", realtime["runs"])), ours(realtime, file, f"{total}.ms_median", 1),
+        rows.append([*head, label(record.get("frames", realtime["runs"])),
+                     ours(realtime, file, f"{total}.ms_median", 1),
                      ours(realtime, file, f"{total}.ms_p99", 1) if "ms_p99" in record["total"] else not_measured(),
                      ours(realtime, file, f"{total}.fps", 2), ours(realtime, file, f"records.{index}.camera_fps", 0)])
     return Table("realtime", "The robot's per-frame path: read, ROI, network, policy", "Sec. V-B",

@@ -21,6 +21,7 @@ from src.atomic import write_json
 from src.config import as_params
 from src.inference.backends import OnnxBackend, PyTorchBackend, open_backend
 from src.inference.cli import main
+from src.inference.compiled import AheadOfTimeNetwork
 from src.inference.overlays import ROUGHNESS_SCALE_MAX_CM, label_overlay, roughness_heatmap
 from src.inference.pipeline import FRAME_RECORD_KEYS, Pipeline, crop_roi
 from src.inference.sources import Frame
@@ -193,6 +194,12 @@ def test_the_aot_backend_gives_the_pytorch_outputs(deployed):
     (labels, roughness), (aot_labels, aot_roughness) = eager.predict(images), ahead.predict(images)
     assert (aot_labels == labels).mean() > 0.999
     assert np.abs(aot_roughness - roughness).max() < 1e-4
+    torch.manual_seed(0)
+    segmentation = build_model("enet", 6).eval()          # one output: the logits tensor itself
+    x = torch.randn(1, 3, 32, 64)
+    with torch.inference_mode():
+        logits, aot_logits = segmentation(x), AheadOfTimeNetwork(segmentation)(x)
+    assert aot_logits.shape == logits.shape and (aot_logits - logits).abs().max() < 1e-4
 
 
 def test_the_compiled_backend_gives_the_pytorch_decisions(deployed, tmp_path, capfd):
