@@ -13,11 +13,15 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+import torch
 from hydra import compose, initialize_config_dir
 from hydra.core.global_hydra import GlobalHydra
 from omegaconf import OmegaConf
 
 from src.config import SweepParams, as_settings
+from src.models.enet import ENet
+from src.models.weights import save_weights
+from src.terrain_classes import NUM_TERRAIN_CLASSES
 from src.train.sweep import CONFIG_DIR
 from src.train.sweep_summary import exceeds_spread, same_value, summarise
 from tests.helpers import REPOSITORY
@@ -25,7 +29,7 @@ from tests.helpers import REPOSITORY
 EXPERIMENTS = sorted(path.stem for path in (CONFIG_DIR / "experiment").glob("*.yaml"))
 FIGURES = {"networks": "Fig. 2", "roughness_grid": "Table B.4", "augmentation": "Fig. 4", "segmentation_lr": "Fig. B.4",
            "freeze": "Fig. C.3", "skip": "Fig. B.6", "kernel_lr": "Fig. B.7", "features": "Fig. 6",
-           "block": "App. B.2.2"}
+           "block": "App. B.2.2", "enet_branch": "real time (ENet + roughness)"}
 METRIC = "val_mean_iou"
 
 
@@ -121,11 +125,14 @@ def test_each_experiment_composes_into_a_valid_sweep_over_its_settings_and_the_s
 @pytest.fixture(scope="module")
 def workspace(tmp_path_factory, tiny_segmentation_workspace) -> Path:
     """Where the experiments run: a SegNet's weights at models/seg/segnet/model.pt, where the roughness
-    experiments read it."""
+    experiments read it, and an (untrained) ENet's at models/seg/enet/model.pt for enet_branch."""
     root = tmp_path_factory.mktemp("experiments")
     (root / "models" / "seg" / "segnet").mkdir(parents=True)
     (root / "models" / "seg" / "segnet" / "model.pt").write_bytes(
         (tiny_segmentation_workspace / "models" / "seg" / "segnet" / "model.pt").read_bytes())
+    torch.manual_seed(0)
+    save_weights(root / "models" / "seg" / "enet" / "model.pt", ENet(NUM_TERRAIN_CLASSES), network="enet",
+                 num_classes=NUM_TERRAIN_CLASSES)
     return root
 
 
