@@ -54,6 +54,11 @@ def parse_sizes(text: str) -> list[tuple[int, int]]:
         raise SystemExit(str(error)) from None
 
 
+def error_line(error: BaseException, limit: int = 200) -> str:
+    """`<Type>: <first line of its message>`, at most `limit` characters: how a record names a failure."""
+    return f"{type(error).__name__}: {error}".strip().splitlines()[0][:limit]
+
+
 def one_line(name: str) -> contextlib.AbstractContextManager[None]:
     """Inside it, a DataError, ConfigError or OSError ends the run as `error: benchmarks.<name>: <what>`
     on stderr, exit status 1, no traceback (src.errors.one_line_errors)."""

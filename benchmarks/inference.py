@@ -51,7 +51,14 @@ from pathlib import Path
 
 import torch
 
-from benchmarks.common import add_out_option, add_threads_option, argument_parser, machine, parse_sizes
+from benchmarks.common import (
+    add_out_option,
+    add_threads_option,
+    argument_parser,
+    error_line,
+    machine,
+    parse_sizes,
+)
 from src.config.evaluation import TIMED_PATHS
 from src.config.models import MODEL_NAMES
 from src.inference.compiled import AheadOfTimeNetwork, CompiledNetwork
@@ -146,8 +153,7 @@ def load_reference(spec: str) -> Callable[[int], torch.nn.Module]:
     try:
         module_spec.loader.exec_module(module)
     except Exception as error:  # the user's file: any error it raises is reported, in one line
-        raise SystemExit(f"error: {path}: --reference: importing it failed ({type(error).__name__}: "
-                         f"{str(error).strip().splitlines()[0] if str(error).strip() else ''})") from None
+        raise SystemExit(f"error: {path}: --reference: importing it failed ({error_line(error)})") from None
     network = getattr(module, name, None)
     if not (isinstance(network, type) and issubclass(network, torch.nn.Module)):
         raise SystemExit(f"error: {path}: --reference: defines no torch.nn.Module class {name} (FILE:CLASS names one)")
@@ -256,7 +262,7 @@ def measure_case(base: torch.nn.Module, example: torch.Tensor, args: argparse.Na
                 with torch.inference_mode():
                     outputs[path] = forward()       # a path that cannot run fails here, before timing
             except Exception as error:  # recorded, not fatal
-                skipped[path] = f"{type(error).__name__}: {error}".strip().splitlines()[0][:300]
+                skipped[path] = error_line(error, 300)
                 continue
             forwards[path] = _keeping(forward, outputs, path)
         with torch.inference_mode():

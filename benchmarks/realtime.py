@@ -39,7 +39,7 @@ import cv2
 import numpy as np
 import torch
 
-from benchmarks.common import add_out_option, add_threads_option, argument_parser, one_line
+from benchmarks.common import add_out_option, add_threads_option, argument_parser, error_line, one_line
 from src.config import load_params
 from src.config.models import WITH_ROUGHNESS
 from src.config.robot import PolicySettings
@@ -115,14 +115,17 @@ class TimedPath:
             self.elapsed_ms += self.totals[-1]
 
     def close(self) -> None:
-        close = getattr(self.frames, "close", None)
-        if close is not None:
-            close()
+        self.frames.close()
 
     def summary(self) -> dict:
+        """The frames' times per stage and in total, and how the total compares with the camera."""
         stages = {stage: summarise_times([entry[stage] for entry in self.latencies]) for stage in STAGES}
-        return {"frames": len(self.totals), "stages": stages,
-                "total": {**summarise_times(self.totals), "ms_p99": percentile(self.totals, 0.99)}}
+        total = {**summarise_times(self.totals), "ms_p99": percentile(self.totals, 0.99)}
+        fps = total["fps"]
+        return {"frames": len(self.totals), "stages": stages, "total": total, "camera_fps": CAMERA_FPS,
+                "share_of_camera_rate": round(fps / CAMERA_FPS, 3),
+                "speedup_needed_for_camera_rate": round(max(1.0, CAMERA_FPS / fps), 2),
+                "p99_within_camera_period": total["ms_p99"] <= CAMERA_PERIOD_MS}
 
 
 def time_paths(paths: list[TimedPath], runs: int, warmup: int, max_seconds: float) -> None:
@@ -136,7 +139,7 @@ def time_paths(paths: list[TimedPath], runs: int, warmup: int, max_seconds: floa
             path.step(timed)
             return True
         except Exception as error:  # report a path that stops working and go on with the others
-            path.record["error"] = f"{type(error).__name__}: {str(error).strip().splitlines()[0][:200]}"
+            path.record["error"] = error_line(error)
             return False
 
     running = [path for path in paths if all(guarded(path, timed=False) for _ in range(warmup))]
@@ -172,7 +175,7 @@ def measure(args: argparse.Namespace, settings: PolicySettings, log: Callable[[s
                         backend = backend_for(model, network, path, size, args.threads, scratch)
                         timed.append(TimedPath(record, backend, settings, video, size))
                     except Exception as error:  # a path that cannot be built is reported, the others run
-                        record["error"] = f"{type(error).__name__}: {str(error).strip().splitlines()[0][:200]}"
+                        record["error"] = error_line(error)
             try:
                 with torch.inference_mode():
                     time_paths(timed, args.runs, args.warmup, args.max_seconds)
@@ -190,18 +193,12 @@ def measure(args: argparse.Namespace, settings: PolicySettings, log: Callable[[s
 
 
 def log_record(record: dict, log: Callable[[str], None]) -> None:
-    """Add the comparison with the camera to a timed record and print its row (or its error)."""
+    """Print a record's row (or its error)."""
     network, path, reading = record["network"], record["path"], record["reading"]
     if "error" in record:
         log(f"{network:<18} {path:<8} {reading:<7} failed: {record['error']}")
         return
-    total = record["total"]
-    fps = total["fps"]
-    record["camera_fps"] = CAMERA_FPS
-    record["share_of_camera_rate"] = round(fps / CAMERA_FPS, 3)
-    record["speedup_needed_for_camera_rate"] = round(max(1.0, CAMERA_FPS / fps), 2)
-    record["p99_within_camera_period"] = total["ms_p99"] <= CAMERA_PERIOD_MS
-    stages = record["stages"]
+    total, fps, stages = record["total"], record["total"]["fps"], record["stages"]
     log(f"{network:<18} {path:<8} {reading:<7} {record['frames']:>6} {stages['read']['ms_median']:>6.1f} "
         f"{stages['wait']['ms_median']:>6.1f} {stages['network']['ms_median']:>8.1f} "
         f"{stages['policy']['ms_median']:>6.1f} {total['ms_median']:>8.1f} {total['ms_p99']:>7.1f} "

@@ -22,7 +22,6 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -35,10 +34,9 @@ from src.config.models import TRAINED_NETWORKS
 from src.errors import DataError
 from src.inference.backends import BACKENDS
 from src.inference.timing import randomise_batchnorm
-from src.models.deployed import build_deployed, save_deployed
+from src.models.deployed import build_deployed, deployed_metadata, save_deployed
 from src.outputs import BENCHMARK_SCHEMAS, write_output
 from src.sizes import parse_size
-from src.terrain_classes import NUM_TERRAIN_CLASSES
 
 TARGET_GROWTH_MB = 5.0
 
@@ -57,10 +55,7 @@ def untrained_model(network: str, path: Path) -> Path:
     settings = params.models.of(network)
     if "width" in settings:
         settings["width"] = 1.0                       # the study's width
-    metadata = {"network": network, "model_settings": settings,
-                "branch": asdict(params.roughness_branch), "num_classes": NUM_TERRAIN_CLASSES,
-                "optimizer": params.optimizer, "loss": params.loss,
-                "confidence_threshold": params.inference.confidence_threshold}
+    metadata = {**deployed_metadata(params), "network": network, "model_settings": settings}
     torch.manual_seed(0)
     save_deployed(path, randomise_batchnorm(build_deployed(metadata), seed=0).eval(), metadata)
     return path

@@ -72,7 +72,6 @@ class RoughnessBranch(nn.Module):
             raise ValueError(f"resolution must be one of {', '.join(RESOLUTIONS)}, got {resolution!r}")
         first = unpool_channels[0] or feature_channels
         second = unpool_channels[1] or first
-        self.resolution = resolution
         self.reduce = nn.Sequential(nn.Conv2d(feature_channels, first, 3, padding=1), nn.ReLU(inplace=True))
         self.up_first = UpProjection(first, second, main_kernel, skip, block)
         self.pool_features = nn.Sequential(nn.Conv2d(second, second, 1), nn.ReLU(inplace=True))
