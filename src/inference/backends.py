@@ -4,7 +4,8 @@ confidence rule (Sec. III-A: max softmax probability below the threshold -> 6 un
 roughness (N, H, W) in cm. Any H x W: the networks are fully convolutional.
 
 - `PyTorchBackend`: models/deployed/model.pt (src.models.deployed.load_deployed), BN folded into the
-  convolutions as on the robot (App. A), run through src.models.terrain_model.predict.
+  convolutions as on the robot (App. A), with the confidence rule in the network's forward
+  (src.models.terrain_model.WithConfidenceRule: the compiled backends fuse it into their kernels).
 - `CompiledBackend`: the same, the folded network compiled by torch.compile (src.inference.compiled:
   inductor with freezing, channels_last, Winograd for the wide convolutions); the first frame
   of each size compiles.
@@ -33,7 +34,7 @@ from src.inference.compiled import AheadOfTimeNetwork, CompiledNetwork
 from src.models.deployed import load_deployed
 from src.models.export import INPUT_NAME
 from src.models.fold import fold_batchnorm
-from src.models.terrain_model import labels_from_logits, predict
+from src.models.terrain_model import WithConfidenceRule, labels_from_logits
 from src.models.weights import read_checkpoint
 from src.terrain_classes import NUM_TERRAIN_CLASSES
 
@@ -67,10 +68,11 @@ class PyTorchBackend:
         self.network, self.num_classes = str(metadata["network"]), int(metadata["num_classes"])
         self.threshold = confidence_threshold(path or Path("<model>"), metadata)
         check_class_count(path or Path("<model>"), self.num_classes)
-        self.model = self.prepare(model, fold)
+        self.model = self.prepare(WithConfidenceRule(model, self.threshold), fold)
 
     @staticmethod
     def prepare(model: torch.nn.Module, fold: bool) -> torch.nn.Module:
+        """`model` (images -> labels, roughness) as this backend runs it."""
         return fold_batchnorm(model) if fold else model.eval()
 
     @classmethod
@@ -81,8 +83,9 @@ class PyTorchBackend:
         except ValueError as error:   # fold_batchnorm: a BN that does not follow a convolution
             raise DataError(path, f"cannot fold its batch norm ({error})") from error
 
+    @torch.inference_mode()
     def predict(self, images: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        labels, roughness = predict(self.model, torch.from_numpy(images), self.threshold)
+        labels, roughness = self.model(torch.from_numpy(images))
         return labels.numpy(), roughness.numpy()
 
 

@@ -18,7 +18,7 @@ from src.models.freeze import freeze_first_n_convs
 from src.models.layers import max_pool_with_indices, unpool, unpool_top_left
 from src.models.roughness_branch import UpProjection
 from src.models.segnet import SegNet, load_pretrained, load_vgg16_encoder
-from src.models.terrain_model import UNLABELLED, TerrainModel, labels_from_logits, predict
+from src.models.terrain_model import UNLABELLED, TerrainModel, WithConfidenceRule, labels_from_logits, predict
 
 SIZES = [(192, 384), (250, 500), (37, 53)]
 
@@ -290,6 +290,23 @@ def test_predict_gives_labels_in_table_d1_and_non_negative_roughness():
     assert labels.shape == (2, 40, 64) and labels.dtype == torch.int64
     assert set(labels.unique().tolist()) <= set(range(7)) and (roughness >= 0).all()
     assert not model.training
+
+
+def test_the_confidence_rule_as_a_module_is_the_rule_on_the_networks_outputs():
+    """WithConfidenceRule: the rule inside forward (what the compiled backends fuse) is labels_from_logits
+    on the network's logits, with its roughness untouched."""
+    torch.manual_seed(0)
+    model = TerrainModel(SegNet(6, width=0.125)).eval()
+    images = torch.randn(1, 3, 32, 48)
+    with torch.inference_mode():
+        logits, roughness = model(images)
+        for threshold in (0.0, 0.4, 0.9):
+            labels, same_roughness = WithConfidenceRule(model, threshold)(images)
+            assert torch.equal(labels, labels_from_logits(logits, threshold))
+            assert torch.equal(same_roughness, roughness)
+    assert (labels == UNLABELLED).any()            # at 0.9 an untrained network is unsure somewhere
+    with pytest.raises(ValueError, match="threshold"):
+        WithConfidenceRule(model, -0.1)
 
 
 def _torchvision_like_vgg16_bn(seed: int = 0) -> dict[str, torch.Tensor]:
