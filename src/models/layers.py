@@ -68,3 +68,24 @@ def unpool_top_left(values: torch.Tensor, output_size: tuple[int, int]) -> torch
     out = values.new_zeros(batch, channels, 2 * height, 2 * width)
     out[:, :, ::2, ::2] = values
     return out[:, :, : output_size[0], : output_size[1]]
+
+
+def convolve_top_left_unpooled(values: torch.Tensor, conv: nn.Module, output_size: tuple[int, int]) -> torch.Tensor:
+    """`conv(unpool_top_left(values, output_size))` without multiplying the zeros the unpooling inserts.
+
+    A k x k convolution (stride 1, padding k // 2, odd k) over the map with each value at the top-left
+    of its 2x2 cell reads one value in four: it is the stride-2 transposed convolution of `values` with
+    the kernel flipped and its input and output channels swapped, a quarter of the multiply-adds
+    (docs/performance.md). The transposed convolution gives the even size; the crop to an odd size
+    drops a row or column the unpooling leaves zero, so the two agree at every size up to float
+    rounding. Any other module (a Winograd convolution, src.inference.winograd) runs on the unpooled map."""
+    height, width = output_size
+    exact = (isinstance(conv, nn.Conv2d) and conv.stride == (1, 1) and conv.dilation == (1, 1)
+             and conv.groups == 1 and conv.kernel_size[0] % 2 == 1 and conv.kernel_size[1] % 2 == 1
+             and conv.padding == (conv.kernel_size[0] // 2, conv.kernel_size[1] // 2))
+    if not exact:
+        return conv(unpool_top_left(values, output_size))
+    values = values[:, :, : (height + 1) // 2, : (width + 1) // 2]
+    kernel = conv.weight.transpose(0, 1).flip((2, 3))
+    out = F.conv_transpose2d(values, kernel, conv.bias, stride=2, padding=conv.padding, output_padding=1)
+    return out[:, :, :height, :width]

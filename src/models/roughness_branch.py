@@ -7,7 +7,7 @@ import torch
 from torch import nn
 from torch.nn import functional
 
-from src.models.layers import BranchTap, unpool, unpool_top_left
+from src.models.layers import BranchTap, convolve_top_left_unpooled, unpool
 
 BLOCKS = ("thesis", "fcrn")
 RESOLUTIONS = ("full", "half")
@@ -44,10 +44,15 @@ class UpProjection(nn.Module):
         self.shortcut = nn.Sequential(*shortcut, *([] if thesis else [nn.BatchNorm2d(out_channels)])) if skip else None
 
     def forward(self, x: torch.Tensor, indices: torch.Tensor | None, size: tuple[int, int]) -> torch.Tensor:
-        x = unpool_top_left(x, size) if indices is None else unpool(x, indices, size)
-        out = self.main(x)
-        if self.shortcut is not None:
-            out = out + self.shortcut(x)
+        if indices is None:   # top-left unpooling: the first convolutions skip the zeros it would insert
+            out = self.main[1:](convolve_top_left_unpooled(x, self.main[0], size))
+            if self.shortcut is not None:
+                out = out + self.shortcut[1:](convolve_top_left_unpooled(x, self.shortcut[0], size))
+        else:
+            x = unpool(x, indices, size)
+            out = self.main(x)
+            if self.shortcut is not None:
+                out = out + self.shortcut(x)
         return torch.relu(out)
 
 

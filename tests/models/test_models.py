@@ -15,7 +15,7 @@ from src.models.enet import ENet
 from src.models.fcn8s import FCN8s
 from src.models.fold import fold_batchnorm
 from src.models.freeze import freeze_first_n_convs
-from src.models.layers import max_pool_with_indices, unpool, unpool_top_left
+from src.models.layers import convolve_top_left_unpooled, max_pool_with_indices, unpool, unpool_top_left
 from src.models.roughness_branch import UpProjection
 from src.models.segnet import SegNet, load_pretrained, load_vgg16_encoder
 from src.models.terrain_model import UNLABELLED, TerrainModel, WithConfidenceRule, labels_from_logits, predict
@@ -65,14 +65,17 @@ def test_the_configurable_names_are_what_the_code_builds():
     are the same names."""
     from src import models
     from src.config import as_settings
-    from src.config.models import SEGMENTATION_NETWORKS, TRAINED_NETWORKS, WITH_ROUGHNESS, ModelsSettings
+    from src.config.models import NAMED_BRANCHES, SEGMENTATION_NETWORKS, TRAINED_NETWORKS, WITH_ROUGHNESS, ModelsSettings
     from src.config.training import LOSSES
     from src.train.losses import LOSS_FUNCTIONS
 
     assert tuple(LOSS_FUNCTIONS) == LOSSES
     assert models.MODEL_NAMES == MODEL_NAMES == SEGMENTATION_NETWORKS + WITH_ROUGHNESS
     assert set(TRAINED_NETWORKS) <= set(SEGMENTATION_NETWORKS)
-    assert WITH_ROUGHNESS == tuple(f"{network}_roughness" for network in TRAINED_NETWORKS)
+    assert WITH_ROUGHNESS == (*(f"{network}_roughness" for network in TRAINED_NETWORKS), *NAMED_BRANCHES)
+    realtime = build_model("enet_roughness_realtime", 6)        # a named branch: its settings, then the caller's
+    assert realtime.roughness.up_second is None and realtime.roughness.up_first.main[0].kernel_size == (3, 3)
+    assert build_model("enet_roughness_realtime", 6, resolution="full").roughness.up_second is not None
     settings = as_settings(ModelsSettings, {"segnet": {"width": 0.125}, "enet": {}, "fcn8s": {"width": 0.0625}},
                            "models")
     for name in MODEL_NAMES:                      # each name, with the keywords its section gives
@@ -148,6 +151,27 @@ def test_top_left_unpooling_places_each_value_at_its_cell_corner():
     assert out.shape == (1, 1, 4, 5)
     assert torch.equal(out[0, 0, ::2, ::2], values[0, 0])
     assert out.sum() == values.sum()
+
+
+@pytest.mark.parametrize("kernel", [3, 5])
+@pytest.mark.parametrize("size", [(10, 12), (9, 12), (10, 11), (9, 11)])
+def test_a_convolution_after_top_left_unpooling_skips_the_zeros_exactly(kernel, size):
+    """The transposed-convolution form gives the convolution of the unpooled map (the brute-force
+    reference) at even and odd sizes, with the same gradients for the weights it trains."""
+    torch.manual_seed(kernel)
+    conv = nn.Conv2d(4, 3, kernel, padding=kernel // 2)
+    values = torch.randn(2, 4, 5, 6, requires_grad=True)
+    reference = conv(unpool_top_left(values, size))
+    skipped = convolve_top_left_unpooled(values, conv, size)
+    assert skipped.shape == reference.shape == (2, 3, *size)
+    assert (skipped - reference).abs().max() < 1e-5
+    target = torch.randn_like(reference)
+    grads = [torch.autograd.grad(((out - target) ** 2).sum(), (values, conv.weight, conv.bias))
+             for out in (reference, skipped)]
+    for expected, got in zip(*grads, strict=True):
+        assert (got - expected).abs().max() < 1e-4
+    strided = nn.Conv2d(4, 3, 3, padding=1, stride=2)         # not of that form: run on the unpooled map
+    assert torch.equal(convolve_top_left_unpooled(values, strided, size), strided(unpool_top_left(values, size)))
 
 
 @pytest.mark.parametrize("build", [lambda: SegNet(6, width=0.125), lambda: FCN8s(6, width=0.0625),
