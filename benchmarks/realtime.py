@@ -41,7 +41,7 @@ import torch
 
 from benchmarks.common import add_out_option, add_threads_option, argument_parser, error_line, one_line
 from src.config import load_params
-from src.config.models import WITH_ROUGHNESS
+from src.config.models import WITH_ROUGHNESS, base_network
 from src.config.robot import PolicySettings
 from src.inference.backends import AheadOfTimeBackend, CompiledBackend, OnnxBackend, PyTorchBackend
 from src.inference.pipeline import Pipeline
@@ -77,7 +77,7 @@ def write_video(path: Path, count: int, frame: tuple[int, int], seed: int = 0) -
 
 def backend_for(model: torch.nn.Module, network: str, path: str, size: tuple[int, int], threads: int,
                 scratch: Path):
-    metadata = {"network": network.removesuffix("_roughness"), "num_classes": NUM_TERRAIN_CLASSES,
+    metadata = {"network": base_network(network), "num_classes": NUM_TERRAIN_CLASSES,
                 "confidence_threshold": THRESHOLD}
     if path in ("eager", "folded"):
         return PyTorchBackend(model, metadata, fold=path == "folded")

@@ -9,7 +9,13 @@ from src.config.rules import choice, pair, positive, within
 
 SEGMENTATION_NETWORKS = ("segnet", "enet", "fcn8s")   # what build_model builds (App. B.1.2)
 TRAINED_NETWORKS = ("segnet", "enet")                 # what the pipeline trains and compares (Fig. 2)
-WITH_ROUGHNESS = ("segnet_roughness", "enet_roughness")   # a network with the roughness branch (Fig. 1)
+# ENet with the lighter roughness branch that real time uses (docs/performance.md): the first up-projection only
+# (half resolution, then bilinear) with 3x3 first kernels. Its val RMSE on the embedded default is within the seed
+# spread of the study's branch (experiment enet_branch); deployed by roughness_branch.resolution=half, main_kernel=3.
+REALTIME_BRANCH = {"resolution": "half", "main_kernel": 3}
+NAMED_BRANCHES = {"enet_roughness_realtime": REALTIME_BRANCH}
+# a network with the roughness branch (Fig. 1): the study's branch, or a named one
+WITH_ROUGHNESS = ("segnet_roughness", "enet_roughness", *NAMED_BRANCHES)
 MODEL_NAMES = SEGMENTATION_NETWORKS + WITH_ROUGHNESS
 BRANCH_KERNELS = (5, 3)                               # the up-projections' first kernel: study, Fig. B.7
 BRANCH_BLOCKS = ("thesis", "fcrn")                    # the up-projection as App. B.2.2 has it | as FCRN has it
@@ -21,6 +27,11 @@ PREPROCESSINGS = ("unit", "imagenet", "caffe_bgr", "caffe_bgr_mean")
 # whose published structure ENet follows (src/models/enet.py ENET_LAYOUTS): the authors' Torch reference
 # (trained here from scratch) | TimoSaemann/ENet's Caffe model | davidtvs/PyTorch-ENet's checkpoints
 ENET_LAYOUT_NAMES = ("torch", "caffe", "pytorch_enet")
+
+
+def base_network(name: str) -> str:
+    """The segmentation network of a model name: `enet` for enet, enet_roughness, enet_roughness_realtime."""
+    return name.split("_", 1)[0]
 
 
 @dataclass
@@ -59,8 +70,8 @@ class ModelsSettings:
     fcn8s: WidthSettings
 
     def of(self, network: str) -> dict:
-        """The keywords build_model takes for `network` (the base network of a `*_roughness` name)."""
-        return asdict(getattr(self, network.removesuffix("_roughness")))
+        """The keywords build_model takes for `network` (the base network of a `*_roughness*` name)."""
+        return asdict(getattr(self, base_network(network)))
 
 
 @dataclass

@@ -24,7 +24,10 @@ TRAINED_STAND_IN = {"folded": "folded", "folded_channels_last": "folded", "compi
 INT8_PATH = "onnxruntime_int8"
 CAMERA_FPS = 30.0
 CAMERA_PERIOD_MS = 1e3 / CAMERA_FPS
-ROBOT_MODEL, ROBOT_SIZE = "enet_roughness", "192x384"
+ROBOT_SIZE = "192x384"
+# the robot's network with each branch the targets are judged for: the study's, and the lighter real-time one
+ROBOT_MODELS = {"enet_roughness": "ENet + roughness (the study's branch)",
+                "enet_roughness_realtime": "ENet + roughness (real-time branch: half resolution, 3x3)"}
 ROBOT_TARGET_FPS, PEER_SPEEDUP = 60.0, 2.0    # real time with margin: twice the camera; twice the public ENet
 P99_FRAMES = 600                              # frames a p99 is judged over
 SOAK_GROWTH_MB = 5.0
@@ -122,25 +125,26 @@ def inference_targets(inputs: ReportInputs) -> list[list[Cell]]:
 
 
 def robot_network_targets(records: list, inputs: ReportInputs) -> list[list[Cell]]:
-    """ENet + roughness at the robot's size: its best fp32 path at twice the camera's rate, at least twice as
-    fast as the public ENet's eager segmentation timed in the same rounds, and ENet's int8 path."""
+    """ENet + roughness at the robot's size, with each branch: its best fp32 path at twice the camera's rate,
+    at least twice as fast as the public ENet's eager segmentation timed in the same rounds; ENet's int8 path."""
     file, rows = BENCHMARK_FILES["inference"], []
-    best = best_fp32(records, measured_paths(records).get((ROBOT_MODEL, ROBOT_SIZE), {}))
-    if best is None:
-        return rows
-    record = records[best]
-    rows.append([label(f"ENet + roughness at {ROBOT_SIZE}, best fp32 path ≤ {1e3 / ROBOT_TARGET_FPS:.1f} ms median "
-                       f"(≥ {ROBOT_TARGET_FPS:g} fps)"), ours(records, file, f"{best}.ms_median", 1),
-                 label(record["path"]), yes_no(record["ms_median"] <= 1e3 / ROBOT_TARGET_FPS)])
-    peer = next((r for r in records if r.get("timed_with") == ROBOT_MODEL and r.get("size") == ROBOT_SIZE), None)
-    target = label(f"the same ≥ {PEER_SPEEDUP:g}x the public ENet (segmentation only, eager), same rounds")
-    if peer is None or "speedup_vs_reference" not in record:
-        rows.append([target, not_measured(), label("python -m benchmarks.inference --reference public-enet FILE"),
-                     label("not measured")])
-    else:
-        rows.append([target, ours(records, file, f"{best}.speedup_vs_reference", 2),
-                     label(f"{record['path']} vs {peer['model']} ({peer['reference_file']})"),
-                     yes_no(record["speedup_vs_reference"] >= PEER_SPEEDUP)])
+    for model, name in ROBOT_MODELS.items():
+        best = best_fp32(records, measured_paths(records).get((model, ROBOT_SIZE), {}))
+        if best is None:
+            continue
+        record = records[best]
+        rows.append([label(f"{name} at {ROBOT_SIZE}, best fp32 path ≤ {1e3 / ROBOT_TARGET_FPS:.1f} ms median "
+                           f"(≥ {ROBOT_TARGET_FPS:g} fps)"), ours(records, file, f"{best}.ms_median", 1),
+                     label(record["path"]), yes_no(record["ms_median"] <= 1e3 / ROBOT_TARGET_FPS)])
+        peer = next((r for r in records if r.get("timed_with") == model and r.get("size") == ROBOT_SIZE), None)
+        target = label(f"the same ≥ {PEER_SPEEDUP:g}x the public ENet (segmentation only, eager), same rounds")
+        if peer is None or "speedup_vs_reference" not in record:
+            rows.append([target, not_measured(), label("python -m benchmarks.inference --reference public-enet FILE"),
+                         label("not measured")])
+        else:
+            rows.append([target, ours(records, file, f"{best}.speedup_vs_reference", 2),
+                         label(f"{record['path']} vs {peer['model']} ({peer['reference_file']})"),
+                         yes_no(record["speedup_vs_reference"] >= PEER_SPEEDUP)])
     rows.extend(int8_target(records, inputs, "enet", ROBOT_SIZE))
     return rows
 
@@ -190,13 +194,15 @@ def robot_path_targets(inputs: ReportInputs) -> list[list[Cell]]:
     realtime = inputs.benchmarks.get("realtime")
     if realtime is not None:
         file = BENCHMARK_FILES["realtime"]
-        timed = [index for index, record in enumerate(realtime["records"])
-                 if record["network"] == ROBOT_MODEL and "total" in record and "ms_p99" in record["total"]]
-        if timed:
+        for model, name in ROBOT_MODELS.items():
+            timed = [index for index, record in enumerate(realtime["records"])
+                     if record["network"] == model and "total" in record and "ms_p99" in record["total"]]
+            if not timed:
+                continue
             best = min(timed, key=lambda index: realtime["records"][index]["total"]["ms_p99"])
             record = realtime["records"][best]
             frames = record.get("frames", 0)
-            rows.append([label(f"the robot's whole path (read, ROI, ENet + roughness, policy), p99 over ≥ {P99_FRAMES} "
+            rows.append([label(f"the robot's whole path (read, ROI, {name}, policy), p99 over ≥ {P99_FRAMES} "
                                f"frames ≤ {CAMERA_PERIOD_MS:.1f} ms"),
                          ours(realtime, file, f"records.{best}.total.ms_p99", 1),
                          label(f"{record['path']}, reading {record.get('reading', 'inline')}, {frames} frames"),
