@@ -65,7 +65,13 @@ def test_the_configurable_names_are_what_the_code_builds():
     are the same names."""
     from src import models
     from src.config import as_settings
-    from src.config.models import NAMED_BRANCHES, SEGMENTATION_NETWORKS, TRAINED_NETWORKS, WITH_ROUGHNESS, ModelsSettings
+    from src.config.models import (
+        NAMED_BRANCHES,
+        SEGMENTATION_NETWORKS,
+        TRAINED_NETWORKS,
+        WITH_ROUGHNESS,
+        ModelsSettings,
+    )
     from src.config.training import LOSSES
     from src.train.losses import LOSS_FUNCTIONS
 
