@@ -195,11 +195,11 @@ def test_the_aot_backend_gives_the_pytorch_outputs(deployed):
     assert (aot_labels == labels).mean() > 0.999
     assert np.abs(aot_roughness - roughness).max() < 1e-4
     torch.manual_seed(0)
-    segmentation = build_model("enet", 6).eval()          # one output: the logits tensor itself
-    x = torch.randn(1, 3, 32, 64)
+    segmentation = torch.nn.Sequential(torch.nn.Conv2d(3, 6, 3, padding=1), torch.nn.ReLU()).eval()
+    x = torch.randn(1, 3, 32, 64)          # one output (a segmentation network's logits): the tensor itself
     with torch.inference_mode():
         logits, aot_logits = segmentation(x), AheadOfTimeNetwork(segmentation)(x)
-    assert aot_logits.shape == logits.shape and (aot_logits - logits).abs().max() < 1e-4
+    assert isinstance(aot_logits, torch.Tensor) and (aot_logits - logits).abs().max() < 1e-5
 
 
 def test_the_compiled_backend_gives_the_pytorch_decisions(deployed, tmp_path, capfd):

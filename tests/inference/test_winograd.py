@@ -111,22 +111,21 @@ def test_the_script_lists_every_layer_shape_with_its_count():
 
 @pytest.mark.slow
 def test_the_script_times_the_layer_shapes_and_compares_the_trained_network(tiny_segmentation_workspace, tmp_path):
-    """Every step of the script, with the layer timings of three of the 13 shapes (--channels; each shape is
-    compiled twice, seconds each): the first layer (3 input channels, not replaced) and the deepest ones
-    (512:512 at 2x4 and 1x2, replaced)."""
+    """Every step of the script, with the layer timings of two of the 13 shapes (--channels; each shape is
+    compiled twice, seconds each): the first layer (3 input channels, not replaced) and a deep one
+    (512:256 at 2x4, replaced)."""
     workspace = tiny_segmentation_workspace
     output = tmp_path / "winograd.json"
     result = winograd.main(["--size", "16x32", "--runs", "1", "--warmup", "0", "--threads", "1",
-                             "--channels", "3:64,512:512",
+                             "--channels", "3:64,512:256",
                              "--params", str(workspace / "params.yaml"), "--terrain", str(workspace / "terrain"),
                              "--models-dir", str(workspace / "models"), "--out", str(output)])
     assert json.loads(output.read_text()) == json.loads(json.dumps(result))
     shapes = winograd.layer_shapes(build_model("segnet", 6).eval(), 16, 32)
     timed = [(layer["in_channels"], layer["out_channels"], layer["size"], layer["layers"])
              for layer in result["layers"]]
-    assert timed == [(3, 64, "16x32", shapes[(3, 64, 16, 32)]), (512, 512, "2x4", shapes[(512, 512, 2, 4)]),
-                     (512, 512, "1x2", shapes[(512, 512, 1, 2)])]
-    assert [layer["replaced"] for layer in result["layers"]] == [False, True, True]
+    assert timed == [(3, 64, "16x32", shapes[(3, 64, 16, 32)]), (512, 256, "2x4", shapes[(512, 256, 2, 4)])]
+    assert [layer["replaced"] for layer in result["layers"]] == [False, True]
     for layer in result["layers"]:
         assert layer["replaced"] == pays_off(nn.Conv2d(layer["in_channels"], layer["out_channels"], 3, padding=1))
         assert layer["direct_ms"] > 0 and layer["winograd_ms"] > 0

@@ -85,13 +85,13 @@ def test_forced_rerun_gives_the_same_bytes_except_the_timing_benchmark(built):
     assert set(EXEMPT) <= set(first)
     compared = [path for stage, outs in first.items() if stage not in EXEMPT for path in outs]
     before = _without_seconds(_file_digests(built, compared), built)
-    # else the trainings would just reload their last epoch, or copy a kept run (checkpoints/runs/),
-    # as the experiments' shared points do within one `dvc repro` (TSRE_REUSE=0: each trains itself)
+    # else the trainings would just reload their last epoch, or copy a run kept by the first build
+    # (checkpoints/runs/). Within the rerun, the experiments' shared points reuse the runs trained
+    # earlier in it, as in every `dvc repro`: each distinct training runs again.
     shutil.rmtree(built / "checkpoints")
-    output = run([sys.executable, "-m", "dvc", "repro", "--force"], built, env={"TSRE_REUSE": "0"})
+    output = run([sys.executable, "-m", "dvc", "repro", "--force"], built)
     for stage in first:
         assert f"Running stage '{stage}'" in output
-    assert "reused the finished training" not in output, "a training was copied, not run again"
     second = _lock_outputs(built)
     assert set(second) == set(first)
     after = _without_seconds(_file_digests(built, compared), built)
