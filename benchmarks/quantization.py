@@ -7,11 +7,15 @@ int8 path is kept only where val mean IoU drops by <= 1 point; Fig. 2 / Table B.
 
 Per trained network (models/seg/<network>/model.pt, rebuilt with params.yaml's settings, the evaluate
 stage's loader): BN folded, exported to ONNX, quantised to int8 by src/models/quantize.py with its
-activation ranges calibrated on the first --calibration images of the TRAIN split (never val). The
-whole val split is then scored three ways with the evaluate stage's code (one confusion matrix, with
-and without the confidence threshold): eager PyTorch (the evaluate stage's numbers), ONNX Runtime
-fp32 and ONNX Runtime int8. Last, the three are timed interleaved (src/inference/timing.py) on the
-first val image. Accuracy depends on the weights, so this is measured at the width the pipeline trained
+activation ranges calibrated on the first --calibration images of the TRAIN split (never val), once
+all int8 and once with the first and last layers left fp32 (per-layer exclusion). The whole val split
+is then scored four ways with the evaluate stage's code (one confusion matrix, with and without the
+confidence threshold): eager PyTorch (the evaluate stage's numbers), ONNX Runtime fp32 and the two
+int8 graphs. Then the four are timed interleaved (src/inference/timing.py) on the first val image.
+Last, "int8_ceiling" (once per run, in every record): one wide 3x3 convolution (512 -> 512 channels
+at 32x64, as in SegNet's fourth block at 256x512) timed fp32 and int8 in ONNX Runtime, with the CPU's
+int8 dot-product extensions (VNNI, AMX) read from /proc/cpuinfo: what int8 can gain at most on this
+machine. Accuracy depends on the weights, so this is measured at the width the pipeline trained
 (models.<network>.width); `python -m benchmarks.inference` times the study-width networks."""
 
 from __future__ import annotations
@@ -45,7 +49,11 @@ from src.models.trained import load_segmentation, require_file, segmentation_wei
 from src.outputs import BENCHMARK_SCHEMAS, write_output
 
 MAX_LOSS_POINTS = 1.0           # an int8 path is kept only where val mIoU drops by <= 1 point
-VARIANTS = ("eager", "onnxruntime", "onnxruntime_int8")
+VARIANTS = ("eager", "onnxruntime", "onnxruntime_int8", "onnxruntime_int8_edges_fp32")
+INT8_VARIANTS = {"onnxruntime_int8": "int8_mean_iou_loss_points",
+                 "onnxruntime_int8_edges_fp32": "int8_edges_fp32_mean_iou_loss_points"}
+CEILING_LAYER = (512, 512, 32, 64)        # in, out channels, height, width
+INT8_INSTRUCTIONS = ("avx512_vnni", "avx_vnni", "amx_int8")
 
 
 class OnnxNetwork(nn.Module):
@@ -83,16 +91,22 @@ def measure(name: str, params: Params, args: argparse.Namespace, threads: int) -
     height, width = example.shape[2:]
     with tempfile.TemporaryDirectory(prefix="tsre-quantization-") as workdir:
         fp32 = export_onnx(fold_batchnorm(eager), Path(workdir) / "fp32.onnx", height, width, dynamic=True)
-        int8 = quantize_int8(fp32, Path(workdir) / "int8.onnx", calibration_batches(train, args.calibration))
-        networks = {"eager": eager, "onnxruntime": OnnxNetwork(fp32, threads),
-                    "onnxruntime_int8": OnnxNetwork(int8, threads)}
-        print(f"{name}: scoring {len(val)} val images three ways", flush=True)
+        calibration = calibration_batches(train, args.calibration)
+        networks = {"eager": eager, "onnxruntime": OnnxNetwork(fp32, threads)}
+        for variant in INT8_VARIANTS:
+            graph = quantize_int8(fp32, Path(workdir) / f"{variant}.onnx", calibration,
+                                  keep_edges_float=variant.endswith("edges_fp32"))
+            networks[variant] = OnnxNetwork(graph, threads)
+        print(f"{name}: scoring {len(val)} val images {len(networks)} ways", flush=True)
         scored = {variant: score(network, val, threshold) for variant, network in networks.items()}
         with torch.inference_mode():
             times = time_interleaved({variant: (lambda n=network: n(example)) for variant, network in networks.items()},
                                      args.runs, args.warmup)
-    loss = 100 * (scored["onnxruntime"]["without_threshold"]["mean_iou"]
-                  - scored["onnxruntime_int8"]["without_threshold"]["mean_iou"])
+    fp32_iou = scored["onnxruntime"]["without_threshold"]["mean_iou"]
+    losses = {variant: round(100 * (fp32_iou - scored[variant]["without_threshold"]["mean_iou"]), 2)
+              for variant in INT8_VARIANTS}
+    kept = [variant for variant, loss in losses.items() if loss <= MAX_LOSS_POINTS]
+    fastest = min(kept, key=lambda variant: summarise_times(times[variant])["ms_median"], default=None)
     return {"model": name, "weights": weights.as_posix(), "settings": params.models.of(name),
             "size": f"{height}x{width}", "val_images": len(val),
             "calibration_images": min(args.calibration, len(train)),
@@ -101,8 +115,37 @@ def measure(name: str, params: Params, args: argparse.Namespace, threads: int) -
                                 **({} if variant == "eager" else {"speedup_vs_eager": speedup(times[variant],
                                                                                               times["eager"])})}
                       for variant in VARIANTS},
-            "int8_mean_iou_loss_points": round(loss, 2), "max_loss_points": MAX_LOSS_POINTS,
-            "int8_kept": loss <= MAX_LOSS_POINTS}
+            **{key: losses[variant] for variant, key in INT8_VARIANTS.items()}, "max_loss_points": MAX_LOSS_POINTS,
+            "int8_kept": bool(kept), "int8_variant": fastest}
+
+
+def cpu_int8_instructions() -> list[str]:
+    """The int8 dot-product extensions /proc/cpuinfo lists (Linux; [] where it cannot be read)."""
+    try:
+        flags = next((line.split(":", 1)[1].split() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                      if line.startswith("flags")), [])
+    except OSError:
+        return []
+    return [flag for flag in INT8_INSTRUCTIONS if flag in flags]
+
+
+def int8_ceiling(args: argparse.Namespace, threads: int) -> dict:
+    """One wide 3x3 convolution + ReLU, fp32 and int8 (calibrated on random inputs: time does not depend on
+    the values) in ONNX Runtime, timed interleaved: the most int8 can gain on this CPU's instructions."""
+    channels, out, height, width = CEILING_LAYER
+    layer = nn.Sequential(nn.Conv2d(channels, out, 3, padding=1), nn.ReLU()).eval()
+    generator = torch.Generator().manual_seed(0)
+    image = torch.randn(1, channels, height, width, generator=generator)
+    with tempfile.TemporaryDirectory(prefix="tsre-int8-ceiling-") as workdir:
+        fp32 = export_onnx(layer, Path(workdir) / "fp32.onnx", height, width, channels=channels)
+        int8 = quantize_int8(fp32, Path(workdir) / "int8.onnx", [image.numpy()])
+        sessions = {"fp32": OnnxNetwork(fp32, threads), "int8": OnnxNetwork(int8, threads)}
+        with torch.inference_mode():
+            times = time_interleaved({key: (lambda n=network: n(image)) for key, network in sessions.items()},
+                                     args.runs, args.warmup)
+    fp32_ms, int8_ms = (summarise_times(times[key])["ms_median"] for key in ("fp32", "int8"))
+    return {"layer": f"3x3 conv {channels}->{out} at {height}x{width}", "fp32_ms": fp32_ms, "int8_ms": int8_ms,
+            "int8_speedup": speedup(times["int8"], times["fp32"]), "cpu_int8_instructions": cpu_int8_instructions()}
 
 
 def format_table(records: list[dict]) -> str:
@@ -114,9 +157,12 @@ def format_table(records: list[dict]) -> str:
             lines.append(f"{record['model']:<8} {variant:<18} {score_['without_threshold']['mean_iou']:>9.4f} "
                          f"{score_['with_threshold']['mean_iou']:>12.4f} {time_['ms_median']:>10.1f} "
                          f"{'' if ratio is None else f'{ratio:8.2f}x'}")
-        verdict = "kept" if record["int8_kept"] else "dropped"
-        lines.append(f"{record['model']:<8} int8 loses {record['int8_mean_iou_loss_points']:.2f} mIoU points "
-                     f"(limit {MAX_LOSS_POINTS:g}): {verdict}")
+        losses = ", ".join(f"{variant} {record[key]:.2f}" for variant, key in INT8_VARIANTS.items())
+        verdict = f"kept: {record['int8_variant']}" if record["int8_kept"] else "dropped"
+        ceiling = record["int8_ceiling"]
+        lines.append(f"{record['model']:<8} int8 loses (mIoU points, limit {MAX_LOSS_POINTS:g}) {losses}: {verdict}; "
+                     f"{ceiling['layer']}: int8 {ceiling['int8_speedup']:.2f}x fp32 "
+                     f"(int8 instructions: {', '.join(ceiling['cpu_int8_instructions']) or 'none'})")
     return "\n".join(lines)
 
 
@@ -141,7 +187,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
         params = load_params(args.params)
         with torch_threads(args.threads) as threads:
             records = [measure(name, params, args, threads) for name in args.models.split(",")]
-        common = {**machine(threads), "onnxruntime": __import__("onnxruntime").__version__}
+            ceiling = int8_ceiling(args, threads)
+        common = {**machine(threads), "onnxruntime": __import__("onnxruntime").__version__, "int8_ceiling": ceiling}
         records = [{**record, **common} for record in records]
         write_output(args.out, BENCHMARK_SCHEMAS["quantization"], records)
     print(format_table(records))

@@ -564,6 +564,7 @@ class QuantizationScores(TypedDict):
     eager: ScoresPair                         # the PyTorch network (the evaluate stage's scores)
     onnxruntime: ScoresPair                   # its fp32 ONNX graph
     onnxruntime_int8: ScoresPair              # the graph quantised to int8
+    onnxruntime_int8_edges_fp32: ScoresPair   # the same with the first and last layers left fp32
 
 
 @output
@@ -571,6 +572,18 @@ class QuantizationTimes(TypedDict):
     eager: Times
     onnxruntime: QuantizedTimes
     onnxruntime_int8: QuantizedTimes
+    onnxruntime_int8_edges_fp32: QuantizedTimes
+
+
+@output
+class Int8Ceiling(TypedDict):
+    """One wide 3x3 convolution, fp32 vs int8 in ONNX Runtime: the most int8 can gain on this CPU."""
+
+    layer: str
+    fp32_ms: float
+    int8_ms: float
+    int8_speedup: float
+    cpu_int8_instructions: list[str]          # the CPU's int8 dot-product extensions (VNNI, AMX); [] = none
 
 
 @output
@@ -591,9 +604,12 @@ class QuantizationRecord(TypedDict):
     threshold: float
     scores: QuantizationScores
     times: QuantizationTimes
-    int8_mean_iou_loss_points: float
+    int8_mean_iou_loss_points: float          # onnxruntime_int8's val mIoU loss against onnxruntime
+    int8_edges_fp32_mean_iou_loss_points: float
     max_loss_points: float
-    int8_kept: bool
+    int8_kept: bool                           # an int8 variant loses <= max_loss_points
+    int8_variant: str | None                  # the fastest such variant
+    int8_ceiling: Int8Ceiling
 
 
 @output
