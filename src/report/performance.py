@@ -137,7 +137,7 @@ def robot_network_targets(records: list, inputs: ReportInputs) -> list[list[Cell
                            f"(≥ {ROBOT_TARGET_FPS:g} fps)"), ours(records, file, f"{best}.ms_median", 1),
                      label(record["path"]), yes_no(record["ms_median"] <= 1e3 / ROBOT_TARGET_FPS)])
         peer = next((r for r in records if r.get("timed_with") == model and r.get("size") == ROBOT_SIZE), None)
-        target = label(f"the same ≥ {PEER_SPEEDUP:g}x the public ENet (segmentation only, eager), same rounds")
+        target = label(f"{name} ≥ {PEER_SPEEDUP:g}x the public ENet (segmentation only, eager), same rounds")
         if peer is None or "speedup_vs_reference" not in record:
             rows.append([target, not_measured(), label("python -m benchmarks.inference --reference public-enet FILE"),
                          label("not measured")])
@@ -152,6 +152,11 @@ def robot_network_targets(records: list, inputs: ReportInputs) -> list[list[Cell
 def segnet_targets(records: list, inputs: ReportInputs) -> list[list[Cell]]:
     file, rows = BENCHMARK_FILES["inference"], []
     segnet = measured_paths(records).get(("segnet", SEGNET_SIZE), {})
+    if not segnet:        # the file is a run of other networks or sizes: the targets are there, unmeasured
+        return [[label(f"SegNet at {SEGNET_SIZE}: best fp32 ≥ {SEGNET_FP32_SPEEDUP:g}x eager, int8 ≥ "
+                       f"{SEGNET_INT8_SPEEDUP:g}x"), not_measured(),
+                 label(f"not in this run: python -m benchmarks.inference --models segnet --sizes {SEGNET_SIZE}"),
+                 label("not measured")]]
     best = best_fp32(records, segnet)
     if best is not None and "speedup_vs_eager" in records[best]:
         record = records[best]
@@ -172,7 +177,8 @@ def int8_target(records: list, inputs: ReportInputs, model: str, size: str) -> l
         return []
     loss = next((q for q in inputs.benchmarks.get("quantization", []) if q["model"] == model), None)
     accuracy = ("val mIoU loss not measured (python -m benchmarks.quantization)" if loss is None else
-                f"val mIoU loss {loss['int8_mean_iou_loss_points']:.2f} points (limit {INT8_MAX_LOSS_POINTS:g})")
+                f"val mIoU loss {loss['int8_mean_iou_loss_points']:.2f} points (limit {INT8_MAX_LOSS_POINTS:g})"
+                f", {loss['int8_edges_fp32_mean_iou_loss_points']:.2f} with the edges fp32")
     kept = loss is not None and loss["int8_kept"]
     if model == "segnet":
         met = records[int8]["speedup_vs_eager"] >= SEGNET_INT8_SPEEDUP and kept
@@ -297,21 +303,32 @@ def targets_table(inputs: ReportInputs) -> Table:
 
 def quantization_table(inputs: ReportInputs) -> Table:
     columns = ("network", "input", *(f"val mIoU: {v}" for v in QUANTIZED_VARIANTS), "int8 loss (points)",
-               "kept (≤ 1 point)", "int8 speed-up vs eager")
+               "edges-fp32 loss (points)", "kept (≤ 1 point)", "int8 speed-up vs eager", "edges-fp32 speed-up")
     records = inputs.benchmarks.get("quantization")
     if records is None:
         return not_run("quantization", "int8 quantisation of the trained networks", "quantization", columns)
     file = BENCHMARK_FILES["quantization"]
     rows = [[label(record["model"]), label(record["size"]),
              *(ours(records, file, f"{index}.scores.{v}.without_threshold.mean_iou", 4) for v in QUANTIZED_VARIANTS),
-             ours(records, file, f"{index}.int8_mean_iou_loss_points", 2), yes_no(record["int8_kept"]),
-             ours(records, file, f"{index}.times.onnxruntime_int8.speedup_vs_eager", 2)]
+             ours(records, file, f"{index}.int8_mean_iou_loss_points", 2),
+             ours(records, file, f"{index}.int8_edges_fp32_mean_iou_loss_points", 2),
+             label(record["int8_variant"]) if record["int8_kept"] else yes_no(False),
+             ours(records, file, f"{index}.times.onnxruntime_int8.speedup_vs_eager", 2),
+             ours(records, file, f"{index}.times.onnxruntime_int8_edges_fp32.speedup_vs_eager", 2)]
             for index, record in enumerate(records)]
+    notes = ["The networks the pipeline trained (models/seg/<network>/model.pt, at their trained width), "
+             "calibrated on train images, scored on the whole val split with the evaluate stage's code; eager "
+             "equals metrics/segmentation.json. edges fp32: the first and last layers left in float (per-layer "
+             "exclusion). An int8 path is kept only where it loses ≤ 1 mIoU point; the kept column names the "
+             "fastest that does."]
+    if records:
+        ceiling = records[0]["int8_ceiling"]
+        instructions = ", ".join(ceiling["cpu_int8_instructions"]) or "none (no VNNI or AMX)"
+        notes.append(f"What int8 can gain on this CPU: one {ceiling['layer']} runs {ceiling['int8_speedup']:.2f}x "
+                     f"faster in int8 than in fp32 in ONNX Runtime ({ceiling['fp32_ms']:.1f} → {ceiling['int8_ms']:.1f}"
+                     f" ms); the CPU's int8 dot-product instructions: {instructions}.")
     return Table("quantization", "int8 quantisation of the trained networks (val split)", "Fig. 2's metric",
-                 source("quantization", records), columns, rows,
-                 ["The networks the pipeline trained (models/seg/<network>/model.pt, at their trained width), "
-                  "calibrated on train images, scored on the whole val split with the evaluate stage's code; eager "
-                  "equals metrics/segmentation.json. An int8 path is kept only where it loses ≤ 1 mIoU point."])
+                 source("quantization", records), columns, rows, notes)
 
 
 def training_table(inputs: ReportInputs) -> Table:

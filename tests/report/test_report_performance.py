@@ -31,6 +31,9 @@ INFERENCE = [
     {"model": "enet_roughness", "size": "192x384", "path": "onnxruntime", "skipped": "RuntimeError: no <b>ORT</b>"},
     {"model": "public-enet", "size": "192x384", "path": "eager", "ms_median": 41.2, "ms_min": 40.0, "ms_max": 43.0,
      "fps": 24.27, "reference_file": "PyTorch-ENet/models/enet.py", "timed_with": "enet_roughness"},
+    {"model": "enet_roughness_realtime", "size": "192x384", "path": "aot_compiled", "ms_median": 16.5,
+     "ms_min": 16.0, "ms_max": 17.0, "fps": 60.6, "speedup_vs_eager": 2.6, "max_abs_diff_vs_eager": 2e-6,
+     "label_agreement_vs_eager": 1.0},
     {"model": "enet", "size": "192x384", "path": "compiled", "ms_median": 14.0, "ms_min": 13.0, "ms_max": 15.0,
      "fps": 71.4, "speedup_vs_eager": 2.1, "max_abs_diff_vs_eager": 1e-6},
     {"model": "enet", "size": "192x384", "path": "onnxruntime_int8", "ms_median": 21.0, "ms_min": 20.0, "ms_max": 22.0,
@@ -48,13 +51,19 @@ INFERENCE = [
      "ms_max": 360.0, "fps": 2.86, "speedup_vs_eager": 1.9, "max_abs_diff_vs_eager": 0.2,
      "label_agreement_vs_eager": 0.9812},
 ]
-QUANTIZATION = [{"model": model, "size": "256x512", "int8_mean_iou_loss_points": loss, "max_loss_points": 1.0,
-                 "int8_kept": loss <= 1.0, "device": "test CPU",
+CEILING = {"layer": "3x3 conv 512->512 at 32x64", "fp32_ms": 30.0, "int8_ms": 20.0, "int8_speedup": 1.5,
+           "cpu_int8_instructions": []}
+QUANTIZATION = [{"model": model, "size": "256x512", "int8_mean_iou_loss_points": loss,
+                 "int8_edges_fp32_mean_iou_loss_points": edges, "max_loss_points": 1.0, "int8_kept": kept,
+                 "int8_variant": variant, "int8_ceiling": CEILING, "device": "test CPU",
                  "scores": {v: {"without_threshold": {"mean_iou": m}} for v, m in
-                            (("eager", 0.4967), ("onnxruntime", 0.4967), ("onnxruntime_int8", 0.4967 - loss / 100))},
+                            (("eager", 0.4967), ("onnxruntime", 0.4967), ("onnxruntime_int8", 0.4967 - loss / 100),
+                             ("onnxruntime_int8_edges_fp32", 0.4967 - edges / 100))},
                  "times": {"eager": {"ms_median": 150.0}, "onnxruntime": {"ms_median": 140.0},
-                           "onnxruntime_int8": {"ms_median": 80.0, "speedup_vs_eager": 1.87}}}
-                for model, loss in (("segnet", 0.73), ("enet", 1.54))]
+                           "onnxruntime_int8": {"ms_median": 80.0, "speedup_vs_eager": 1.87},
+                           "onnxruntime_int8_edges_fp32": {"ms_median": 90.0, "speedup_vs_eager": 1.66}}}
+                for model, loss, edges, kept, variant in (("segnet", 0.73, 0.5, True, "onnxruntime_int8"),
+                                                          ("enet", 1.54, 1.2, False, None))]
 TRAINING = {"device": "test CPU", "records": [
     {"training": name, "stage": stage, "ms_per_step": ms, "data_loading_share": share, "samples_per_s": 3.9,
      "parts": {part: {"share": value} for part, value in zip(("data", "to_device", "forward_loss", "backward",
@@ -134,15 +143,21 @@ def test_the_targets_are_judged_from_the_measured_numbers(with_benchmarks):
     root, payloads, html = with_benchmarks
     rows = {row[0]: row[1:] for row in _rows(parse(html), "performance-targets")}
     by_start = {start: next(v for k, v in rows.items() if k.startswith(start)) for start in
-                ("ENet + roughness", "the same ≥ 2x the public ENet", "enet at 192x384, int8",
+                ("ENet + roughness (the study's branch)", "ENet + roughness (the study's branch) ≥ 2x",
+                 "enet at 192x384, int8",
                  "SegNet at 256x512, best fp32", "SegNet, that path", "SegNet at 256x512, int8",
                  "the robot's whole path", "src.inference over a long video", "BN folding", "roughness ground truth",
                  "training")}
-    assert by_start["ENet + roughness"] == ["31.0", "compiled", "no"]              # over 16.7 ms
-    assert by_start["the same ≥ 2x the public ENet"] == [
+    assert by_start["ENet + roughness (the study's branch)"] == ["31.0", "compiled", "no"]              # > 16.7 ms
+    table = _rows(parse(html), "performance-targets")
+    realtime = next(i for i, row in enumerate(table) if row[0].startswith("ENet + roughness (real-time branch"))
+    assert table[realtime][1:] == ["16.5", "aot_compiled", "yes"]               # each branch judged on its own
+    assert table[realtime + 1][1:] == ["—", "python -m benchmarks.inference --reference public-enet FILE",
+                                       "not measured"]                          # no peer timed in its rounds
+    assert by_start["ENet + roughness (the study's branch) ≥ 2x"] == [
         "1.33", "compiled vs public-enet (PyTorch-ENet/models/enet.py)", "no"]
     assert by_start["enet at 192x384, int8"] == [
-        "21.0", "val mIoU loss 1.54 points (limit 1); best fp32: compiled 14.0 ms", "no"]
+        "21.0", "val mIoU loss 1.54 points (limit 1), 1.20 with the edges fp32; best fp32: compiled 14.0 ms", "no"]
     # the best p99 of the timed records (an error record is passed over)
     assert by_start["the robot's whole path"] == ["31.5", "compiled, reading ahead, 600 frames", "yes"]
     assert by_start["src.inference over a long video"][::2] == ["1.2", "yes"]
@@ -152,7 +167,8 @@ def test_the_targets_are_judged_from_the_measured_numbers(with_benchmarks):
     assert tolerance[1].startswith("trained SegNet, compiled_winograd_everywhere: max |Δ| on the 121 of 137 val")
     assert "on the other 16, a near-tie picked a neighbour: max |Δ| 3.0e-01, 99.9960% of all logits" in tolerance[1]
     assert "(folding alone: 18 such images, max |Δ| 4.0e-01)" in tolerance[1]
-    assert by_start["SegNet at 256x512, int8"] == ["1.90", "val mIoU loss 0.73 points (limit 1)", "no"]   # < 3x
+    assert by_start["SegNet at 256x512, int8"] == [                                                    # < 3x
+        "1.90", "val mIoU loss 0.73 points (limit 1), 0.50 with the edges fp32", "no"]
     folded = [r["speedup_vs_eager"] for r in payloads["metrics/timing.json"]["records"] if "speedup_vs_eager" in r]
     assert by_start["BN folding"][0] == format_number(min(folded), 3)   # the fixture's networks all have BN
     assert by_start["BN folding"][2] == ("yes" if min(folded) >= 1 else "no")
@@ -218,6 +234,17 @@ def test_benchmarks_not_run_are_said_so(tmp_path):
             assert f"Not run yet: `python -m benchmarks.{name}` writes reports/benchmarks/{name}.json." in html
     targets = _rows(parse(html), "performance-targets")
     assert [row[0].split(" ")[:2] for row in targets] == [["BN", "folding"]]   # from stage benchmark only
+
+
+def test_a_run_without_segnet_says_its_targets_are_not_measured(tmp_path):
+    write_report_inputs(tmp_path)
+    write_benchmarks(tmp_path)
+    write_json(tmp_path / "reports/benchmarks/inference.json", [r for r in INFERENCE if r["model"] != "segnet"])
+    targets = _rows(parse(render(tmp_path)), "performance-targets")
+    segnet = [row for row in targets if row[0].startswith("SegNet at 256x512")]
+    assert segnet == [["SegNet at 256x512: best fp32 ≥ 1.3x eager, int8 ≥ 3x", "—",
+                       "not in this run: python -m benchmarks.inference --models segnet --sizes 256x512",
+                       "not measured"]]
 
 
 def test_a_malformed_benchmark_file_is_one_line_naming_file_and_key(tmp_path):
