@@ -11,6 +11,7 @@ import contextlib
 import copy
 import os
 import platform
+import random
 import statistics
 import time
 from collections.abc import Callable, Iterator
@@ -96,11 +97,11 @@ def max_abs_difference(first: torch.Tensor | tuple, second: torch.Tensor | tuple
 
 def time_interleaved(functions: dict[str, Callable[[], object]], runs: int, warmup: int,
                      device: torch.device | None = None) -> dict[str, list[float]]:
-    """Warm each function up `warmup` times, then `runs` rounds that call each once, the order rotated
-    by one each round: the ms of every timed call, by name. Interleaving spreads a slow spell of the
-    machine (another process, a clock change) over all of them, and the rotation keeps any one from
-    always following the same other (whose caches or threads it would inherit), so the ratios between
-    paths stay honest (Table A.1)."""
+    """Warm each function up `warmup` times, then `runs` rounds that call each once, in an order shuffled
+    each round (seeded: the same orders every run): the ms of every timed call, by name. Interleaving
+    spreads a slow spell of the machine (another process, a clock change) over all of them, and the
+    shuffle keeps any one from always following the same other (whose caches or threads it would
+    inherit; rotating a fixed order would not), so the ratios between paths stay honest (Table A.1)."""
     device = device or torch.device("cpu")
     for function in functions.values():
         for _ in range(warmup):
@@ -108,9 +109,9 @@ def time_interleaved(functions: dict[str, Callable[[], object]], runs: int, warm
     synchronise(device)
     names = list(functions)
     times: dict[str, list[float]] = {name: [] for name in names}
-    for round_ in range(runs):
-        shift = round_ % len(names)
-        for name in names[shift:] + names[:shift]:
+    order = random.Random(0)  # noqa: S311 (an order of calls, not a secret)
+    for _ in range(runs):
+        for name in order.sample(names, len(names)):
             started = time.perf_counter()
             functions[name]()
             synchronise(device)

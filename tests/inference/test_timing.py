@@ -52,12 +52,20 @@ def test_time_runs_calls_warmup_plus_runs_times_and_returns_runs_values():
     assert len(time_runs(lambda: None, runs=1, warmup=0)) == 1
 
 
-def test_time_interleaved_warms_each_up_then_calls_them_in_turn_rotating_the_order():
+def test_time_interleaved_warms_each_up_then_calls_each_once_a_round_in_shuffled_orders():
     calls = []
     functions = {name: (lambda name=name: calls.append(name)) for name in "abc"}
-    times = time_interleaved(functions, runs=4, warmup=2)
-    assert calls == ["a", "a", "b", "b", "c", "c"] + list("abc" "bca" "cab" "abc")
-    assert {name: len(values) for name, values in times.items()} == {"a": 4, "b": 4, "c": 4}
+    times = time_interleaved(functions, runs=12, warmup=2)
+    assert calls[:6] == ["a", "a", "b", "b", "c", "c"]
+    rounds = [tuple(calls[start:start + 3]) for start in range(6, len(calls), 3)]
+    assert len(rounds) == 12 and all(sorted(order) == ["a", "b", "c"] for order in rounds)
+    # no function always follows the same other (a rotation of one order would keep every neighbour)
+    followers = {name: {order[order.index(name) + 1] for order in rounds if order[-1] != name} for name in "abc"}
+    assert all(len(after) == 2 for after in followers.values()), followers
+    assert {name: len(values) for name, values in times.items()} == {"a": 12, "b": 12, "c": 12}
+    calls.clear()
+    time_interleaved(functions, runs=12, warmup=2)
+    assert [tuple(calls[start:start + 3]) for start in range(6, len(calls), 3)] == rounds   # seeded
 
 
 def test_speedup_is_the_median_of_same_round_ratios():
