@@ -18,7 +18,6 @@ import numpy as np
 from src.models.export import INPUT_NAME
 
 METHOD = "ONNX Runtime static QDQ: pre-processed graph, per-channel int8 weights, uint8 activations, MinMax"
-EDGES_FLOAT = "first and last layers kept fp32"
 CONVOLUTIONS = ("Conv", "ConvTranspose")
 
 
