@@ -33,7 +33,7 @@ from benchmarks.common import add_out_option, add_threads_option, argument_parse
 from src import paths
 from src.config import PARAMS_FILE, Params, load_params
 from src.data.torch_datasets import TerrainSegmentationDataset
-from src.evaluation.predictions import MODES, segmentation_confusions
+from src.evaluation.predictions import MODES, add_confusions, empty_confusions
 from src.evaluation.segmentation import scores
 from src.inference.compiled import CompiledNetwork
 from src.inference.timing import (
@@ -131,17 +131,20 @@ def measure_trained(params: Params, args: argparse.Namespace) -> dict:
                 "compiled_winograd_everywhere": CompiledNetwork(eager, winograd="everywhere")}
     largest, largest_where_pooling_agrees = dict.fromkeys(compared, 0.0), dict.fromkeys(compared, 0.0)
     within, same, pooling_agrees = Counter(), Counter(), Counter()
+    confusions = {name: empty_confusions() for name in ("eager", *compared)}   # the evaluate stage's matrices
     logits = pixels = 0
     print(f"{NETWORK}: comparing {len(val)} val images", flush=True)
     with torch.inference_mode(), recorded_pooling() as indices:
         for index in range(len(val)):
-            image = val[index][0].unsqueeze(0)
+            image, labels = (item.unsqueeze(0) for item in val[index])
             indices.clear()
             reference, reference_indices = eager(image), list(indices)
+            add_confusions(confusions["eager"], reference, labels, threshold)
             logits, pixels = logits + reference.numel(), pixels + reference[:, 0].numel()
             for name, network in compared.items():
                 indices.clear()
                 output = network(image)
+                add_confusions(confusions[name], output, labels, threshold)
                 difference = (output - reference).abs()
                 image_largest = difference.max().item()
                 largest[name] = max(largest[name], image_largest)
@@ -150,10 +153,8 @@ def measure_trained(params: Params, args: argparse.Namespace) -> dict:
                 if all(torch.equal(ours, theirs) for ours, theirs in zip(indices, reference_indices, strict=True)):
                     pooling_agrees[name] += 1
                     largest_where_pooling_agrees[name] = max(largest_where_pooling_agrees[name], image_largest)
-        val_scores = {}
-        for name, network in {"eager": eager, **compared}.items():
-            matrices, _ = segmentation_confusions(network, val, threshold, batch_size=1)
-            val_scores[name] = {mode: round(scores(matrices[mode])["mean_iou"], 6) for mode in MODES}
+    val_scores = {name: {mode: round(scores(matrices[mode])["mean_iou"], 6) for mode in MODES}
+                  for name, matrices in confusions.items()}
     torch._dynamo.reset()
     return {"model": NETWORK, "weights": weights.as_posix(), "settings": params.models.of(NETWORK),
             "val_images": len(val), "size": "x".join(map(str, val[0][0].shape[1:])),

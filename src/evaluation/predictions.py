@@ -15,6 +15,22 @@ from src.terrain_classes import NUM_TERRAIN_CLASSES, UNLABELLED
 MODES = ("with_threshold", "without_threshold")
 
 
+def empty_confusions() -> dict[str, np.ndarray]:
+    """{mode: a 6 x 7 confusion matrix of zeros} (column 6: predicted unlabelled)."""
+    return {mode: np.zeros((NUM_TERRAIN_CLASSES, NUM_TERRAIN_CLASSES + 1), np.int64) for mode in MODES}
+
+
+def add_confusions(total: dict[str, np.ndarray], logits: torch.Tensor, labels: torch.Tensor,
+                   threshold: float) -> dict[str, torch.Tensor]:
+    """Add a batch's (N, classes, H, W) logits against its (N, H, W) labels to `total`, with and without
+    the confidence threshold; returns the batch's predicted labels per mode."""
+    logits = logits.cpu()
+    predicted = {"with_threshold": labels_from_logits(logits, threshold), "without_threshold": logits.argmax(dim=1)}
+    for mode in MODES:
+        total[mode] += confusion_matrix(predicted[mode].numpy(), labels.numpy(), NUM_TERRAIN_CLASSES, UNLABELLED)
+    return predicted
+
+
 @torch.inference_mode()
 def segmentation_confusions(model: torch.nn.Module, dataset: Dataset, threshold: float, samples: int = 0,
                             batch_size: int = 8) -> tuple[dict[str, np.ndarray], np.ndarray]:
@@ -23,14 +39,11 @@ def segmentation_confusions(model: torch.nn.Module, dataset: Dataset, threshold:
     and the thresholded labels (uint8, 6 = unlabelled) of its first `samples` items."""
     model.eval()
     device = next(model.parameters(), torch.empty(0)).device          # the model's device (CPU here)
-    total = {mode: np.zeros((NUM_TERRAIN_CLASSES, NUM_TERRAIN_CLASSES + 1), np.int64) for mode in MODES}
+    total = empty_confusions()
     kept = []
     for images, labels in DataLoader(dataset, batch_size=batch_size):
         logits = model(images.to(device))
-        logits = (logits[0] if isinstance(logits, tuple) else logits).cpu()
-        predicted = {"with_threshold": labels_from_logits(logits, threshold), "without_threshold": logits.argmax(dim=1)}
-        for mode in MODES:
-            total[mode] += confusion_matrix(predicted[mode].numpy(), labels.numpy(), NUM_TERRAIN_CLASSES, UNLABELLED)
+        predicted = add_confusions(total, logits[0] if isinstance(logits, tuple) else logits, labels, threshold)
         if sum(map(len, kept)) < samples:
             kept.append(predicted["with_threshold"].numpy().astype(np.uint8))
     shape = tuple(dataset[0][1].shape) if len(dataset) else (0, 0)
