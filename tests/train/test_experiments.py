@@ -13,15 +13,11 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-import torch
 from hydra import compose, initialize_config_dir
 from hydra.core.global_hydra import GlobalHydra
 from omegaconf import OmegaConf
 
 from src.config import SweepParams, as_settings
-from src.models.enet import ENet
-from src.models.weights import save_weights
-from src.terrain_classes import NUM_TERRAIN_CLASSES
 from src.train.sweep import CONFIG_DIR
 from src.train.sweep_summary import exceeds_spread, same_value, summarise
 from tests.helpers import REPOSITORY
@@ -127,12 +123,10 @@ def workspace(tmp_path_factory, tiny_segmentation_workspace) -> Path:
     """Where the experiments run: a SegNet's weights at models/seg/segnet/model.pt, where the roughness
     experiments read it, and an (untrained) ENet's at models/seg/enet/model.pt for enet_branch."""
     root = tmp_path_factory.mktemp("experiments")
-    (root / "models" / "seg" / "segnet").mkdir(parents=True)
-    (root / "models" / "seg" / "segnet" / "model.pt").write_bytes(
-        (tiny_segmentation_workspace / "models" / "seg" / "segnet" / "model.pt").read_bytes())
-    torch.manual_seed(0)
-    save_weights(root / "models" / "seg" / "enet" / "model.pt", ENet(NUM_TERRAIN_CLASSES), network="enet",
-                 num_classes=NUM_TERRAIN_CLASSES)
+    for network in ("segnet", "enet"):
+        (root / "models" / "seg" / network).mkdir(parents=True)
+        (root / "models" / "seg" / network / "model.pt").write_bytes(
+            (tiny_segmentation_workspace / "models" / "seg" / network / "model.pt").read_bytes())
     return root
 
 
