@@ -17,6 +17,7 @@ from omegaconf import DictConfig, ListConfig, OmegaConf
 from omegaconf.errors import ConfigKeyError, MissingMandatoryValue, OmegaConfBaseException
 
 from src.errors import ConfigError
+from src.files import check_regular_file
 
 Settings = TypeVar("Settings")
 
@@ -128,6 +129,8 @@ def read_settings(schema: type[Settings], path: str | Path, key: str = "", secti
     """A YAML file's settings as a checked `schema`: the whole file (params.yaml, or a file of one
     section), or with `section` only the part at `key` (params.yaml's `robot`)."""
     path = Path(path)
+    if path.exists():
+        check_regular_file(path)         # a named pipe would block OmegaConf.load forever
     try:
         values = OmegaConf.load(path)
     except (OSError, ValueError, yaml.YAMLError) as error:

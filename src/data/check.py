@@ -8,7 +8,6 @@ nothing is usable."""
 
 from __future__ import annotations
 
-import argparse
 from collections import Counter
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -22,7 +21,7 @@ from src.config.data import ADE20K_LAYOUTS, RoughnessSettings, TerrainSettings
 from src.data.geomat import CLASSES, list_patches
 from src.data.roughness_dataset import geometry_stats, ground_truth
 from src.data.terrain_dataset import Source, ade20k_source, opensurfaces_source, read_sample, too_little_terrain
-from src.errors import DataError, one_line_errors
+from src.errors import ArgumentParser, DataError, add_debug_flag, one_line_errors
 from src.paths import PARAMS
 from src.terrain_classes import TERRAIN_LABELS
 
@@ -130,13 +129,14 @@ def report(findings: Findings) -> str:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m src.data.check", description=__doc__.splitlines()[0])
+    parser = ArgumentParser(prog="python -m src.data.check", description=__doc__.splitlines()[0])
     parser.add_argument("dataset", choices=DATASETS)
     parser.add_argument("root", help="the dataset's root folder (as data.<dataset>_root)")
     parser.add_argument("--layout", choices=ADE20K_LAYOUTS,
                         help="ADE20K only; default: params.yaml's data.ade20k_layout")
     parser.add_argument("--params", default=str(PARAMS), help="the settings file (default: %(default)s)")
     parser.add_argument("--json", type=Path, help="also write the findings here as JSON")
+    add_debug_flag(parser)
     args = parser.parse_args(argv)
     with one_line_errors("check"):
         findings = check(args.dataset, args.root, args.layout, args.params)

@@ -40,7 +40,7 @@ import torch
 from onnx import helper, numpy_helper
 from torch import nn
 
-from src.errors import one_line_errors
+from src.errors import ArgumentParser, add_debug_flag, one_line_errors
 from src.models.fold import fold_batchnorm
 from src.models.terrain_model import TerrainModel
 from src.models.weights import load_weights
@@ -176,7 +176,7 @@ def onnx_max_abs_diff(model: nn.Module, path: str | Path, images: torch.Tensor) 
 def _parser() -> argparse.ArgumentParser:
     from src.models import MODEL_NAMES
 
-    parser = argparse.ArgumentParser(prog="python -m src.models.export", description=__doc__.split("\n\n")[0])
+    parser = ArgumentParser(prog="python -m src.models.export", description=__doc__.split("\n\n")[0])
     parser.add_argument("--model", required=True, choices=MODEL_NAMES)
     parser.add_argument("--out", required=True, type=Path, help="the .onnx file to write")
     parser.add_argument("--num-classes", type=int, default=6, help="terrain classes (Table D.1: 6 + unlabelled)")
@@ -189,6 +189,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--dynamic", action="store_true", help="dynamic batch, height and width")
     parser.add_argument("--opset", type=int, default=None, help="ONNX opset (default: the exporter's)")
     parser.add_argument("--dynamo", action="store_true", help="use the torch.export-based exporter")
+    add_debug_flag(parser)
     return parser
 
 
@@ -213,13 +214,13 @@ def main(argv: list[str] | None = None) -> None:
         model = build_model(args.model, args.num_classes, **keywords)
     except ValueError as error:
         parser.error(str(error))
-    if args.checkpoint is not None:
-        with one_line_errors():
+    with one_line_errors("export"):
+        if args.checkpoint is not None:
             load_weights(args.checkpoint, model, args.model)
-    model.eval()
-    if args.fold:
-        model = fold_batchnorm(model)
-    path = export_onnx(model, args.out, height, width, opset=args.opset, dynamic=args.dynamic, dynamo=args.dynamo)
+        model.eval()
+        if args.fold:
+            model = fold_batchnorm(model)
+        path = export_onnx(model, args.out, height, width, opset=args.opset, dynamic=args.dynamic, dynamo=args.dynamo)
     differences = onnx_differences(model, path, torch.randn(1, 3, height, width))
     megabytes = path.stat().st_size / 2**20
     shown = ", ".join(f"{name} {float(difference.max()):.2e} ({float((difference > 1e-4).float().mean()):.4%} > 1e-4)"
