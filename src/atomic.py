@@ -75,11 +75,21 @@ def atomic_directory(target: str | Path) -> Iterator[Path]:
         raise
     finally:
         _STAGING.discard(staging.absolute())
-    os.chmod(staging, _DIRECTORY_MODE)
     previous = target.with_name(f".{target.name}.old-{os.getpid()}")
-    if target.exists():
-        os.replace(target, previous)
-    os.replace(staging, target)
+    try:
+        os.chmod(staging, _DIRECTORY_MODE)
+        if target.exists():
+            os.replace(target, previous)     # fails for a mount point (EBUSY): target stays as it was
+        try:
+            os.replace(staging, target)
+        except OSError:
+            if previous.exists():
+                os.replace(previous, target)
+            raise
+    except OSError as error:
+        shutil.rmtree(staging, ignore_errors=True)
+        error.filename = str(target)
+        raise
     shutil.rmtree(previous, ignore_errors=True)
 
 

@@ -108,3 +108,23 @@ def test_writes_inside_a_staging_folder_leave_the_outer_leftovers_to_the_outer_w
     assert sorted(p.relative_to(target).as_posix() for p in target.rglob("*") if p.is_file()) == [
         "train/images/0.png", "train/images/1.png", "train/images/2.png", "val/index.json"]
     assert not _staging(target.parent, target.name) and not list(target.rglob(".*"))
+
+
+def test_a_folder_that_cannot_be_renamed_keeps_its_content_and_no_staging_is_left(tmp_path, monkeypatch):
+    """A mount point cannot be renamed (EBUSY): the swap fails, the target keeps what it held, and the
+    full staging folder is removed instead of being left beside it."""
+    target = tmp_path / "mounted"
+    target.mkdir()
+    (target / "old.txt").write_text("old")
+    real_replace = os.replace
+
+    def busy(source, destination):
+        if Path(source) == target:
+            raise OSError(16, "Device or resource busy", str(source))
+        real_replace(source, destination)
+
+    monkeypatch.setattr(os, "replace", busy)
+    with pytest.raises(OSError, match="busy"), atomic_directory(target) as staging:
+        (staging / "new.txt").write_text("new")
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["mounted"]
+    assert (target / "old.txt").read_text() == "old" and not (target / "new.txt").exists()
