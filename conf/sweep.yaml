@@ -10,6 +10,8 @@ sweep:
   terrain_dir: data/terrain         # build_terrain's output
   roughness_dir: data/roughness     # build_roughness's output
   reports_dir: reports/sweeps
+  overwrite: false                  # true: write the table into a <name>/ folder that holds other files too
+                                    # (only the sweep's own files there are replaced)
   stages: [segmentation, roughness] # [roughness]: train branches on segmentation_weights only
   segmentation_weights: null        # model.pt for a roughness-only sweep, e.g. models/seg/segnet/model.pt
   threads: null                     # torch threads per job; null = torch's default (one per core)

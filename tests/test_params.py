@@ -104,7 +104,7 @@ def committed() -> dict:
      "-1.0 must be > 0.0"),
     (lambda params: params["inference"].update(confidence_threshold=3.0), "inference.confidence_threshold",
      "3.0 must be within [0.0, 1.0]"),
-    (lambda params: params["roughness"].update(neighbours=2), "roughness.neighbours", "plane fit"),
+    (lambda params: params["roughness"].update(neighbours=2), "roughness.neighbours", "within 3..1000"),
     (lambda params: params["traverse"]["segments"][0].update(material="lava"), "traverse.segments[0].material",
      "'lava' must be one of"),
     (lambda params: params["traverse"]["segments"][2].update(length_m="long"), "traverse.segments[2].length_m",

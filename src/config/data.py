@@ -6,7 +6,18 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from src.config.rules import at_least, choice, pair, positive, positive_range, within
+from src.config.rules import (
+    MAX_ITEMS,
+    MAX_NEIGHBOURS,
+    MAX_REPEATS,
+    MAX_SIDE,
+    choice,
+    count,
+    pair,
+    positive,
+    positive_range,
+    within,
+)
 from src.errors import ConfigError
 from src.terrain_classes import TERRAIN_CLASSES, TERRAIN_LABELS
 
@@ -44,8 +55,8 @@ class SyntheticADE20KSettings:
     width: list[int]
 
     def __post_init__(self) -> None:
-        at_least("train_images", self.train_images, 1)
-        at_least("val_images", self.val_images, 1)
+        count("train_images", self.train_images, 1, MAX_ITEMS)
+        count("val_images", self.val_images, 1, MAX_ITEMS)
         pair("height", self.height, 8)
         pair("width", self.width, 8)
 
@@ -60,10 +71,10 @@ class SyntheticOpenSurfacesSettings:
     label_height: int
 
     def __post_init__(self) -> None:
-        at_least("photos", self.photos, 1)
+        count("photos", self.photos, 1, MAX_ITEMS)
         pair("height", self.height, 8)
         pair("width", self.width, 8)
-        at_least("label_height", self.label_height, 8)
+        count("label_height", self.label_height, 8, MAX_SIDE)
 
 
 @dataclass
@@ -79,9 +90,9 @@ class SyntheticGeoMatSettings:
     photo_camera_share: float
 
     def __post_init__(self) -> None:
-        at_least("train_per_class_and_scale", self.train_per_class_and_scale, 1)
-        at_least("test_per_class_and_scale", self.test_per_class_and_scale, 1)
-        at_least("patch_size", self.patch_size, 3)
+        count("train_per_class_and_scale", self.train_per_class_and_scale, 1, MAX_ITEMS)
+        count("test_per_class_and_scale", self.test_per_class_and_scale, 1, MAX_ITEMS)
+        count("patch_size", self.patch_size, 3, MAX_SIDE)
         positive_range("height_std_cm", self.height_std_cm)
         within("albedo_contrast", self.albedo_contrast, 0.0, 1.0)
         within("photo_camera_share", self.photo_camera_share, 0.0, 1.0)
@@ -126,7 +137,7 @@ class SelectionSettings:
 
     def __post_init__(self) -> None:
         if self.images is not None:
-            at_least("images", self.images, 1)
+            count("images", self.images, 1, MAX_ITEMS)
         choice("balance", self.balance, BALANCE_RULES)
         if sorted(self.sources) != sorted(TERRAIN_SOURCES):
             raise ConfigError("sources", f"must list each of {', '.join(TERRAIN_SOURCES)}, got {sorted(self.sources)}")
@@ -156,8 +167,8 @@ class TerrainSettings:
         choice("path_class", self.path_class, PATH_CLASSES)
         within("min_terrain_fraction", self.min_terrain_fraction, 0.0, 1.0)
         within("train_fraction", self.train_fraction, 0.0, 1.0, open_low=True, open_high=True)
-        at_least("height", self.height, 8)
-        at_least("width", self.width, 8)
+        count("height", self.height, 8, MAX_SIDE)
+        count("width", self.width, 8, MAX_SIDE)
         choice("on_bad_file", self.on_bad_file, ON_BAD_FILE)
 
 
@@ -190,15 +201,14 @@ class RoughnessSettings:
     def __post_init__(self) -> None:
         if not self.scales:
             raise ConfigError("scales", "must list at least one GeoMat scale")
-        at_least("patch_size", self.patch_size, 3)
-        if not self.neighbours >= 3:
-            raise ConfigError("neighbours", f"{self.neighbours}: a plane fit needs a whole number >= 3")
+        count("patch_size", self.patch_size, 3, MAX_SIDE)
+        count("neighbours", self.neighbours, 3, MAX_NEIGHBOURS)          # a plane fit needs 3 points
         choice("depth_sign", self.depth_sign, (1.0, -1.0))
         positive("depth_to_cm", self.depth_to_cm)
         choice("camera", self.camera, GEOMAT_CAMERAS)
         within("principal_point_tolerance", self.principal_point_tolerance, 0.0, 1.0, open_low=True)
         positive_range("mm_per_photo_pixel", self.mm_per_photo_pixel)
-        at_least("histogram_bins", self.histogram_bins, 1)
+        count("histogram_bins", self.histogram_bins, 1, MAX_REPEATS)
         positive("histogram_max_cm", self.histogram_max_cm)
         choice("on_bad_file", self.on_bad_file, ON_BAD_FILE)
 

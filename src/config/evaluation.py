@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 from src import paths
 from src.config.models import DEVICES, MODEL_NAMES
-from src.config.rules import at_least, choice, pair, positive
+from src.config.rules import MAX_REPEATS, MAX_THREADS, choice, count, pair, positive
 from src.errors import ConfigError
 
 TIMED_PATHS = ("eager", "folded", "folded_channels_last")   # folded: BN merged into the convolutions (App. A)
@@ -18,7 +18,7 @@ class EvaluateSettings:
     samples: int = 4              # val images (Fig. 3) and roughness patches (Fig. 5) kept for the report
 
     def __post_init__(self) -> None:
-        at_least("samples", self.samples, 0)
+        count("samples", self.samples, 0, MAX_REPEATS)
 
 
 @dataclass
@@ -45,10 +45,10 @@ class BenchmarkSettings:
         for size in self.sizes:
             pair("sizes", size)
         positive("width", self.width)
-        at_least("warmup", self.warmup, 0)
-        at_least("runs", self.runs, 1)
+        count("warmup", self.warmup, 0, MAX_REPEATS)
+        count("runs", self.runs, 1, MAX_REPEATS)
         if self.threads is not None:
-            at_least("threads", self.threads, 1)
+            count("threads", self.threads, 1, MAX_THREADS)
         choice("device", self.device, DEVICES)
 
 

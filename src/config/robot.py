@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from src.config.rules import at_least, choice, pair, positive, within
+from src.config.rules import MAX_BATCH, MAX_REPEATS, at_least, choice, count, pair, positive, within
 from src.errors import ConfigError
 from src.terrain_classes import TERRAIN_CLASSES, TERRAIN_LABELS, TERRAIN_MATERIALS
 
@@ -67,7 +67,7 @@ class PolicySettings:
         for name in self.deformable_classes:
             choice("deformable_classes", name, TERRAIN_CLASSES)
         within("deformable_fraction", self.deformable_fraction, 0.0, 1.0, open_high=True)
-        at_least("confirm_frames", self.confirm_frames, 1)
+        count("confirm_frames", self.confirm_frames, 1, MAX_REPEATS)
         at_least("hold_distance_m", self.hold_distance_m, 0.0)
         positive("speed_m_s", self.speed_m_s)
         positive("frame_rate_hz", self.frame_rate_hz)
@@ -122,4 +122,4 @@ class DriveSettings:
             raise ConfigError("light", f"must be [x, y, z] with z > 0 (towards the light), got {list(self.light)}")
         if not self.segments:
             raise ConfigError("segments", "must be a non-empty list")
-        at_least("batch_size", self.batch_size, 1)
+        count("batch_size", self.batch_size, 1, MAX_BATCH)

@@ -27,15 +27,33 @@ def within(key: str, value: float, low: float, high: float, *, open_low: bool = 
         raise ConfigError(key, f"{value} must be within {left}{low}, {high}{right}")
 
 
+# Upper bounds of the settings that size an allocation or a loop: far above any real run, low enough
+# that a typo (an extra digit, a wrong unit) is refused instead of allocating terabytes or looping for years.
+MAX_SEED = 2**31 - 1            # every seeded library takes it (OpenCV's and NumPy's legacy seeds are 32-bit)
+MAX_EPOCHS = 10_000
+MAX_BATCH = 4096
+MAX_ITEMS = 10_000_000          # images, photos or patches a stage makes or selects
+MAX_SIDE = 16_384               # pixels: an image's, a frame's or a patch's side
+MAX_NEIGHBOURS = 1_000          # points of a plane fit (the study: 9)
+MAX_REPEATS = 100_000           # seeds, benchmark runs, frames, bins, samples
+MAX_THREADS = 1_024
+
+
+def count(key: str, value: int, low: int, high: int) -> None:
+    """A whole number within [low, high]."""
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise ConfigError(key, f"{value} must be a whole number within {low}..{high}")
+
+
 def at_least(key: str, value: float, low: float) -> None:
     if not math.isfinite(value) or not value >= low:
         raise ConfigError(key, f"{value} must be >= {low}")
 
 
-def pair(key: str, values: list, low: float = 1) -> None:
-    """A [first, second] pair (height and width, or a range) of values >= low."""
-    if len(values) != 2 or not all(value >= low for value in values):
-        raise ConfigError(key, f"{list(values)} must be two values >= {low}")
+def pair(key: str, values: list, low: float = 1, high: float = MAX_SIDE) -> None:
+    """A [first, second] pair (height and width, or a range) of values within [low, high]."""
+    if len(values) != 2 or not all(low <= value <= high for value in values):
+        raise ConfigError(key, f"{list(values)} must be two values within {low}..{high}")
 
 
 def positive_range(key: str, values: list[float]) -> None:

@@ -18,7 +18,7 @@ from src.config.models import (
     ModelsSettings,
 )
 from src.config.robot import DriveSettings, PolicySettings
-from src.config.rules import choice
+from src.config.rules import MAX_SEED, choice, count
 from src.config.training import (
     LOSSES,
     OPTIMIZERS,
@@ -62,6 +62,7 @@ class Params:
     data: DataSettings
 
     def __post_init__(self) -> None:
+        count("seed", self.seed, 0, MAX_SEED)
         choice("device", self.device, DEVICES)
         choice("model", self.model, TRAINED_NETWORKS)
         choice("optimizer", self.optimizer, OPTIMIZERS)

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from src import paths
 from src.config.data import AugmentationSettings
 from src.config.models import TRAINED_NETWORKS
-from src.config.rules import at_least, choice, positive
+from src.config.rules import MAX_BATCH, MAX_EPOCHS, MAX_REPEATS, MAX_THREADS, at_least, choice, count, positive
 from src.errors import ConfigError
 
 LOSSES = ("berhu", "euclidean")                    # the roughness losses of Table B.4
@@ -80,10 +80,10 @@ class SegmentationTrainingSettings:
     augmentation: AugmentationSettings = field(default_factory=AugmentationSettings)
 
     def __post_init__(self) -> None:
-        at_least("epochs", self.epochs, 1)
-        at_least("batch_size", self.batch_size, 1)
+        count("epochs", self.epochs, 1, MAX_EPOCHS)
+        count("batch_size", self.batch_size, 1, MAX_BATCH)
         optimizer_rules(self)
-        at_least("freeze_first_convs", self.freeze_first_convs, 0)
+        count("freeze_first_convs", self.freeze_first_convs, 0, 2)
 
     @property
     def optimizer(self) -> SGDSettings:
@@ -123,8 +123,8 @@ class RoughnessTrainingSettings:
     def __post_init__(self) -> None:
         choice("network", self.network, TRAINED_NETWORKS)
         choice("features", self.features, ROUGHNESS_FEATURES)
-        at_least("epochs", self.epochs, 1)
-        at_least("batch_size", self.batch_size, 1)
+        count("epochs", self.epochs, 1, MAX_EPOCHS)
+        count("batch_size", self.batch_size, 1, MAX_BATCH)
         if self.clip_grad_norm is not None:
             positive("clip_grad_norm", self.clip_grad_norm)
 
@@ -140,7 +140,7 @@ class ExperimentsSettings:
     roughness: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:
-        at_least("seeds", self.seeds, 1)
+        count("seeds", self.seeds, 1, MAX_REPEATS)
 
 
 @dataclass
@@ -156,6 +156,7 @@ class SweepSettings:
     threads: int | None = None                     # torch threads per job; None = one per core
     figure: str | None = None                      # the thesis figure / table an experiment reproduces
     reference: dict[str, str] = field(default_factory=dict)   # swept key -> the setting the others are compared with
+    overwrite: bool = False                        # write the table into a folder that holds other files too
 
     def __post_init__(self) -> None:
         if not self.stages or any(stage not in SWEEP_STAGES for stage in self.stages):
@@ -167,4 +168,4 @@ class SweepSettings:
             raise ConfigError("segmentation_weights", "a roughness-only sweep needs the segmentation network's "
                                                       "model.pt (e.g. models/seg/segnet/model.pt)")
         if self.threads is not None:
-            at_least("threads", self.threads, 1)
+            count("threads", self.threads, 1, MAX_THREADS)

@@ -26,8 +26,14 @@ with `optimizer` x `loss` on that network (`rough/`), with `sweep.roughness_dir`
 weights, seed, device, code) is copied from `checkpoints/runs/` instead (src/train/reuse.py). `result.json`
 (SweepResult in src/outputs.py) holds the job's overrides, metrics, seconds and error. A job that
 raises is recorded with error "<Type>: <message>" and null metrics (the traceback is in the job's
-sweep.log) and the other jobs go on; a job that is killed leaves the result.json it writes when it
+error.txt) and the other jobs go on; a job that is killed leaves the result.json it writes when it
 starts, with error "JobIncomplete: ...".
+
+Before any job starts, every job's settings are composed and checked (src/train/sweep_check.py): a bad
+value exits 1 with one line naming the key and the job, and nothing is written. So is a table folder
+that holds files this command did not write (by its manifest, src/owned_folder.py), unless
+`sweep.overwrite=true`, which replaces only the sweep's own files there. A sweep in which any job
+failed exits 1 after writing its table.
 
 At the end the table `<sweep.reports_dir>/<name>/results.csv` and `results.html` (an HTML fragment:
 one escaped <table>) get one row per job (and summary.csv / summary.html one row per setting over
@@ -76,6 +82,7 @@ import math
 import re
 import sys
 import time
+import traceback
 import uuid
 from datetime import datetime
 from pathlib import Path
@@ -87,11 +94,12 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
 from src import paths
-from src.atomic import atomic_directory, write_json, write_text
+from src.atomic import write_json, write_text
 from src.config import SweepParams, as_settings
 from src.config.training import SweepSettings
-from src.errors import DataError, one_line_errors
+from src.errors import DataError, UsageError, one_line_errors
 from src.outputs import SWEEP_COLUMNS, SWEEP_METRICS, SweepResult, read_output, write_output
+from src.owned_folder import check_replaceable, owned_folder
 from src.train.sweep_summary import summarise
 
 log = logging.getLogger(__name__)
@@ -102,6 +110,8 @@ SWEEP_FILE = "sweep.json"
 INCOMPLETE = ("JobIncomplete: the job started but wrote no result (still running, or killed: out of memory, "
               "out of time, interrupted)")
 NAME_LIMIT = 80
+COMMAND = "src.sweep"
+OVERWRITE = "sweep.overwrite=true"
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "conf"
 
 
@@ -136,6 +146,11 @@ def name_from_overrides(overrides: list[str]) -> str:
 
 def sweep_name(settings: SweepSettings, overrides: list[str]) -> str:
     return safe_name(settings.name) if settings.name else name_from_overrides(overrides)
+
+
+def table_folder(settings: SweepSettings, overrides: list[str]) -> Path:
+    """Where the sweep's table goes: <sweep.reports_dir>/<name>/, from where the sweep was started."""
+    return resolve_path(settings.reports_dir, Path.cwd()) / sweep_name(settings, overrides)
 
 
 def sweep_folder(name: str | None) -> str:
@@ -244,8 +259,10 @@ def execute_job(cfg: DictConfig, job_dir: Path, base: Path, job: dict) -> dict:
         result["error"] = (f"NonFiniteMetric: {', '.join(diverged)} not finite (the training diverged)"
                            if diverged else None)
     except Exception as error:   # a failed job is a row of the table; the sweep goes on
-        log.exception("job %s (%s) failed", number, " ".join(result["overrides"]))
+        write_text(job_dir / "error.txt", traceback.format_exc())
         result["metrics"], result["error"] = None, one_line(error)
+        log.error("job %s (%s) failed; its traceback: %s", number, " ".join(result["overrides"]),
+                  job_dir / "error.txt")
     result["seconds"] = round(time.perf_counter() - started, 3)
     write_output(job_dir / RESULT_FILE, SweepResult, result)
     if result["error"]:
@@ -314,18 +331,22 @@ def html_table(frame, classes: str) -> str:
 def write_table(rows: list[dict], table_dir: Path, info: dict | None = None) -> Path:
     """results.csv / results.html (one row per job), summary.csv / summary.html (one row per
     setting, over its seeds: src/train/sweep_summary.py) and the sweep's sweep.json (`info`: its
-    name, thesis figure, reference setting, overrides) in `table_dir`, together."""
+    name, thesis figure, reference setting, overrides) in `table_dir`, together; a `table_dir` with
+    files this command did not write is refused unless info["overwrite"] (src/owned_folder.py)."""
     info = info or {}
     frame = results_frame(rows)
     swept = [column for column in frame.columns if column not in ("job", *SWEEP_COLUMNS)]
     summary = summarise(frame, swept, info.get("reference") or {})
-    with atomic_directory(table_dir) as staging:
+    with owned_folder(table_dir, COMMAND, OVERWRITE, bool(info.get("overwrite"))) as staging:
         write_json(staging / SWEEP_FILE, info)
         write_text(staging / "results.csv", frame.to_csv(index=False))
         write_text(staging / "results.html", html_table(frame, "sweep-results"))
         write_text(staging / "summary.csv", summary.to_csv(index=False))
         write_text(staging / "summary.html", html_table(summary, "sweep-summary"))
     return table_dir / "results.csv"
+
+
+OUTCOME: dict = {}     # the last table collect() wrote: jobs, failed, table (cli's exit status)
 
 
 def collect(sweep_dir: Path) -> Path:
@@ -339,6 +360,7 @@ def collect(sweep_dir: Path) -> Path:
     rows, others = read_results(sweep_dir, info.get("id"))
     path = write_table(rows, table_dir, info)
     failed = sum(1 for row in rows if row.get("error"))
+    OUTCOME.update(jobs=len(rows), failed=failed, table=path)
     summary = f"{len(rows)} jobs, {failed} failed"
     if others:
         summary += f"; {others} results of earlier sweeps in that directory left out"
@@ -355,12 +377,11 @@ class ResultsTable(Callback):
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         sweep_dir = Path(str(config.hydra.sweep.dir)).absolute()
-        settings = as_settings(SweepSettings, config.sweep, "sweep")
-        name = sweep_name(settings, list(config.hydra.overrides.task))
-        table_dir = resolve_path(settings.reports_dir, Path.cwd()) / name
-        write_json(sweep_dir / SWEEP_FILE, {"id": uuid.uuid4().hex, "name": name, "table_dir": str(table_dir),
-                                            "figure": settings.figure, "reference": dict(settings.reference),
-                                            "overrides": list(config.hydra.overrides.task),
+        settings, overrides = as_settings(SweepSettings, config.sweep, "sweep"), list(config.hydra.overrides.task)
+        write_json(sweep_dir / SWEEP_FILE, {"id": uuid.uuid4().hex, "name": sweep_name(settings, overrides),
+                                            "table_dir": str(table_folder(settings, overrides)),
+                                            "overwrite": settings.overwrite, "figure": settings.figure,
+                                            "reference": dict(settings.reference), "overrides": overrides,
                                             "started": datetime.now().isoformat(timespec="seconds")})
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
@@ -369,15 +390,46 @@ class ResultsTable(Callback):
 
 # ------------------------------------------------------------------------------------- command line
 
+def checked_sweep(argv: list[str]) -> None:
+    """Every job's settings checked (src/train/sweep_check.py) and the table folder replaceable, before
+    Hydra starts; Hydra's own complaints about the overrides become one line too."""
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    from src.params import hydra_problem
+    from src.train.sweep_check import check_sweep
+
+    try:
+        checked = check_sweep(CONFIG_DIR, "sweep", argv)
+    except (HydraException, OmegaConfBaseException) as error:
+        raise UsageError(hydra_problem(error)) from None
+    if checked is not None:
+        _, settings, task = checked
+        check_replaceable(table_folder(settings, task), COMMAND, OVERWRITE, settings.overwrite)
+
+
+def exit_status() -> None:
+    """A sweep with a failed job ends with one error line and exit status 1, after its table."""
+    if OUTCOME.get("failed"):
+        raise UsageError(f"{OUTCOME['failed']} of {OUTCOME['jobs']} jobs failed (their errors are in "
+                         f"{OUTCOME['table']})")
+
+
 def cli(argv: list[str] | None = None) -> None:
     """`python -m src.sweep <overrides>` (a Hydra multirun) or `python -m src.sweep --collect DIR`."""
     argv = sys.argv[1:] if argv is None else list(argv)
+    OUTCOME.clear()
     if argv[:1] == ["--collect"]:
         parser = argparse.ArgumentParser(prog="python -m src.sweep --collect",
                                          description="Rewrite the results table of a sweep directory.")
         parser.add_argument("sweep_dir", type=Path)
-        with one_line_errors():
+        with one_line_errors("sweep"):
             collect(parser.parse_args(argv[1:]).sweep_dir)
+            exit_status()
         return
+    with one_line_errors("sweep"):
+        checked_sweep(argv)
     sys.argv = [sys.argv[0], *argv]
     main()
+    with one_line_errors("sweep"):
+        exit_status()

@@ -132,6 +132,50 @@ def test_write_table_replaces_the_previous_table_and_leaves_no_staging_behind(tm
     assert sorted(p.name for p in tmp_path.iterdir()) == ["demo"]
 
 
+def run_sweep(cwd: Path, *overrides: str) -> subprocess.CompletedProcess:
+    """`python -m src.sweep OVERRIDES` in `cwd`, where its default folders (outputs/, reports/) go."""
+    return subprocess.run([sys.executable, "-m", "src.sweep", *overrides], cwd=cwd, capture_output=True, text=True,
+                          timeout=120, check=False, env={**os.environ, "PYTHONPATH": str(REPOSITORY)})
+
+
+@pytest.mark.parametrize(("overrides", "line"), [
+    (["seed=0,1", "optimizer=sgd,nope"],
+     "config key optimizer: 'nope' must be one of sgd, adam, rmsprop (job 1 of 4: seed=0 optimizer=nope)"),
+    (["seed=-1"], "config key seed: -1 must be a whole number within 0..2147483647 (job 0 of 1: seed=-1)"),
+    (["segmentation_training.epochs=99999999999999999999"],
+     "config key segmentation_training.epochs: 99999999999999999999 must be a whole number within 1..10000"),
+    (["roughness.neighbours=1000000000"], "config key roughness.neighbours: 1000000000 must be a whole number"),
+    (["+experiment=freeze", "segmentation_training.batch_size=0"], "config key segmentation_training.batch_size: 0"),
+    (["foo=1"], "Could not override 'foo'. To append to your config use +foo=1"),
+], ids=["a-value-of-one-job", "negative-seed", "epochs", "neighbours", "experiment", "unknown-key"])
+def test_an_invalid_sweep_exits_1_with_one_line_before_any_job_and_writes_nothing(tmp_path, overrides, line):
+    result = run_sweep(tmp_path, *overrides)
+    assert result.returncode == 1
+    assert result.stderr.strip().startswith(f"error: sweep: {line}") and len(result.stderr.strip().splitlines()) == 1
+    assert "Launching" not in result.stdout + result.stderr
+    assert list(tmp_path.iterdir()) == []        # no job folder, no table
+
+
+def test_a_table_folder_with_a_users_files_is_refused_unless_overwrite_which_keeps_them(tmp_path):
+    table = tmp_path / "reports" / "sweeps" / "mine"
+    table.mkdir(parents=True)
+    (table / "notes.txt").write_text("keep me")
+    overrides = ["sweep.name=mine", f"sweep.terrain_dir={tmp_path / 'no-data'}"]
+    refused = run_sweep(tmp_path, *overrides)
+    assert refused.returncode == 1
+    assert refused.stderr.strip() == (f"error: sweep: {table}: holds 1 entry src.sweep did not write (notes.txt); "
+                                      "choose another output folder, or give sweep.overwrite=true to replace only "
+                                      "src.sweep's own files there")
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["reports"]     # no job ran
+    # overwrite: the job fails (no data), the table is written beside the user's file, and the exit is 1
+    failed = run_sweep(tmp_path, *overrides, "sweep.overwrite=true")
+    assert failed.returncode == 1
+    assert failed.stderr.strip().splitlines()[-1] == (f"error: sweep: 1 of 1 jobs failed (their errors are in "
+                                                      f"{table / 'results.csv'})")
+    assert (table / "notes.txt").read_text() == "keep me" and (table / "results.csv").is_file()
+    assert "DataError" in pd.read_csv(table / "results.csv")["error"][0]
+
+
 def test_collect_refuses_a_directory_that_is_not_a_sweep(tmp_path):
     result = subprocess.run([sys.executable, "-m", "src.sweep", "--collect", str(tmp_path)], cwd=REPOSITORY,
                             capture_output=True, text=True, check=False)
@@ -190,7 +234,7 @@ def datasets(tmp_path_factory, smoke_params, raw_root) -> dict[str, Path]:
 
 
 def sweep(datasets: dict[str, Path], out: Path, *overrides: str, cwd: Path | None = None,
-          own_directory: bool = True) -> tuple[str, Path]:
+          own_directory: bool = True, exit_status: int = 0) -> tuple[str, Path]:
     """Run `python -m src.sweep` in `cwd` (default: `out`) with one epoch per training, the jobs in out/jobs
     (or in the default sweep directory) and the table under out/reports; returns its stdout and the
     results.csv. The kept trainings (<cwd>/checkpoints/runs/) stay in the test's own folder: none comes
@@ -203,7 +247,7 @@ def sweep(datasets: dict[str, Path], out: Path, *overrides: str, cwd: Path | Non
                    "PYTHONPATH": os.pathsep.join(filter(None, [str(REPOSITORY), os.environ.get("PYTHONPATH")]))}
     result = subprocess.run(command, cwd=cwd, capture_output=True, text=True, check=False, timeout=240,
                             env=environment)
-    assert result.returncode == 0, f"{' '.join(command)} failed:\n{result.stdout}\n{result.stderr}"
+    assert result.returncode == exit_status, f"{' '.join(command)}:\n{result.stdout}\n{result.stderr}"
     tables = list((out / "reports").glob("*/results.csv"))
     assert len(tables) == 1, tables
     assert "sweep results" in result.stdout and str(tables[0]) in result.stdout
@@ -248,16 +292,19 @@ def test_a_two_by_two_sweep_gives_four_rows_with_their_overrides_and_metrics(gri
 
 @pytest.mark.slow
 def test_a_failing_job_is_a_row_with_its_error_and_the_other_job_finishes(datasets, tmp_path):
-    _, csv = sweep(datasets, tmp_path, "optimizers.sgd.learning_rate=-1,0.01", 'data.ade20k_root="<script>x</script>"')
+    missing = tmp_path / "no-data"
+    _, csv = sweep(datasets, tmp_path, f"sweep.terrain_dir={missing},{datasets['terrain']}",
+                   'data.ade20k_root="<script>x</script>"', exit_status=1)   # a failed job: exit 1, after the table
     table = pd.read_csv(csv)
-    assert table["optimizers.sgd.learning_rate"].tolist() == [-1, 0.01]
+    assert table["sweep.terrain_dir"].tolist() == [str(missing), str(datasets["terrain"])]
     failed, good = table.iloc[0], table.iloc[1]
-    assert failed["error"].startswith("ConfigError: ") and "learning_rate" in failed["error"]
+    assert failed["error"].startswith("DataError: ") and "no stats.json" in failed["error"]
     assert "\n" not in failed["error"] and failed[list(METRICS)].isna().all()
     assert pd.isna(good["error"])
     assert_finite(good)
-    log = (tmp_path / "jobs" / "0" / "sweep.log").read_text()
-    assert "Traceback" in log and "ConfigError" in log   # the whole story is in the job's log
+    story = (tmp_path / "jobs" / "0" / "error.txt").read_text()
+    assert "Traceback" in story and "DataError" in story   # the whole story is in the job's folder
+    assert "Traceback" not in (tmp_path / "jobs" / "0" / "sweep.log").read_text()
     html = csv.with_suffix(".html").read_text()
     assert "<script>" not in html and "&lt;script&gt;x&lt;/script&gt;" in html
 
