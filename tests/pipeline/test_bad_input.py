@@ -42,7 +42,7 @@ def test_corrupt_image_is_a_counted_skip(raw_copy, tmp_path, build_terrain):
 def test_truncated_jpeg_is_a_counted_skip(raw_copy, tmp_path, build_terrain):
     image = _first_ade(raw_copy, "image")
     image.write_bytes(image.read_bytes()[: image.stat().st_size // 2])
-    with pytest.raises(DataError, match=rf"{image.name}: truncated JPEG"):
+    with pytest.raises(DataError, match=rf"{image.name}: corrupt or truncated JPEG"):
         read_color_image(image)
     assert "truncated JPEG" in _skips(build_terrain(raw_copy, tmp_path / "terrain"))[image.name]
 
