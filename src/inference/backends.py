@@ -18,6 +18,10 @@ roughness (N, H, W) in cm. Any H x W: the networks are fully convolutional.
   read from summary.json beside it (stage export_model writes it with model.pt's metadata), or else
   from model.pt beside it; without either the file is refused.
 
+Every backend refuses at load a model whose weights or outputs are not finite (check_finite: the
+weights, then one forward pass on a fixed probe image): NaN logits would make every pixel sand and
+NaN roughness an empty summary, and the policy would decide on them.
+
 `open_backend(path, backend)` picks the file: --model names the deployed model by either of its two
 files, --backend the one that runs (auto: the file named)."""
 
@@ -30,6 +34,7 @@ import numpy as np
 import torch
 
 from src.errors import DataError
+from src.files import check_regular_file
 from src.inference.compiled import AheadOfTimeNetwork, CompiledNetwork
 from src.models.deployed import load_deployed
 from src.models.export import INPUT_NAME
@@ -41,6 +46,32 @@ from src.terrain_classes import NUM_TERRAIN_CLASSES
 BACKENDS = ("auto", "pytorch", "compiled", "aot", "onnx")
 OUTPUT_NAMES = ("logits", "roughness")
 METADATA_KEYS = ("network", "num_classes", "confidence_threshold")
+PROBE_SIZE = (64, 128)        # the probe image's height and width: every network's minimum and more
+
+
+def probe_image() -> np.ndarray:
+    """(1, 3, H, W) float32 in [0, 1]: a fixed, seeded image with texture, the same on every machine."""
+    return np.random.default_rng(0).integers(0, 256, (1, 3, *PROBE_SIZE)).astype(np.float32) / np.float32(255.0)
+
+
+def check_finite(path: Path, outputs: dict[str, np.ndarray]) -> None:
+    """A DataError naming the first of `outputs` (weights or a forward pass's outputs) with a NaN or infinity."""
+    for name, values in outputs.items():
+        if not np.isfinite(values).all():
+            raise DataError(path, f"{name} is not finite (NaN or infinity): refused, its predictions would be "
+                                  "garbage")
+
+
+def check_finite_model(path: Path, model: torch.nn.Module) -> None:
+    """The weights and buffers of `model` (a TerrainModel), then its logits and roughness on the probe."""
+    for name, tensor in model.state_dict().items():
+        if tensor.is_floating_point() and not torch.isfinite(tensor).all():
+            raise DataError(path, f"weight {name} is not finite (NaN or infinity): refused, its predictions would "
+                                  "be garbage")
+    with torch.inference_mode():
+        logits, roughness = model.eval()(torch.from_numpy(probe_image()))
+    check_finite(path, {"the logits of a probe image": logits.numpy(),
+                        "the roughness of a probe image": roughness.numpy()})
 
 
 def confidence_threshold(path: Path, metadata: dict) -> float:
@@ -78,6 +109,7 @@ class PyTorchBackend:
     @classmethod
     def load(cls, path: Path, fold: bool = True) -> PyTorchBackend:
         model, metadata = load_deployed(path)
+        check_finite_model(path, model)
         try:
             return cls(model, metadata, path, fold)
         except ValueError as error:   # fold_batchnorm: a BN that does not follow a convolution
@@ -161,6 +193,8 @@ class OnnxBackend:
         classes = self.session.get_outputs()[0].shape[1]
         if isinstance(classes, int) and classes != self.num_classes:
             raise DataError(path, f"the graph gives {classes} classes, its metadata says {self.num_classes}")
+        logits, roughness = self.session.run(list(OUTPUT_NAMES), {INPUT_NAME: probe_image()})
+        check_finite(path, {"the logits of a probe image": logits, "the roughness of a probe image": roughness})
 
     def predict(self, images: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         logits, roughness = self.session.run(list(OUTPUT_NAMES), {INPUT_NAME: images})
@@ -179,8 +213,11 @@ def model_file(path: Path, backend: str) -> tuple[Path, str]:
         if not sibling.is_file():
             raise DataError(path, f"--backend {backend} runs {sibling.name}, which is not beside it")
         path = sibling
-    if not path.is_file():
+    if path.is_dir():
+        raise DataError(path, "is a folder: name the model file in it (model.pt, or model.onnx)")
+    if not path.exists():
         raise DataError(path, "no such model file")
+    check_regular_file(path)
     return path, backend
 
 

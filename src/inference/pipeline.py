@@ -19,6 +19,7 @@ from typing import Protocol
 import cv2
 import numpy as np
 
+from src.errors import DataError
 from src.inference.sources import Frame
 from src.robot.policy import CoMPolicy, PolicySettings, observe, roi_box
 
@@ -89,6 +90,8 @@ class Pipeline:
         network_input = resize(roi, self.size)
         labels, roughness = self.backend.predict(to_network_input(network_input))
         labels, roughness = labels[0], roughness[0]
+        if not np.isfinite(roughness).all():      # garbage never reaches the policy
+            raise DataError(str(frame.source), "the network's roughness is not finite on this frame")
         predicted = time.perf_counter()
         observation = observe(roughness, labels, self.settings)
         decision = self.policy.step(observation)

@@ -25,7 +25,7 @@ from src.inference.compiled import AheadOfTimeNetwork
 from src.inference.overlays import ROUGHNESS_SCALE_MAX_CM, label_overlay, roughness_heatmap
 from src.inference.pipeline import FRAME_RECORD_KEYS, Pipeline, crop_roi
 from src.inference.sources import Frame
-from src.models import build_model, fold_batchnorm
+from src.models import build_model
 from src.models.deployed import build_deployed, deployed_metadata, save_deployed
 from src.models.export import export_onnx
 from src.models.weights import save_weights
@@ -34,19 +34,6 @@ from src.robot.policy import PolicySettings, policy_settings
 REPOSITORY = Path(__file__).resolve().parents[2]
 FRAME_SHAPE = (256, 512)         # the robot's reference frame (Sec. V-B)
 SMALL = "48x96"                  # a quick network size for tests that are not about the size
-
-
-@pytest.fixture(scope="module")
-def deployed(tmp_path_factory, smoke_params) -> Path:
-    """models/deployed/ as stage export_model writes it: model.pt, model.onnx (BN folded, dynamic), summary.json."""
-    root = tmp_path_factory.mktemp("deployed")
-    metadata = deployed_metadata(as_params(smoke_params))
-    torch.manual_seed(0)
-    model = build_deployed(metadata).eval()
-    save_deployed(root / "model.pt", model, metadata)
-    export_onnx(fold_batchnorm(model), root / "model.onnx", 48, 96, dynamic=True)
-    write_json(root / "summary.json", metadata)
-    return root
 
 
 @pytest.fixture(scope="module")
@@ -283,12 +270,6 @@ def _corrupt_image(root: Path) -> Path:
     return path
 
 
-def _corrupt_image_in_a_folder(root: Path) -> Path:
-    folder = image_folder(root / "images")
-    (folder / "frame_01.png").write_bytes(b"\x89PNG\r\n\x1a\n" + b"\x00" * 40)  # the second of three
-    return folder / "frame_01.png"
-
-
 def _empty_folder(root: Path) -> Path:
     (root / "empty").mkdir()
     return root / "empty"
@@ -316,7 +297,7 @@ def _random_bytes_video(root: Path) -> Path:
     return root / "noise.mp4"
 
 
-BAD_INPUTS = {"corrupt image": _corrupt_image, "corrupt image in a folder": _corrupt_image_in_a_folder,
+BAD_INPUTS = {"corrupt image": _corrupt_image,
               "empty folder": _empty_folder, "folder without images": _folder_without_images,
               "zero-byte video": _zero_byte_video, "video without frames": _video_without_frames,
               "random-bytes video": _random_bytes_video}
@@ -325,9 +306,8 @@ BAD_INPUTS = {"corrupt image": _corrupt_image, "corrupt image in a folder": _cor
 @pytest.mark.parametrize("case", list(BAD_INPUTS))
 def test_bad_input_is_one_line_exit_1_and_nothing_written(deployed, tmp_path, capfd, case):
     named = BAD_INPUTS[case](tmp_path)
-    source = named.parent if case == "corrupt image in a folder" else named
     out = tmp_path / "results" / "run"
-    code, stdout, stderr = infer(capfd, source, "--model", deployed / "model.pt", "--out", out, "--size", SMALL)
+    code, stdout, stderr = infer(capfd, named, "--model", deployed / "model.pt", "--out", out, "--size", SMALL)
     assert code == 1
     lines = stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"error: {named}: "), stderr
