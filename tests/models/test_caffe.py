@@ -3,11 +3,19 @@ built in the published layout by tests/models/caffe_files.py (no Caffe, no publi
 the converted network against a forward pass computed from the blobs with plain torch.nn.functional
 ops (Caffe's BN / BatchNorm / Scale formulas, ceil-mode max-pooling with indices, unpooling to the
 recorded size) at an odd size and batch 2, both BN forms, the CLI's checkpoint through
-load_pretrained, one-line errors for bad files, the V1 format, the readers, and ONNX parity."""
+load_pretrained, one-line errors for bad files (hostile ones in a child process under a memory limit
+and a timeout), the V1 format, the readers, the parameter limit, and ONNX parity."""
 
 from __future__ import annotations
 
 import hashlib
+import os
+import resource
+import struct
+import subprocess
+import sys
+import tracemalloc
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,10 +23,34 @@ import torch
 import torch.nn.functional as F
 
 from src.errors import DataError
-from src.models.caffe import Identifier, load_caffe_segnet, load_caffe_vgg16, main, parse_prototxt, read_caffemodel
+from src.models.caffe import (
+    Identifier,
+    load_caffe_segnet,
+    load_caffe_vgg16,
+    main,
+    parse_prototxt,
+    read_caffemodel,
+    read_prototxt,
+)
+from src.models.caffe.load import segnet_parameters
+from src.models.caffe.prototxt import MAX_DEPTH, MAX_PROTOTXT_BYTES
+from src.models.caffe.shapes import MAX_PARAMETERS, implied_sizes
 from src.models.segnet import SegNet, load_pretrained
 from src.models.weights import read_checkpoint
-from tests.models.caffe_files import Spec, blob, delimited, segnet_specs, string, vgg16_specs, write
+from tests.models.caffe_files import (
+    Spec,
+    blob,
+    caffemodel,
+    delimited,
+    prototxt,
+    segnet_specs,
+    string,
+    tag,
+    varint,
+    vgg16_specs,
+    write,
+)
+from tests.models.enet_files import enet_specs, write_enet
 
 SIZE = (37, 53)                                  # odd at every stage: 37x53 -> 19x27 -> 10x14 -> 5x7 -> 3x4 -> 2x2
 ILSVRC_MEAN_BGR = (103.939, 116.779, 123.68)
@@ -180,10 +212,72 @@ def _upsample_size(directory):
     return *write(directory, specs, SIZE), "prototxt", "upsample2"
 
 
+def _classifier_blobs(directory, *blobs: bytes):
+    """The SegNet files with conv1_1_D's blobs in the caffemodel replaced by `blobs` (BlobProto bytes)."""
+    specs = segnet_specs(SIZE)
+    prototxt_path, caffemodel_path = write(directory, specs, SIZE)
+    layer = string(1, "conv1_1_D") + string(2, "Convolution") + b"".join(delimited(7, item) for item in blobs)
+    caffemodel_path.write_bytes(caffemodel(specs, skip=("conv1_1_D",)) + delimited(100, layer))
+    return prototxt_path, caffemodel_path
+
+
+def _shape_only(*dims: int) -> bytes:
+    """A BlobProto with a BlobShape of `dims` and no values."""
+    return delimited(7, delimited(1, b"".join(varint(dim) for dim in dims)))
+
+
+def _blob_longer_than_the_file(directory):
+    """A data field (BlobProto.data = 5) inside conv1_1_D's blob announcing 2**60 bytes."""
+    bogus = _shape_only(11, 8, 3, 3) + tag(5, 2) + varint(2**60) + b"\x00" * 16
+    return *_classifier_blobs(directory, bogus, _shape_only(0)), "caffemodel", "conv1_1_D: blob 0"
+
+
+def _blob_dims_overflow(directory):
+    """dims 2**32 x 2**32 with no values: their product overflows int64 to 0, the count of values held."""
+    return *_classifier_blobs(directory, _shape_only(2**32, 2**32), _shape_only(0)), "caffemodel", "conv1_1_D: blob 0"
+
+
+def _binary_prototxt(directory):
+    prototxt_path, caffemodel_path = write(directory, segnet_specs(SIZE), SIZE)
+    prototxt_path.write_bytes(caffemodel_path.read_bytes()[:4096])
+    return prototxt_path, caffemodel_path, "prototxt", "not UTF-8"
+
+
+def _oversized_prototxt(directory):
+    prototxt_path, caffemodel_path = write(directory, segnet_specs(SIZE), SIZE)
+    prototxt_path.write_text(prototxt_path.read_text() + "#" * MAX_PROTOTXT_BYTES)
+    return prototxt_path, caffemodel_path, "prototxt", "over the limit"
+
+
+def _input_shape_word(directory):
+    prototxt_path, caffemodel_path = write(directory, segnet_specs(SIZE), SIZE)
+    dims = "input_dim: 1\ninput_dim: 3\ninput_dim: 37\ninput_dim: 53"
+    assert dims in prototxt_path.read_text()
+    prototxt_path.write_text(prototxt_path.read_text().replace(dims, "input_shape { dim: 1 dim: 3 dim: tall dim: 53 }"))
+    return prototxt_path, caffemodel_path, "prototxt", "input_shape"
+
+
+def _eps_word(directory):
+    specs = segnet_specs(SIZE, form="BatchNorm")
+    norm = next(spec for spec in specs if spec.name == "conv1_1_bn")
+    norm.params = "batch_norm_param { eps: small }"
+    return *write(directory, specs, SIZE), "prototxt", "layer conv1_1_bn: batch_norm_param eps"
+
+
+def _folder_as_caffemodel(directory):
+    prototxt_path, caffemodel_path = write(directory, segnet_specs(SIZE), SIZE)
+    caffemodel_path.unlink()
+    caffemodel_path.mkdir()
+    return prototxt_path, caffemodel_path, "caffemodel", "not a regular file (a folder)"
+
+
 BAD_FILES = {"truncated caffemodel": _truncated, "random bytes": _random_bytes, "layer absent": _absent_layer,
              "blob of the wrong shape": _wrong_shape, "wrong blob count": _wrong_blob_count,
              "unknown layer type": _unknown_type, "malformed prototxt": _malformed_prototxt,
-             "upsample size": _upsample_size}
+             "upsample size": _upsample_size, "blob longer than the file": _blob_longer_than_the_file,
+             "blob dims overflow": _blob_dims_overflow, "binary prototxt": _binary_prototxt,
+             "oversized prototxt": _oversized_prototxt, "folder as caffemodel": _folder_as_caffemodel,
+             "input_shape dim a word": _input_shape_word, "eps a word": _eps_word}
 
 
 @pytest.mark.parametrize("case", BAD_FILES)
@@ -205,6 +299,166 @@ def test_bad_files_are_one_line_errors_and_the_cli_writes_nothing(case, tmp_path
     captured = capsys.readouterr()
     assert captured.out == "" and captured.err.count("\n") == 1 and captured.err.startswith(f"error: caffe: {culprit}")
     assert not out.parent.exists() or not any(out.parent.iterdir())
+
+
+REPOSITORY = Path(__file__).resolve().parents[2]
+# the child's address space: the CLI with torch needs about 0.7 GiB (measured with one BLAS thread);
+# the imports these tests guard against asked for 108 GB and more
+MEMORY_LIMIT = 4 * 2**30
+
+
+def run_bounded_cli(*args: str) -> subprocess.CompletedProcess:
+    """`python -m src.models.caffe ARGS` in a child process limited to MEMORY_LIMIT of address space
+    and 30 s, with one BLAS / OpenMP thread (so that the limit does not depend on the core count)."""
+    def limit_memory() -> None:
+        resource.setrlimit(resource.RLIMIT_AS, (MEMORY_LIMIT, MEMORY_LIMIT))
+
+    environment = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+    return subprocess.run([sys.executable, "-m", "src.models.caffe", *args], cwd=REPOSITORY, env=environment,
+                          preexec_fn=limit_memory, capture_output=True, text=True, timeout=30)
+
+
+def _num_output_bomb(directory):
+    prototxt_path, caffemodel_path = write(directory, segnet_specs(SIZE), SIZE)
+    prototxt_path.write_text(prototxt_path.read_text().replace("num_output: 8 ", "num_output: 1000000000 ", 1))
+    return prototxt_path, caffemodel_path, prototxt_path, "layer conv1_1: 28000000000 parameters, over the limit"
+
+
+def _width_bomb(directory):
+    """conv1_1 within the limit on its own (28 M parameters), but the SegNet its width makes is not."""
+    prototxt_path, caffemodel_path = write(directory, segnet_specs(SIZE), SIZE)
+    prototxt_path.write_text(prototxt_path.read_text().replace("num_output: 8 ", "num_output: 1000000 ", 1))
+    return prototxt_path, caffemodel_path, prototxt_path, "a SegNet of width 15625 (conv1_1: num_output 1000000)"
+
+
+def _class_count_bomb(directory):
+    """A classifier blob of shape 10**9 x 0 x 3 x 3: no values, a billion classes."""
+    prototxt_path, caffemodel_path = _classifier_blobs(directory, _shape_only(10**9, 0, 3, 3), _shape_only(0))
+    return prototxt_path, caffemodel_path, caffemodel_path, "layer conv1_1_D: blob 0 (weights): shape (1000000000, 0"
+
+
+def _deep_nesting(directory):
+    prototxt_path, caffemodel_path = write(directory, segnet_specs(SIZE), SIZE)
+    prototxt_path.write_text("layer {\n" * 200_000)
+    return prototxt_path, caffemodel_path, prototxt_path, f"line {MAX_DEPTH + 1}: blocks nested more than {MAX_DEPTH}"
+
+
+def _fifo_prototxt(directory):
+    prototxt_path, caffemodel_path = write(directory, segnet_specs(SIZE), SIZE)
+    prototxt_path.unlink()
+    os.mkfifo(prototxt_path)
+    return prototxt_path, caffemodel_path, prototxt_path, "not a regular file (a named pipe)"
+
+
+def _fifo_caffemodel(directory):
+    prototxt_path, caffemodel_path = write(directory, segnet_specs(SIZE), SIZE)
+    caffemodel_path.unlink()
+    os.mkfifo(caffemodel_path)
+    return prototxt_path, caffemodel_path, caffemodel_path, "not a regular file (a named pipe)"
+
+
+def _device_caffemodel(directory):
+    prototxt_path, _ = write(directory, segnet_specs(SIZE), SIZE)
+    return prototxt_path, Path("/dev/zero"), Path("/dev/zero"), "not a regular file (a character device)"
+
+
+def _enet_class_count_bomb(directory):
+    """TimoSaemann's ENet with a classifier (Deconvolution: inputs x classes x 2 x 2) blob of 0 x 10**9 x 2 x 2."""
+    specs = enet_specs()
+    prototxt_path, caffemodel_path = write_enet(directory, specs)
+    layer = string(1, "deconv6_0_0") + string(2, "Deconvolution") + delimited(7, _shape_only(0, 10**9, 2, 2)) \
+        + delimited(7, _shape_only(0))
+    caffemodel_path.write_bytes(caffemodel(specs, skip=("deconv6_0_0",)) + delimited(100, layer))
+    return prototxt_path, caffemodel_path, caffemodel_path, "layer deconv6_0_0: blob 0 (weights): shape (0, 1000000000"
+
+
+HOSTILE_FILES = {"num_output bomb": (_num_output_bomb, "segnet"), "width bomb": (_width_bomb, "segnet"),
+                 "class count bomb": (_class_count_bomb, "segnet"),
+                 "ENet class count bomb": (_enet_class_count_bomb, "enet"),
+                 "200000 nested blocks": (_deep_nesting, "segnet"), "FIFO prototxt": (_fifo_prototxt, "segnet"),
+                 "FIFO caffemodel": (_fifo_caffemodel, "segnet"), "device caffemodel": (_device_caffemodel, "segnet")}
+
+
+@pytest.mark.parametrize("case", HOSTILE_FILES)
+def test_hostile_files_are_refused_before_any_allocation_or_blocking_read(case, tmp_path):
+    """The CLI in a child under MEMORY_LIMIT and a timeout: exit 1, one line naming the file and the
+    problem, no traceback, nothing at --out."""
+    build, network = HOSTILE_FILES[case]
+    prototxt_path, caffemodel_path, culprit, problem = build(tmp_path / "files")
+    out = tmp_path / "out" / "model.pt"
+    result = run_bounded_cli("--prototxt", str(prototxt_path), "--caffemodel", str(caffemodel_path), "--out", str(out),
+                             "--network", network)
+    assert result.returncode == 1, result.stderr[-2000:]
+    assert result.stdout == "" and result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
+    assert result.stderr.startswith(f"error: caffe: {culprit}: "), result.stderr
+    assert problem in result.stderr, result.stderr
+    assert not out.parent.exists()
+
+
+def test_parser_limits_the_nesting_depth():
+    nested = "a {\n" * MAX_DEPTH + "}\n" * MAX_DEPTH
+    assert parse_prototxt(nested).message("a").has("a")
+    too_deep = rf"^x.prototxt: line {MAX_DEPTH + 1}: blocks nested more than {MAX_DEPTH} deep$"
+    with pytest.raises(DataError, match=too_deep):
+        parse_prototxt("a {\n" * (MAX_DEPTH + 1) + "}\n" * (MAX_DEPTH + 1), "x.prototxt")
+    with pytest.raises(DataError, match=rf"line {MAX_DEPTH + 2}: blocks nested more than"):      # in lists too
+        parse_prototxt("a: [\n" + "{ a: [\n" * (MAX_DEPTH + 1), "x.prototxt")
+
+
+def test_vgg16_at_full_size_is_within_the_parameter_limit(tmp_path):
+    """VGG_ILSVRC_16_layers' deploy prototxt (224x224 input, fc6/fc7 4096, fc8 1000): 138,357,544
+    parameters, the published count, fc6 alone 102,764,544."""
+    specs = vgg16_specs(channels=(64, 128, 256, 512, 512))
+    for spec in specs:
+        if spec.type == "InnerProduct":
+            spec.params = f"inner_product_param {{ num_output: {1000 if spec.name == 'fc8' else 4096} }}"
+    path = tmp_path / "VGG_ILSVRC_16_layers_deploy.prototxt"
+    path.write_text(prototxt(specs, (224, 224), v1=True))
+    sizes = implied_sizes(read_prototxt(path), path)
+    assert sum(sizes.parameters.values()) == 138_357_544 < MAX_PARAMETERS
+    assert sizes.parameters["fc6"] == 102_764_544 and sizes.channels["pool5"] == 512
+
+
+@pytest.mark.parametrize(("classes", "width"), [(11, 0.125), (6, 0.5), (12, 1.0)])
+def test_segnet_parameters_counts_what_segnet_builds(classes, width):
+    model = SegNet(classes, width=width)
+    assert segnet_parameters(classes, width) == sum(parameter.numel() for parameter in model.parameters())
+
+
+def _folder(path: Path) -> None:
+    path.mkdir()
+
+
+def _fifo(path: Path) -> None:
+    os.mkfifo(path)
+
+
+@pytest.mark.parametrize("make", [_folder, _fifo], ids=["folder", "FIFO"])
+def test_an_out_that_is_not_a_file_is_refused_before_the_import(make, bn_files, tmp_path, capsys):
+    _, prototxt_path, caffemodel_path = bn_files
+    out = tmp_path / "model.pt"
+    make(out)
+    with pytest.raises(SystemExit) as exited:
+        main(["--prototxt", str(prototxt_path), "--caffemodel", str(caffemodel_path), "--out", str(out)])
+    assert exited.value.code == 1
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err.count("\n") == 1
+    assert captured.err.startswith(f"error: caffe: {out}: not a regular file (a ")
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["model.pt"]       # no staging file left
+
+
+def test_an_out_that_is_an_input_is_refused_and_a_checkpoint_is_replaced(tmp_path, capsys):
+    prototxt_path, caffemodel_path = write(tmp_path, segnet_specs(SIZE), SIZE)
+    weights = caffemodel_path.read_bytes()
+    with pytest.raises(SystemExit):
+        main(["--prototxt", str(prototxt_path), "--caffemodel", str(caffemodel_path), "--out", str(caffemodel_path)])
+    assert capsys.readouterr().err == f"error: caffe: {caffemodel_path}: is the input {caffemodel_path}: --out must " \
+                                      "name another file\n"
+    assert caffemodel_path.read_bytes() == weights
+    out = tmp_path / "model.pt"
+    out.write_bytes(b"an older checkpoint")
+    main(["--prototxt", str(prototxt_path), "--caffemodel", str(caffemodel_path), "--out", str(out)])
+    assert read_checkpoint(out)["network"] == "segnet"
 
 
 def test_learn_mode_bn_is_refused_unless_asked(tmp_path, images):
@@ -289,6 +543,26 @@ def test_blob_encodings_read_alike(tmp_path):
     for name in variants:
         assert np.array_equal(model.layers[name].blobs[0].array(), values), name
     assert model.layers["bias"].blobs[0].shape == (1, 1, 1, 2)
+
+
+def test_unpacked_values_are_read_in_order_without_an_array_each(tmp_path):
+    """Packed chunks and unpacked values (one fixed32 field each) mixed in one blob, in file order; 100,000
+    unpacked values take about the file's size to read (an array per value took some 30 times)."""
+    values = np.arange(100_000, dtype=np.float32)
+    fixed = b"".join(tag(5, 5) + struct.pack("<f", value) for value in values[1000:-1000])
+    mixed = (delimited(7, delimited(1, varint(values.size))) + delimited(5, values[:1000].tobytes()) + fixed
+             + delimited(5, values[-1000:].tobytes()))
+    path = tmp_path / "unpacked.caffemodel"
+    path.write_bytes(string(1, "unpacked") + delimited(100, string(1, "c") + string(2, "Convolution")
+                                                       + delimited(7, mixed)))
+    tracemalloc.start()
+    try:
+        model = read_caffemodel(path)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert np.array_equal(model.layers["c"].blobs[0].array(), values)
+    assert peak < 4 * path.stat().st_size
 
 
 def test_prototxt_parser_reads_the_text_format():

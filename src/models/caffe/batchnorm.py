@@ -69,7 +69,9 @@ def batch_norm_values(conv: ConvStep, weights: CaffeModel, channels: int, torch_
     if types[0] == "BatchNorm":
         layer = conv.norms[0]
         params = layer.params.message("batch_norm_param")
-        eps = float(params.get("eps", 1e-5))
+        eps = params.get("eps", 1e-5)
+        if not isinstance(eps, int | float) or not 0 <= eps <= 1:
+            raise DataError(prototxt, f"layer {layer.name}: batch_norm_param eps {eps!r}, expected a number in [0, 1]")
         if params.has("use_global_stats") and not as_bool(params.get("use_global_stats")):
             notes.append(f"{layer.name}: use_global_stats false (Caffe normalises by the batch there): imported with "
                          "the stored moving averages")
@@ -82,7 +84,7 @@ def batch_norm_values(conv: ConvStep, weights: CaffeModel, channels: int, torch_
     if types[-1] == "Scale":
         layer = conv.norms[-1]
         params = layer.params.message("scale_param")
-        if len(layer.bottom) != 1 or int(params.get("axis", 1)) != 1 or int(params.get("num_axes", 1)) != 1:
+        if len(layer.bottom) != 1 or params.get("axis", 1) != 1 or params.get("num_axes", 1) != 1:
             raise DataError(prototxt, f"layer {layer.name}: only a per-channel Scale (one bottom, axis 1, num_axes 1) "
                                       "maps onto BatchNorm2d")
         bias_term = as_bool(params.get("bias_term"), default=False)

@@ -22,10 +22,13 @@ alexgkendall/caffe-segnet's and TimoSaemann/caffe-segnet-cudnn5's copies):
 
 The reader accepts both encodings a decoder must (packed and unpacked repeated scalars, several
 packed chunks of one field) and fails with a one-line `DataError(path, problem)` on a truncated file
-or a byte sequence that is not protobuf."""
+or a byte sequence that is not protobuf. Nothing is allocated from what a length or a shape claims:
+a length-delimited field must fit in its message (else the file is truncated), and a blob's dims
+must multiply (as Python integers, no overflow) to the number of values it holds."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -33,6 +36,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from src.errors import DataError
+from src.files import read_regular_file
 
 if TYPE_CHECKING:
     from src.models.caffe.prototxt import Message
@@ -174,15 +178,39 @@ def _varints(data: bytes, wire: int, value, what: str) -> list[int]:
     return values
 
 
-def _reals(data: bytes, wire: int, value, size: int, what: str) -> np.ndarray:
-    """A repeated float (size 4) or double (size 8) field's values from one occurrence."""
-    fixed = FIXED32 if size == 4 else FIXED64
-    _expect(0, wire, (LENGTH, fixed), what)
-    start, end = value
-    if (end - start) % size:
-        raise _Malformed(f"{what}: {end - start} bytes of packed {8 * size}-bit values")
-    dtype = "<f4" if size == 4 else "<f8"
-    return np.frombuffer(data, dtype=dtype, count=(end - start) // size, offset=start)
+class _Reals:
+    """The values of a repeated float (size 4) or double (size 8) field, kept as runs of the file's
+    bytes: a packed occurrence is one run, consecutive unpacked ones (tag, value, tag, value, ...) one
+    strided run, so that a million unpacked values cost one array, not a million."""
+
+    def __init__(self, data: bytes, size: int, what: str):
+        self.data, self.size, self.what = data, size, what
+        self.runs: list[tuple[int, int, int, bool]] = []       # (start, count, stride, unpacked)
+
+    def add(self, wire: int, value: tuple[int, int]) -> None:
+        """One occurrence of the field."""
+        _expect(0, wire, (LENGTH, FIXED32 if self.size == 4 else FIXED64), self.what)
+        start, end = value
+        if wire == LENGTH:
+            if (end - start) % self.size:
+                raise _Malformed(f"{self.what}: {end - start} bytes of packed {8 * self.size}-bit values")
+            self.runs.append((start, (end - start) // self.size, self.size, False))
+            return
+        if self.runs and self.runs[-1][3]:
+            first, count, stride, _ = self.runs[-1]
+            stride = start - first if count == 1 else stride
+            if start == first + count * stride:
+                self.runs[-1] = (first, count + 1, stride, True)
+                return
+        self.runs.append((start, 1, self.size, True))
+
+    def array(self) -> np.ndarray | None:
+        """The values in order, None if the field never occurred."""
+        if not self.runs:
+            return None
+        dtype = "<f4" if self.size == 4 else "<f8"
+        return np.concatenate([np.ndarray((count,), dtype, self.data, start, (stride,))
+                               for start, count, stride, _ in self.runs])
 
 
 # --------------------------------------------------------------------------------------- messages
@@ -199,29 +227,28 @@ def _blob_shape(data: bytes, span: tuple[int, int]) -> list[int]:
 def _blob(data: bytes, span: tuple[int, int]) -> Blob:
     shape: list[int] | None = None
     legacy = {}
-    floats: list[np.ndarray] = []
-    doubles: list[np.ndarray] = []
+    floats, doubles = _Reals(data, 4, "BlobProto.data"), _Reals(data, 8, "BlobProto.double_data")
     for number, wire, value in _fields(data, *span):
         if number == 7:
             _expect(number, wire, (LENGTH,), "BlobProto.shape")
             shape = _blob_shape(data, value)
         elif number == 5:
-            floats.append(_reals(data, wire, value, 4, "BlobProto.data"))
+            floats.add(wire, value)
         elif number == 8:
-            doubles.append(_reals(data, wire, value, 8, "BlobProto.double_data"))
+            doubles.add(wire, value)
         elif number in (1, 2, 3, 4):
             _expect(number, wire, (VARINT,), "BlobProto.num/channels/height/width")
             legacy[number] = value
-    if floats:
-        values = np.concatenate(floats).astype(np.float32)
-    elif doubles:
-        values = np.concatenate(doubles).astype(np.float64)
+    if (single := floats.array()) is not None:
+        values = single.astype(np.float32, copy=False)
+    elif (double := doubles.array()) is not None:
+        values = double.astype(np.float64, copy=False)
     else:
         values = np.zeros(0, dtype=np.float32)
     if shape is None:
         # Blob::FromProto: the legacy 4-D shape when any of num/channels/height/width is set
         shape = [legacy.get(i, 0) for i in (1, 2, 3, 4)] if legacy else [values.size]
-    if int(np.prod(shape, dtype=np.int64)) != values.size:
+    if math.prod(shape) != values.size:
         raise _Malformed(f"a blob of shape {tuple(shape)} holds {values.size} values")
     return Blob(tuple(int(d) for d in shape), values)
 
@@ -272,11 +299,8 @@ def _partial_name(data: bytes, start: int, v1: bool) -> str:
 
 def read_caffemodel(path: str | Path) -> CaffeModel:
     """The layers (name, type, bottom, top, blobs) of a binary NetParameter; DataError if the file
-    is missing, truncated, not protobuf, or holds no named layer."""
-    try:
-        data = Path(path).read_bytes()
-    except OSError as error:
-        raise DataError(path, f"cannot read: {error.strerror or error}") from error
+    is missing, not a regular file, truncated, not protobuf, or holds no named layer."""
+    data = read_regular_file(path)
     if not data:
         raise DataError(path, "empty file, not a caffemodel")
     if data.startswith(b"\x89HDF"):
@@ -334,6 +358,15 @@ def layer_blobs(weights: CaffeModel, layer: CaffeLayer, counts: tuple[int, ...],
         raise DataError(path, f"layer {layer.name}: {len(found.blobs)} blob(s), a {layer.type} layer here has "
                               f"{expected}")
     return [blob.array() for blob in found.blobs]
+
+
+def check_blob_shape(array: np.ndarray, expected: tuple[int | None, ...], where: str, path: Path) -> None:
+    """DataError unless `array` has the dims `expected` (None: any size there, e.g. a classifier's
+    class count; a dim the prototxt does not tell)."""
+    if array.ndim != len(expected) or any(want is not None and dim != want
+                                          for dim, want in zip(array.shape, expected, strict=True)):
+        shown = ", ".join("any" if want is None else str(want) for want in expected)
+        raise DataError(path, f"{where}: shape {tuple(array.shape)}, the prototxt implies ({shown})")
 
 
 def shaped(array: np.ndarray, shape: tuple[int, ...], where: str, path: Path) -> np.ndarray:

@@ -2,23 +2,27 @@
 [--network segnet|vgg16|enet] [--preprocessing NAME] [--learn-bn] imports the Caffe files and writes a
 checkpoint for `segmentation_training.pretrained` (src.models.segnet.load_pretrained; ENet:
 src.models.enet_weights.load_enet_pretrained, with models.enet.layout=caffe), atomically, with the
-input convention, the sources' names and sha256 in its metadata."""
+input convention, the sources' names and sha256 in its metadata. An --out that exists and is not a
+file the write may replace (a folder, a FIFO, a device, one of the inputs) is refused before the import."""
 
 from __future__ import annotations
 
 import argparse
+import os
+import stat
 from pathlib import Path
 
-from src.errors import one_line_errors
+from src.errors import ArgumentParser, DataError, add_debug_flag, one_line_errors
+from src.files import file_kind
 from src.models.caffe.checkpoint import write_checkpoint
 from src.models.caffe.load import NETWORKS, load_caffe
 from src.models.preprocessing import PREPROCESSINGS
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m src.models.caffe",
-                                     description="Import Caffe SegNet / VGG16 weights into a SegNet checkpoint, or "
-                                                 "TimoSaemann/ENet's into an ENet (layout caffe) one.")
+    parser = ArgumentParser(prog="python -m src.models.caffe",
+                            description="Import Caffe SegNet / VGG16 weights into a SegNet checkpoint, or "
+                                        "TimoSaemann/ENet's into an ENet (layout caffe) one.")
     parser.add_argument("--prototxt", required=True, type=Path, help="the net definition (deploy / inference)")
     parser.add_argument("--caffemodel", required=True, type=Path, help="the weights")
     parser.add_argument("--out", required=True, type=Path, help="the checkpoint to write (.pt)")
@@ -32,7 +36,22 @@ def _parser() -> argparse.ArgumentParser:
                              "vgg16)")
     parser.add_argument("--learn-bn", action="store_true",
                         help="import bn_mode LEARN layers as gamma/beta with running statistics 0/1")
+    add_debug_flag(parser)
     return parser
+
+
+def check_out(out: Path, inputs: tuple[Path, ...]) -> None:
+    """DataError unless `out` is absent or a regular file other than the `inputs`: the checkpoint's
+    atomic write replaces a file (an older checkpoint, as documented), nothing else."""
+    try:
+        mode = os.stat(out).st_mode
+    except FileNotFoundError:
+        return
+    if not stat.S_ISREG(mode):
+        raise DataError(out, f"not a regular file ({file_kind(mode)}): --out names the checkpoint file to write")
+    for source in inputs:
+        if os.path.exists(source) and os.path.samefile(out, source):
+            raise DataError(out, f"is the input {source}: --out must name another file")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -42,6 +61,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.classes is not None and args.classes < 1:
         parser.error(f"--classes must be positive, got {args.classes}")
     with one_line_errors("caffe"):
+        check_out(args.out, (args.prototxt, args.caffemodel))
         model, _, report = load_caffe(args.prototxt, args.caffemodel, args.network, args.classes,
                                       preprocessing=args.preprocessing, learn_bn=args.learn_bn)
         write_checkpoint(args.out, model, report, args.prototxt, args.caffemodel)

@@ -43,7 +43,9 @@ scripts/create_enet_prototxt.py, BN-absorber-enet.py, compute_bn_statistics.py, 
 Every layer is matched by name, type and bottoms, and its prototxt parameters (num_output, kernel,
 stride, pad, dilation, group, bias_term, pooling, Upsample scale, Eltwise SUM, Concat axis) against
 our module; a prototxt layer the walk does not reach, a type we cannot map, a layer missing from
-the caffemodel, a blob of the wrong shape: a one-line DataError naming the file and the layer."""
+the caffemodel, a blob of the wrong shape: a one-line DataError naming the file and the layer. The
+prototxt's parameter counts (shapes.implied_sizes) and the classifier's, which the class count sets,
+are checked against MAX_PARAMETERS before anything is allocated; the rest of this ENet is fixed."""
 
 from __future__ import annotations
 
@@ -56,11 +58,19 @@ from torch import nn
 
 from src.errors import DataError
 from src.models.caffe.batchnorm import batch_norm_values
-from src.models.caffe.caffemodel import CaffeLayer, CaffeModel, layer_blobs, read_caffemodel, shaped
+from src.models.caffe.caffemodel import CaffeLayer, CaffeModel, check_blob_shape, layer_blobs, read_caffemodel, shaped
 from src.models.caffe.chain import HEAD_TYPES, INPUT_TYPES, ConvStep
 from src.models.caffe.load import CaffeImport, copy_values, data_preprocessing
 from src.models.caffe.prototxt import NetDefinition, read_prototxt
-from src.models.caffe.shapes import check_pooling, convolution_geometry, declared_input_size, upsample_rule
+from src.models.caffe.shapes import (
+    ImpliedSizes,
+    check_parameter_count,
+    check_pooling,
+    convolution_geometry,
+    declared_input_size,
+    implied_sizes,
+    upsample_rule,
+)
 from src.models.enet import DownsamplingBottleneck, ENet, RegularBottleneck, UpsamplingBottleneck
 from src.models.preprocessing import PREPROCESSINGS
 from src.terrain_classes import NUM_TERRAIN_CLASSES
@@ -214,7 +224,7 @@ class _Walk:
         try:
             settings = ast.literal_eval(str(python.get("param_str", "")))
             phase, p = str(settings.get("phase", "")), float(settings["p"])
-        except (ValueError, SyntaxError, TypeError, KeyError, AttributeError):
+        except (ValueError, SyntaxError, TypeError, KeyError, AttributeError, OverflowError):
             raise DataError(self.prototxt, f"layer {layer.name}: param_str {python.get('param_str')!r} is not "
                                            "{'phase': ..., 'p': ...}") from None
         if phase == "TRAIN":
@@ -251,7 +261,7 @@ class _Walk:
         pooled = self.pooling("pool0_1", data, mask=False).top[0]
         concat = self.layer("concat0_1", ("Concat",), [convolved, pooled])
         params = concat.params.message("concat_param")
-        if int(params.get("axis", params.get("concat_dim", 1))) != 1:
+        if params.get("axis", params.get("concat_dim", 1)) != 1:
             raise DataError(self.prototxt, "layer concat0_1: concatenates along another axis than the channels")
         bn = self.optional("bn0_1", ("BN",), concat.top[0])
         self.norm(block.conv[1], [bn] if bn else [], concat, None, into=block.pool_norm)
@@ -338,14 +348,19 @@ def caffe_runs_at(size: tuple[int, int]) -> bool:
     return True
 
 
-def _file_classes(definition: NetDefinition, weights: CaffeModel, prototxt: Path, caffemodel: Path) -> int:
+def _file_classes(definition: NetDefinition, sizes: ImpliedSizes, weights: CaffeModel, prototxt: Path,
+                  caffemodel: Path) -> tuple[int, int]:
+    """The class count of the caffemodel's classifier, and the parameters per class of its weights."""
     layer = next((layer for layer in definition.layers if layer.name == CLASSIFIER), None)
     if layer is None:
         raise DataError(prototxt, f"{CLASSIFIER}: no such layer (the classifier of TimoSaemann/ENet's prototxts)")
+    inputs = sizes.channels.get(layer.bottom[0]) if layer.bottom else None
+    if inputs is None:
+        raise DataError(prototxt, f"layer {CLASSIFIER}: the channels it reads do not follow from the layers before it")
+    kernel = convolution_geometry(layer, prototxt).kernel       # a Deconvolution's: (inputs, outputs, kh, kw)
     blob = layer_blobs(weights, layer, (1, 2), caffemodel)[0]
-    if blob.ndim != 4:
-        raise DataError(caffemodel, f"layer {CLASSIFIER}: blob 0 of shape {blob.shape}, expected 4 dims")
-    return int(blob.shape[1])                                   # a Deconvolution's: (inputs, outputs, kh, kw)
+    check_blob_shape(blob, (inputs, None, *kernel), f"layer {CLASSIFIER}: blob 0 (weights)", caffemodel)
+    return int(blob.shape[1]), inputs * kernel[0] * kernel[1] + 1
 
 
 def load_caffe_enet(prototxt: str | Path, caffemodel: str | Path, classes: int | None = None,
@@ -361,12 +376,14 @@ def load_caffe_enet(prototxt: str | Path, caffemodel: str | Path, classes: int |
         raise ValueError(f"unknown preprocessing '{preprocessing}' (known: {', '.join(PREPROCESSINGS)})")
     prototxt, caffemodel = Path(prototxt), Path(caffemodel)
     definition = read_prototxt(prototxt)
+    sizes = implied_sizes(definition, prototxt)
     weights = read_caffemodel(caffemodel)
     data = _data_blob(definition, prototxt)
-    file_classes = _file_classes(definition, weights, prototxt, caffemodel)
+    file_classes, per_class = _file_classes(definition, sizes, weights, prototxt, caffemodel)
     num_classes = classes if classes is not None else file_classes or NUM_TERRAIN_CLASSES
     if num_classes < 1:
         raise ValueError(f"classes must be positive, got {num_classes}")
+    check_parameter_count(num_classes * per_class, f"layer {CLASSIFIER} with {num_classes} classes", prototxt)
     chosen = preprocessing or data_preprocessing(definition, data, "enet", prototxt)
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)

@@ -11,7 +11,11 @@ as our SegNet, with a report of what was read; `network` "enet" hands over to en
 
 The channel width is read from conv1_1 (num_output / 64), so files of a reduced SegNet(width=...)
 import as well; the class count from the classifier's blob (`classes` different from the file's:
-the classifier is re-initialised, and the report says so)."""
+the classifier is re-initialised, and the report says so).
+
+Nothing is allocated from the files' sizes unchecked: the prototxt's parameter counts
+(shapes.implied_sizes), the classifier blob's dims other than the class count, and the SegNet that
+width and class count make (`segnet_parameters`) are checked against MAX_PARAMETERS first."""
 
 from __future__ import annotations
 
@@ -24,22 +28,24 @@ from torch import nn
 
 from src.errors import DataError
 from src.models.caffe.batchnorm import batch_norm_values
-from src.models.caffe.caffemodel import CaffeModel, layer_blobs, read_caffemodel, shaped
+from src.models.caffe.caffemodel import CaffeModel, check_blob_shape, layer_blobs, read_caffemodel, shaped
 from src.models.caffe.chain import INPUT_TYPES, ConvStep, read_chain
 from src.models.caffe.plan import CLASSIFIER, Target, match_plan, segnet_plan
 from src.models.caffe.prototxt import NetDefinition, as_bool, read_prototxt
 from src.models.caffe.shapes import (
     UpsampleRule,
     check_convolution,
+    check_parameter_count,
     check_pooling,
     check_shapes,
     declared_input_size,
     implied_input_size,
+    implied_sizes,
     upsample_rule,
 )
 from src.models.enet import ENet
 from src.models.preprocessing import ILSVRC_MEAN_BGR, PREPROCESSINGS
-from src.models.segnet import VGG16_STAGES, SegNet
+from src.models.segnet import VGG16_STAGES, SegNet, scaled_channels
 from src.terrain_classes import NUM_TERRAIN_CLASSES
 
 NETWORKS = ("segnet", "vgg16", "enet")
@@ -101,12 +107,32 @@ def data_preprocessing(definition: NetDefinition, data_blob: str, network: str, 
                                   f"scales Caffe's 0-255 input (known: {', '.join(PREPROCESSINGS)})")
         if not means:
             return "caffe_bgr" if transform.fields else DEFAULT_PREPROCESSING[network]
+        if not all(isinstance(value, int | float) for value in means):
+            raise DataError(path, f"layer {layer.name}: transform_param mean_value {means}: not all numbers")
         values = [float(v) for v in means] * (3 if len(means) == 1 else 1)
         if len(values) == 3 and all(abs(v - m) < 1.0 for v, m in zip(values, ILSVRC_MEAN_BGR, strict=True)):
             return "caffe_bgr_mean"
         raise DataError(path, f"layer {layer.name}: transform_param mean_value {values}: not the ILSVRC mean "
                               f"{ILSVRC_MEAN_BGR} (known conventions: {', '.join(PREPROCESSINGS)})")
     return DEFAULT_PREPROCESSING[network]
+
+
+def segnet_parameters(num_classes: int, width: float, in_channels: int = 3) -> int:
+    """The parameter count of SegNet(num_classes, width), without building it (src/models/segnet.py:
+    each conv_bn_relu a 3x3 convolution with bias and a BatchNorm2d's weight and bias; the decoder
+    mirrors the encoder, its last convolution of a stage narrowing to the next stage's width; a 3x3
+    classifier with bias)."""
+    channels = scaled_channels(width)
+    counts = [count for _, count in VGG16_STAGES]
+    pairs, previous = [], in_channels                         # (inputs, outputs) of each conv_bn_relu
+    for stage_channels, count in zip(channels, counts, strict=True):
+        pairs += [(previous, stage_channels)] + [(stage_channels, stage_channels)] * (count - 1)
+        previous = stage_channels
+    for stage in reversed(range(len(channels))):
+        pairs += [(channels[stage], channels[stage])] * (counts[stage] - 1)
+        if stage > 0:
+            pairs.append((channels[stage], channels[stage - 1]))
+    return sum(9 * inputs * outputs + 3 * outputs for inputs, outputs in pairs) + num_classes * (9 * channels[0] + 1)
 
 
 def copy_values(module: nn.Module, values: dict[str, np.ndarray]) -> int:
@@ -138,14 +164,16 @@ def load_caffe(prototxt: str | Path, caffemodel: str | Path, network: str = "seg
                                seed=seed)
     prototxt, caffemodel = Path(prototxt), Path(caffemodel)
     definition = read_prototxt(prototxt)
+    sizes = implied_sizes(definition, prototxt)
     weights = read_caffemodel(caffemodel)
     chain = read_chain(definition, prototxt, pools_kept=len(VGG16_STAGES) if network == "vgg16" else None)
     layers = {step.layer.name: step for step in chain.steps if isinstance(step, ConvStep)}
     if "conv1_1" not in layers:
         raise DataError(prototxt, "conv1_1: no such convolution in the prototxt")
     first_outputs, _ = check_convolution(layers["conv1_1"].layer, prototxt)
-    if not first_outputs:
-        raise DataError(prototxt, "layer conv1_1: no num_output")
+    if first_outputs is None or first_outputs < 1:
+        raise DataError(prototxt, f"layer conv1_1: num_output {first_outputs}, expected a positive count (it sets "
+                                  "the width)")
     width = first_outputs / VGG16_STAGES[0][0]
     file_classes = None
     if network == "segnet":
@@ -155,13 +183,17 @@ def load_caffe(prototxt: str | Path, caffemodel: str | Path, network: str = "seg
         if CLASSIFIER not in weights.layers and not any(name.endswith("_D") for name in weights.layers):
             raise DataError(caffemodel, f"layer {CLASSIFIER}: absent from the caffemodel, which has no decoder "
                                         "(a VGG16 file? use network vgg16)")
-        classifier = layer_blobs(weights, layers[CLASSIFIER].layer, (1, 2), caffemodel)[0]
-        if classifier.ndim != 4:
-            raise DataError(caffemodel, f"layer {CLASSIFIER}: blob 0 of shape {classifier.shape}, expected 4 dims")
+        layer = layers[CLASSIFIER].layer
+        classifier = layer_blobs(weights, layer, (1, 2), caffemodel)[0]
+        check_convolution(layer, prototxt)                   # 3x3, group 1: classes x inputs x 3 x 3 weights
+        check_blob_shape(classifier, (None, sizes.channels.get(layer.bottom[0]), 3, 3),
+                         f"layer {CLASSIFIER}: blob 0 (weights)", caffemodel)
         file_classes = int(classifier.shape[0])
     num_classes = classes if classes is not None else (file_classes or NUM_TERRAIN_CLASSES)
     if num_classes < 1:
         raise ValueError(f"classes must be positive, got {num_classes}")
+    check_parameter_count(segnet_parameters(num_classes, width), f"a SegNet of width {width:g} (conv1_1: num_output "
+                          f"{first_outputs}) and {num_classes} classes", prototxt)
     chosen = preprocessing or data_preprocessing(definition, chain.data_blob, network, prototxt)
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)

@@ -2,7 +2,8 @@
 the net definition it holds: layers (V1 `layers` blocks upgraded to Caffe's type strings, BVLC
 `src/caffe/util/upgrade_proto.cpp`), the TEST-phase net (BVLC caffe.proto NetStateRule), the
 net-level input shapes. A prototxt that does not parse is a one-line `DataError(path, problem)` with
-its line number."""
+its line number; so is one that is not a regular file, not UTF-8, over MAX_PROTOTXT_BYTES, or nested
+deeper than MAX_DEPTH (the parser recurses once per block)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,15 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from src.errors import DataError
+from src.files import read_regular_file
 from src.models.caffe.caffemodel import V1_LAYER_TYPES, V1_TYPE_BY_NAME, CaffeLayer
+
+# caffe.proto's messages nest a few blocks deep in a prototxt (layer > convolution_param > weight_filler:
+# 3; one more in a solver's net_param); the parser recurses per block, so a deeper file is refused
+MAX_DEPTH = 100
+# a net definition is some kilobytes to some tens of kilobytes of text (a few hundred layers); the
+# parser's tokens take ~50 times a file's size in memory, so a bigger file is refused before it is read
+MAX_PROTOTXT_BYTES = 4 * 2**20
 
 
 class Identifier(str):
@@ -106,6 +115,7 @@ class _Parser:
             position = match.end()
         self.index = 0
         self.end_line = line
+        self.depth = 0
 
     def fail(self, problem: str, line: int | None = None):
         raise DataError(self.path, f"line {line or self.line()}: {problem}")
@@ -122,6 +132,15 @@ class _Parser:
             self.fail("unexpected end of file")
         self.index += 1
         return token
+
+    def block(self, opening: str, line: int) -> Message:
+        """The block that `opening` ('{' or '<') on `line` opens, at most MAX_DEPTH blocks deep."""
+        if self.depth == MAX_DEPTH:
+            self.fail(f"blocks nested more than {MAX_DEPTH} deep", line)
+        self.depth += 1
+        value = self.message("}" if opening == "{" else ">", line)
+        self.depth -= 1
+        return value
 
     def message(self, closing: str | None, opened_at: int = 0) -> Message:
         fields: list[tuple[str, object]] = []
@@ -157,7 +176,7 @@ class _Parser:
             else:
                 return [self.scalar(key)]
         if kind == "punct" and text in "{<":
-            return [self.message("}" if text == "{" else ">", line)]
+            return [self.block(text, line)]
         self.fail(f"expected ':' or '{{' after '{key}', found {text!r}", line)
         return []
 
@@ -171,7 +190,7 @@ class _Parser:
             following = self.peek()
             if following is not None and following[0] == "punct" and following[1] in "{<":
                 _, text, line = self.take()
-                values.append(self.message("}" if text == "{" else ">", line))
+                values.append(self.block(text, line))
             else:
                 values.append(self.scalar(key))
             kind, text, line = self.take()
@@ -205,7 +224,8 @@ class _Parser:
 def parse_prototxt(text: str, path: str | Path = "<prototxt>") -> Message:
     """A protobuf text-format document as a Message: `key: value` (strings with C escapes, numbers,
     enum words, `[a, b]` lists), `key { ... }` / `key: { ... }` / `key < ... >` blocks, `#` comments,
-    optional `,` / `;` separators. DataError(path, "line N: problem") if it does not parse."""
+    optional `,` / `;` separators. DataError(path, "line N: problem") if it does not parse or nests
+    blocks deeper than MAX_DEPTH."""
     return _Parser(text, path).message(None)
 
 
@@ -247,10 +267,9 @@ def read_prototxt(path: str | Path) -> NetDefinition:
     """The layers (name, type, bottom, top, and the whole layer block as `params`) of a prototxt,
     `layer` or V1 `layers` blocks (V1 enum types upgraded to Caffe's type strings)."""
     try:
-        text = Path(path).read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as error:
-        problem = error.strerror if isinstance(error, OSError) else "not UTF-8 text"
-        raise DataError(path, f"cannot read: {problem or error}") from error
+        text = read_regular_file(path, MAX_PROTOTXT_BYTES).decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise DataError(path, f"cannot read: not UTF-8 text (byte {error.start}: a binary file?)") from None
     document = parse_prototxt(text, path)
     if document.has("layer") and document.has("layers"):      # Caffe refuses to upgrade such a net too
         raise DataError(path, "mixes 'layer' and the deprecated 'layers' blocks")
@@ -279,7 +298,9 @@ def read_prototxt(path: str | Path) -> NetDefinition:
     shapes = []
     for shape in document.all("input_shape"):
         dims = shape.all("dim") if isinstance(shape, Message) else []
-        shapes.append(tuple(int(d) for d in dims))
+        if not all(isinstance(d, int) for d in dims):
+            raise DataError(path, f"input_shape: dims {dims}, expected integers")
+        shapes.append(tuple(dims))
     dims = document.all("input_dim")
     if dims:
         if len(dims) % 4 or not all(isinstance(d, int) for d in dims):

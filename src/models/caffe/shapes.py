@@ -11,11 +11,18 @@ Facts verified in the sources:
   scale_h/scale_w may replace scale); each value is written at its mask index of the output plane.
   Our unpooling restores the size the pool saw, so each Upsample's output must equal its pool's
   input size: checked at the prototxt's input size (input_shape / input_dim / an Input or MemoryData
-  layer; otherwise the size the explicit upsample_h/w imply), a mismatch an error naming the layer."""
+  layer; otherwise the size the explicit upsample_h/w imply), a mismatch an error naming the layer.
+- Parameters a layer allocates (BVLC `src/caffe/layers/`): Convolution (base_conv_layer.cpp) a
+  weight num_output x channels / group x kernel_h x kernel_w, Deconvolution channels x num_output /
+  group x kernel_h x kernel_w, and a bias of num_output when bias_term (the default); InnerProduct
+  (inner_product_layer.cpp) num_output x the input's channels x height x width, and a bias of
+  num_output; BatchNorm (batch_norm_layer.cpp) 2 x channels + 1; Scale (scale_layer.cpp) channels,
+  twice with bias_term; PReLU (prelu_layer.cpp) channels, or 1 when channel_shared; caffe-segnet's BN
+  (bn_layer.cpp) scale and shift, 2 x channels. `implied_sizes` counts them from the prototxt alone,
+  before any blob is read, and refuses a net over MAX_PARAMETERS."""
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,6 +30,23 @@ from src.errors import DataError
 from src.models.caffe.caffemodel import CaffeLayer
 from src.models.caffe.chain import INPUT_TYPES
 from src.models.caffe.prototxt import Message, NetDefinition, as_bool
+
+# The most parameters one layer, a whole prototxt, or the network the import builds may have: checked
+# before anything is allocated, so that a hostile num_output is a one-line refusal, not a gigabyte
+# allocation. VGG_ILSVRC_16_layers, the largest net read here, has 138 M (fc6 alone 103 M), SegNet
+# 29 M, ENet 0.4 M; 500 M (2 GB of float32) leaves them a wide margin.
+MAX_PARAMETERS = 500_000_000
+
+
+def check_parameter_count(count: int, what: str, path: Path) -> None:
+    """DataError(path, ...) naming `what` when `count` is over MAX_PARAMETERS."""
+    if count > MAX_PARAMETERS:
+        raise DataError(path, f"{what}: {count} parameters, over the limit of {MAX_PARAMETERS} (MAX_PARAMETERS)")
+
+
+def _ceil_div(numerator: int, denominator: int) -> int:
+    """ceil(numerator / denominator) in integers (a float quotient overflows for a hostile size)."""
+    return -(-numerator // denominator)
 
 
 def _ints(params: Message, key: str) -> list[int]:
@@ -113,7 +137,7 @@ def check_pooling(layer: CaffeLayer, path: Path, network: str = "SegNet") -> Non
 
 def _caffe_pooled(size: tuple[int, int]) -> tuple[int, int]:
     """Caffe's pooled size for kernel 2, stride 2, pad 0: ceil((H - 2) / 2) + 1 (pooling_layer.cpp)."""
-    return tuple(math.ceil((extent - 2) / 2) + 1 for extent in size)
+    return tuple(_ceil_div(extent - 2, 2) + 1 for extent in size)
 
 
 def _torch_pooled(size: tuple[int, int]) -> tuple[int, int]:
@@ -221,3 +245,123 @@ def check_shapes(pairs, size: tuple[int, int], rules: dict[int, UpsampleRule], s
                                       f"{pool_names[target.stage]} pooled a {expected[0]}x{expected[1]} map (input "
                                       f"{source}); this SegNet unpools to the pooled map's size")
             size = output
+
+
+# ------------------------------------------------------------------------------ parameter counts
+
+
+@dataclass
+class ImpliedSizes:
+    """What a prototxt implies before any blob is read: each layer's parameter count, and each blob's
+    channels (None where no declared input shape or layer tells)."""
+
+    parameters: dict[str, int]
+    channels: dict[str, int | None]
+
+
+def _declared_shapes(definition: NetDefinition) -> dict[str, tuple]:
+    """The N x C x H x W shapes the net-level inputs and the Input / MemoryData layers declare."""
+    shapes = dict(zip(definition.inputs, definition.input_shapes, strict=False))
+    for layer in definition.layers:
+        if layer.type == "Input":
+            declared = [shape.all("dim") for shape in layer.params.message("input_param").all("shape")
+                        if isinstance(shape, Message)]
+            shapes.update(zip(layer.top, declared, strict=False))
+        elif layer.type == "MemoryData" and layer.top:
+            memory = layer.params.message("memory_data_param")
+            shapes[layer.top[0]] = (1, *(memory.get(key) for key in ("channels", "height", "width")))
+    return {blob: tuple(shape) for blob, shape in shapes.items()
+            if len(shape) == 4 and all(isinstance(d, int) and not isinstance(d, bool) and d > 0 for d in shape)}
+
+
+def _convolved(size: tuple[int, int] | None, geometry: ConvGeometry, transposed: bool) -> tuple[int, int] | None:
+    """A convolution's output size (base_conv_layer.cpp / deconv_layer.cpp compute_output_shape)."""
+    if size is None or min(geometry.stride) < 1:
+        return None
+    out = []
+    for extent, kernel, stride, pad, dilation in zip(size, geometry.kernel, geometry.stride, geometry.pad,
+                                                     geometry.dilation, strict=True):
+        span = dilation * (kernel - 1) + 1
+        out.append(stride * (extent - 1) + span - 2 * pad if transposed else (extent + 2 * pad - span) // stride + 1)
+    return (out[0], out[1]) if min(out) > 0 else None
+
+
+def _pooled(size: tuple[int, int] | None, params: Message) -> tuple[int, int] | None:
+    """A pooling's output size (pooling_layer.cpp Reshape, ceil mode)."""
+    if as_bool(params.get("global_pooling")):
+        return (1, 1)
+    kernel, stride, pad = _kernel(params), _pair(params, "stride", 1), _pair(params, "pad", 0)
+    if size is None or min(stride) < 1:
+        return None
+    out = []
+    for extent, k, s, p in zip(size, kernel, stride, pad, strict=True):
+        pooled = _ceil_div(extent + 2 * p - k, s) + 1
+        out.append(pooled - 1 if p and (pooled - 1) * s >= extent + p else pooled)
+    return (out[0], out[1]) if min(out) > 0 else None
+
+
+def _layer_parameters(layer: CaffeLayer, channels: list[int | None], size: tuple[int, int] | None, path: Path
+                      ) -> tuple[int, int | None, tuple[int, int] | None]:
+    """The parameters `layer` allocates given its bottoms' channels and its first bottom's size (an
+    unknown channel count taken as 1: a lower bound), and its tops' channels and size."""
+    first = channels[0] if channels else None
+    inputs = max(first or 1, 1)
+    try:
+        if layer.type in ("Convolution", "Deconvolution"):
+            geometry = convolution_geometry(layer, path)
+            outputs, group = max(geometry.outputs or 0, 0), max(geometry.group, 1)
+            area = max(geometry.kernel[0], 0) * max(geometry.kernel[1], 0)
+            if layer.type == "Convolution":
+                weights = outputs * _ceil_div(inputs, group) * area
+            else:
+                weights = inputs * _ceil_div(outputs, group) * area
+            bias = outputs if geometry.bias_term else 0
+            return weights + bias, outputs, _convolved(size, geometry, layer.type == "Deconvolution")
+        if layer.type == "InnerProduct":
+            params = layer.params.message("inner_product_param")
+            outputs = max((_ints(params, "num_output") or [0])[-1], 0)
+            features = inputs * (size[0] * size[1] if size else 1)
+            bias = outputs if as_bool(params.get("bias_term"), default=True) else 0
+            return outputs * features + bias, outputs, (1, 1)
+        if layer.type == "Pooling":
+            return 0, first, _pooled(size, layer.params.message("pooling_param"))
+    except ValueError as error:
+        raise DataError(path, f"layer {layer.name}: {error}") from None
+    if layer.type == "Concat":
+        params = layer.params.message("concat_param")
+        along_channels = params.get("axis", params.get("concat_dim", 1)) == 1
+        return 0, (sum(channels) if None not in channels else None) if along_channels else first, size
+    if layer.type == "BatchNorm":
+        return 2 * inputs + 1, first, size
+    if layer.type == "BN":
+        return 2 * inputs, first, size
+    if layer.type == "Scale" and len(channels) == 1:
+        return inputs * (2 if as_bool(layer.params.message("scale_param").get("bias_term")) else 1), first, size
+    if layer.type == "PReLU":
+        return 1 if as_bool(layer.params.message("prelu_param").get("channel_shared")) else inputs, first, size
+    if layer.type == "Upsample":
+        return 0, first, None
+    return 0, first, size
+
+
+def implied_sizes(definition: NetDefinition, path: Path) -> ImpliedSizes:
+    """Each layer's parameter count as Caffe would allocate it (see the module docstring), following
+    the channels (and, where the input size is declared, the spatial size) from blob to blob; a
+    DataError naming the layer when one layer, or all of them up to it, are over MAX_PARAMETERS."""
+    declared = _declared_shapes(definition)
+    channels: dict[str, int | None] = {blob: shape[1] for blob, shape in declared.items()}
+    sizes: dict[str, tuple[int, int] | None] = {blob: (shape[2], shape[3]) for blob, shape in declared.items()}
+    parameters: dict[str, int] = {}
+    total = 0
+    for layer in definition.layers:
+        size = sizes.get(layer.bottom[0]) if layer.bottom else None
+        count, out_channels, out_size = _layer_parameters(layer, [channels.get(blob) for blob in layer.bottom],
+                                                          size, path)
+        check_parameter_count(count, f"layer {layer.name}", path)
+        total += count
+        check_parameter_count(total, f"the layers up to {layer.name}", path)
+        parameters[layer.name] = count
+        for top in layer.top:
+            if top not in declared:
+                channels[top], sizes[top] = out_channels, out_size
+    return ImpliedSizes(parameters, channels)
