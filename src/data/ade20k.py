@@ -10,23 +10,31 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import scipy.io
 
 from src.data.class_lists import ade20k_150_names
 from src.data.images import read_label_png
-from src.data.inventory import AnnotatedImage, require_directory
+from src.data.inventory import AnnotatedImage, read_text, require_directory
+from src.data.mat_files import load_struct_field
 from src.errors import DataError
+from src.files import check_regular_file
 
 SCENEPARSING_SPLITS = ("training", "validation")
 NUM_SCENEPARSING_CLASSES = 150
 OBJECT_INFO_FILES = ("objectInfo150.txt", "objectInfo150.csv")   # the release's; the devkit's CSV
+# The full release's index. index_ade20k.pkl (2021) is 817,537,016 bytes (CSAILVision/ADE20K,
+# notebooks/ade20k_starter.ipynb, downloading it); it and index_ade20k.mat name 3,688 (2021) or 3,148
+# (2016) classes, and a _seg.png addresses at most (255 // 10) * 256 + 255 = 6,655 values.
+INDEX_PICKLE_MAX_BYTES = 2 << 30
+MAX_OBJECT_NAMES = 65_536
+INDEX_NAMES_MAX_BYTES = 64 << 20     # index.objectnames of index_ade20k.mat: well under 1 MB in the releases
+INDEX_PASS_OVER_MAX_BYTES = 4 << 30  # the index's other fields, inflated and dropped before objectnames
 
 
 def object_info_file(root: str | Path) -> Path:
     """The class list of a SceneParsing root: objectInfo150.txt (in ADEChallengeData2016), else the
     devkit's objectInfo150.csv (github.com/CSAILVision/sceneparsing) put beside it."""
     for name in OBJECT_INFO_FILES:
-        if (Path(root) / name).is_file():
+        if (Path(root) / name).exists():
             return Path(root) / name
     raise DataError(root, f"no class list ({' or '.join(OBJECT_INFO_FILES)})")
 
@@ -40,10 +48,7 @@ def read_object_info(path: str | Path) -> dict[int, str]:
     the release's name at that index is given as the release writes it, any other as its words
     joined by ', '."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as error:
-        raise DataError(path, f"cannot read the class list ({error.strerror})") from error
+    text = read_text(path, "the class list")
     rows = _csv_rows(path, text) if path.suffix == ".csv" else _txt_rows(path, text)
     names = dict(rows)
     if sorted(names) != list(range(1, NUM_SCENEPARSING_CLASSES + 1)):
@@ -142,28 +147,58 @@ class _ArraysOnlyUnpickler(pickle.Unpickler):
     def find_class(self, module: str, name: str):  # noqa: D401 - pickle hook
         if (module, name) not in self._ALLOWED:
             raise pickle.UnpicklingError(f"refusing to load {module}.{name}")
-        return super().find_class(module, name)
+        found = super().find_class(module, name)
+        return _empty_arrays_only(found) if name == "_reconstruct" else found
+
+
+def _empty_arrays_only(reconstruct):
+    """numpy's _reconstruct as array pickles call it, (ndarray, (0,), b'b'), the state after it
+    filling the array from bytes in the file: a shape given here would allocate what no byte backs."""
+    def empty_array(subtype, shape, dtype):
+        if tuple(shape) != (0,):
+            raise pickle.UnpicklingError(f"refusing an array of shape {shape} declared without its data")
+        return reconstruct(subtype, shape, dtype)
+    return empty_array
+
+
+def _checked_names(path: Path, names: object) -> list[str]:
+    """`objectnames` as a list of str, once it is found to be a flat sequence of str (a list, a tuple
+    or a 1-D array) of at most MAX_OBJECT_NAMES: nothing is converted before that (str() of a
+    nested list that shares its items can run to gigabytes)."""
+    if not isinstance(names, (list, tuple, np.ndarray)):
+        raise DataError(path, f"objectnames is a {type(names).__name__}, not a list of names")
+    if isinstance(names, np.ndarray) and (names.ndim != 1 or names.dtype.kind not in "UO"):
+        raise DataError(path, f"objectnames is a {names.ndim}-D {names.dtype} array, not a list of names")
+    if len(names) > MAX_OBJECT_NAMES:
+        raise DataError(path, f"objectnames holds {len(names)} entries, more than the {MAX_OBJECT_NAMES} "
+                              "an ADE20K index can (the releases name 3,148 and 3,688 classes)")
+    for position, name in enumerate(names):
+        if not isinstance(name, str):
+            raise DataError(path, f"objectnames[{position}] is a {type(name).__name__}, not a name (str)")
+    return [str(name) for name in names]
 
 
 def _pickle_object_names(path: Path) -> list[str]:
     """`objectnames` of index_ade20k.pkl; pickle.UnpicklingError when the unpickler refuses it."""
+    size = check_regular_file(path)
+    if size > INDEX_PICKLE_MAX_BYTES:
+        raise DataError(path, f"{size} bytes, more than the {INDEX_PICKLE_MAX_BYTES} an ADE20K index "
+                              "takes (the 2021 release's is 817,537,016)")
     try:
         with path.open("rb") as handle:
             index = _ArraysOnlyUnpickler(handle).load()  # noqa: S301 - restricted to arrays
-    except (EOFError, OSError, ValueError) as error:
+    except (EOFError, OSError, ValueError, TypeError, AttributeError, KeyError, IndexError) as error:
         raise DataError(path, f"not a readable ADE20K index ({error})") from error
     if not isinstance(index, dict) or "objectnames" not in index:
         raise DataError(path, "not an ADE20K index (no 'objectnames' in it)")
-    return [str(name) for name in index["objectnames"]]
+    return _checked_names(path, index["objectnames"])
 
 
 def _mat_object_names(path: Path) -> list[str]:
-    """`objectnames` of the `index` struct of index_ade20k.mat."""
-    try:
-        index = scipy.io.loadmat(path, squeeze_me=True, struct_as_record=False)["index"]
-        return [str(name) for name in np.atleast_1d(index.objectnames)]
-    except (KeyError, AttributeError, ValueError, OSError) as error:
-        raise DataError(path, f"not a readable ADE20K index ({error!r})") from error
+    """`objectnames` of the `index` struct of index_ade20k.mat, read alone (src/data/mat_files.py)."""
+    names = load_struct_field(path, "index", "objectnames", INDEX_NAMES_MAX_BYTES, INDEX_PASS_OVER_MAX_BYTES,
+                              squeeze_me=True)
+    return _checked_names(path, np.atleast_1d(names))
 
 
 def read_full_object_names(root: str | Path) -> list[str]:

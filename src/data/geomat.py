@@ -14,9 +14,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import scipy.io
 
 from src.data.inventory import require_directory
+from src.data.mat_files import load_mat
 from src.errors import DataError
 
 CLASSES = (
@@ -27,6 +27,7 @@ CLASSES = (
 )
 _SCALE = re.compile(r"(?<!\d)(\d+)x\1(?!\d)")
 REQUIRED_FIELDS = ("Class", "Depth", "Image", "Intrinsics", "Extrinsics")
+PATCH_MAX_BYTES = 64 << 20   # what a patch's fields may inflate to or declare; a 100x100 patch holds ~110 KB
 
 
 @dataclass(frozen=True)
@@ -89,13 +90,10 @@ def list_patches(root: str | Path, scales: list[int], split_folders: dict[str, s
 
 
 def read_patch(path: str | Path, depth_sign: float = -1.0, crop_field: str | None = None) -> Patch:
-    """Read and check one patch file (and its `crop_field`, if it has one); any problem raises a
-    DataError naming the file."""
+    """Read and check one patch file (and its `crop_field`, if it has one), only those fields and
+    under PATCH_MAX_BYTES (src/data/mat_files.py); any problem raises a DataError naming the file."""
     path = Path(path)
-    try:
-        fields = scipy.io.loadmat(path)
-    except (scipy.io.matlab.MatReadError, ValueError, TypeError, OSError, NotImplementedError) as error:
-        raise DataError(path, f"not a readable MATLAB v5 file ({error})") from error
+    fields = load_mat(path, [*REQUIRED_FIELDS, *([crop_field] if crop_field else [])], PATCH_MAX_BYTES)
     missing = [name for name in REQUIRED_FIELDS if name not in fields]
     if missing:
         raise DataError(path, f"missing field(s) {', '.join(missing)}")

@@ -10,13 +10,14 @@ Only R is read here."""
 from __future__ import annotations
 
 import csv
+import io
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from src.data.images import read_label_png
-from src.data.inventory import AnnotatedImage, require_directory
+from src.data.inventory import AnnotatedImage, read_text, require_directory
 from src.errors import DataError
 
 SUBSTANCE_CSV = "label-substance-colors.csv"
@@ -26,11 +27,8 @@ ASPECT_TOLERANCE = 0.02   # label and photo aspect ratios may differ by rounding
 def read_substances(root: str | Path) -> dict[int, str]:
     """label-substance-colors.csv -> {red value: substance name}."""
     path = Path(root) / SUBSTANCE_CSV
-    try:
-        with path.open(newline="", encoding="utf-8") as handle:
-            rows = list(csv.DictReader(handle, skipinitialspace=True))
-    except OSError as error:
-        raise DataError(path, f"cannot read the substance list ({error.strerror})") from error
+    rows = list(csv.DictReader(io.StringIO(read_text(path, "the substance list"), newline=""),
+                               skipinitialspace=True))
     substances: dict[int, str] = {}
     for number, row in enumerate(rows, start=2):
         try:
