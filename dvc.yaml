@@ -2,7 +2,8 @@
 # reads from params.yaml (composed from conf/, typed by src/config), and its outputs, at the paths of
 # src/paths.py (tests/pipeline/test_dvc_yaml.py checks both lists). `dvc repro` rebuilds what changed.
 # Every stage also runs src/config (the settings' schema), src/stage.py, src/errors.py, src/atomic.py,
-# src/paths.py and src/terrain_classes.py; those whose outputs the report reads, src/outputs.py (their shape).
+# src/files.py, src/paths.py and src/terrain_classes.py; those whose outputs the report reads,
+# src/outputs.py (their shape).
 stages:
   synthesize:
     cmd: python -m stages.synthesize
@@ -12,6 +13,7 @@ stages:
       - src/stage.py
       - src/errors.py
       - src/atomic.py
+      - src/files.py
       - src/paths.py
       - src/terrain_classes.py
       - src/data/synthetic
@@ -22,6 +24,7 @@ stages:
       - src/data/geomat.py
       - src/data/patch_camera.py
       - src/data/inventory.py
+      - src/data/mat_files.py
     params:
       - seed
       - synthesize
@@ -36,6 +39,7 @@ stages:
       - src/stage.py
       - src/errors.py
       - src/atomic.py
+      - src/files.py
       - src/paths.py
       - src/terrain_classes.py
       - src/outputs.py
@@ -47,6 +51,7 @@ stages:
       - src/data/weights.py
       - src/data/images.py
       - src/data/inventory.py
+      - src/data/mat_files.py
       - src/data/class_lists.py
       - ${data.ade20k_root}
       - ${data.opensurfaces_root}
@@ -67,6 +72,7 @@ stages:
       - src/stage.py
       - src/errors.py
       - src/atomic.py
+      - src/files.py
       - src/paths.py
       - src/terrain_classes.py
       - src/data/roughness_dataset.py
@@ -74,6 +80,7 @@ stages:
       - src/data/geomat.py
       - src/data/patch_camera.py
       - src/data/inventory.py
+      - src/data/mat_files.py
       - ${data.geomat_root}
     params:
       - roughness
@@ -93,6 +100,7 @@ stages:
         - src/stage.py
         - src/errors.py
         - src/atomic.py
+        - src/files.py
         - src/paths.py
         - src/terrain_classes.py
         - src/outputs.py
@@ -131,6 +139,7 @@ stages:
       - src/stage.py
       - src/errors.py
       - src/atomic.py
+      - src/files.py
       - src/paths.py
       - src/terrain_classes.py
       - src/outputs.py
@@ -166,6 +175,7 @@ stages:
       - src/stage.py
       - src/errors.py
       - src/atomic.py
+      - src/files.py
       - src/paths.py
       - src/terrain_classes.py
       - src/outputs.py
@@ -212,6 +222,8 @@ stages:
         - src/stage.py
         - src/errors.py
         - src/atomic.py
+        - src/files.py
+        - src/owned_folder.py
         - src/paths.py
         - src/terrain_classes.py
         - src/outputs.py
@@ -249,6 +261,7 @@ stages:
       - src/stage.py
       - src/errors.py
       - src/atomic.py
+      - src/files.py
       - src/paths.py
       - src/terrain_classes.py
       - src/models
@@ -279,6 +292,7 @@ stages:
       - src/stage.py
       - src/errors.py
       - src/atomic.py
+      - src/files.py
       - src/paths.py
       - src/terrain_classes.py
       - src/outputs.py
@@ -327,6 +341,7 @@ stages:
       - src/stage.py
       - src/errors.py
       - src/atomic.py
+      - src/files.py
       - src/paths.py
       - src/terrain_classes.py
       - src/outputs.py
@@ -349,6 +364,7 @@ stages:
       - src/stage.py
       - src/errors.py
       - src/atomic.py
+      - src/files.py
       - src/paths.py
       - src/terrain_classes.py
       - src/outputs.py
@@ -377,6 +393,7 @@ stages:
       - src/stage.py
       - src/errors.py
       - src/atomic.py
+      - src/files.py
       - src/paths.py
       - src/terrain_classes.py
       - src/outputs.py
