@@ -255,3 +255,20 @@ def test_a_folder_or_a_named_pipe_as_model_or_params_is_named_for_what_it_is(dep
     for arguments, line in cases:
         code, _, stderr = infer(capfd, image, *arguments, "--out", tmp_path / "out")
         assert code == 1 and one_line(stderr).startswith(line)
+
+
+class _RunsCode:
+    def __reduce__(self):
+        return (os.system, ("touch ran-code",))
+
+
+def test_a_pickle_that_would_run_code_is_one_line_with_no_library_warning_before_it(tmp_path, capfd, monkeypatch):
+    import pickle
+
+    monkeypatch.chdir(tmp_path)
+    evil = tmp_path / "evil.pt"
+    evil.write_bytes(pickle.dumps({"model": _RunsCode()}))
+    code, _, stderr = infer(capfd, shot(tmp_path), "--model", evil, "--out", tmp_path / "out")
+    assert code == 1
+    assert one_line(stderr).startswith(f"error: {evil}: not a PyTorch checkpoint: the safe loader refused it")
+    assert not (tmp_path / "ran-code").exists()
