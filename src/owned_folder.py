@@ -34,7 +34,9 @@ def recorded_names(target: Path, command: str) -> set[str] | None:
     if not isinstance(manifest, dict) or manifest.get("written_by") != command:
         return None
     names = manifest.get("names")
-    return {name for name in names if isinstance(name, str)} if isinstance(names, list) else set()
+    # only plain entry names: a manifest naming "../x" must not make a forced write delete outside the folder
+    return {name for name in names if isinstance(name, str) and name not in ("", ".", "..")
+            and "/" not in name and "\\" not in name} if isinstance(names, list) else set()
 
 
 def foreign_entries(target: Path, command: str) -> list[str]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 
 import pytest
@@ -48,3 +49,14 @@ def test_a_mount_point_is_written_file_by_file(tmp_path, monkeypatch):
     write(out, names=("b.txt", "c.txt"))
     assert sorted(path.name for path in out.iterdir()) == [MANIFEST, "b.txt", "c.txt"]
     assert sorted(path.name for path in tmp_path.iterdir()) == ["mounted"]
+
+
+def test_a_manifest_naming_paths_outside_the_folder_deletes_nothing_there(tmp_path):
+    out, outside = tmp_path / "out", tmp_path / "precious.txt"
+    outside.write_text("keep me")
+    write(out)
+    (out / MANIFEST).write_text(json.dumps({"written_by": "demo", "names": ["a.txt", "../precious.txt", "/etc"]}))
+    (out / "user.txt").write_text("mine")          # a foreign entry: the forced write goes file by file
+    write(out, force=True, names=("b.txt",))
+    assert outside.read_text() == "keep me"
+    assert sorted(path.name for path in out.iterdir()) == [MANIFEST, "b.txt", "user.txt"]
