@@ -52,11 +52,16 @@ def test_a_mount_point_is_written_file_by_file(tmp_path, monkeypatch):
 
 
 def test_a_manifest_naming_paths_outside_the_folder_deletes_nothing_there(tmp_path):
-    out, outside = tmp_path / "out", tmp_path / "precious.txt"
-    outside.write_text("keep me")
+    """Both names point inside tmp_path, relative and absolute: were the guard to regress, only the
+    test's own files could go (never a name such as /etc)."""
+    out, relative, absolute = tmp_path / "out", tmp_path / "precious.txt", tmp_path / "kept" / "notes.txt"
+    relative.write_text("keep me")
+    absolute.parent.mkdir()
+    absolute.write_text("and me")
     write(out)
-    (out / MANIFEST).write_text(json.dumps({"written_by": "demo", "names": ["a.txt", "../precious.txt", "/etc"]}))
+    names = ["a.txt", "../precious.txt", str(absolute.parent)]
+    (out / MANIFEST).write_text(json.dumps({"written_by": "demo", "names": names}))
     (out / "user.txt").write_text("mine")          # a foreign entry: the forced write goes file by file
     write(out, force=True, names=("b.txt",))
-    assert outside.read_text() == "keep me"
+    assert relative.read_text() == "keep me" and absolute.read_text() == "and me"
     assert sorted(path.name for path in out.iterdir()) == [MANIFEST, "b.txt", "user.txt"]
