@@ -10,9 +10,11 @@ every job. Delete checkpoints/ to train everything again; TSRE_REUSE=0 neither r
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import shutil
+import tempfile
 from pathlib import Path
 
 from src import paths
@@ -47,6 +49,23 @@ def kept_summary(kept: Path) -> dict:
 
 
 def keep_training(key: str, output: Path, cache: Path = paths.RUN_CACHE) -> None:
-    """Keep the finished training in `output` under fingerprint `key`, for reuse (unless switched off)."""
-    if reuse_enabled():
-        copy_training(output, Path(cache) / key)
+    """Keep the finished training in `output` under fingerprint `key`, for reuse (unless switched off).
+
+    The first training kept under a fingerprint stays: parallel sweep jobs that trained the same
+    network each try to keep it, and one may be copying the kept folder while another would replace
+    it. So the copy is staged beside it and renamed into place only where no folder is there yet."""
+    if not reuse_enabled() or kept_training(key, cache) is not None:
+        return
+    target = Path(cache) / key
+    target.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{key}.keep-", dir=target.parent))
+    try:
+        for name in TRAINING_FILES:
+            shutil.copyfile(output / name, staging / name)
+        try:
+            os.rename(staging, target)
+        except OSError as error:            # another job kept it first: that folder stays
+            if error.errno not in (errno.EEXIST, errno.ENOTEMPTY):
+                raise
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)

@@ -90,3 +90,21 @@ def test_a_roughness_training_is_reused_only_on_the_same_segmentation_weights(sm
     assert again["val_rmse"] == first["val_rmse"] and again_baseline == baseline
     with pytest.raises(AssertionError, match="trained although"):
         roughness(tmp_path / "other-seg" / "model.pt", "rough-other")
+
+
+def test_the_first_kept_training_stays_while_another_job_would_keep_the_same(tmp_path):
+    """Parallel sweep jobs that trained the same network both keep it: the second must not replace the
+    folder the first kept (a third job may be copying from it), and leaves no staging behind."""
+    from src.train.reuse import TRAINING_FILES, keep_training, kept_training
+
+    first, second, cache = tmp_path / "first", tmp_path / "second", tmp_path / "runs"
+    for folder, text in ((first, "first"), (second, "second")):
+        folder.mkdir()
+        for name in TRAINING_FILES:
+            (folder / name).write_text(text)
+    keep_training("key", first, cache)
+    inode = (cache / "key").stat().st_ino
+    keep_training("key", second, cache)
+    assert kept_training("key", cache) == cache / "key" and (cache / "key").stat().st_ino == inode
+    assert all((cache / "key" / name).read_text() == "first" for name in TRAINING_FILES)
+    assert sorted(path.name for path in cache.iterdir()) == ["key"]
