@@ -64,10 +64,8 @@ def check_finite(path: Path, outputs: dict[str, np.ndarray]) -> None:
 
 def check_finite_model(path: Path, model: torch.nn.Module) -> None:
     """The weights and buffers of `model` (a TerrainModel), then its logits and roughness on the probe."""
-    for name, tensor in model.state_dict().items():
-        if tensor.is_floating_point() and not torch.isfinite(tensor).all():
-            raise DataError(path, f"weight {name} is not finite (NaN or infinity): refused, its predictions would "
-                                  "be garbage")
+    check_finite(path, {f"weight {name}": tensor.numpy() for name, tensor in model.state_dict().items()
+                        if tensor.is_floating_point()})
     with torch.inference_mode():
         logits, roughness = model.eval()(torch.from_numpy(probe_image()))
     check_finite(path, {"the logits of a probe image": logits.numpy(),

@@ -29,9 +29,10 @@ import numpy as np
 from src.data.images import MAX_PIXELS, read_color_image
 from src.errors import DataError
 from src.files import file_kind
+from src.sizes import MIN_NETWORK_SIDE
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
-MIN_FRAME_SIDE = 32            # pixels: below it a frame's ROI is too small to mean anything
+MIN_FRAME_SIDE = MIN_NETWORK_SIDE   # pixels: a smaller frame is smaller than any network input
 
 
 def quiet_native_logs() -> None:
