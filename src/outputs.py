@@ -312,6 +312,7 @@ class BranchSettings(TypedDict):
     skip: bool
     block: str
     resolution: NotRequired[str]              # absent before it was a key: full
+    tap: NotRequired[str]                     # absent before it was a key: pool2
 
 
 @output

@@ -20,6 +20,9 @@ MODEL_NAMES = SEGMENTATION_NETWORKS + WITH_ROUGHNESS
 BRANCH_KERNELS = (5, 3)                               # the up-projections' first kernel: study, Fig. B.7
 BRANCH_BLOCKS = ("thesis", "fcrn")                    # the up-projection as App. B.2.2 has it | as FCRN has it
 BRANCH_RESOLUTIONS = ("full", "half")                 # the branch upsamples to the input | to half of it, then bilinear
+# where the branch attaches (src/models/segnet.py, enet.py: `tap(x, at)`): the second pooling layer, the study's
+# (Sec. III-B) | one pooling deeper, which the study reports "did not improve the regression performance"
+BRANCH_TAPS = ("pool2", "pool3")
 DEVICES = ("cpu", "cuda")
 # the input a network's weights expect (src/models/preprocessing.py): RGB / 255 | torchvision's |
 # Caffe SegNet's BGR 0-255 | the Caffe VGG16's BGR 0-255 minus the ILSVRC mean
@@ -76,17 +79,22 @@ class ModelsSettings:
 
 @dataclass
 class BranchSettings:
-    """`roughness_branch`: the up-projection branch (Sec. III-B, App. B.2)."""
+    """`roughness_branch`: the up-projection branch (Sec. III-B, App. B.2). `tap`: where it attaches;
+    Sec. III-B: "a new branch embodying the roughness module is added to the second pooling layer of
+    the model. Adding the module to a deeper layer than a second pooling layer did not improve the
+    regression performance" (pool2), which experiment `tap` checks against pool3."""
 
     main_kernel: int = 5          # first convolution of each up-projection's main path (Fig. B.7: 3)
     skip: bool = True             # the up-projections' shortcut path (Fig. B.6: without)
     block: str = "thesis"         # thesis: ReLU after both main convs, no BN on the shortcut | fcrn
     resolution: str = "full"      # full: the study's two up-projections | half: one, then bilinear (real time)
+    tap: str = "pool2"            # pool2: the study's (Sec. III-B) | pool3: one pooling deeper, one up-projection more
 
     def __post_init__(self) -> None:
         choice("main_kernel", self.main_kernel, BRANCH_KERNELS)
         choice("block", self.block, BRANCH_BLOCKS)
         choice("resolution", self.resolution, BRANCH_RESOLUTIONS)
+        choice("tap", self.tap, BRANCH_TAPS)
 
 
 @dataclass

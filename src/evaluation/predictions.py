@@ -59,7 +59,7 @@ def roughness_predictions(model: torch.nn.Module, dataset: Dataset, batch_size: 
     device = next(model.parameters()).device
     predicted, truth, valid = [], [], []
     for images, roughness, mask in DataLoader(dataset, batch_size=batch_size):
-        predicted.append(model.roughness(model.segmentation.tap(images.to(device))).cpu().numpy())
+        predicted.append(model.roughness(model.branch_tap(images.to(device))).cpu().numpy())
         truth.append(roughness.numpy())
         valid.append(mask.numpy())
     return np.concatenate(predicted), np.concatenate(truth), np.concatenate(valid)

@@ -18,8 +18,9 @@ def build_model(name: str, num_classes: int, **kw) -> nn.Module:
     roughness branch: a TerrainModel) / `enet_roughness_realtime` (ENet with the lighter branch,
     src.config.models.REALTIME_BRANCH). Keywords: `width` (segnet, fcn8s), `layout` (enet: whose
     published structure, src/models/enet.py), `preprocessing`, and the branch's `main_kernel`, `skip`,
-    `block` and `resolution` (its ablations, its up-projections' form, how far it upsamples)."""
-    branch = {key: kw.pop(key) for key in ("main_kernel", "skip", "block", "resolution") if key in kw}
+    `block`, `resolution` and `tap` (its ablations, its up-projections' form, how far it upsamples,
+    where it attaches)."""
+    branch = {key: kw.pop(key) for key in ("main_kernel", "skip", "block", "resolution", "tap") if key in kw}
     if name not in MODEL_NAMES:
         raise ValueError(f"unknown model '{name}': choose one of {', '.join(MODEL_NAMES)}")
     if branch and name not in WITH_ROUGHNESS:

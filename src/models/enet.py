@@ -54,7 +54,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from src.config.models import ENET_LAYOUT_NAMES
-from src.models.layers import BranchTap, StandaloneBatchNorm2d, unpool
+from src.models.layers import BranchTap, StandaloneBatchNorm2d, tap_depth, unpool
 from src.models.preprocessing import InputConvention
 
 # Table 1: the bottlenecks of stages 2 and 3 after the downsampling one, as (kind, dilation)
@@ -320,11 +320,12 @@ class ENet(nn.Module):
     `layout` (a name of ENET_LAYOUTS, or an ENetLayout) picks whose published structure the blocks
     follow, so that those weights load exactly (see the module docstring); any input size works.
 
-    `branch_channels` describes `forward_with_tap`'s tap for the roughness branch: the channels of
-    the features (stage 1's output) and of each unpooling step's indices (None: no indices); the
-    same in every layout."""
+    `branch_channels[at]` describes `forward_with_tap`'s tap `at` (layers.TAPS) for the roughness
+    branch: the channels of the features and of each unpooling step's indices (None: no indices),
+    deepest first; the same in every layout. ENet has no plain pooling layers: a downsampling
+    bottleneck pools, and a tap reads the end of the stage it opens (see `tap`)."""
 
-    branch_channels: tuple[int, list[int | None]]
+    branch_channels: dict[str, tuple[int, list[int | None]]]
 
     def __init__(self, num_classes: int, in_channels: int = 3, preprocessing: str = "unit",
                  layout: str | ENetLayout = "torch"):
@@ -352,29 +353,50 @@ class ENet(nn.Module):
         self.stage5 = RegularBottleneck(16, prelu=False, layout=chosen)
         # the initial block gives ceil(H / 2): doubling it reaches H in every layout, then the crop
         self.classifier = _transposed(16, num_classes, chosen.classifier_kernel, chosen.conv_bias, False)
-        self.branch_channels = (64, [16, None])
+        # pool2: stage 1's output, its indices pooled 16 channels; pool3: stage 2's, its indices 64 channels
+        self.branch_channels = {"pool2": (64, [16, None]), "pool3": (128, [64, 16, None])}
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.forward_with_tap(x)[0]
 
-    def tap(self, x: torch.Tensor) -> BranchTap:
-        """The roughness branch's tap: stage 1's output (64 ch, 1/4 resolution) with the stage-1
-        pooling indices (16 ch) and the 1/2-resolution size they were pooled from, then
-        (None, (H, W)) for the last step, which has no indices. Runs only the initial block and stage 1."""
+    def tap(self, x: torch.Tensor, at: str = "pool2") -> BranchTap:
+        """The roughness branch's tap, at the end of the stage whose downsampling bottleneck is the
+        pooling layer `at` names (ENet's equivalent of SegNet's pool<n>: the study put the branch on
+        ENet's stage 1, Sec. III-B):
+        - pool2 (the study's): stage 1's output (64 ch, 1/4 resolution) with the stage-1 pooling indices
+          (16 ch) and the 1/2-resolution size they were pooled from; runs the initial block and stage 1;
+        - pool3: stage 2's output (128 ch, 1/8 resolution, after its 8 bottlenecks) with the stage-2
+          indices (64 ch) and the 1/4-resolution size, then stage 1's; runs stage 2 as well.
+        Then (None, (H, W)) for the last step, which has no indices: the initial block's halving is a
+        strided convolution beside a pooling whose indices ENet does not keep."""
+        depth = tap_depth(at)
         input_size = (x.shape[-2], x.shape[-1])
         x, indices1, size1 = self.stage1_down(self.initial(self.input_convention(x)))
-        return BranchTap(self.stage1(x), [(indices1, size1), (None, input_size)])
+        x = self.stage1(x)
+        steps = [(indices1, size1), (None, input_size)]
+        if depth == 3:
+            x, indices2, size2 = self.stage2_down(x)
+            x = self.stage2(x)
+            steps.insert(0, (indices2, size2))
+        return BranchTap(x, steps)
 
-    def tap_layers(self) -> list[nn.Module]:
+    def tap_layers(self, at: str = "pool2") -> list[nn.Module]:
         """The layers `tap` runs: what learns with the branch when it is trained from scratch (Fig. 6)."""
-        return [self.input_convention, self.initial, self.stage1_down, self.stage1]
+        layers = [self.input_convention, self.initial, self.stage1_down, self.stage1]
+        return layers + ([self.stage2_down, self.stage2] if tap_depth(at) == 3 else [])
 
-    def forward_with_tap(self, x: torch.Tensor) -> tuple[torch.Tensor, BranchTap]:
-        """Logits (N, num_classes, H, W) and the roughness branch's tap from one pass."""
-        tap = self.tap(x)
-        (indices1, size1), (_, input_size) = tap.unpool_steps
-        x, indices2, size2 = self.stage2_down(tap.features)
-        x = self.stage3(self.stage2(x))
+    def forward_with_tap(self, x: torch.Tensor, at: str = "pool2") -> tuple[torch.Tensor, BranchTap]:
+        """Logits (N, num_classes, H, W) and the roughness branch's tap at `at` from one pass (the same
+        logits at every tap)."""
+        tap = self.tap(x, at)
+        *deeper, (indices1, size1), (_, input_size) = tap.unpool_steps
+        if deeper:                                   # pool3: the tap ran stage 2
+            [(indices2, size2)] = deeper
+            x = tap.features
+        else:
+            x, indices2, size2 = self.stage2_down(tap.features)
+            x = self.stage2(x)
+        x = self.stage3(x)
         x = self.stage4(self.stage4_up(x, indices2, size2))
         x = self.stage5(self.stage5_up(x, indices1, size1))
         return _crop(self.classifier(x), input_size), tap

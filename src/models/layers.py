@@ -14,6 +14,13 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from src.config.models import BRANCH_TAPS as TAPS
+
+# the pooling layer each tap (roughness_branch.tap) attaches to: the roughness branch then needs one
+# up-projection per pooling layer above it (src/models/roughness_branch.py)
+TAP_POOLINGS = {"pool2": 2, "pool3": 3}
+assert tuple(TAP_POOLINGS) == TAPS, "src/config/models.py names the taps"   # noqa: S101
+
 
 @dataclass
 class BranchTap:
@@ -23,6 +30,13 @@ class BranchTap:
 
     features: torch.Tensor
     unpool_steps: list[tuple[torch.Tensor | None, tuple[int, int]]]
+
+
+def tap_depth(at: str) -> int:
+    """How many pooling layers lie under the tap `at` (TAPS): 2 at pool2, the study's, 3 at pool3."""
+    if at not in TAP_POOLINGS:
+        raise ValueError(f"tap must be one of {', '.join(TAPS)}, got {at!r}")
+    return TAP_POOLINGS[at]
 
 
 class StandaloneBatchNorm2d(nn.BatchNorm2d):

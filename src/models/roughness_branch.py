@@ -59,33 +59,49 @@ class UpProjection(nn.Module):
 class RoughnessBranch(nn.Module):
     """3x3 conv + ReLU -> up-projection -> 1x1 conv + ReLU -> up-projection -> 3x3 conv + ReLU to
     one channel at the input size (Sec. III-B); `block`: the up-projections' form (UpProjection).
+    One up-projection per unpooling step of the tap (`unpool_channels`, deepest first): two at pool2,
+    the study's, three at pool3 (a third up-projection, `up_third`, after the second; layers.TAPS).
     Widths follow the tap: each unpooling by indices needs as many channels as the indices have
-    (`unpool_channels`; None = top-left unpooling).
+    (None = top-left unpooling: the width stays); the last up-projection halves it (at least 8).
 
     `resolution` "half" (not the study's: a lighter branch for real time, docs/performance.md) leaves
-    out the second up-projection: the head reads the first one's output at half the input resolution
-    and its one channel is upsampled bilinearly to the input size. On ENet that drops the layers at
-    full resolution, 60% of the branch's FLOPs; roughness is a property of a surface patch, smooth
-    at the scale of one pixel of the half-resolution map."""
+    out the last up-projection: the head reads the one before at half the input resolution and its
+    one channel is upsampled bilinearly to the input size. On ENet that drops the layers at full
+    resolution, 60% of the branch's FLOPs; roughness is a property of a surface patch, smooth at the
+    scale of one pixel of the half-resolution map."""
+
+    UP_PROJECTIONS = ("up_first", "up_second", "up_third")   # the modules' names, as saved model.pt files hold them
 
     def __init__(self, feature_channels: int, unpool_channels: list[int | None], main_kernel: int = 5,
                  skip: bool = True, block: str = "thesis", resolution: str = "full"):
         super().__init__()
-        if len(unpool_channels) != 2:
-            raise ValueError("the branch has two up-projections: give two unpool channel counts")
+        if not 2 <= len(unpool_channels) <= len(self.UP_PROJECTIONS):
+            raise ValueError(f"the branch has 2 to {len(self.UP_PROJECTIONS)} up-projections, one per unpool "
+                             f"channel count: got {len(unpool_channels)}")
         if resolution not in RESOLUTIONS:
             raise ValueError(f"resolution must be one of {', '.join(RESOLUTIONS)}, got {resolution!r}")
-        first = unpool_channels[0] or feature_channels
-        second = unpool_channels[1] or first
-        self.reduce = nn.Sequential(nn.Conv2d(feature_channels, first, 3, padding=1), nn.ReLU(inplace=True))
-        self.up_first = UpProjection(first, second, main_kernel, skip, block)
-        self.pool_features = nn.Sequential(nn.Conv2d(second, second, 1), nn.ReLU(inplace=True))
-        if resolution == "full":
-            last = max(second // 2, 8)
-            self.up_second = UpProjection(second, last, main_kernel, skip, block)
-        else:
-            last, self.up_second = second, None
-        self.head = nn.Sequential(nn.Conv2d(last, 1, 3, padding=1), nn.ReLU(inplace=True))
+        widths = [feature_channels]                  # each up-projection's input, then the last one's output
+        for channels in unpool_channels:
+            widths.append(channels or widths[-1])
+        widths = widths[1:]
+        self.reduce = nn.Sequential(nn.Conv2d(feature_channels, widths[0], 3, padding=1), nn.ReLU(inplace=True))
+        self.up_projection_names = self.UP_PROJECTIONS[:len(unpool_channels)]
+        last = len(self.up_projection_names) - 1
+        for step, name in enumerate(self.up_projection_names):
+            if step == last and resolution == "half":
+                setattr(self, name, None)
+                continue
+            out = widths[step + 1] if step < last else max(widths[step] // 2, 8)
+            setattr(self, name, UpProjection(widths[step], out, main_kernel, skip, block))
+            if step == 0:
+                self.pool_features = nn.Sequential(nn.Conv2d(out, out, 1), nn.ReLU(inplace=True))
+        head = widths[last] if resolution == "half" else max(widths[last] // 2, 8)
+        self.head = nn.Sequential(nn.Conv2d(head, 1, 3, padding=1), nn.ReLU(inplace=True))
+
+    @property
+    def up_projections(self) -> list[UpProjection | None]:
+        """The up-projections, deepest first (None: the one `resolution` "half" leaves out)."""
+        return [getattr(self, name) for name in self.up_projection_names]
 
     @torch.no_grad()
     def start_from_constant(self, value: float) -> None:
@@ -98,11 +114,15 @@ class RoughnessBranch(nn.Module):
         convolution.bias.fill_(value)
 
     def forward(self, tap: BranchTap) -> torch.Tensor:
-        (first_indices, first_size), (second_indices, second_size) = tap.unpool_steps
+        if len(tap.unpool_steps) != len(self.up_projection_names):
+            raise ValueError(f"the branch has {len(self.up_projection_names)} up-projections, the tap "
+                             f"{len(tap.unpool_steps)} unpooling steps: build it for the tap it reads")
         x = self.reduce(tap.features)
-        x = self.pool_features(self.up_first(x, first_indices, first_size))
-        if self.up_second is None:   # bilinear weights are convex: the output stays non-negative
-            return functional.interpolate(self.head(x), size=second_size, mode="bilinear",
-                                          align_corners=False)[:, 0]
-        x = self.up_second(x, second_indices, second_size)
+        for step, (up_projection, (indices, size)) in enumerate(zip(self.up_projections, tap.unpool_steps,
+                                                                    strict=True)):
+            if up_projection is None:   # bilinear weights are convex: the output stays non-negative
+                return functional.interpolate(self.head(x), size=size, mode="bilinear", align_corners=False)[:, 0]
+            x = up_projection(x, indices, size)
+            if step == 0:
+                x = self.pool_features(x)
         return self.head(x)[:, 0]

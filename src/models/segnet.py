@@ -9,7 +9,7 @@ import torch
 from torch import nn
 
 from src.errors import DataError
-from src.models.layers import BranchTap, conv_bn_relu, max_pool_with_indices, unpool
+from src.models.layers import TAP_POOLINGS, BranchTap, conv_bn_relu, max_pool_with_indices, tap_depth, unpool
 from src.models.preprocessing import InputConvention
 from src.models.weights import read_checkpoint
 
@@ -29,7 +29,12 @@ class SegNet(nn.Module):
     indices. Decoder: per stage, unpool with the stored indices, then conv-BN-ReLU layers mirroring
     the encoder (the last one of a stage narrows to the next stage's width). A final 3x3 conv gives
     `num_classes` logits (no BN/ReLU). Any input size works: unpooling restores the stored sizes.
-    Input: RGB in [0, 1], converted first to the weights' `preprocessing` (src/models/preprocessing.py)."""
+    Input: RGB in [0, 1], converted first to the weights' `preprocessing` (src/models/preprocessing.py).
+
+    `branch_channels[at]` describes the roughness branch's tap `at` (layers.TAPS): the channels of the
+    features and of each unpooling step's indices, deepest first."""
+
+    branch_channels: dict[str, tuple[int, list[int | None]]]
 
     def __init__(self, num_classes: int, width: float = 1.0, in_channels: int = 3, preprocessing: str = "unit"):
         super().__init__()
@@ -51,34 +56,37 @@ class SegNet(nn.Module):
             self.decoder.append(nn.Sequential(*layers))
         self.classifier = nn.Conv2d(channels[0], num_classes, kernel_size=3, padding=1)
         self.num_classes = num_classes
-        # the roughness branch reads pool2 (channels[1]) and unpools with pool2's and pool1's indices
-        self.branch_channels = (channels[1], [channels[1], channels[0]])
+        # per tap: the channels the roughness branch reads (pool<n>'s output, channels[n - 1]) and those of
+        # the indices it unpools with, pool<n>'s first, then each shallower one's down to pool1's
+        self.branch_channels = {at: (channels[depth - 1], [channels[stage] for stage in reversed(range(depth))])
+                                for at, depth in TAP_POOLINGS.items()}
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.forward_with_tap(x)[0]
 
-    def tap(self, x: torch.Tensor) -> BranchTap:
-        """What the roughness branch reads (Sec. III-B): pool2's output with the pool2 and pool1
-        indices and the sizes they were pooled from. Runs only the first two encoder stages."""
+    def tap(self, x: torch.Tensor, at: str = "pool2") -> BranchTap:
+        """What the roughness branch reads (Sec. III-B): the output of the pooling layer `at` (pool2,
+        the study's, or pool3) with its indices and those of each shallower pooling layer, and the
+        sizes they were pooled from, deepest first. Runs only the encoder stages under the tap."""
         steps = []
         x = self.input_convention(x)
-        for stage in self.encoder[:2]:
+        for stage in self.encoder[:tap_depth(at)]:
             x = stage(x)
             size = (x.shape[-2], x.shape[-1])
             x, indices = max_pool_with_indices(x)
             steps.insert(0, (indices, size))
         return BranchTap(x, steps)
 
-    def tap_layers(self) -> list[nn.Module]:
+    def tap_layers(self, at: str = "pool2") -> list[nn.Module]:
         """The layers `tap` runs: what learns with the branch when it is trained from scratch (Fig. 6)."""
-        return [self.input_convention, *self.encoder[:2]]
+        return [self.input_convention, *self.encoder[:tap_depth(at)]]
 
-    def forward_with_tap(self, x: torch.Tensor) -> tuple[torch.Tensor, BranchTap]:
-        """Logits and the roughness branch's tap from one pass."""
-        tap = self.tap(x)
+    def forward_with_tap(self, x: torch.Tensor, at: str = "pool2") -> tuple[torch.Tensor, BranchTap]:
+        """Logits and the roughness branch's tap at `at` from one pass (the same logits at every tap)."""
+        tap = self.tap(x, at)
         steps = list(reversed(tap.unpool_steps))           # (indices, size) of pool1, pool2, ...
         x = tap.features
-        for stage in self.encoder[2:]:
+        for stage in self.encoder[len(steps):]:
             x = stage(x)
             size = (x.shape[-2], x.shape[-1])
             x, indices = max_pool_with_indices(x)

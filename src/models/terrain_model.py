@@ -6,26 +6,36 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from src.models.layers import BranchTap
 from src.models.roughness_branch import RoughnessBranch
 from src.terrain_classes import UNLABELLED
 
 
 class TerrainModel(nn.Module):
-    """A segmentation network with a roughness branch on its tap. forward -> (logits, roughness),
-    roughness (N, H, W) in the unit it was trained in (cm), non-negative (final ReLU)."""
+    """A segmentation network with a roughness branch on its tap `tap` (pool2, the study's, or pool3:
+    Sec. III-B). forward -> (logits, roughness), roughness (N, H, W) in the unit it was trained in
+    (cm), non-negative (final ReLU)."""
 
     def __init__(self, segmentation: nn.Module, main_kernel: int = 5, skip: bool = True, block: str = "thesis",
-                 resolution: str = "full"):
-        """The branch's keywords are params.yaml's `roughness_branch` (RoughnessBranch)."""
+                 resolution: str = "full", tap: str = "pool2"):
+        """The branch's keywords are params.yaml's `roughness_branch` (RoughnessBranch; `tap`: where on
+        `segmentation` it attaches, a key of its `branch_channels`)."""
         super().__init__()
-        feature_channels, unpool_channels = segmentation.branch_channels
+        if tap not in segmentation.branch_channels:
+            raise ValueError(f"tap must be one of {', '.join(segmentation.branch_channels)}, got {tap!r}")
+        feature_channels, unpool_channels = segmentation.branch_channels[tap]
         self.segmentation = segmentation
+        self.tap = tap
         self.roughness = RoughnessBranch(feature_channels, unpool_channels, main_kernel, skip, block, resolution)
         self._segmentation_frozen = False
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        logits, tap = self.segmentation.forward_with_tap(x)
+        logits, tap = self.segmentation.forward_with_tap(x, self.tap)
         return logits, self.roughness(tap)
+
+    def branch_tap(self, images: torch.Tensor) -> BranchTap:
+        """What the branch reads: the segmentation network's tap `tap`, from only the layers under it."""
+        return self.segmentation.tap(images, self.tap)
 
     def freeze_segmentation(self) -> None:
         """Sec. III-B: the segmentation weights stay fixed while the branch trains; their BN layers
@@ -41,7 +51,7 @@ class TerrainModel(nn.Module):
         never runs for roughness, so it stays as it is."""
         for parameter in self.segmentation.parameters():
             parameter.requires_grad_(False)
-        for layer in self.segmentation.tap_layers():
+        for layer in self.segmentation.tap_layers(self.tap):
             for parameter in layer.parameters():
                 parameter.requires_grad_(True)
 
@@ -61,7 +71,7 @@ class RoughnessPath(nn.Module):
         self.model = model
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
-        return self.model.roughness(self.model.segmentation.tap(images))
+        return self.model.roughness(self.model.branch_tap(images))
 
 
 def labels_from_logits(logits: torch.Tensor, threshold: float = 0.4) -> torch.Tensor:

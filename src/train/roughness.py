@@ -78,7 +78,7 @@ def roughness_run(optimizer_name: str, loss_name: str, params: Params, roughness
         if scratch:                                    # the layers under the tap learn too
             return loss_function(learning(images), roughness, valid)
         with torch.no_grad():
-            tap = model.segmentation.tap(images)       # frozen: only the branch learns
+            tap = model.branch_tap(images)             # frozen: only the branch learns
         return loss_function(learning(tap), roughness, valid)
 
     def validate() -> dict:

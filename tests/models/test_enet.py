@@ -45,7 +45,7 @@ def test_output_and_tap_shapes(model, size):
     assert indices.dtype == torch.int64
     assert 0 <= int(indices.min()) and int(indices.max()) < pooled_from[0] * pooled_from[1]
     assert last_indices is None and last_size == (height, width)
-    assert model.branch_channels == (tap.features.shape[1], [indices.shape[1], None])
+    assert model.branch_channels["pool2"] == (tap.features.shape[1], [indices.shape[1], None])
 
 
 def test_forward_equals_forward_with_tap(model):
