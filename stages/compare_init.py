@@ -29,8 +29,9 @@ def compare_init(params: Params) -> dict:
         for name in trained:
             results[name] = []
             for seed in seeds:
-                run = replace(params, seed=seed, segmentation_training=replace(params.segmentation_training,
-                                                                               pretrained=given[name]))
+                training = replace(params.segmentation_training,
+                                   pretrained={**params.segmentation_training.pretrained, network: given[name]})
+                run = replace(params, seed=seed, segmentation_training=training)
                 # seed 0 is the run the report draws; the others' folders stay with the checkpoints
                 output = staging / name if seed == 0 else paths.CHECKPOINTS / "init" / name / f"seed-{seed}"
                 last = segmentation_job(network, run, paths.TERRAIN, output,

@@ -146,3 +146,24 @@ def test_every_configured_network_builds(profile):
     for name in params["models"]:
         assert models.of(name) == params["models"][name]
     assert params["model"] in params["models"] and params["optimizer"] in params["optimizers"]
+
+
+def test_the_thesis_profile_starts_each_network_from_its_own_weights(tmp_path):
+    """train_segmentation@enet reads segmentation_training.pretrained.enet, an ENet file in the layout of
+    models.enet.layout; SegNet reads the Cityscapes file that compare_init also reads."""
+    import torch
+
+    from src.models.trained import build_segmentation_network
+    from src.models.weights import save_weights
+
+    enet_file = tmp_path / "enet_cityscapes.pt"
+    params = as_params(yaml.safe_load(compose_params(["profile=thesis",
+                                                      f"segmentation_training.pretrained.enet={enet_file}"])))
+    training = params.segmentation_training
+    assert training.pretrained_for("segnet") == params.init_comparison.weights["cityscapes"]
+    assert training.pretrained_for("enet") == str(enet_file) and params.models.enet.layout == "caffe"
+    published = build_segmentation_network("enet", params.models)
+    save_weights(enet_file, published, network="enet", layout="caffe", preprocessing="caffe_bgr")
+    started = build_segmentation_network("enet", params.models, training.pretrained_for("enet"))
+    for (name, tensor), expected in zip(started.state_dict().items(), published.state_dict().values(), strict=True):
+        assert torch.equal(tensor, expected), name

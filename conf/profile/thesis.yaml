@@ -8,10 +8,20 @@ terrain:
   # Fig. 4). The text does not say which class it gave them; road_sidewalk is our pick: a path is a
   # way to walk on, like the sidewalk the study merged with road, while ADE has its own "sand" class.
   path_class: road_sidewalk
-# The study fine-tunes SegNet from its Cityscapes weights and compares them with SUN RGB-D's (Fig. C.2):
-# give the converted files (python -m src.models.caffe, docs/training.md "Initial weights") as
-# init_comparison.weights.cityscapes=... and .sun_rgbd=...; the first is also train_segmentation's start.
+# The study fine-tunes each network from its published Caffe weights (App. B.1.2: "Both the models along
+# with the pre-trained weights are open-sourced in Caffe") and compares SegNet's Cityscapes and SUN RGB-D
+# weights (Fig. C.2). Convert them (python -m src.models.caffe, docs/training.md "Initial weights") into
+# these files, or set other paths; a missing or mismatched file stops the training with one line.
+init_comparison:
+  weights:
+    cityscapes: weights/segnet_cityscapes.pt
+    sun_rgbd: weights/segnet_sun_rgbd.pt
 models:
   segnet: {preprocessing: caffe_bgr}     # SegNet-Tutorial's Caffe models take BGR 0-255
+  enet: {preprocessing: caffe_bgr, layout: caffe}   # TimoSaemann/ENet's Cityscapes model, as converted
 segmentation_training:
-  pretrained: ${init_comparison.weights.cityscapes}
+  pretrained:
+    segnet: ${init_comparison.weights.cityscapes}
+    enet: weights/enet_cityscapes.pt
+# The settings of the study's solvers as conf/config.yaml holds them (converted from Caffe,
+# src/train/caffe_solver.py): this profile overrides none of them.

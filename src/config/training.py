@@ -17,7 +17,7 @@ ROUGHNESS_FEATURES = ("segmentation", "scratch")    # what the branch reads (Fig
 # every thesis figure; `block` decided a default (docs/networks.md) and `enet_branch` the ENet branch's
 # resolution (docs/performance.md): those two run by hand.
 PIPELINE_EXPERIMENTS = ("networks", "augmentation", "segmentation_lr", "freeze", "roughness_grid", "skip",
-                        "kernel_lr", "features")
+                        "kernel_lr", "features", "tap")
 SWEEP_STAGES = ("segmentation", "roughness")
 
 
@@ -29,8 +29,9 @@ def optimizer_rules(settings: object) -> None:
 
 @dataclass
 class SGDSettings:
-    """SGD with momentum and weight decay (Caffe's update, App. B.1.3). A default here is the
-    optimizer's own (off); conf/ sets the study's values, as for every optimizer below."""
+    """SGD with momentum and weight decay: Caffe's update (App. B.1.3). A default here is the
+    optimizer's own; conf/ sets the study's values converted from Caffe (src/train/caffe_solver.py),
+    as for every optimizer below."""
 
     learning_rate: float
     momentum: float = 0.0
@@ -42,16 +43,35 @@ class SGDSettings:
 
 @dataclass
 class AdamSettings:
+    """Adam (Table B.4): betas are Caffe's momentum and momentum2, eps its delta."""
+
     learning_rate: float
+    betas: list[float] = field(default_factory=lambda: [0.9, 0.999])
+    eps: float = 1.0e-8
     weight_decay: float = 0.0
 
     def __post_init__(self) -> None:
         optimizer_rules(self)
+        if len(self.betas) != 2 or not all(0.0 <= beta < 1.0 for beta in self.betas):
+            raise ConfigError("betas", f"{list(self.betas)}: give two values in [0, 1)")
+        positive("eps", self.eps)
 
 
 @dataclass
-class RMSpropSettings(SGDSettings):
-    """RMSProp (Table B.4): the same keywords as SGD."""
+class RMSpropSettings:
+    """RMSProp (Table B.4): alpha is Caffe's rms_decay, eps its delta; Caffe's RMSProp has no momentum."""
+
+    learning_rate: float
+    alpha: float = 0.99
+    eps: float = 1.0e-8
+    momentum: float = 0.0
+    weight_decay: float = 0.0
+
+    def __post_init__(self) -> None:
+        optimizer_rules(self)
+        if not 0.0 <= self.alpha < 1.0:
+            raise ConfigError("alpha", f"{self.alpha}: must be in [0, 1)")
+        positive("eps", self.eps)
 
 
 @dataclass
@@ -76,7 +96,8 @@ class SegmentationTrainingSettings:
     momentum: float
     weight_decay: float
     freeze_first_convs: int                        # App. C.1, Fig. C.3: 0, 1 or 2
-    pretrained: str | None = None                  # a weights file (SegNet / VGG16), None = from scratch
+    # network -> its weights file (SegNet / VGG16; ENet: PyTorch-ENet's or the Caffe import's); null = from scratch
+    pretrained: dict[str, str | None] = field(default_factory=dict)
     augmentation: AugmentationSettings = field(default_factory=AugmentationSettings)
 
     def __post_init__(self) -> None:
@@ -84,6 +105,12 @@ class SegmentationTrainingSettings:
         count("batch_size", self.batch_size, 1, MAX_BATCH)
         optimizer_rules(self)
         count("freeze_first_convs", self.freeze_first_convs, 0, 2)
+        for network in self.pretrained:
+            choice("pretrained", network, TRAINED_NETWORKS)
+
+    def pretrained_for(self, network: str) -> str | None:
+        """The weights file `network` starts from, or None (from scratch)."""
+        return self.pretrained.get(network) or None
 
     @property
     def optimizer(self) -> SGDSettings:

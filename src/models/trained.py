@@ -28,22 +28,26 @@ from src.terrain_classes import NUM_TERRAIN_CLASSES
 def build_segmentation_network(network: str, models: ModelsSettings | Mapping, pretrained: str | None = None
                                ) -> nn.Module:
     """The network of `models.<network>` for the six terrain classes, initialised from the weights
-    file `pretrained` (segmentation_training.pretrained) if given: SegNet by segnet.load_pretrained,
-    ENet by enet_weights.load_enet_pretrained (PyTorch-ENet's checkpoints, ours, and the Caffe
-    import's); FCN-8s takes none."""
+    file `pretrained` (segmentation_training.pretrained.<network>) if given: SegNet by
+    segnet.load_pretrained, ENet by enet_weights.load_enet_pretrained (PyTorch-ENet's checkpoints,
+    ours, and the Caffe import's); FCN-8s takes none. A file that does not fit the network (one made
+    for the other network, another width or layout) is a DataError naming the file and the key."""
     models = as_settings(ModelsSettings, models, "models")
     model = build_model(network, NUM_TERRAIN_CLASSES, **models.of(network))
-    if pretrained:
+    if not pretrained:
+        return model
+    key = f"segmentation_training.pretrained.{network}"
+    if not isinstance(model, ENet | SegNet):
+        raise ConfigError(key, f"weights load into segnet and enet only, not {network}")
+    try:
         if isinstance(model, ENet):
-            load_enet_pretrained(model, pretrained)            # its DataErrors name the file
-            return model
-        if not isinstance(model, SegNet):
-            raise ConfigError("segmentation_training.pretrained",
-                              f"weights load into segnet and enet only, not {network}")
-        try:
+            load_enet_pretrained(model, pretrained)
+        else:
             load_pretrained(model, pretrained)
-        except ValueError as error:     # the message already names the file
-            raise DataError(pretrained, str(error).removeprefix(f"{pretrained}: ")) from error
+    except DataError as error:
+        raise DataError(pretrained, f"{key}: {error.problem}") from error
+    except ValueError as error:     # segnet's messages start with the file
+        raise DataError(pretrained, f"{key}: {str(error).removeprefix(f'{pretrained}: ')}") from error
     return model
 
 

@@ -49,7 +49,7 @@ def segmentation_job(network: str, params: Params | dict, terrain_dir: Path, out
     model, history = train_segmentation(network, params, terrain_dir, checkpoint, progress=progress)
     if distributed.is_main_process():
         metadata = {"network": network, "num_classes": model.num_classes, "model_settings": params.models.of(network),
-                    "pretrained": pretrained_source(params.segmentation_training.pretrained)}
+                    "pretrained": pretrained_source(params.segmentation_training.pretrained_for(network))}
         write_training_outputs(output, model, history, metadata, (SegmentationEpoch, SegmentationSummary))
         keep_training(key, output, cache)
     return history[-1]

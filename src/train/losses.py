@@ -1,10 +1,12 @@
-"""Losses of the roughness module (Sec. III-B, App. B.2.3): berHu (reverse Huber, Laina et al.
-2016) and Euclidean, both averaged over the valid pixels (Caffe summed them; see the lr note in
-conf/config.yaml)."""
+"""The training losses. Roughness (Sec. III-B, App. B.2.3): berHu (reverse Huber, Laina et al. 2016)
+and Euclidean, both averaged over the valid pixels (Caffe's EuclideanLoss divides by 2N instead: the
+settings are converted for it, src/train/caffe_solver.py). Segmentation (Sec. III-A, App. C.3): the
+class-weighted cross-entropy normalised as caffe-segnet's SoftmaxWithLoss."""
 
 from __future__ import annotations
 
 import torch
+from torch.nn import functional
 
 BERHU_FRACTION = 0.2   # c = 0.2 * the largest absolute error of the step (Sec. III-B)
 
@@ -39,6 +41,15 @@ def euclidean(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor | Non
     if error.numel() == 0:
         return pred.sum() * 0.0
     return error.square().mean()
+
+
+def weighted_cross_entropy(logits: torch.Tensor, labels: torch.Tensor, weights: torch.Tensor,
+                           ignore_index: int) -> torch.Tensor:
+    """caffe-segnet's SoftmaxWithLoss with class weighting: w[label] x -log softmax summed over the
+    pixels whose label is not `ignore_index`, divided by their count (normalize: true), not by the sum
+    of their weights as torch's weighted mean would. No valid pixel gives 0."""
+    losses = functional.cross_entropy(logits, labels, weight=weights, ignore_index=ignore_index, reduction="sum")
+    return losses / (labels != ignore_index).sum().clamp_min(1)
 
 
 LOSS_FUNCTIONS = {"berhu": berhu, "euclidean": euclidean}      # by the names of the `loss` setting

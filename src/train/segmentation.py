@@ -1,7 +1,7 @@
 """Fine-tuning a segmentation network on the terrain dataset (Sec. III-A, App. B.1.3, C): weighted
-cross-entropy with the median-frequency weights, label 6 ignored, SGD at a constant learning rate,
-the first convolutions frozen, on-the-fly augmentation, validation mIoU and class-average accuracy
-after every epoch, and a checkpoint after every epoch from which a killed run resumes exactly."""
+cross-entropy with the median-frequency weights, label 6 ignored, normalised as Caffe's; SGD at a
+constant learning rate, the first convolutions frozen, on-the-fly augmentation, validation mIoU and
+class-average accuracy after every epoch, and a checkpoint after every epoch from which a killed run resumes exactly."""
 
 from __future__ import annotations
 
@@ -23,6 +23,7 @@ from src.terrain_classes import UNLABELLED
 from src.train import distributed
 from src.train.checkpoint import fingerprint
 from src.train.loop import Run, train_epochs
+from src.train.losses import weighted_cross_entropy
 from src.train.optimizers import build_optimizer
 
 
@@ -30,8 +31,9 @@ def segmentation_fingerprint(name: str, params: Params, terrain_dir: Path) -> st
     """What decides the bytes of training `name` on terrain_dir: the settings, the initial weights
     (by sha256), the seed, the device, the data and the code."""
     settings = params.segmentation_training
-    return fingerprint({"network": name, "model": params.models.of(name), "training": asdict(settings),
-                        "pretrained": pretrained_source(settings.pretrained), "seed": params.seed,
+    training = {key: value for key, value in asdict(settings).items() if key != "pretrained"}   # by sha256 below
+    return fingerprint({"network": name, "model": params.models.of(name), "training": training,
+                        "pretrained": pretrained_source(settings.pretrained_for(name)), "seed": params.seed,
                         "device": params.device, "data": (terrain_dir / "stats.json").read_text(encoding="utf-8")})
 
 
@@ -43,11 +45,10 @@ def segmentation_run(name: str, params: Params, terrain_dir: Path, checkpoint_pa
     device = distributed.training_device(params.device)
     distributed.start(device)
     torch.manual_seed(seed)
-    model = build_segmentation_network(name, params.models, settings.pretrained)
+    model = build_segmentation_network(name, params.models, settings.pretrained_for(name))
     freeze_first_n_convs(model, settings.freeze_first_convs)
     optimizer = build_optimizer("sgd", [p for p in model.parameters() if p.requires_grad], settings.optimizer)
-    weights = load_class_weights(terrain_dir / "stats.json")
-    criterion = nn.CrossEntropyLoss(weight=weights, ignore_index=UNLABELLED).to(device)
+    weights = load_class_weights(terrain_dir / "stats.json").to(device)
     train_set = TerrainSegmentationDataset(terrain_dir, "train", settings.augmentation, seed=seed)
     val_set = TerrainSegmentationDataset(terrain_dir, "val")
     run = segmentation_fingerprint(name, params, terrain_dir)
@@ -61,7 +62,7 @@ def segmentation_run(name: str, params: Params, terrain_dir: Path, checkpoint_pa
 
     return (Run(name, model, model, optimizer, train_set, settings.epochs, settings.batch_size, seed,
                 checkpoint_path, run, device=device),
-            lambda trained, batch: criterion(trained(batch[0]), batch[1]), validate)
+            lambda trained, batch: weighted_cross_entropy(trained(batch[0]), batch[1], weights, UNLABELLED), validate)
 
 
 def train_segmentation(name: str, params: Params | dict, terrain_dir: Path, checkpoint_path: Path,

@@ -114,7 +114,7 @@ def test_shapes_and_tap_at_odd_and_even_sizes(layout, size):
     (indices, pooled_from), (last, last_size) = tap.unpool_steps
     assert tap.features.shape == (2, 64, *quarter) and indices.shape == (2, 16, *quarter)
     assert pooled_from == half and last is None and last_size == size
-    assert model.branch_channels == (64, [16, None])
+    assert model.branch_channels["pool2"] == (64, [16, None])
 
 
 @pytest.mark.parametrize("layout", ENET_LAYOUTS)
@@ -359,8 +359,9 @@ def _error(path, models: dict | None = None) -> str:
     with pytest.raises(DataError) as raised:
         build_segmentation_network("enet", {**MODELS, "enet": enet}, pretrained=str(path))
     message = str(raised.value)
-    assert message.startswith(f"{path}: ") and "\n" not in message
-    return message.removeprefix(f"{path}: ")
+    key = "segmentation_training.pretrained.enet: "                # the key that named the file
+    assert message.startswith(f"{path}: {key}") and "\n" not in message
+    return message.removeprefix(f"{path}: {key}")
 
 
 def test_pytorch_enet_files_that_do_not_map_are_one_line_errors(camvid, tmp_path):
@@ -411,7 +412,7 @@ def test_our_enet_checkpoints_load_with_their_layout_and_convention(tmp_path):
 
 
 def test_fcn8s_still_takes_no_weights(tmp_path):
-    with pytest.raises(ConfigError, match=r"segmentation_training\.pretrained: weights load into segnet and enet "
-                                          r"only, not fcn8s"):
+    with pytest.raises(ConfigError, match=r"segmentation_training\.pretrained\.fcn8s: weights load into segnet "
+                                          r"and enet only, not fcn8s"):
         build_segmentation_network("fcn8s", {**MODELS, "enet": {}, "fcn8s": {"width": 0.125}},
                                    pretrained=str(tmp_path / "any.pt"))

@@ -52,7 +52,8 @@ def test_a_pretrained_file_of_another_convention_is_refused_naming_the_key(tmp_p
     path = tmp_path / "caffe.pt"
     save_weights(path, SegNet(11, width=0.125, preprocessing="caffe_bgr"), network="segnet", preprocessing="caffe_bgr")
     models = {"segnet": {"width": 0.125}, "enet": {}, "fcn8s": {"width": 0.125}}
-    with pytest.raises(DataError, match=r"caffe.pt: its weights expect 'caffe_bgr' input, the network is built for "
+    with pytest.raises(DataError, match=r"caffe.pt: segmentation_training\.pretrained\.segnet: its weights expect "
+                                        r"'caffe_bgr' input, the network is built for "
                                         r"'unit': set models.segnet.preprocessing=caffe_bgr"):
         build_segmentation_network("segnet", models, str(path))
     models["segnet"]["preprocessing"] = "caffe_bgr"

@@ -86,7 +86,7 @@ def test_a_changed_weights_file_at_the_same_path_is_a_new_run(workspace, smoke_p
     path = tmp_path / "weights.pt"
     path.write_bytes((workspace / "first.pt").read_bytes())
     params = copy.deepcopy(smoke_params)
-    params["segmentation_training"]["pretrained"] = str(path)
+    params["segmentation_training"]["pretrained"] = {"segnet": str(path)}
     terrain = workspace / "data" / "terrain"
     before = segmentation_run("segnet", as_params(params), terrain, tmp_path / "last.pt")[0].fingerprint
     path.write_bytes((workspace / "second.pt").read_bytes())

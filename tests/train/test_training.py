@@ -203,10 +203,34 @@ def test_pretrained_file_that_is_not_a_checkpoint_is_a_one_line_data_error(smoke
 
     junk = tmp_path / "cityscapes.caffemodel.pt"
     junk.write_bytes(b"\x80\x04 definitely not weights")
-    training = {**smoke_params["segmentation_training"], "pretrained": str(junk)}
+    training = {**smoke_params["segmentation_training"], "pretrained": {"segnet": str(junk)}}
     params = as_params({**smoke_params, "segmentation_training": training})
-    with pytest.raises(DataError, match="cityscapes.caffemodel.pt: not a PyTorch checkpoint"):
-        build_segmentation_network("segnet", params.models, params.segmentation_training.pretrained)
+    with pytest.raises(DataError, match="cityscapes.caffemodel.pt: segmentation_training.pretrained.segnet: "
+                                        "not a PyTorch checkpoint"):
+        build_segmentation_network("segnet", params.models, params.segmentation_training.pretrained_for("segnet"))
+
+
+@pytest.mark.parametrize(("made_for", "given_to"), [("segnet", "enet"), ("enet", "segnet")])
+def test_a_weights_file_of_the_other_network_is_one_line_naming_the_key(smoke_params, tmp_path, made_for, given_to):
+    from src.config import as_params
+    from src.errors import DataError
+    from src.models.trained import build_segmentation_network
+    from src.models.weights import save_weights
+
+    params = as_params(smoke_params)
+    path = tmp_path / f"{made_for}.pt"
+    save_weights(path, build_segmentation_network(made_for, params.models), network=made_for)
+    with pytest.raises(DataError, match=f"{made_for}.pt: segmentation_training.pretrained.{given_to}: ") as raised:
+        build_segmentation_network(given_to, params.models, str(path))
+    assert "\n" not in str(raised.value)
+
+
+def test_each_network_starts_from_its_own_file_and_the_other_stays_from_scratch(smoke_params):
+    from src.config import as_params
+
+    training = {**smoke_params["segmentation_training"], "pretrained": {"enet": "weights/enet.pt"}}
+    settings = as_params({**smoke_params, "segmentation_training": training}).segmentation_training
+    assert settings.pretrained_for("enet") == "weights/enet.pt" and settings.pretrained_for("segnet") is None
 
 
 def test_an_optimizer_is_built_from_its_settings_as_a_mapping_or_dataclass():
