@@ -1,8 +1,9 @@
 """The study's experiments in the report (conf/experiment/, python -m src.sweep +experiment=<name>):
 each sweep table that has a summary over its seeds, under its thesis figure, with every setting's mean
 ± std and its difference to the study's setting; and the study's conclusions (thesis.CLAIMS) tested on
-them: supported or contradicted only where the difference exceeds the seed spread (the two mean ± std
-intervals do not overlap, src/train/sweep_summary.py), otherwise not decided."""
+them over the seeds (src/statistics.py): a paired t-test where the two settings share their seeds,
+Welch's otherwise, Holm's correction across every claim of the report, supported or contradicted
+where the adjusted p < 0.05, otherwise not decided."""
 
 from __future__ import annotations
 
@@ -12,7 +13,8 @@ from src.report import thesis
 from src.report.cells import Cell, Table, label, thesis_cell
 from src.report.formatting import NOT_COMPARABLE, format_number
 from src.report.inputs import ReportInputs, Sweep
-from src.train.sweep_summary import SEED, same_value
+from src.statistics import ALPHA, CONFIDENCE, POWER, Comparison, compare, holm, verdict
+from src.train.sweep_summary import SEED, same_value, seed_values
 
 SHOWN_METRICS = (("val_mean_iou", "mean IoU"), ("val_class_average_accuracy", "class-average accuracy"),
                  ("val_rmse", "RMSE (cm)"), ("val_rmsle", "RMSLE"),
@@ -93,13 +95,15 @@ def seeds_note(inputs: ReportInputs, name: str) -> str:
             + (f", every point trained at {sizes}, so below the single run's sizes" if sizes else "") + ".")
 
 
-def spread_cell(row, metric: str) -> Cell:
-    exceeds = row[f"{metric}_exceeds_spread"]
-    if isinstance(exceeds, str):
-        exceeds = exceeds.strip().lower() == "true"
-    if exceeds is None or (isinstance(exceeds, float) and math.isnan(exceeds)):
-        return Cell(NOT_COMPARABLE, "derived")
-    return Cell("yes" if bool(exceeds) else "no", "derived", note="|difference| > the two settings' std together")
+def p_cell(row, metric: str) -> Cell:
+    p = number(row.get(f"{metric}_p"))
+    return Cell(NOT_COMPARABLE if p is None else format_p(p), "derived", value=p,
+                note="t-test over the seeds against the reference, not adjusted for the other rows")
+
+
+def format_p(p: float) -> str:
+    """p to 4 decimals; below 0.0001 as "< 0.0001"."""
+    return "< 0.0001" if p < 1e-4 else f"{p:.4f}"
 
 
 def thesis_value(name: str, row, metric: str) -> thesis.ThesisValue | None:
@@ -114,14 +118,14 @@ def thesis_value(name: str, row, metric: str) -> thesis.ThesisValue | None:
 
 def experiment_table(sweep: Sweep) -> Table:
     """One experiment: a row per setting, each metric as mean ± std over the seeds, its difference to
-    the reference setting and whether that exceeds the seed spread (and the thesis's value where given)."""
+    the reference setting and its t-test's p over the seeds (and the thesis's value where given)."""
     keys, metrics = setting_keys(sweep), shown_metrics(sweep)
     with_thesis = {metric for metric, _ in metrics
                    if any(thesis_value(sweep.name, row, metric) for _, row in sweep.summary.iterrows())}
     columns = [*keys, "seeds", "failed"]
     for metric, title in metrics:
         columns += ([f"{title}: thesis"] if metric in with_thesis else []) + [
-            f"{title}: ours", f"{title}: − reference", f"{title}: beyond the seed spread"]
+            f"{title}: ours", f"{title}: − reference", f"{title}: p"]
     rows = []
     for _, row in sweep.summary.iterrows():
         reference = str(row["reference"]).strip().lower() == "true"
@@ -136,11 +140,12 @@ def experiment_table(sweep: Sweep) -> Table:
             cells += [mean_std_cell(sweep, row, metric),
                       Cell(NOT_COMPARABLE if difference is None else format_number(difference, signed=True),
                            "derived", value=difference, note="the reference" if reference else ""),
-                      spread_cell(row, metric)]
+                      p_cell(row, metric)]
         rows.append(cells)
     figure = sweep.info.get("figure") or "no thesis figure named"
-    notes = ["Mean ± sample std over the seeds; the reference is the study's setting. A difference is a claim "
-             "only where it exceeds the seed spread (the mean ± std intervals do not overlap)."]
+    notes = ["Mean ± sample std over the seeds; the reference is the study's setting. p: a t-test of each setting "
+             "against the reference over the seeds (paired where they share their seeds), not adjusted; the "
+             "conclusions table above adjusts across every claim."]
     if sweep.info.get("sizes"):
         notes.append(f"Every point trained at {' '.join(sweep.info['sizes'])} (experiments.* of the profile, to fit "
                      "its time budget): smaller than the pipeline's own trainings above.")
@@ -152,53 +157,121 @@ def experiment_table(sweep: Sweep) -> Table:
                  origin(sweep), tuple(columns), rows, notes)
 
 
-def verdict(claim: thesis.Claim, sweeps: dict[str, Sweep]) -> tuple[Cell, Cell, Cell, str]:
-    """(better setting's mean ± std, the other's, the difference, the verdict) of one thesis claim."""
+def arm(sweeps: dict[str, Sweep], inputs: ReportInputs, claim: thesis.Claim, setting: dict[str, str]
+        ) -> tuple[dict[int, float], Cell] | None:
+    """seed -> value of claim.metric for `setting`, and its mean ± std cell; None when not run."""
+    if claim.experiment == thesis.INIT_COMPARISON:
+        name = setting["weights"]
+        results = inputs.init_comparison.get("results", {}).get(name)
+        if not results:
+            return None
+        values = {int(result["seed"]): float(result[claim.metric]) for result in results}
+        return values, init_over_seeds_cell(values, name, claim.metric)
     sweep = sweeps.get(claim.experiment)
-    missing = (Cell(NOT_COMPARABLE), Cell(NOT_COMPARABLE), Cell(NOT_COMPARABLE))
-    if sweep is None:
-        return (*missing, f"not run: {COMMAND.format(claim.experiment)} (or dvc repro experiment@{claim.experiment})")
-    better, than = matching_row(sweep, claim.better), matching_row(sweep, claim.than)
-    if better is None or than is None:
-        return (*missing, "not decided: the sweep does not have both settings")
-    high, low = number(better[f"{claim.metric}_mean"]), number(than[f"{claim.metric}_mean"])
-    spreads = [number(better[f"{claim.metric}_std"]), number(than[f"{claim.metric}_std"])]
-    if high is None or low is None:
-        return (*missing, "not decided: the metric is missing")
-    difference = high - low
-    cells = (mean_std_cell(sweep, better, claim.metric), mean_std_cell(sweep, than, claim.metric),
-             Cell(format_number(difference, signed=True), "derived", value=difference,
-                  note="the thesis's preferred setting − the other"))
-    if None in spreads:
-        return (*cells, "not decided: one seed, no spread")
-    if abs(difference) <= sum(spreads):
-        return (*cells, "not decided: within the seed spread")
-    return (*cells, "supports" if (difference > 0) == claim.higher_is_better else "contradicts")
+    row = None if sweep is None else matching_row(sweep, setting)
+    if row is None:
+        return None
+    jobs = [job for _, job in sweep.frame.iterrows()
+            if all(key in job and same_value(job[key], value) for key, value in setting.items())
+            and not (isinstance(job.get("error"), str) and job["error"])]
+    return seed_values(jobs, claim.metric), mean_std_cell(sweep, row, claim.metric)
+
+
+def init_over_seeds_cell(values: dict[int, float], name: str, metric: str) -> Cell:
+    mean = sum(values.values()) / len(values)
+    spread = (math.sqrt(sum((v - mean) ** 2 for v in values.values()) / (len(values) - 1))
+              if len(values) > 1 else None)
+    text = format_number(mean) if spread is None else f"{format_number(mean)} ± {format_number(spread)}"
+    return Cell(text, "ours", f"models/init/comparison.json#results.{name}:{metric}", mean, 4,
+                note=f"{len(values)} seed(s), last epoch")
+
+
+def not_run(claim: thesis.Claim) -> str:
+    if claim.experiment == thesis.INIT_COMPARISON:
+        return ("not run: stage compare_init needs two weights files (init_comparison.weights.cityscapes=PATH "
+                "init_comparison.weights.sun_rgbd=PATH)")
+    return f"not run: {COMMAND.format(claim.experiment)} (or dvc repro experiment@{claim.experiment})"
+
+
+def claim_comparisons(inputs: ReportInputs) -> list[tuple[thesis.Claim, tuple | None, Comparison | None]]:
+    """Each claim with its two arms (None: not run or not testable yet) and their comparison."""
+    sweeps, found = experiment_sweeps(inputs), []
+    for claim in thesis.CLAIMS:
+        arms = None if claim.needs else tuple(arm(sweeps, inputs, claim, setting) for setting in (claim.better,
+                                                                                                   claim.than))
+        if arms is None or None in arms:
+            found.append((claim, arms, None))
+        else:
+            found.append((claim, arms, compare(arms[0][0], arms[1][0])))
+    return found
+
+
+def interval_cell(comparison: Comparison) -> Cell:
+    if comparison.difference is None:
+        return Cell(NOT_COMPARABLE, "derived")
+    text = format_number(comparison.difference, signed=True)
+    if comparison.ci_low is not None:
+        text += f" [{format_number(comparison.ci_low, signed=True)}, {format_number(comparison.ci_high, signed=True)}]"
+    return Cell(text, "derived", value=comparison.difference,
+                note=f"the thesis's preferred setting − the other; {CONFIDENCE:.0%} interval, {comparison.test}")
+
+
+def decision(claim: thesis.Claim, arms, comparison: Comparison | None, adjusted: float | None) -> str:
+    if claim.needs:
+        return f"not testable yet: needs {claim.needs}"
+    if arms is None or None in arms:
+        return not_run(claim)
+    if comparison.p is None:
+        return f"not decided: {comparison.reason}"
+    found = verdict(comparison, adjusted, claim.higher_is_better)
+    if found != "not decided":
+        return found
+    return f"not decided: Holm-adjusted p ≥ {ALPHA}"
+
+
+def measured_cells(arms, comparison: Comparison | None, adjusted_p: float | None, tested: int) -> list[Cell]:
+    """The two settings' mean ± std, the difference with its interval, p, Holm's p and the detectable difference."""
+    cells = [arm_found[1] if arm_found else Cell(NOT_COMPARABLE) for arm_found in (arms or (None, None))]
+    if comparison is None:
+        return cells + [Cell(NOT_COMPARABLE) for _ in range(4)]
+    return cells + [
+        interval_cell(comparison),
+        Cell(NOT_COMPARABLE if comparison.p is None else format_p(comparison.p), "derived", value=comparison.p,
+             note=comparison.test),
+        Cell(NOT_COMPARABLE if adjusted_p is None else format_p(adjusted_p), "derived", value=adjusted_p,
+             note=f"Holm over the {tested} tested claims"),
+        Cell(NOT_COMPARABLE if comparison.detectable is None else format_number(comparison.detectable), "derived",
+             value=comparison.detectable, note=f"|difference| found with probability {POWER:.0%} at α = {ALPHA}")]
 
 
 def conclusions_table(inputs: ReportInputs) -> Table:
-    """The study's conclusions (thesis.CLAIMS), each with our experiment's verdict."""
-    sweeps = experiment_sweeps(inputs)
-    rows = []
-    for claim in thesis.CLAIMS:
-        better, than, difference, decided = verdict(claim, sweeps)
-        metric = dict(SHOWN_METRICS).get(claim.metric, claim.metric)
-        rows.append([label(claim.experiment), label(claim.statement, claim.reference),
-                     label(f"{metric}, {'higher' if claim.higher_is_better else 'lower'} is better"),
-                     better, than, difference, label(decided)])
-    notes = ["Supports / contradicts only where the difference exceeds the seed spread (the two mean ± std "
-             "intervals do not overlap); on the embedded default the data are synthetic, so a contradiction says as "
-             "much about the data as about the method."]
-    sized = [name for name, sweep in sweeps.items() if sweep.info.get("sizes")]
+    """The study's conclusions (thesis.CLAIMS), each tested over the seeds, Holm-adjusted across all of them."""
+    found = claim_comparisons(inputs)
+    adjusted = holm([None if comparison is None else comparison.p for _, _, comparison in found])
+    tested = sum(p is not None for p in adjusted)
+    rows = [[label(claim.experiment), label(claim.statement, claim.reference),
+             label(f"{dict(SHOWN_METRICS).get(claim.metric, claim.metric)}, "
+                   f"{'higher' if claim.higher_is_better else 'lower'} is better"),
+             *measured_cells(arms, comparison, adjusted_p, tested),
+             label(decision(claim, arms, comparison, adjusted_p))]
+            for (claim, arms, comparison), adjusted_p in zip(found, adjusted, strict=True)]
+    notes = [f"Each claim is a t-test over the seeds: paired on the per-seed differences where the two settings "
+             f"share their seeds, Welch's otherwise. The p-values are adjusted by Holm's method across every tested "
+             f"row; a claim is supported (or contradicted) where the adjusted p < {ALPHA} and the difference points "
+             f"the thesis's way (or the other way). \"Detectable\": the smallest true difference these seeds would "
+             f"find with probability {POWER:.0%} at α = {ALPHA}; a smaller one may exist unseen.",
+             "On the embedded default the data are synthetic, so a contradiction says as much about the data as about "
+             "the method."]
+    sized = [name for name, sweep in experiment_sweeps(inputs).items() if sweep.info.get("sizes")]
     if sized:
         notes.append(f"Experiments {', '.join(sized)} trained their points at the profile's smaller sizes (each "
                      "table names them): a verdict there is about those short trainings, not the study's.")
     return Table("study-conclusions", "The study's conclusions, tested over the seeds",
-                 "Fig. 2, 4, 6, B.4, B.6, B.7, C.3, Table B.4",
-                 "dvc repro experiment@<name> → experiments/<name>/summary.csv (or python -m src.sweep "
-                 "+experiment=<name> → reports/sweeps/<name>/)",
+                 "Sec. III-B, Fig. 2, 4, 6, B.4, B.6, B.7, C.2, C.3, Table I, Table B.4",
+                 "dvc repro experiment@<name> → experiments/<name>/results.csv (or python -m src.sweep "
+                 "+experiment=<name> → reports/sweeps/<name>/); stage compare_init → models/init/comparison.json",
                  ("experiment", "the thesis concludes", "metric", "its preferred setting", "the other setting",
-                  "difference", "our runs"), rows,
+                  "difference [95 % interval]", "p", "p (Holm)", "detectable at 80 % power", "our runs"), rows,
                  notes)
 
 

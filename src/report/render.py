@@ -16,6 +16,7 @@ from src.report.inputs import load_inputs
 from src.report.lineage import load_lineage
 from src.report.performance import performance_tables
 from src.report.provenance import RERUN, provenance
+from src.report.study_settings import study_settings_table
 from src.report.tables import all_tables
 
 TEMPLATES = Path(__file__).resolve().parent / "templates"
@@ -46,7 +47,7 @@ def build_report(root: Path, params: Params | dict, params_file: Path, report: s
         generated_at=generated_at or generation_time(),
         rerun=RERUN,
         tables={**all_tables(inputs, report_dir), **performance_tables(inputs)},
-        experiment_tables=all_experiment_tables(inputs),
+        experiment_tables=[study_settings_table(inputs), *all_experiment_tables(inputs)],
         lineage=load_lineage(root),
         figures=all_figures(inputs),
         inputs=inputs.files,

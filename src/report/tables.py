@@ -23,7 +23,7 @@ from src.report.cells import (
     ours,
     thesis_cell,
 )
-from src.report.experiments import over_seeds, seeds_note
+from src.report.experiments import format_p, over_seeds, seeds_note
 from src.report.formatting import NOT_COMPARABLE, format_number
 from src.report.inputs import (
     INIT_COMPARISON,
@@ -39,8 +39,9 @@ from src.report.inputs import (
     ordered,
 )
 from src.report.thesis import ThesisValue
+from src.statistics import compare
 from src.terrain_classes import TERRAIN_CLASSES, TERRAIN_LABELS
-from src.train.sweep_summary import exceeds_spread, mean_and_std
+from src.train.sweep_summary import mean_and_std
 
 # ------------------------------------------------------------------------------------ segmentation
 
@@ -128,8 +129,8 @@ def initial_weights(inputs: ReportInputs) -> Table:
     return Table("initial-weights", "Initial weights of the trained networks", "App. C.1",
                  f"stage train_segmentation → {SEGMENTATION_MODELS}/<network>/summary.json (pretrained)",
                  ("network", "weights file", "sha256", "converted from"), rows,
-                 ["The study fine-tunes SegNet from its Cityscapes weights (segmentation_training.pretrained; "
-                  "python -m src.models.caffe converts the published Caffe files)."])
+                 ["The study fine-tunes each network from its published Caffe weights, SegNet from Cityscapes' "
+                  "(segmentation_training.pretrained.<network>; python -m src.models.caffe converts the files)."])
 
 
 def figure_c2(inputs: ReportInputs) -> Table:
@@ -176,14 +177,19 @@ def init_over_seeds(comparison: dict, name: str) -> Cell:
 
 
 def init_spread(comparison: dict) -> str:
-    """Whether the first two files' mean IoU differ by more than their seed spreads together."""
+    """The first two files' mean IoU difference over the seeds, with its t-test (src/statistics.py)."""
     first, second = comparison["trained"][:2]
-    (mean_a, std_a, _), (mean_b, std_b, _) = init_scores(comparison, first), init_scores(comparison, second)
-    difference = mean_a - mean_b
-    exceeds = exceeds_spread(difference, std_a, std_b)
-    verdict = ("no spread with one seed, so no claim" if exceeds is None else
-               "beyond the seed spread" if exceeds else "within the seed spread, so no claim")
-    return f"{first} − {second} = {format_number(difference, signed=True)} mean IoU, {verdict}."
+    arms = [{int(result["seed"]): result["val_mean_iou"] for result in comparison["results"].get(name, [])}
+            for name in (first, second)]
+    compared = compare(*arms)
+    if compared.difference is None:
+        return f"{first} − {second}: not measured."
+    difference = f"{first} − {second} = {format_number(compared.difference, signed=True)} mean IoU"
+    if compared.p is None:
+        return f"{difference}, {compared.reason}."
+    shown = format_p(compared.p)
+    return (f"{difference}, {compared.test} p {shown if shown.startswith('<') else '= ' + shown} (unadjusted; the "
+            "conclusions table adjusts it).")
 
 
 def class_weights(inputs: ReportInputs) -> Table:

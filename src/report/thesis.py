@@ -117,8 +117,13 @@ ROBOT_RULE = ("the majority of the ROI's pixels above the threshold → bent; af
               "for a speed-dependent time (Sec. V-C)")
 
 
-# The conclusions the study's ablations draw, each as "`better` beats `than` on `metric`", for the
-# experiments of conf/experiment/ (python -m src.sweep +experiment=<name>) to support or contradict.
+# The conclusions the study draws from its ablations, each as "`better` beats `than` on `metric`", for
+# the experiments of conf/experiment/ (python -m src.sweep +experiment=<name>) and stage compare_init
+# (experiment INIT_COMPARISON, settings {"weights": <name>}) to support or contradict. `needs`: what the
+# pipeline must build before the claim can be tested; the row says so instead of a verdict.
+INIT_COMPARISON = "init_comparison"
+
+
 @dataclass(frozen=True)
 class Claim:
     experiment: str
@@ -128,35 +133,62 @@ class Claim:
     higher_is_better: bool
     better: dict[str, str]            # swept key -> value of the setting the thesis prefers
     than: dict[str, str]
+    needs: str = ""
 
 
+def optimizer_claims() -> tuple[Claim, ...]:
+    """Table B.4 / App. B.2.3: SGD is the best optimizer, with either loss and on either error."""
+    return tuple(
+        Claim("roughness_grid", f"SGD beats {title} ({loss_title}, {error})", "Table B.4, App. B.2.3",
+              f"val_{error.lower()}", False, {"optimizer": "sgd", "loss": loss}, {"optimizer": other, "loss": loss})
+        for loss, loss_title in (("berhu", "berHu"), ("euclidean", "Euclidean"))
+        for error in ("RMSE", "RMSLE")
+        for other, title in (("adam", "Adam"), ("rmsprop", "RMSProp")))
+
+
+ANOTHER_CAMERA = "a held-out split from another camera, which the embedded default does not build yet"
+KERNEL_5_AT_1E7 = {"roughness_branch.main_kernel": "5", "optimizers.sgd.learning_rate": "5e-4"}
 CLAIMS = (
-    Claim("networks", "SegNet segments better than ENet", "Fig. 2, Table B.3", "val_mean_iou", True,
+    Claim("networks", "SegNet segments better than ENet (mean IoU)", "Fig. 2, Table B.3", "val_mean_iou", True,
           {"model": "segnet"}, {"model": "enet"}),
-    Claim("roughness_grid", "SGD beats Adam (berHu)", "Table B.4, App. B.2.3", "val_rmse", False,
-          {"optimizer": "sgd", "loss": "berhu"}, {"optimizer": "adam", "loss": "berhu"}),
-    Claim("roughness_grid", "SGD beats RMSProp (berHu)", "Table B.4, App. B.2.3", "val_rmse", False,
-          {"optimizer": "sgd", "loss": "berhu"}, {"optimizer": "rmsprop", "loss": "berhu"}),
+    Claim("networks", "SegNet segments better than ENet (class-average accuracy)", "Fig. 2",
+          "val_class_average_accuracy", True, {"model": "segnet"}, {"model": "enet"}),
+    *optimizer_claims(),
+    *(Claim("roughness_grid", f"berHu gives a lower final error than Euclidean (SGD, {error})",
+            "Sec. III-B, Table I, Table B.4", f"val_{error.lower()}", False, {"optimizer": "sgd", "loss": "berhu"},
+            {"optimizer": "sgd", "loss": "euclidean"}) for error in ("RMSE", "RMSLE")),
     Claim("augmentation", "the photometric augmentation improves the segmentation", "Fig. 4, App. C.2",
           "val_mean_iou", True, {"segmentation_training.augmentation.photometric_probability": "0.25"},
           {"segmentation_training.augmentation.photometric_probability": "0.0"}),
+    Claim("augmentation", "the photometric augmentation makes the segmentation generalise to unseen scenes",
+          "Sec. IV-B.1, Fig. 4, App. C.2", "val_mean_iou", True,
+          {"segmentation_training.augmentation.photometric_probability": "0.25"},
+          {"segmentation_training.augmentation.photometric_probability": "0.0"}, needs=ANOTHER_CAMERA),
     Claim("segmentation_lr", "lr 1e-3 reaches a higher mean IoU than 1e-2", "Fig. B.4, App. B.1.3", "val_mean_iou",
           True, {"segmentation_training.learning_rate": "1e-3"}, {"segmentation_training.learning_rate": "1e-2"}),
+    Claim(INIT_COMPARISON, "the Cityscapes weights initialise SegNet better than SUN RGB-D's", "Fig. C.2, App. C.1",
+          "val_mean_iou", True, {"weights": "cityscapes"}, {"weights": "sun_rgbd"}),
     Claim("freeze", "freezing the first convolution beats fine-tuning every layer", "App. C.1, Fig. C.3",
           "val_mean_iou", True, {"segmentation_training.freeze_first_convs": "1"},
           {"segmentation_training.freeze_first_convs": "0"}),
     Claim("freeze", "freezing the second convolution too underfits", "App. C.1, Fig. C.3", "val_mean_iou", True,
           {"segmentation_training.freeze_first_convs": "1"}, {"segmentation_training.freeze_first_convs": "2"}),
+    Claim("freeze", "fine-tuning every layer overfits: frozen first layer generalises better to unseen images",
+          "App. C.1, Fig. C.3", "val_mean_iou", True, {"segmentation_training.freeze_first_convs": "1"},
+          {"segmentation_training.freeze_first_convs": "0"}, needs=ANOTHER_CAMERA),
+    Claim("tap", "attaching the branch deeper than the second pooling layer does not improve it (pool2 at least as "
+          "good as pool3; equality itself cannot be shown, the detectable difference bounds a gain)", "Sec. III-B",
+          "val_rmse", False, {"roughness_branch.tap": "pool2"}, {"roughness_branch.tap": "pool3"}),
     Claim("skip", "the shortcut branch lowers the roughness error (faster convergence)", "Fig. B.6, App. B.2.2",
           "val_rmse", False, {"roughness_branch.skip": "true"}, {"roughness_branch.skip": "false"}),
-    Claim("kernel_lr", "a 5x5 first kernel captures roughness better than 3x3 (the thesis judged it by eye; "
-          "here by RMSE)", "Fig. B.7, App. B.2.2", "val_rmse", False,
-          {"roughness_branch.main_kernel": "5", "optimizers.sgd.learning_rate": "5e-4"},
-          {"roughness_branch.main_kernel": "3", "optimizers.sgd.learning_rate": "5e-4"}),
-    Claim("kernel_lr", "1e-6 (5e-3 here) has a lower RMSE than 1e-7 (5e-4 here), though the thesis prefers 1e-7's "
-          "predictions", "App. B.2.3, Fig. B.7", "val_rmse", False,
-          {"roughness_branch.main_kernel": "5", "optimizers.sgd.learning_rate": "5e-3"},
-          {"roughness_branch.main_kernel": "5", "optimizers.sgd.learning_rate": "5e-4"}),
+    *(Claim("kernel_lr", f"a 5x5 first kernel captures roughness better than 3x3 ({title})", "Fig. B.7, App. B.2.2",
+            metric, higher, KERNEL_5_AT_1E7, {**KERNEL_5_AT_1E7, "roughness_branch.main_kernel": "3"})
+      for metric, title, higher in (("val_range_ratio", "the predicted range, what the thesis judged by eye", True),
+                                    ("val_rmse", "RMSE", False))),
+    Claim("kernel_lr", "1e-6 (5e-3 here) has a lower RMSE than 1e-7 (5e-4 here)", "App. B.2.3, Fig. B.7", "val_rmse",
+          False, {**KERNEL_5_AT_1E7, "optimizers.sgd.learning_rate": "5e-3"}, KERNEL_5_AT_1E7),
+    Claim("kernel_lr", "yet 1e-7 predicts better: the predicted range is wider than at 1e-6", "App. B.2.3, Fig. B.7",
+          "val_range_ratio", True, KERNEL_5_AT_1E7, {**KERNEL_5_AT_1E7, "optimizers.sgd.learning_rate": "5e-3"}),
     Claim("features", "the appearance features lessen the under-estimation of roughness (the predicted range "
           "shrinks less than from scratch)", "Sec. IV-B.2, Fig. 6", "val_range_ratio", True,
           {"roughness_training.features": "segmentation"}, {"roughness_training.features": "scratch"}),

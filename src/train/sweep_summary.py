@@ -3,17 +3,18 @@
 compared with the reference setting (`sweep.reference`, else the first).
 
 Single runs on the embedded default are noisy (a SegNet's val mIoU can move by 0.1 from one epoch
-to the next), so a difference is only a claim when it exceeds the seed spread: here, when the two
-settings' mean +- std intervals do not overlap (|mean - reference mean| > std + reference std).
-The standard deviation is the sample one (n - 1); with one seed there is no spread and no claim.
-A failed job (error, or a metric that is not finite) is counted in `failed` and left out of the
-statistics."""
+to the next), so each setting's difference to the reference comes with the p of a t-test over the
+seeds (src/statistics.py: paired where the two share their seeds, else Welch's), not adjusted for
+the other settings; the report's verdicts adjust across all claims. The standard deviation is the
+sample one (n - 1); with one seed there is no spread and no p. A failed job (error, or a metric that
+is not finite) is counted in `failed` and left out of the statistics."""
 
 from __future__ import annotations
 
 import math
 
 from src.outputs import SWEEP_METRICS
+from src.statistics import compare
 
 SEED = "seed"
 
@@ -36,44 +37,49 @@ def mean_and_std(values: list[float]) -> tuple[float | None, float | None]:
     return mean, math.sqrt(sum((value - mean) ** 2 for value in values) / (len(values) - 1))
 
 
-def exceeds_spread(difference: float | None, std: float | None, reference_std: float | None) -> bool | None:
-    """Whether |difference| is larger than the two settings' seed spreads together; None without a spread."""
-    if difference is None or std is None or reference_std is None:
-        return None
-    return abs(difference) > std + reference_std
+def seed_values(rows: list, metric: str) -> dict[int, float]:
+    """seed -> the finite value of `metric` in each finished job's row (the row's position where the
+    sweep does not set seeds, so that nothing pairs)."""
+    import pandas as pd
+
+    values = {}
+    for position, row in enumerate(rows):
+        value = row[metric]
+        if pd.notna(value) and math.isfinite(float(value)):
+            values[int(row[SEED]) if SEED in row and pd.notna(row[SEED]) else -1 - position] = float(value)
+    return values
 
 
 def summarise(frame, swept: list[str], reference: dict[str, str] | None = None):
     """The results table (src.train.sweep.results_frame: one row per job) as one row per setting:
     the swept keys but `seed`, `seeds` (finished jobs) and `failed`, then per metric `<m>_mean`,
-    `<m>_std`, and against the reference setting `<m>_difference` and `<m>_exceeds_spread`."""
+    `<m>_std`, and against the reference setting `<m>_difference` and `<m>_p` (two-sided, unadjusted)."""
     import pandas as pd
 
     keys = [key for key in swept if key != SEED]
     settings: dict[tuple, list] = {}
     for _, row in frame.iterrows():
         settings.setdefault(tuple(row[key] for key in keys), []).append(row)
-    records = []
+    records, values = [], []
     for setting, rows in settings.items():
         good = [row for row in rows if not (isinstance(row["error"], str) and row["error"])]
         record = {**dict(zip(keys, setting, strict=True)), "seeds": len(good), "failed": len(rows) - len(good)}
+        per_seed = {metric: seed_values(good, metric) for metric in SWEEP_METRICS}
         for metric in SWEEP_METRICS:
-            values = [float(row[metric]) for row in good if pd.notna(row[metric]) and math.isfinite(float(row[metric]))]
-            record[f"{metric}_mean"], record[f"{metric}_std"] = mean_and_std(values)
+            record[f"{metric}_mean"], record[f"{metric}_std"] = mean_and_std(list(per_seed[metric].values()))
         records.append(record)
+        values.append(per_seed)
     wanted = reference or {}
-    chosen = next((record for record in records
+    chosen = next((index for index, record in enumerate(records)
                    if all(key in record and same_value(record[key], value) for key, value in wanted.items())),
-                  records[0] if records else None)
-    for record in records:
-        record["reference"] = record is chosen
+                  0 if records else None)
+    for index, record in enumerate(records):
+        record["reference"] = index == chosen
         for metric in SWEEP_METRICS:
-            mean, base = record[f"{metric}_mean"], chosen[f"{metric}_mean"]
-            difference = None if record is chosen or mean is None or base is None else mean - base
-            record[f"{metric}_difference"] = difference
-            record[f"{metric}_exceeds_spread"] = exceeds_spread(difference, record[f"{metric}_std"],
-                                                                chosen[f"{metric}_std"])
+            mean, base = record[f"{metric}_mean"], records[chosen][f"{metric}_mean"]
+            compared = index != chosen and mean is not None and base is not None
+            record[f"{metric}_difference"] = mean - base if compared else None
+            record[f"{metric}_p"] = compare(values[index][metric], values[chosen][metric]).p if compared else None
     columns = [*keys, "seeds", "failed", "reference",
-               *(f"{metric}_{part}" for metric in SWEEP_METRICS for part in ("mean", "std", "difference",
-                                                                               "exceeds_spread"))]
+               *(f"{metric}_{part}" for metric in SWEEP_METRICS for part in ("mean", "std", "difference", "p"))]
     return pd.DataFrame.from_records(records, columns=columns)

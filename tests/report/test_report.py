@@ -108,13 +108,15 @@ EXPERIMENT_RUNS = {
                        {f"optimizer={name.split('-')[0]} loss={name.split('-')[1]}": [0.12 + 0.01 * i, 0.13 + 0.01 * i]
                         for i, name in enumerate(GRID)}),
     "skip": ("Fig. B.6", "val_rmse", "roughness_branch.skip=true",
-             {"roughness_branch.skip=True": [0.12, 0.13], "roughness_branch.skip=False": [0.125, 0.135]}),
+             {"roughness_branch.skip=True": [0.12, 0.13], "roughness_branch.skip=False": [0.125, 0.125]}),
     "kernel_lr": ("Fig. B.7", "val_rmse", "roughness_branch.main_kernel=5 optimizers.sgd.learning_rate=5e-4",
                   {f"roughness_branch.main_kernel={k} optimizers.sgd.learning_rate={lr}": [0.12, 0.14]
                    for k in (5, 3) for lr in ("0.0005", "0.005")}),
     "features": ("Fig. 6", "val_range_ratio", "roughness_training.features=segmentation",
                  {"roughness_training.features=segmentation": [0.30, 0.32, 0.31],
                   "roughness_training.features=scratch": [0.10, 0.11, 0.12]}),
+    "tap": ("Sec. III-B", "val_rmse", "roughness_branch.tap=pool2",
+            {"roughness_branch.tap=pool2": [0.12, 0.13, 0.125], "roughness_branch.tap=pool3": [0.121, 0.129, 0.126]}),
 }
 # Experiments run by hand (python -m src.sweep +experiment=<name>, reports/sweeps/<name>/): `block` is no
 # pipeline experiment; this `freeze` is not shown under Fig. C.3, the pipeline's is.
@@ -617,10 +619,10 @@ def test_each_experiment_shows_mean_and_std_over_its_seeds_against_the_reference
     tables = parse(html).tables
     rows = {row[0]["value_text"]: [cell["value_text"] for cell in row] for row in tables["experiment-freeze"]}
     assert list(rows) == ["0", "1", "2"]                       # the pipeline's, not the sweep by hand
-    # seeds, failed, then mean IoU: ours, − reference, beyond the spread
-    assert rows["0"][1:6] == ["3", "0", "0.4200 ± 0.0200", "-0.1000", "yes"]
+    # seeds, failed, then mean IoU: ours, − reference, p of the paired t-test against the reference
+    assert rows["0"][1:6] == ["3", "0", "0.4200 ± 0.0200", "-0.1000", "< 0.0001"]      # -0.1 at every seed
     assert rows["1"][1:6] == ["3", "0", "0.5200 ± 0.0200", "—", "—"]
-    assert rows["2"][1:6] == ["3", "0", "0.5300 ± 0.0400", "+0.0100", "no"]
+    assert rows["2"][1:6] == ["3", "0", "0.5300 ± 0.0400", "+0.0100", "0.4778"]        # -0.01, 0.01, 0.03
     networks = {row[0]["value_text"]: [cell["value_text"] for cell in row] for row in tables["experiment-networks"]}
     assert networks["segnet"][3] == thesis.MEAN_IOU["segnet"].printed == "0.4678"       # the thesis beside ours
     assert networks["segnet"][4] == "0.3100 ± 0.0100"
@@ -642,27 +644,42 @@ def test_the_headline_tables_show_the_seed_statistics_beside_the_single_run(rend
     assert grid[("mean baseline", "predict 0.1243 cm")][5] == "—"
 
 
-def test_the_study_conclusions_are_supported_contradicted_or_not_decided_by_the_seed_spread(rendered):
+def test_the_study_conclusions_are_decided_by_paired_t_tests_holm_adjusted(rendered):
     _, _, html = rendered
-    verdicts = {(row[0]["value_text"], row[1]["value_text"]): row[-1]["value_text"]
-                for row in parse(html).tables["study-conclusions"]}
+    rows = {(row[0]["value_text"], row[1]["value_text"]): [cell["value_text"] for cell in row]
+            for row in parse(html).tables["study-conclusions"]}
+    verdicts = {key: row[-1] for key, row in rows.items()}
+    undecided = "not decided: Holm-adjusted p ≥ 0.05"
+    # a constant per-seed difference of 0.1 in the thesis's direction: supported
     assert verdicts[("freeze", "freezing the first convolution beats fine-tuning every layer")] == "supports"
-    assert verdicts[("freeze", "freezing the second convolution too underfits")] == \
-        "not decided: within the seed spread"
-    assert verdicts[("networks", "SegNet segments better than ENet")] == "contradicts"
-    assert verdicts[("skip", "the shortcut branch lowers the roughness error (faster convergence)")] == \
-        "not decided: within the seed spread"
-    assert verdicts[("features", "the appearance features lessen the under-estimation of roughness (the predicted "
-                                 "range shrinks less than from scratch)")] == "supports"
+    # 0.50 - 0.49, 0.52 - 0.53, 0.54 - 0.57: mean -0.01, sd 0.02, t = -0.866 on 2 df, p = 0.4778
+    underfits = rows[("freeze", "freezing the second convolution too underfits")]
+    assert underfits[-1] == undecided and underfits[6] == "0.4778"
+    assert underfits[5].startswith("-0.0100 [") and underfits[8] != "—"        # the interval, the detectable size
+    assert verdicts[("networks", "SegNet segments better than ENet (mean IoU)")] == "contradicts"
+    assert verdicts[("networks", "SegNet segments better than ENet (class-average accuracy)")] == "contradicts"
+    assert verdicts[("skip", "the shortcut branch lowers the roughness error (faster convergence)")] == undecided
+    # 0.20, 0.21, 0.19 over the seeds: t = 34.64 on 2 df, p = 0.0008, still below 0.05 after Holm
+    features = rows[("features", "the appearance features lessen the under-estimation of roughness (the predicted "
+                                 "range shrinks less than from scratch)")]
+    assert features[-1] == "supports" and features[6] == "0.0008"
     assert verdicts[("segmentation_lr", "lr 1e-3 reaches a higher mean IoU than 1e-2")] == "contradicts"
+    assert verdicts[("kernel_lr", "1e-6 (5e-3 here) has a lower RMSE than 1e-7 (5e-4 here)")] == undecided
+    assert verdicts[("init_comparison", "the Cityscapes weights initialise SegNet better than SUN RGB-D's")] == \
+        "supports"
+    tap = [key for key in rows if key[0] == "tap"]
+    assert len(tap) == 1 and verdicts[tap[0]] == undecided
+    generalise = [key for key in rows if "generalise" in key[1]]
+    assert len(generalise) == 2 and all(verdicts[key].startswith("not testable yet: needs a held-out split")
+                                        for key in generalise)
     assert "trained their points at the profile&#39;s smaller sizes" in html
 
 
 def test_a_claim_whose_experiment_did_not_run_says_how_to_run_it():
-    from src.report.experiments import verdict
+    from src.report.experiments import decision
 
-    *_, decided = verdict(thesis.CLAIMS[0], {})
-    assert decided == "not run: python -m src.sweep +experiment=networks (or dvc repro experiment@networks)"
+    assert decision(thesis.CLAIMS[0], (None, None), None, None) == \
+        "not run: python -m src.sweep +experiment=networks (or dvc repro experiment@networks)"
 
 
 def test_no_sweeps_is_said_so(tmp_path, figures_drawn_once):
@@ -694,8 +711,8 @@ def test_the_init_comparison_shows_each_file_with_its_last_and_best_epoch(render
         assert "epoch 2 of" in cells[5]["title"]
         assert cells[7]["value_text"] == f"{0.41 - 0.1 * number:.4f} ± 0.0100"         # seeds 0.4 - 0.1 n + 0.01 k
     assert "Cityscapes initialises SegNet better" in html
-    # 0.41 - 0.31 = 0.1 > 0.01 + 0.01
-    assert "cityscapes − sun_rgbd = +0.1000 mean IoU, beyond the seed spread" in html
+    # 0.1 at every seed: a paired t-test's p is ~0
+    assert "cityscapes − sun_rgbd = +0.1000 mean IoU, paired t p &lt; 0.0001 (unadjusted" in html
     assert re.search(r'<figure id="figure-c2">\s*<img src="data:image/png;base64,', html)
 
 
@@ -884,3 +901,30 @@ def test_a_malformed_decisions_file_is_one_line_naming_the_line(report_root, edi
     with pytest.raises(DataError) as raised:
         render(report_root)
     assert str(raised.value).startswith(expected) and "\n" not in str(raised.value)
+
+
+def test_the_study_settings_table_marks_a_departure_beside_the_converted_values_result(tmp_path):
+    """Each solver key: the study's Caffe value, the converted one, params.yaml's; a departure is "ours, not
+    the study's", with both values' results from the experiment that swept them."""
+    from types import SimpleNamespace
+
+    from src.config import as_params
+    from src.report.inputs import load_sweep
+    from src.report.study_settings import study_settings_table
+
+    write_experiment(tmp_path / "experiments/segmentation_lr", "segmentation_lr", EXPERIMENT_RUNS["segmentation_lr"],
+                     pipeline=True)
+    params = as_params(yaml.safe_load(compose_params(["profile=smoke", "segmentation_training.learning_rate=1e-2",
+                                                      "optimizers.adam.eps=1e-8"])))
+    inputs = SimpleNamespace(params=params, experiments=[load_sweep(tmp_path, tmp_path / "experiments/segmentation_lr")],
+                             sweeps=[])
+    rows = {row[0].text: [cell.text for cell in row] for row in study_settings_table(inputs).rows}
+    assert rows["optimizers.sgd.learning_rate"][1:5] == ["1e-07", "0.0005", "0.0005", "the study's"]
+    assert rows["optimizers.sgd.weight_decay"][1:5] == ["0.0005", "1e-07", "1e-07", "the study's"]
+    assert rows["optimizers.adam.betas"][1:5] == ["0.9, 0.999", "0.9, 0.999", "0.9, 0.999", "the study's"]
+    lr = rows["segmentation_training.learning_rate"]
+    assert lr[1:5] == ["0.001", "0.001", "0.01", "ours, not the study's"]
+    assert lr[5:7] == ["0.3000 ± 0.0000", "0.1000 ± 0.0000"]          # 1e-2's seeds, then 1e-3's
+    assert lr[7].startswith("experiment segmentation_lr, val_mean_iou, 3 seeds: fewer than the 5")
+    eps = rows["optimizers.adam.eps"]                                # a departure no experiment measures
+    assert eps[4] == "ours, not the study's" and eps[7] == "—" and eps[5] == "—"

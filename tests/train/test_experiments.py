@@ -1,7 +1,7 @@
 """The study's experiments (conf/experiment/*.yaml, `python -m src.sweep +experiment=<name>`): each
 composes into a valid sweep over its thesis figure's settings and the seeds; the summary over the
-seeds (src/train/sweep_summary.py) against hand-computed means, standard deviations and spread
-decisions; and one smoke run of each experiment (slow)."""
+seeds (src/train/sweep_summary.py) against hand-computed means, standard deviations and paired
+p-values; and one smoke run of each experiment (slow)."""
 
 from __future__ import annotations
 
@@ -19,13 +19,13 @@ from omegaconf import OmegaConf
 
 from src.config import SweepParams, as_settings
 from src.train.sweep import CONFIG_DIR
-from src.train.sweep_summary import exceeds_spread, same_value, summarise
+from src.train.sweep_summary import same_value, summarise
 from tests.helpers import REPOSITORY
 
 EXPERIMENTS = sorted(path.stem for path in (CONFIG_DIR / "experiment").glob("*.yaml"))
 FIGURES = {"networks": "Fig. 2", "roughness_grid": "Table B.4", "augmentation": "Fig. 4", "segmentation_lr": "Fig. B.4",
            "freeze": "Fig. C.3", "skip": "Fig. B.6", "kernel_lr": "Fig. B.7", "features": "Fig. 6",
-           "block": "App. B.2.2", "enet_branch": "real time (ENet + roughness)"}
+           "tap": "Sec. III-B", "block": "App. B.2.2", "enet_branch": "real time (ENet + roughness)"}
 METRIC = "val_mean_iou"
 
 
@@ -54,10 +54,11 @@ def test_the_summary_gives_mean_and_sample_std_per_setting_and_compares_with_the
     assert a["seeds"] == 3 and a["failed"] == 0 and bool(a["reference"]) and not bool(b["reference"])
     assert math.isclose(a[f"{METRIC}_mean"], 0.2) and math.isclose(a[f"{METRIC}_std"], 0.1)
     assert math.isclose(c[f"{METRIC}_mean"], 0.3) and math.isclose(c[f"{METRIC}_std"], 0.15)
-    # b - a = 0.4 > 0.1 + 0.1: a claim; c - a = 0.1 < 0.1 + 0.15: within the seed spread
-    assert math.isclose(b[f"{METRIC}_difference"], 0.4) and bool(b[f"{METRIC}_exceeds_spread"])
-    assert math.isclose(c[f"{METRIC}_difference"], 0.1) and not bool(c[f"{METRIC}_exceeds_spread"])
-    assert pd.isna(a[f"{METRIC}_difference"]) and pd.isna(a[f"{METRIC}_exceeds_spread"])
+    # paired over the seeds: b - a = 0.4 at every seed, so p ~ 0; c - a = 0.05, 0.1, 0.15: mean 0.1, sd 0.05,
+    # t = 0.1 / (0.05 / sqrt 3) = 3.4641 with 2 df, two-sided p = 0.07418
+    assert math.isclose(b[f"{METRIC}_difference"], 0.4) and b[f"{METRIC}_p"] < 1e-6
+    assert math.isclose(c[f"{METRIC}_difference"], 0.1) and math.isclose(c[f"{METRIC}_p"], 0.07418, rel_tol=1e-4)
+    assert pd.isna(a[f"{METRIC}_difference"]) and pd.isna(a[f"{METRIC}_p"])
     assert pd.isna(a["val_rmse_mean"])                                   # a metric no job has
 
 
@@ -75,11 +76,10 @@ def test_a_failed_job_is_counted_and_left_out_of_the_statistics():
     assert math.isclose(summary["a"][f"{METRIC}_mean"], 0.15)
 
 
-def test_one_seed_has_no_spread_and_makes_no_claim():
+def test_one_seed_has_no_spread_and_no_p():
     summary = by_setting(summarise(jobs({"a": [0.1], "b": [0.9]}), ["setting", "seed"]))
-    assert pd.isna(summary["b"][f"{METRIC}_std"]) and pd.isna(summary["b"][f"{METRIC}_exceeds_spread"])
+    assert pd.isna(summary["b"][f"{METRIC}_std"]) and pd.isna(summary["b"][f"{METRIC}_p"])
     assert math.isclose(summary["b"][f"{METRIC}_difference"], 0.8)
-    assert exceeds_spread(0.5, None, 0.1) is None and exceeds_spread(-0.5, 0.2, 0.2) is True
 
 
 @pytest.fixture
@@ -104,7 +104,7 @@ def test_each_experiment_composes_into_a_valid_sweep_over_its_settings_and_the_s
     assert set(EXPERIMENTS) == set(FIGURES)
     config = composed(name)
     params = OmegaConf.to_container(config.hydra.sweeper.params, resolve=True)
-    assert swept_values(params["seed"]) == ["0", "1", "2"]                       # experiments.seeds = 3
+    assert swept_values(params["seed"]) == ["0", "1", "2", "3", "4"]             # experiments.seeds = 5
     for key in params:
         assert OmegaConf.select(config, key, default="absent") != "absent", f"{name}: {key} is no config key"
     plain = OmegaConf.masked_copy(config, [key for key in config if key != "hydra"])
@@ -112,8 +112,8 @@ def test_each_experiment_composes_into_a_valid_sweep_over_its_settings_and_the_s
     assert settings.sweep.name == name and settings.sweep.figure == FIGURES[name]
     for key, value in settings.sweep.reference.items():
         assert any(same_value(v, value) for v in swept_values(params[key])), f"{name}: {key}={value} is not swept"
-    assert swept_values(OmegaConf.to_container(composed(name, "experiments.seeds=5").hydra.sweeper.params,
-                                               resolve=True)["seed"]) == ["0", "1", "2", "3", "4"]
+    assert swept_values(OmegaConf.to_container(composed(name, "experiments.seeds=3").hydra.sweeper.params,
+                                               resolve=True)["seed"]) == ["0", "1", "2"]
 
 
 # ---------------------------------------------------------------------------------------- smoke runs
