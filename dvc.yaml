@@ -211,7 +211,7 @@ stages:
   # with each job's seconds, summary.csv over the seeds, sweep.json). Trainings of the same fingerprint
   # are copied, not repeated (src/train/reuse.py). `block` (not a thesis figure) runs by hand only.
   experiment:
-    foreach: [networks, augmentation, segmentation_lr, freeze, roughness_grid, skip, kernel_lr, features]
+    foreach: [networks, augmentation, segmentation_lr, freeze, roughness_grid, skip, kernel_lr, features, tap]
     do:
       cmd: python -m stages.experiment --name ${item}
       deps:
@@ -223,6 +223,7 @@ stages:
         - src/errors.py
         - src/atomic.py
         - src/files.py
+        - src/statistics.py
         - src/owned_folder.py
         - src/paths.py
         - src/terrain_classes.py
@@ -398,7 +399,9 @@ stages:
       - src/terrain_classes.py
       - src/outputs.py
       - src/report
-      - src/train/sweep_summary.py   # the report's experiment verdicts use the sweeps' own spread rule
+      - src/train/sweep_summary.py   # the experiments' tables over the seeds
+      - src/train/caffe_solver.py    # the study's settings converted, beside params.yaml's
+      - src/statistics.py            # the claims' t-tests and Holm's correction
       - src/colours.py
       - data/terrain/stats.json
       - metrics/segmentation.json
@@ -420,6 +423,7 @@ stages:
       - experiments/skip
       - experiments/kernel_lr
       - experiments/features
+      - experiments/tap
       - models/rough/sgd-berhu/history.tsv
       - models/rough/sgd-berhu/summary.json
       - models/rough/sgd-euclidean/history.tsv

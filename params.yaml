@@ -18,6 +18,7 @@ roughness_branch:
   skip: true
   block: thesis
   resolution: full
+  tap: pool2
 inference:
   confidence_threshold: 0.4
 segmentation_training:
@@ -27,7 +28,9 @@ segmentation_training:
   momentum: 0.9
   weight_decay: 0.0005
   freeze_first_convs: 1
-  pretrained: null
+  pretrained:
+    segnet: null
+    enet: null
   augmentation:
     enabled: true
     flip_probability: 0.25
@@ -49,23 +52,29 @@ roughness_training:
   features: segmentation
 optimizers:
   sgd:
-    learning_rate: 0.005
+    learning_rate: 0.0005
     momentum: 0.9
-    weight_decay: 0.0005
+    weight_decay: 1.0e-07
   adam:
-    learning_rate: 0.001
-    weight_decay: 0.0
+    learning_rate: 1.0e-07
+    betas:
+    - 0.9
+    - 0.999
+    eps: 2.0e-12
+    weight_decay: 1.0e-07
   rmsprop:
-    learning_rate: 0.0001
+    learning_rate: 1.0e-07
+    alpha: 0.99
+    eps: 2.0e-12
     momentum: 0.0
-    weight_decay: 0.0
+    weight_decay: 1.0e-07
 experiments:
-  seeds: 3
+  seeds: 5
   segmentation:
-  - segmentation_training.epochs=4
+  - segmentation_training.epochs=3
   - models.segnet.width=0.125
   roughness:
-  - roughness_training.epochs=3
+  - roughness_training.epochs=2
 synthesize:
   ade20k:
     train_images: 240

@@ -35,6 +35,7 @@ roughness_branch:
   skip: true                      # the up-projections' shortcut branch (Fig. B.6)
   block: thesis                   # thesis (App. B.2.2: ReLU after both main convs, no BN on the shortcut) | fcrn
   resolution: full                # full (the study) | half: no full-resolution layers, output upsampled (real time)
+  tap: pool2                      # where it attaches: pool2 (the study, Sec. III-B) | pool3 (experiment tap)
 inference:
   confidence_threshold: 0.4       # max softmax probability below this -> unlabelled (6)
 
@@ -42,11 +43,13 @@ inference:
 segmentation_training:
   epochs: 50
   batch_size: 10
-  learning_rate: 1.0e-3           # constant (Fig. B.4: 1e-2 peaks lower)
-  momentum: 0.9
+  learning_rate: 1.0e-3           # constant (Fig. B.4: 1e-2 peaks lower); the loss is normalised as Caffe's,
+  momentum: 0.9                   #   so the study's settings apply as they are (src/train/caffe_solver.py)
   weight_decay: 5.0e-4            # the paper's value; App. B.1.3 says 5e-3
   freeze_first_convs: 1           # App. C.1, Fig. C.3: 0, 1 or 2
-  pretrained: null                # SegNet / VGG16 weights file (Cityscapes or SUN RGB-D in the study)
+  pretrained:                     # each network's weights file; null = from scratch (docs/training.md, "Initial weights")
+    segnet: null                  #   SegNet / VGG16 (Cityscapes or SUN RGB-D in the study, converted by src.models.caffe)
+    enet: null                    #   ENet: PyTorch-ENet's checkpoint or a converted Caffe ENet (models.enet.layout)
   augmentation: {enabled: true, flip_probability: 0.25, photometric_probability: 0.25}
 
 # Fig. C.2 (App. C.1): SegNet fine-tuned from each of these weights files (name: path), the rest as in
@@ -66,15 +69,13 @@ roughness_training:
   features: segmentation          # segmentation (the study) | scratch: the network's layers under the branch
                                   #   learn with it from random weights, no appearance features (Fig. 6)
 
-# The study's roughness lr, 1e-7, is for Caffe's EuclideanLoss: the squared errors summed and divided by
-# 2N (N: the batch), so a pixel's gradient is error / N. The losses here are means over the P valid
-# pixels of a batch (gradient 2 error / P), so SGD's equivalent is 1e-7 x P / 2N = 1e-7 x 100 x 100 / 2
-# = 5e-4 for fully valid 100x100 patches. Of 0.025, 0.005, 0.003 and 0.001, only 0.005 beat the mean
-# baseline with both losses in 8 epochs on the embedded default (docs/training.md, "Roughness lr").
+# The optimizers of the roughness branch (Table B.4): the study's Caffe settings (lr 1e-7, momentum 0.9,
+# weight decay 5e-4 for all three, Sec. III-B) converted to this project's losses by
+# src/train/caffe_solver.py (docs/training.md, "From Caffe's settings"); a test holds these to it.
 optimizers:
-  sgd: {learning_rate: 0.005, momentum: 0.9, weight_decay: 5.0e-4}
-  adam: {learning_rate: 1.0e-3, weight_decay: 0.0}
-  rmsprop: {learning_rate: 1.0e-4, momentum: 0.0, weight_decay: 0.0}
+  sgd: {learning_rate: 5.0e-4, momentum: 0.9, weight_decay: 1.0e-7}
+  adam: {learning_rate: 1.0e-7, betas: [0.9, 0.999], eps: 2.0e-12, weight_decay: 1.0e-7}
+  rmsprop: {learning_rate: 1.0e-7, alpha: 0.99, eps: 2.0e-12, momentum: 0.0, weight_decay: 1.0e-7}
 
 # The study's experiments (conf/experiment/<name>.yaml: Fig. 2, 4, 6, B.4, B.6, B.7, C.3, Table B.4), each
 # setting over seeds 0 .. seeds - 1 (docs/training.md, "Experiments"). Stage experiment@<name> runs one on
@@ -82,7 +83,7 @@ optimizers:
 # that fit the profile's time budget (the report lists them); python -m src.sweep +experiment=<name> runs
 # it by hand at the sizes given on its command line.
 experiments:
-  seeds: 3
+  seeds: 5                        # the report's verdicts: paired t-tests over these seeds, Holm-adjusted
   segmentation: []                # e.g. [segmentation_training.epochs=6, models.segnet.width=0.125]
   roughness: []
 

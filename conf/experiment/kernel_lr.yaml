@@ -1,7 +1,7 @@
 # @package _global_
 # Fig. B.7: the first up-projection kernel 5x5 vs 3x3 and the SGD rate one decade apart, on the SegNet
 # that `dvc repro` trained, over the seeds. The study's 1e-7 and 1e-6 (Caffe's EuclideanLoss, over 2N)
-# are 5e-4 and 5e-3 here (docs/training.md, "Roughness lr"); the study's pick, 5x5 at 1e-7, is the reference.
+# are 5e-4 and 5e-3 here (docs/training.md, "From Caffe's settings"); the study's pick, 5x5 at 1e-7, is the reference.
 model: segnet                     # the branch on models/seg/segnet with SGD + berHu, whatever is deployed
 optimizer: sgd
 loss: berhu

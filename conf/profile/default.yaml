@@ -16,24 +16,24 @@ models:
   fcn8s: {width: 0.25}
 segmentation_training:
   epochs: 12
-  learning_rate: 1.0e-2           # no pretrained weights here: from scratch, the higher rate of Fig. B.4
+  learning_rate: 1.0e-2           # ours, not the study's 1e-3: from scratch (no pretrained weights here), the
+                                  #   higher rate of Fig. B.4; experiment segmentation_lr measures both
 roughness_training:
   epochs: 8
-# The experiments' points at a quarter of the pipeline's training (measured on 2 cores, docs/training.md
-# "Experiments"): 15 SegNet + 3 ENet and 33 branch trainings of their own (shared points train once) in
-# ~15 min, so that `make repro` stays within 30 min. At 4 epochs from scratch the networks barely start
-# to segment, and 3 branch epochs stay near the mean baseline: most differences will be within the seed
-# spread, which the report says; `experiments.segmentation=[]` trains every point as the pipeline does.
+# The experiments' points at a fraction of the pipeline's training, so that 5 seeds of every experiment
+# fit `make repro`'s 30 minutes on 2 cores (docs/training.md "Experiments" has the measured cost). At
+# 3 epochs from scratch the networks barely start to segment, and 2 branch epochs stay near the mean
+# baseline: most claims stay "not decided", which the report says; `experiments.segmentation=[]`
+# trains every point as the pipeline does.
 experiments:
-  segmentation: [segmentation_training.epochs=4, models.segnet.width=0.125]
-  roughness: [roughness_training.epochs=3]
+  segmentation: [segmentation_training.epochs=3, models.segnet.width=0.125]
+  roughness: [roughness_training.epochs=2]
 traverse:
   frame_size: [128, 256]            # ROI 96x192 = terrain 96x192
 robot:
   # The study's 0.3 cm is on ITS model's output (0.05-1.4 cm predicted for 0-3.7 cm ground truth), and
-  # footnote 2 allows rescaling it. The embedded model (sgd-berhu) predicts 0-0.63 cm on GeoMat val
-  # (metrics/roughness.json) and ~0.24 cm median on the drive's rough patch, so 0.3 never fires (none of
-  # its 90 frames seen as rough). Same
-  # place in our range as 0.3 in the study's: (0.3 - 0.05) / (1.4 - 0.05) = 0.185 -> 0.185 x 0.63 = 0.12
-  # (docs/robot.md has the frames each value sees as rough).
+  # footnote 2 allows rescaling it. 0.12 is the same place in the range an earlier embedded model
+  # predicted (0-0.63 cm): (0.3 - 0.05) / (1.4 - 0.05) x 0.63. The branch trained at the study's converted
+  # settings predicts a narrower range within this profile's epochs (metrics/roughness.json), so the
+  # value is to be derived again from the model it thresholds (docs/robot.md).
   roughness_threshold_cm: 0.12

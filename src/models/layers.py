@@ -16,10 +16,9 @@ from torch import nn
 
 from src.config.models import BRANCH_TAPS as TAPS
 
-# the pooling layer each tap (roughness_branch.tap) attaches to: the roughness branch then needs one
-# up-projection per pooling layer above it (src/models/roughness_branch.py)
-TAP_POOLINGS = {"pool2": 2, "pool3": 3}
-assert tuple(TAP_POOLINGS) == TAPS, "src/config/models.py names the taps"   # noqa: S101
+# the pooling layer each tap (roughness_branch.tap, "pool<n>") attaches to: the roughness branch then needs
+# one up-projection per pooling layer under it (src/models/roughness_branch.py)
+TAP_POOLINGS = {tap: int(tap.removeprefix("pool")) for tap in TAPS}
 
 
 @dataclass

@@ -916,8 +916,8 @@ def test_the_study_settings_table_marks_a_departure_beside_the_converted_values_
                      pipeline=True)
     params = as_params(yaml.safe_load(compose_params(["profile=smoke", "segmentation_training.learning_rate=1e-2",
                                                       "optimizers.adam.eps=1e-8"])))
-    inputs = SimpleNamespace(params=params, experiments=[load_sweep(tmp_path, tmp_path / "experiments/segmentation_lr")],
-                             sweeps=[])
+    experiment = load_sweep(tmp_path, tmp_path / "experiments/segmentation_lr")
+    inputs = SimpleNamespace(params=params, experiments=[experiment], sweeps=[])
     rows = {row[0].text: [cell.text for cell in row] for row in study_settings_table(inputs).rows}
     assert rows["optimizers.sgd.learning_rate"][1:5] == ["1e-07", "0.0005", "0.0005", "the study's"]
     assert rows["optimizers.sgd.weight_decay"][1:5] == ["0.0005", "1e-07", "1e-07", "the study's"]
