@@ -14,7 +14,7 @@ from src.report.cells import Cell, Table, label, thesis_cell
 from src.report.formatting import NOT_COMPARABLE, format_number
 from src.report.inputs import ReportInputs, Sweep
 from src.statistics import ALPHA, CONFIDENCE, POWER, Comparison, compare, holm, verdict
-from src.train.sweep_summary import SEED, same_value, seed_values
+from src.train.sweep_summary import SEED, mean_and_std, same_value, seed_values
 
 SHOWN_METRICS = (("val_mean_iou", "mean IoU"), ("val_class_average_accuracy", "class-average accuracy"),
                  ("val_rmse", "RMSE (cm)"), ("val_rmsle", "RMSLE"),
@@ -178,9 +178,7 @@ def arm(sweeps: dict[str, Sweep], inputs: ReportInputs, claim: thesis.Claim, set
 
 
 def init_over_seeds_cell(values: dict[int, float], name: str, metric: str) -> Cell:
-    mean = sum(values.values()) / len(values)
-    spread = (math.sqrt(sum((v - mean) ** 2 for v in values.values()) / (len(values) - 1))
-              if len(values) > 1 else None)
+    mean, spread = mean_and_std(list(values.values()))
     text = format_number(mean) if spread is None else f"{format_number(mean)} ± {format_number(spread)}"
     return Cell(text, "ours", f"models/init/comparison.json#results.{name}:{metric}", mean, 4,
                 note=f"{len(values)} seed(s), last epoch")
