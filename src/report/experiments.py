@@ -10,9 +10,9 @@ from __future__ import annotations
 import math
 
 from src.report import thesis
-from src.report.cells import Cell, Table, label, thesis_cell
+from src.report.cells import Cell, Table, label, not_measured, thesis_cell
 from src.report.formatting import NOT_COMPARABLE, format_number
-from src.report.inputs import ReportInputs, Sweep
+from src.report.inputs import INIT_COMPARISON, ReportInputs, Sweep
 from src.statistics import ALPHA, CONFIDENCE, POWER, Comparison, compare, holm, verdict
 from src.train.sweep_summary import SEED, mean_and_std, same_value, seed_values
 
@@ -161,12 +161,8 @@ def arm(sweeps: dict[str, Sweep], inputs: ReportInputs, claim: thesis.Claim, set
         ) -> tuple[dict[int, float], Cell] | None:
     """seed -> value of claim.metric for `setting`, and its mean ± std cell; None when not run."""
     if claim.experiment == thesis.INIT_COMPARISON:
-        name = setting["weights"]
-        results = inputs.init_comparison.get("results", {}).get(name)
-        if not results:
-            return None
-        values = {int(result["seed"]): float(result[claim.metric]) for result in results}
-        return values, init_over_seeds_cell(values, name, claim.metric)
+        values = init_seed_values(inputs.init_comparison, setting["weights"], claim.metric)
+        return (values, init_over_seeds(inputs.init_comparison, setting["weights"], claim.metric)) if values else None
     sweep = sweeps.get(claim.experiment)
     row = None if sweep is None else matching_row(sweep, setting)
     if row is None:
@@ -177,11 +173,19 @@ def arm(sweeps: dict[str, Sweep], inputs: ReportInputs, claim: thesis.Claim, set
     return seed_values(jobs, claim.metric), mean_std_cell(sweep, row, claim.metric)
 
 
-def init_over_seeds_cell(values: dict[int, float], name: str, metric: str) -> Cell:
+def init_seed_values(comparison: dict, name: str, metric: str = "val_mean_iou") -> dict[int, float]:
+    """seed -> the last-epoch `metric` of stage compare_init's training from weights file `name`."""
+    return {int(result["seed"]): float(result[metric]) for result in comparison.get("results", {}).get(name, [])}
+
+
+def init_over_seeds(comparison: dict, name: str, metric: str = "val_mean_iou") -> Cell:
+    """Mean ± sample std over the seeds of `metric` fine-tuned from weights file `name`."""
+    values = init_seed_values(comparison, name, metric)
     mean, spread = mean_and_std(list(values.values()))
+    if mean is None:
+        return not_measured()
     text = format_number(mean) if spread is None else f"{format_number(mean)} ± {format_number(spread)}"
-    return Cell(text, "ours", f"models/init/comparison.json#results.{name}:{metric}", mean, 4,
-                note=f"{len(values)} seed(s), last epoch")
+    return Cell(text, "ours", f"{INIT_COMPARISON}#results.{name}", mean, 4, note=f"{len(values)} seed(s), last epoch")
 
 
 def not_run(claim: thesis.Claim) -> str:

@@ -23,7 +23,7 @@ from src.report.cells import (
     ours,
     thesis_cell,
 )
-from src.report.experiments import format_p, over_seeds, seeds_note
+from src.report.experiments import format_p, init_over_seeds, init_seed_values, over_seeds, seeds_note
 from src.report.formatting import NOT_COMPARABLE, format_number
 from src.report.inputs import (
     INIT_COMPARISON,
@@ -41,7 +41,6 @@ from src.report.inputs import (
 from src.report.thesis import ThesisValue
 from src.statistics import compare
 from src.terrain_classes import TERRAIN_CLASSES, TERRAIN_LABELS
-from src.train.sweep_summary import mean_and_std
 
 # ------------------------------------------------------------------------------------ segmentation
 
@@ -162,26 +161,10 @@ def figure_c2(inputs: ReportInputs) -> Table:
                   "mean IoU, best epoch", "class-average accuracy, last epoch", "mean IoU over the seeds"), rows, notes)
 
 
-def init_scores(comparison: dict, name: str) -> tuple[float | None, float | None, int]:
-    """(mean, sample std, seeds) of the last-epoch val mIoU of weights file `name` over its seeds."""
-    values = [result["val_mean_iou"] for result in comparison["results"].get(name, [])]
-    return (*mean_and_std(values), len(values))
-
-
-def init_over_seeds(comparison: dict, name: str) -> Cell:
-    mean, std, seeds = init_scores(comparison, name)
-    if mean is None:
-        return not_measured()
-    text = format_number(mean) if std is None else f"{format_number(mean)} ± {format_number(std)}"
-    return Cell(text, "ours", f"{INIT_COMPARISON}#results.{name}", mean, 4, note=f"{seeds} seed(s), last epoch")
-
-
 def init_spread(comparison: dict) -> str:
     """The first two files' mean IoU difference over the seeds, with its t-test (src/statistics.py)."""
     first, second = comparison["trained"][:2]
-    arms = [{int(result["seed"]): result["val_mean_iou"] for result in comparison["results"].get(name, [])}
-            for name in (first, second)]
-    compared = compare(*arms)
+    compared = compare(init_seed_values(comparison, first), init_seed_values(comparison, second))
     if compared.difference is None:
         return f"{first} − {second}: not measured."
     difference = f"{first} − {second} = {format_number(compared.difference, signed=True)} mean IoU"

@@ -23,7 +23,7 @@ delta x scale. The scales:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from src.config.training import AdamSettings, RMSpropSettings, SGDSettings
 
@@ -43,8 +43,11 @@ class CaffeSolver:
 # Sec. III-A: "a constant learning rate of 1e-3, momentum of 0.9, and a weight decay of 0.0005".
 STUDY_SEGMENTATION = CaffeSolver(base_lr=1.0e-3, momentum=0.9, weight_decay=5.0e-4)
 # Sec. III-B: the branch "is trained with the same setting as before, but at a lower learning rate
-# of 1e-7"; App. B.2.3 trains Adam and RMSProp with that setting too (Table B.4).
+# of 1e-7"; App. B.2.3 trains Adam and RMSProp with that setting too (Table B.4), RMSProp without the
+# momentum Caffe refuses it.
 STUDY_ROUGHNESS = CaffeSolver(base_lr=1.0e-7, momentum=0.9, weight_decay=5.0e-4)
+STUDY_ROUGHNESS_SOLVERS = {"sgd": STUDY_ROUGHNESS, "adam": STUDY_ROUGHNESS,
+                           "rmsprop": replace(STUDY_ROUGHNESS, momentum=0.0)}
 SEGMENTATION_LOSS_SCALE = 1.0
 
 
@@ -62,7 +65,7 @@ def converted(optimizer: str, solver: CaffeSolver, loss_scale: float) -> SGDSett
     if optimizer == "adam":
         return AdamSettings(solver.base_lr, [solver.momentum, solver.momentum2], solver.delta * loss_scale, decay)
     if optimizer == "rmsprop":
-        return RMSpropSettings(solver.base_lr, solver.rms_decay, solver.delta * loss_scale, 0.0, decay)
+        return RMSpropSettings(solver.base_lr, solver.rms_decay, solver.delta * loss_scale, solver.momentum, decay)
     raise ValueError(f"unknown optimizer {optimizer!r}: sgd, adam or rmsprop")
 
 
@@ -73,15 +76,13 @@ CAFFE_FIELDS = {"learning_rate": ("base_lr",), "momentum": ("momentum",), "weigh
 
 def study_settings(patch_size: int) -> dict[str, tuple[object, object]]:
     """params.yaml key -> (the study's Caffe value, converted): the converted values are what the thesis
-    profile holds. RMSProp's momentum is 0 in Caffe, whatever the solver's momentum."""
+    profile holds."""
     found: dict[str, tuple[object, object]] = {}
     solvers = [("segmentation_training", "sgd", STUDY_SEGMENTATION, SEGMENTATION_LOSS_SCALE)]
-    solvers += [(f"optimizers.{name}", name, STUDY_ROUGHNESS, roughness_loss_scale(patch_size))
-                for name in ("sgd", "adam", "rmsprop")]
+    solvers += [(f"optimizers.{name}", name, solver, roughness_loss_scale(patch_size))
+                for name, solver in STUDY_ROUGHNESS_SOLVERS.items()]
     for prefix, optimizer, solver, scale in solvers:
         for name, value in vars(converted(optimizer, solver, scale)).items():
             caffe = [getattr(solver, field) for field in CAFFE_FIELDS[name]]
-            if optimizer == "rmsprop" and name == "momentum":
-                caffe = [0.0]
             found[f"{prefix}.{name}"] = (caffe if len(caffe) > 1 else caffe[0], value)
     return found

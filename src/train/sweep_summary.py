@@ -14,7 +14,6 @@ from __future__ import annotations
 import math
 
 from src.outputs import SWEEP_METRICS
-from src.statistics import compare
 
 SEED = "seed"
 
@@ -55,6 +54,8 @@ def summarise(frame, swept: list[str], reference: dict[str, str] | None = None):
     the swept keys but `seed`, `seeds` (finished jobs) and `failed`, then per metric `<m>_mean`,
     `<m>_std`, and against the reference setting `<m>_difference` and `<m>_p` (two-sided, unadjusted)."""
     import pandas as pd
+
+    from src.statistics import compare  # scipy: imported when a table is written, not at every job's start
 
     keys = [key for key in swept if key != SEED]
     settings: dict[tuple, list] = {}
