@@ -35,6 +35,8 @@ segmentation_training:
     enabled: true
     flip_probability: 0.25
     photometric_probability: 0.25
+  lr_schedule: cosine
+  checkpoint_rule: best_val
 init_comparison:
   network: segnet
   weights:
@@ -50,6 +52,8 @@ roughness_training:
     flip_probability: 0.25
     photometric_probability: 0.25
   features: segmentation
+  lr_schedule: cosine
+  checkpoint_rule: best_val
 optimizers:
   sgd:
     learning_rate: 0.0005

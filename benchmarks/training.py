@@ -11,7 +11,11 @@ segnet and enet as in train_segmentation, and roughness as train_roughness runs 
 (`optimizer`-`loss` on `roughness_training.network`, on the weights models/seg/<network>/model.pt).
 So the DataLoader (src/train/loop.py's epoch_loader: sampler, batch size, workers), model, loss and
 optimizer are the stage's. --warmup untimed steps, then --steps timed steps in train_epochs' order
-(epochs follow one another when the split runs out), each split into:
+(epochs follow one another when the split runs out). The roughness branch's warm-up is at least one
+epoch: its training keeps the frozen network's taps of every draw without the photometric change
+(src/train/tap_cache.py), so the timed steps are those of its later epochs, where only the photometric
+draws run the frozen layers (`roughness_training.augmentation.photometric_probability=0` as an override
+measures it without). Each step is split into:
 
     data          waiting on the DataLoader iterator (__getitem__: augmentation, tensors; collate)
     to_device     the host -> device copy of the batch
@@ -153,7 +157,8 @@ def measure(name: str, params: Params, args: argparse.Namespace) -> dict:
     run.model.train()
     trained = distributed.wrap(run.trained, run.device)
     source = batches(run)
-    for _ in range(args.warmup):
+    warmup = max(args.warmup, len(epoch_loader(run, 0))) if name == "roughness" else args.warmup
+    for _ in range(warmup):
         step(run, trained, batch_loss, source, Laps(run.device))
     laps = Laps(run.device)
     samples = sum(step(run, trained, batch_loss, source, laps) for _ in range(args.steps))
@@ -161,7 +166,8 @@ def measure(name: str, params: Params, args: argparse.Namespace) -> dict:
     loader = epoch_loader(run, 0)
     height, width = run.train_set[0][0].shape[1:]
     share = laps.seconds["data"] / total
-    return {"training": name, **identity, "device": device_name(run.device), "batch_size": run.batch_size,
+    return {"training": name, **identity, "device": device_name(run.device), "warmup_steps": warmup,
+            "batch_size": run.batch_size,
             "num_workers": loader.num_workers, "pin_memory": loader.pin_memory, "input_size": f"{height}x{width}",
             "samples": samples, "ms_per_step": round(1e3 * total / args.steps, 3),
             "parts": {part: {"ms": round(1e3 * seconds / args.steps, 3), "share": round(seconds / total, 4)}

@@ -51,6 +51,8 @@ segmentation_training:
     segnet: null                  #   SegNet / VGG16 (Cityscapes or SUN RGB-D in the study, converted by src.models.caffe)
     enet: null                    #   ENet: PyTorch-ENet's checkpoint or a converted Caffe ENet (models.enet.layout)
   augmentation: {enabled: true, flip_probability: 0.25, photometric_probability: 0.25}
+  lr_schedule: constant           # the study's (Caffe's fixed policy) | cosine: ours, towards 0 over the epochs
+  checkpoint_rule: best_val       # the weights of the best val mIoU epoch | last (the study does not say; docs/training.md)
 
 # Fig. C.2 (App. C.1): SegNet fine-tuned from each of these weights files (name: path), the rest as in
 # segmentation_training; stage compare_init runs it when two or more are set (python -m src.models.caffe
@@ -68,6 +70,8 @@ roughness_training:
   augmentation: {enabled: true, flip_probability: 0.25, photometric_probability: 0.25}
   features: segmentation          # segmentation (the study) | scratch: the network's layers under the branch
                                   #   learn with it from random weights, no appearance features (Fig. 6)
+  lr_schedule: constant           # as segmentation_training's
+  checkpoint_rule: best_val       # the weights of the lowest val RMSE epoch | last
 
 # The optimizers of the roughness branch (Table B.4): the study's Caffe settings (lr 1e-7, momentum 0.9,
 # weight decay 5e-4 for all three, Sec. III-B) converted to this project's losses by

@@ -276,12 +276,13 @@ class PretrainedWeights(FileDigest):
 @output
 class SegmentationSummary(SegmentationEpoch):
     """models/seg/<network>/summary.json: what the weights are, what they started from (None: from
-    scratch), and their last epoch."""
+    scratch), the rule that chose their epoch (src/train/checkpoint_rule.py), and that epoch."""
 
     network: str
     num_classes: int
     model_settings: NetworkSettings
     pretrained: PretrainedWeights | None
+    checkpoint_rule: str
 
 
 @output
@@ -324,12 +325,13 @@ class MeanBaseline(TypedDict):
 
 @output
 class RoughnessSummary(RoughnessEpoch):
-    """models/rough/<optimizer>-<loss>/summary.json."""
+    """models/rough/<optimizer>-<loss>/summary.json: the branch, the rule that chose its epoch, that epoch."""
 
     network: str
     optimizer: str
     loss: str
     branch: BranchSettings
+    checkpoint_rule: str
     mean_baseline: MeanBaseline
 
 
@@ -635,6 +637,7 @@ class TrainingRecord(TypedDict):
     network: NotRequired[str]
     device: str
     input_size: str
+    warmup_steps: int
     batch_size: int
     num_workers: int
     pin_memory: bool

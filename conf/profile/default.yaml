@@ -18,8 +18,10 @@ segmentation_training:
   epochs: 12
   learning_rate: 1.0e-2           # ours, not the study's 1e-3: from scratch (no pretrained weights here), the
                                   #   higher rate of Fig. B.4; experiment segmentation_lr measures both
+  lr_schedule: cosine             # ours: a few epochs settle only with a falling rate (docs/training.md)
 roughness_training:
   epochs: 8
+  lr_schedule: cosine
 # The experiments' points at a fraction of the pipeline's training, so that 5 seeds of every experiment
 # fit `make repro`'s 30 minutes on 2 cores (docs/training.md "Experiments" has the measured cost). At
 # 3 epochs from scratch the networks barely start to segment, and 2 branch epochs stay near the mean

@@ -13,6 +13,8 @@ from src.errors import ConfigError
 
 LOSSES = ("berhu", "euclidean")                    # the roughness losses of Table B.4
 ROUGHNESS_FEATURES = ("segmentation", "scratch")    # what the branch reads (Fig. 6)
+LR_SCHEDULES = ("constant", "cosine")              # src/train/schedule.py
+CHECKPOINT_RULES = ("best_val", "last")            # which epoch's weights are kept (src/train/checkpoint_rule.py)
 # The experiments (conf/experiment/) `dvc repro` runs and the report reads (dvc.yaml's experiment foreach):
 # every thesis figure; `block` decided a default (docs/networks.md) and `enet_branch` the ENet branch's
 # resolution (docs/performance.md): those two run by hand.
@@ -25,6 +27,11 @@ def optimizer_rules(settings: object) -> None:
     positive("learning_rate", settings.learning_rate)
     at_least("weight_decay", settings.weight_decay, 0.0)
     at_least("momentum", getattr(settings, "momentum", 0.0), 0.0)
+
+
+def epoch_rules(settings: object) -> None:
+    choice("lr_schedule", settings.lr_schedule, LR_SCHEDULES)
+    choice("checkpoint_rule", settings.checkpoint_rule, CHECKPOINT_RULES)
 
 
 @dataclass
@@ -99,12 +106,15 @@ class SegmentationTrainingSettings:
     # network -> its weights file (SegNet / VGG16; ENet: PyTorch-ENet's or the Caffe import's); null = from scratch
     pretrained: dict[str, str | None] = field(default_factory=dict)
     augmentation: AugmentationSettings = field(default_factory=AugmentationSettings)
+    lr_schedule: str = "constant"                  # LR_SCHEDULES (src/train/schedule.py)
+    checkpoint_rule: str = "last"                  # CHECKPOINT_RULES: which epoch's weights are kept
 
     def __post_init__(self) -> None:
         count("epochs", self.epochs, 1, MAX_EPOCHS)
         count("batch_size", self.batch_size, 1, MAX_BATCH)
         optimizer_rules(self)
         count("freeze_first_convs", self.freeze_first_convs, 0, 2)
+        epoch_rules(self)
         for network in self.pretrained:
             choice("pretrained", network, TRAINED_NETWORKS)
 
@@ -146,10 +156,13 @@ class RoughnessTrainingSettings:
     clip_grad_norm: float | None = None            # None: no clipping (conf/ sets 1.0, see docs/training.md)
     augmentation: AugmentationSettings = field(default_factory=AugmentationSettings)
     features: str = "segmentation"                 # ROUGHNESS_FEATURES: the trained network's, or none (scratch)
+    lr_schedule: str = "constant"
+    checkpoint_rule: str = "last"
 
     def __post_init__(self) -> None:
         choice("network", self.network, TRAINED_NETWORKS)
         choice("features", self.features, ROUGHNESS_FEATURES)
+        epoch_rules(self)
         count("epochs", self.epochs, 1, MAX_EPOCHS)
         count("batch_size", self.batch_size, 1, MAX_BATCH)
         if self.clip_grad_norm is not None:

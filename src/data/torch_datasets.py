@@ -22,10 +22,13 @@ import torch
 from torch.utils.data import Dataset
 
 from src.config import as_settings
-from src.data.augmentation import AugmentationSettings, augment
+from src.data.augmentation import AugmentationSettings, augment, draw
 from src.data.images import read_color_image, read_label_png
 from src.data.labels import NUM_TERRAIN_CLASSES, TERRAIN_LABELS, UNLABELLED
 from src.errors import DataError
+
+
+PHOTOMETRIC = -1    # the variant of a draw with the brightness / contrast change (a new image each time)
 
 
 def _image_tensor(image: np.ndarray) -> torch.Tensor:
@@ -61,12 +64,22 @@ class _AugmentedSplit(Dataset):
             raise ValueError(f"epoch must be >= 0, got {epoch}")
         self.epoch = int(epoch)
 
+    def variant(self, index: int) -> int:
+        """Which version of sample `index` this epoch's draw gives: 0 as stored, 1 mirrored left-right,
+        2 upside down, 3 both, PHOTOMETRIC with the brightness / contrast change."""
+        if self.augmentation is None or not self.augmentation.enabled:
+            return 0
+        choice = draw(self._rng(index), self.augmentation)
+        return PHOTOMETRIC if choice["photometric"] else int(choice["hflip"]) + 2 * int(choice["vflip"])
+
+    def _rng(self, index: int) -> np.random.Generator:
+        return np.random.default_rng([self.seed, self.epoch, self._index(index)])
+
     def _augment(self, index: int, image: np.ndarray, targets: list[np.ndarray]
                  ) -> tuple[np.ndarray, list[np.ndarray]]:
         if self.augmentation is None or not self.augmentation.enabled:
             return image, targets
-        rng = np.random.default_rng([self.seed, self.epoch, index])
-        return augment(image, targets, rng, self.augmentation)
+        return augment(image, targets, self._rng(index), self.augmentation)
 
     def _index(self, index: int) -> int:
         if not -len(self) <= index < len(self):

@@ -52,14 +52,22 @@ def segmentation_confusions(model: torch.nn.Module, dataset: Dataset, threshold:
 
 
 @torch.inference_mode()
-def roughness_predictions(model: torch.nn.Module, dataset: Dataset, batch_size: int = 25
+def roughness_predictions(model: torch.nn.Module, dataset: Dataset, batch_size: int = 25, taps=None
                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(predicted, ground truth, valid) stacked over the dataset, roughness in cm."""
+    """(predicted, ground truth, valid) stacked over the dataset, roughness in cm. `taps`: a
+    src/train/tap_cache.TapCache of this dataset's samples (a frozen network's), else model.branch_tap."""
     model.eval()
     device = next(model.parameters()).device
     predicted, truth, valid = [], [], []
-    for images, roughness, mask in DataLoader(dataset, batch_size=batch_size):
-        predicted.append(model.roughness(model.branch_tap(images.to(device))).cpu().numpy())
+    for start, (images, roughness, mask) in zip(range(0, len(dataset), batch_size),
+                                                DataLoader(dataset, batch_size=batch_size), strict=True):
+        images = images.to(device)
+        if taps is None:
+            tap = model.branch_tap(images)
+        else:
+            indices = torch.arange(start, start + len(images))
+            tap = taps(images, indices, torch.zeros_like(indices))
+        predicted.append(model.roughness(tap).cpu().numpy())
         truth.append(roughness.numpy())
         valid.append(mask.numpy())
     return np.concatenate(predicted), np.concatenate(truth), np.concatenate(valid)

@@ -1,10 +1,12 @@
 """Training checkpoints: everything needed to resume a run exactly (model, optimizer, the global
-torch RNG, the epoch, the history so far), written atomically and read with weights_only=True, so a
-checkpoint file cannot run code. A checkpoint carries the fingerprint of the settings that made it;
-a run resumes only from a checkpoint of the same settings."""
+torch RNG, the epoch, the history so far, the weights the checkpoint rule has selected so far),
+written atomically and read with weights_only=True, so a checkpoint file cannot run code. A
+checkpoint carries the fingerprint of the settings that made it; a run resumes only from a
+checkpoint of the same settings."""
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import io
 import json
@@ -47,10 +49,11 @@ def fingerprint(settings: dict) -> str:
 
 
 def save_checkpoint(path: Path, model: nn.Module, optimizer: torch.optim.Optimizer, epoch: int,
-                    history: list[dict], run_fingerprint: str) -> None:
+                    history: list[dict], run_fingerprint: str, selected: dict) -> None:
     buffer = io.BytesIO()
     state = {"model": model.state_dict(), "optimizer": optimizer.state_dict(), "epoch": epoch,
-             "torch_rng": torch.get_rng_state(), "history": history, "fingerprint": run_fingerprint}
+             "torch_rng": torch.get_rng_state(), "history": history, "fingerprint": run_fingerprint,
+             "selected": selected}
     if torch.cuda.is_initialized():
         state["cuda_rng"] = torch.cuda.get_rng_state_all()
     torch.save(state, buffer)
@@ -58,17 +61,15 @@ def save_checkpoint(path: Path, model: nn.Module, optimizer: torch.optim.Optimiz
 
 
 def resume(path: Path, model: nn.Module, optimizer: torch.optim.Optimizer, run_fingerprint: str
-           ) -> tuple[int, list[dict]]:
-    """Load the checkpoint at `path` if it belongs to this run; returns (epochs done, history).
-    A missing checkpoint or one of other settings starts from scratch: (0, [])."""
-    if not path.exists():
-        return 0, []
-    checkpoint = read_checkpoint(path)
-    if checkpoint.get("fingerprint") != run_fingerprint:
-        return 0, []
+           ) -> tuple[int, list[dict], dict]:
+    """Load the checkpoint at `path` if it belongs to this run; returns (epochs done, history, the
+    selected weights so far). A missing checkpoint or one of other settings starts from scratch:
+    (0, [], the model's weights as they are)."""
+    if not path.exists() or (checkpoint := read_checkpoint(path)).get("fingerprint") != run_fingerprint:
+        return 0, [], copy.deepcopy(model.state_dict())
     model.load_state_dict(checkpoint["model"])
     optimizer.load_state_dict(checkpoint["optimizer"])
     torch.set_rng_state(checkpoint["torch_rng"])
     if "cuda_rng" in checkpoint and torch.cuda.is_available():
         torch.cuda.set_rng_state_all(checkpoint["cuda_rng"])
-    return int(checkpoint["epoch"]), list(checkpoint["history"])
+    return int(checkpoint["epoch"]), list(checkpoint["history"]), checkpoint["selected"]

@@ -1,8 +1,10 @@
-"""The epoch loop both trainings share: shuffle per epoch, one optimizer step per batch, validate,
-record the epoch, checkpoint, report; resumable from the checkpoint of the same run."""
+"""The epoch loop both trainings share: the epoch's learning rate, shuffle per epoch, one optimizer
+step per batch, validate, record the epoch, keep the weights the checkpoint rule selects, checkpoint,
+report; resumable from the checkpoint of the same run."""
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -15,6 +17,8 @@ from tqdm import tqdm
 
 from src.train import distributed
 from src.train.checkpoint import resume, save_checkpoint
+from src.train.checkpoint_rule import CheckpointRule
+from src.train.schedule import set_epoch_learning_rate
 
 
 def epoch_sampler(dataset: Dataset, seed: int, epoch: int) -> Sampler:
@@ -41,8 +45,10 @@ class Run:
     seed: int
     checkpoint: Path
     fingerprint: str
+    checkpoint_rule: CheckpointRule              # which epoch's weights the run ends with
     clip_grad_norm: float | None = None          # largest gradient norm of a step (None: no clipping)
     device: torch.device = torch.device("cpu")   # where the model and the batches go (distributed.training_device)
+    lr_schedule: str = "constant"                # src/train/schedule.py
 
 
 def epoch_loader(run: Run, epoch: int) -> DataLoader:
@@ -55,17 +61,19 @@ def train_epochs(run: Run, batch_loss: Callable[[nn.Module, tuple], torch.Tensor
                  describe: Callable[[dict], str], progress: bool = True) -> list[dict]:
     """Train `run` to its last epoch, resuming from its checkpoint; returns one record per epoch:
     {"epoch", "train_loss", **validate()} (no wall-clock time: the records are outputs, and the
-    same run must give the same bytes). `batch_loss(trained, batch)` gets the batch on run.device
+    same run must give the same bytes). The model ends with the weights of the epoch
+    run.checkpoint_rule selects from those records. `batch_loss(trained, batch)` gets the batch on run.device
     and must run the forward pass through the module it is given (under torchrun, the DDP wrapper
     that averages the gradients)."""
     run.model.to(run.device)                     # before resuming: the optimizer state follows the parameters
-    done, history = resume(run.checkpoint, run.model, run.optimizer, run.fingerprint)
+    done, history, selected = resume(run.checkpoint, run.model, run.optimizer, run.fingerprint)
     progress = progress and distributed.is_main_process()
     if progress and done:
         print(f"{run.label}: resumed from {run.checkpoint} after epoch {done}", flush=True)
     trained = distributed.wrap(run.trained, run.device)
     for epoch in range(done, run.epochs):
         started = time.perf_counter()
+        set_epoch_learning_rate(run.optimizer, run.lr_schedule, epoch, run.epochs)
         loader = epoch_loader(run, epoch)
         run.model.train()
         losses = []
@@ -79,10 +87,13 @@ def train_epochs(run: Run, batch_loss: Callable[[nn.Module, tuple], torch.Tensor
             losses.append(loss.item())
         record = {"epoch": epoch + 1, "train_loss": sum(losses) / len(losses), **validate()}
         history.append(record)
+        if run.checkpoint_rule.selected(history) == epoch:
+            selected = copy.deepcopy(run.model.state_dict())
         if distributed.is_main_process():
-            save_checkpoint(run.checkpoint, run.model, run.optimizer, epoch + 1, history, run.fingerprint)
+            save_checkpoint(run.checkpoint, run.model, run.optimizer, epoch + 1, history, run.fingerprint, selected)
         distributed.synchronise()
         if progress:
             print(f"{run.label} epoch {epoch + 1}/{run.epochs}: loss {record['train_loss']:.4f}, {describe(record)} "
                   f"({time.perf_counter() - started:.1f} s)", flush=True)
+    run.model.load_state_dict(selected)
     return history

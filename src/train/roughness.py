@@ -24,9 +24,11 @@ from src.models.terrain_model import RoughnessPath, TerrainModel
 from src.models.trained import build_segmentation_network
 from src.train import distributed
 from src.train.checkpoint import fingerprint, load_weights
+from src.train.checkpoint_rule import checkpoint_rule
 from src.train.loop import Run, train_epochs
 from src.train.losses import LOSS_FUNCTIONS
 from src.train.optimizers import build_optimizer
+from src.train.tap_cache import SamplesWithVariant, TapCache
 
 
 def roughness_fingerprint(optimizer_name: str, loss_name: str, params: Params, roughness_dir: Path,
@@ -69,25 +71,27 @@ def roughness_run(optimizer_name: str, loss_name: str, params: Params, roughness
     loss_function = LOSS_FUNCTIONS[loss_name]
     train_set = RoughnessDataset(roughness_dir, "train", settings.augmentation, seed=seed)
     val_set = RoughnessDataset(roughness_dir, "val")
+    taps, val_taps = (None, None) if scratch else (TapCache(model.branch_tap), TapCache(model.branch_tap))
     baseline = mean_baseline(RoughnessDataset(roughness_dir, "train"), val_set)
     model.roughness.start_from_constant(baseline["mean_cm"])   # a fresh run starts at the baseline
     run = roughness_fingerprint(optimizer_name, loss_name, params, roughness_dir, segmentation_weights)
 
     def batch_loss(learning: torch.nn.Module, batch: tuple) -> torch.Tensor:
-        images, roughness, valid = batch
         if scratch:                                    # the layers under the tap learn too
+            images, roughness, valid = batch
             return loss_function(learning(images), roughness, valid)
-        with torch.no_grad():
-            tap = model.branch_tap(images)             # frozen: only the branch learns
-        return loss_function(learning(tap), roughness, valid)
+        images, roughness, valid, indices, variants = batch
+        return loss_function(learning(taps(images, indices, variants)), roughness, valid)   # only the branch learns
 
     def validate() -> dict:
-        predicted, truth, valid = roughness_predictions(model, val_set)
+        predicted, truth, valid = roughness_predictions(model, val_set, taps=val_taps)
         return {"val_rmse": rmse(predicted, truth, valid), "val_rmsle": rmsle(predicted, truth, valid),
                 "val_range_ratio": range_ratio(predicted, truth, valid)}
 
-    return (Run(f"{optimizer_name}-{loss_name}", model, trained, optimizer, train_set, settings.epochs,
-                settings.batch_size, seed, checkpoint_path, run, settings.clip_grad_norm, device),
+    return (Run(f"{optimizer_name}-{loss_name}", model, trained, optimizer,
+                train_set if scratch else SamplesWithVariant(train_set), settings.epochs,
+                settings.batch_size, seed, checkpoint_path, run, checkpoint_rule("roughness", settings.checkpoint_rule),
+                settings.clip_grad_norm, device, settings.lr_schedule),
             batch_loss, validate, baseline)
 
 

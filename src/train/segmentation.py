@@ -22,6 +22,7 @@ from src.models.trained import build_segmentation_network
 from src.terrain_classes import UNLABELLED
 from src.train import distributed
 from src.train.checkpoint import fingerprint
+from src.train.checkpoint_rule import checkpoint_rule
 from src.train.loop import Run, train_epochs
 from src.train.losses import weighted_cross_entropy
 from src.train.optimizers import build_optimizer
@@ -61,7 +62,8 @@ def segmentation_run(name: str, params: Params, terrain_dir: Path, checkpoint_pa
                 "val_mean_iou_thresholded": mean_iou(confusion["with_threshold"])}
 
     return (Run(name, model, model, optimizer, train_set, settings.epochs, settings.batch_size, seed,
-                checkpoint_path, run, device=device),
+                checkpoint_path, run, checkpoint_rule("segmentation", settings.checkpoint_rule), device=device,
+                lr_schedule=settings.lr_schedule),
             lambda trained, batch: weighted_cross_entropy(trained(batch[0]), batch[1], weights, UNLABELLED), validate)
 
 

@@ -71,7 +71,8 @@ def test_from_scratch_the_layers_under_the_tap_learn_with_the_branch_and_no_weig
                                         tmp_path / "last.pt", progress=False)
     after, before = model.segmentation.state_dict(), untrained.state_dict()
     tap = {name for name in after if name.startswith(("encoder.0.", "encoder.1."))}
-    assert tap and all(not torch.equal(after[name], before[name]) for name in tap if name.endswith("weight"))
+    convolutions = [name for name in tap if after[name].ndim == 4]     # a BN scale's step can round away at 1.0
+    assert convolutions and all(not torch.equal(after[name], before[name]) for name in convolutions)
     assert all(torch.equal(after[name], before[name]) for name in after if name not in tap)   # never ran
     assert 0 <= history[0]["val_range_ratio"] < 10
 
@@ -169,9 +170,10 @@ def test_a_checkpoint_of_other_settings_or_code_is_not_resumed(tmp_path, monkeyp
     model = SegNet(6, width=0.125)
     optimizer = torch.optim.SGD(model.parameters(), lr=0.1)
     run = checkpoints.fingerprint({"lr": 0.1})
-    checkpoints.save_checkpoint(tmp_path / "last.pt", model, optimizer, 3, [{"epoch": 3}], run)
+    checkpoints.save_checkpoint(tmp_path / "last.pt", model, optimizer, 3, [{"epoch": 3}], run, model.state_dict())
     assert checkpoints.resume(tmp_path / "last.pt", model, optimizer, run)[0] == 3
-    assert checkpoints.resume(tmp_path / "last.pt", model, optimizer, checkpoints.fingerprint({"lr": 0.2})) == (0, [])
+    other = checkpoints.fingerprint({"lr": 0.2})
+    assert checkpoints.resume(tmp_path / "last.pt", model, optimizer, other)[:2] == (0, [])
     threads = torch.get_num_threads()
     try:                                       # another thread count sums in another order: another run
         torch.set_num_threads(threads + 1)
