@@ -400,10 +400,14 @@ stages:
       - src/outputs.py
       - src/report
       - src/train/sweep_summary.py   # the experiments' tables over the seeds
+      - src/train/checkpoint_rule.py # which epoch each training kept, named beside its scores
       - src/train/caffe_solver.py    # the study's settings converted, beside params.yaml's
       - src/statistics.py            # the claims' t-tests and Holm's correction
       - src/colours.py
-      - data/terrain/stats.json
+      - data/raw                     # the data folders' tree digests, beside the committed run's
+      - data/terrain
+      - data/roughness
+      - reports/reference.json       # the committed run (python -m src.report.reference, in git)
       - metrics/segmentation.json
       - metrics/roughness.json
       - metrics/timing.json

@@ -276,18 +276,20 @@ class PretrainedWeights(FileDigest):
 @output
 class SegmentationSummary(SegmentationEpoch):
     """models/seg/<network>/summary.json: what the weights are, what they started from (None: from
-    scratch), the rule that chose their epoch (src/train/checkpoint_rule.py), and that epoch."""
+    scratch), the rule that chose their epoch (src/train/checkpoint_rule.py), the learning-rate
+    schedule they trained with (src/train/schedule.py), and that epoch."""
 
     network: str
     num_classes: int
     model_settings: NetworkSettings
     pretrained: PretrainedWeights | None
     checkpoint_rule: str
+    lr_schedule: str
 
 
 @output
 class InitSeedResult(TypedDict):
-    """One seed of a weights file in models/init/comparison.json: its last epoch's validation scores."""
+    """One seed of a weights file in models/init/comparison.json: its kept epoch's validation scores."""
 
     seed: int
     val_mean_iou: float
@@ -325,13 +327,15 @@ class MeanBaseline(TypedDict):
 
 @output
 class RoughnessSummary(RoughnessEpoch):
-    """models/rough/<optimizer>-<loss>/summary.json: the branch, the rule that chose its epoch, that epoch."""
+    """models/rough/<optimizer>-<loss>/summary.json: the branch, the rule that chose its epoch, its
+    learning-rate schedule, that epoch."""
 
     network: str
     optimizer: str
     loss: str
     branch: BranchSettings
     checkpoint_rule: str
+    lr_schedule: str
     mean_baseline: MeanBaseline
 
 
@@ -833,6 +837,78 @@ WINOGRAD_TRAINED_PATHS = tuple(WinogradPaths.__annotations__)
 BENCHMARK_SCHEMAS = {"inference": list[InferenceRecord], "quantization": list[QuantizationRecord],
                      "training": TrainingBenchmark, "roughness": RoughnessBenchmark, "realtime": RealtimeBenchmark,
                      "winograd": WinogradBenchmark, "soak": SoakBenchmark}
+
+
+# ------------------------------------------------- reports/reference.json (python -m src.report.reference, by hand)
+
+@output
+class ReferenceMachine(TypedDict):
+    """The CPU a run was made on: oneDNN picks its kernels by the vector extensions, so a training on
+    another ISA may differ in the last bits."""
+
+    cpu: str                                  # model name and core count (/proc/cpuinfo)
+    isa: str                                  # the widest vector extension: AMX, AVX-512, AVX2, AVX, SSE4.2, ...
+    vector_flags: list[str]                   # the /proc/cpuinfo flags among the AVX / AMX ones
+    machine: str                              # platform.machine()
+
+
+@output
+class ReferenceSource(TypedDict):
+    """Where a committed run came from, without dvc.lock: the commit it was made at, params.yaml."""
+
+    commit: str                               # HEAD when written ("unknown" outside git)
+    dirty: bool | None                        # tracked files differed from it; None outside git
+    params_sha256: str
+    profile: str
+    data_source: str
+    seed: int
+    versions: dict[str, str]                  # python, torch, numpy: package -> version
+    written_at: str                           # UTC
+
+
+@output
+class ReferenceSegmentation(TypedDict):
+    mean_iou: Score                           # metrics/segmentation.json, models.<network>.without_threshold
+    class_average_accuracy: Score
+
+
+@output
+class ReferenceRoughnessScores(TypedDict):
+    rmse: float                               # metrics/roughness.json, models.<optimizer>-<loss>
+    rmsle: float
+
+
+@output
+class ReferenceRoughness(TypedDict):
+    models: dict[str, ReferenceRoughnessScores]
+    baseline_rmse: float                      # the mean baseline's (baseline.rmse)
+
+
+@output
+class ReferenceTraverse(TypedDict):
+    """metrics/traverse.json's counts of how the drive went (its settings left out)."""
+
+    frames: Count
+    wrong_state_frames: Count
+    wrong_state: WrongState
+    toggles: Count
+    expected_toggles: Count
+    missed_switches: Count
+    terrain_accuracy: float
+
+
+@output
+class RunReference(TypedDict):
+    """reports/reference.json: a snapshot of the run whose results are committed, which the report sets
+    this run beside. `data`: each data stage's output folder -> the sha256 over the sorted relative
+    paths and bytes of its files (src/report/reference.py, tree_digest)."""
+
+    machine: ReferenceMachine
+    source: ReferenceSource
+    data: dict[str, str]
+    segmentation: dict[str, ReferenceSegmentation]   # network -> its val scores without the confidence rule
+    roughness: ReferenceRoughness
+    traverse: ReferenceTraverse
 
 
 # --------------------------------------------------------------------------------- checking, reading, writing

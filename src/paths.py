@@ -29,6 +29,7 @@ TRAVERSE_METRICS = METRICS / "traverse.json"
 REPORT = Path("reports/index.html")                     # report
 BENCHMARKS = Path("reports/benchmarks")                 # python -m benchmarks.<name> (by hand)
 SWEEPS = Path("reports/sweeps")                         # python -m src.sweep
+REFERENCE = Path("reports/reference.json")              # python -m src.report.reference (by hand): the committed run
 EXPERIMENTS = Path("experiments")                       # experiment@<name>: the study's experiments' tables
 
 

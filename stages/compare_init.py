@@ -1,6 +1,6 @@
 """Stage compare_init (Fig. C.2, App. C.1): init_comparison.network fine-tuned from each weights file
 of init_comparison.weights, over seeds 0 .. experiments.seeds - 1 -> models/init/<name>/ (seed 0's
-training) and models/init/comparison.json (every seed's last-epoch scores). With fewer than two files
+training) and models/init/comparison.json (every seed's kept-epoch scores). With fewer than two files
 given there is nothing to compare: comparison.json says which are missing."""
 
 from __future__ import annotations

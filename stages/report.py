@@ -1,4 +1,5 @@
-"""Stage report: metrics/, evaluation/, models/*/history.tsv, data/terrain/stats.json, sweeps
+"""Stage report: metrics/, evaluation/, models/*/history.tsv, data/terrain/stats.json, sweeps, and
+reports/reference.json with the data folders' digests (this run against the committed one)
 -> reports/index.html (one self-contained page: every thesis table beside ours)."""
 
 from __future__ import annotations

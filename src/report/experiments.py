@@ -11,6 +11,7 @@ import math
 
 from src.report import thesis
 from src.report.cells import Cell, Table, label, not_measured, thesis_cell
+from src.report.epochs import sweep_epochs
 from src.report.formatting import NOT_COMPARABLE, format_number
 from src.report.inputs import INIT_COMPARISON, ReportInputs, Sweep
 from src.statistics import ALPHA, CONFIDENCE, POWER, Comparison, compare, holm, verdict
@@ -91,8 +92,10 @@ def seeds_note(inputs: ReportInputs, name: str) -> str:
     if sweep is None:
         return f"Over the seeds: experiment {name} was not run."
     sizes = " ".join(sweep.info.get("sizes") or [])
+    epochs = sweep_epochs(sweep, inputs.params)
     return (f"Over the seeds: mean ± sample std of experiment {name} ({sweep.summary_csv})"
-            + (f", every point trained at {sizes}, so below the single run's sizes" if sizes else "") + ".")
+            + (f", every point trained at {sizes}, so below the single run's sizes" if sizes else "") + "."
+            + (f" {epochs}" if epochs else ""))
 
 
 def p_cell(row, metric: str) -> Cell:
@@ -116,9 +119,10 @@ def thesis_value(name: str, row, metric: str) -> thesis.ThesisValue | None:
     return None
 
 
-def experiment_table(sweep: Sweep) -> Table:
+def experiment_table(sweep: Sweep, params: object) -> Table:
     """One experiment: a row per setting, each metric as mean ± std over the seeds, its difference to
-    the reference setting and its t-test's p over the seeds (and the thesis's value where given)."""
+    the reference setting and its t-test's p over the seeds (and the thesis's value where given);
+    `params`: params.yaml's, for the epoch the points are scored at where their jobs do not set it."""
     keys, metrics = setting_keys(sweep), shown_metrics(sweep)
     with_thesis = {metric for metric, _ in metrics
                    if any(thesis_value(sweep.name, row, metric) for _, row in sweep.summary.iterrows())}
@@ -149,6 +153,9 @@ def experiment_table(sweep: Sweep) -> Table:
     if sweep.info.get("sizes"):
         notes.append(f"Every point trained at {' '.join(sweep.info['sizes'])} (experiments.* of the profile, to fit "
                      "its time budget): smaller than the pipeline's own trainings above.")
+    epochs = sweep_epochs(sweep, params)
+    if epochs:
+        notes.append(epochs)
     seconds = sweep.frame["seconds"].map(number).dropna() if "seconds" in sweep.frame else []
     if len(seconds):
         notes.append(f"{len(seconds)} jobs in {seconds.sum():.0f} s (a job that copied a finished training of the same "
@@ -174,7 +181,8 @@ def arm(sweeps: dict[str, Sweep], inputs: ReportInputs, claim: thesis.Claim, set
 
 
 def init_seed_values(comparison: dict, name: str, metric: str = "val_mean_iou") -> dict[int, float]:
-    """seed -> the last-epoch `metric` of stage compare_init's training from weights file `name`."""
+    """seed -> `metric` of stage compare_init's training from weights file `name`, at the epoch its
+    checkpoint rule kept (segmentation_training.checkpoint_rule)."""
     return {int(result["seed"]): float(result[metric]) for result in comparison.get("results", {}).get(name, [])}
 
 
@@ -185,7 +193,8 @@ def init_over_seeds(comparison: dict, name: str, metric: str = "val_mean_iou") -
     if mean is None:
         return not_measured()
     text = format_number(mean) if spread is None else f"{format_number(mean)} ± {format_number(spread)}"
-    return Cell(text, "ours", f"{INIT_COMPARISON}#results.{name}", mean, 4, note=f"{len(values)} seed(s), last epoch")
+    return Cell(text, "ours", f"{INIT_COMPARISON}#results.{name}", mean, 4,
+                note=f"{len(values)} seed(s), each at the epoch its checkpoint rule kept")
 
 
 def not_run(claim: thesis.Claim) -> str:
@@ -263,7 +272,9 @@ def conclusions_table(inputs: ReportInputs) -> Table:
              f"the thesis's way (or the other way). \"Detectable\": the smallest true difference these seeds would "
              f"find with probability {POWER:.0%} at α = {ALPHA}; a smaller one may exist unseen.",
              "On the embedded default the data are synthetic, so a contradiction says as much about the data as about "
-             "the method."]
+             "the method.",
+             "Every point, and every seed of stage compare_init, is scored at the epoch its training's checkpoint rule "
+             "kept (each experiment's table below names the rule and the schedule)."]
     sized = [name for name, sweep in experiment_sweeps(inputs).items() if sweep.info.get("sizes")]
     if sized:
         notes.append(f"Experiments {', '.join(sized)} trained their points at the profile's smaller sizes (each "
@@ -278,4 +289,5 @@ def conclusions_table(inputs: ReportInputs) -> Table:
 
 
 def all_experiment_tables(inputs: ReportInputs) -> list[Table]:
-    return [conclusions_table(inputs), *(experiment_table(sweep) for sweep in experiment_sweeps(inputs).values())]
+    return [conclusions_table(inputs),
+            *(experiment_table(sweep, inputs.params) for sweep in experiment_sweeps(inputs).values())]

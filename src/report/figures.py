@@ -14,12 +14,14 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator
 
 from src.colours import CLASS_COLOURS, HEATMAP, overlay
 from src.config.robot import STATES
 from src.report import thesis
+from src.report.epochs import rule_phrase
 from src.report.inputs import (
     CONFUSION_MATRICES,
     INIT_MODELS,
@@ -175,8 +177,28 @@ def roughness_examples(inputs: ReportInputs) -> FigureImage:
 
 # --------------------------------------------------------------------- training curves, Fig. C.2
 
-def mean_iou_curves(curves: dict[str, object]) -> str:
-    """Validation mean IoU per epoch of each titled curve (dashed: with the confidence rule), as a PNG URI."""
+KEPT_MARKER = {"marker": "*", "markersize": 13, "markeredgecolor": "black", "markeredgewidth": 0.6, "linestyle": "none",
+               "zorder": 5}
+KEPT_LEGEND = "kept epoch (its weights are scored)"
+
+
+def mark_kept_epoch(axes, curve, column: str, epoch: int, colour: str) -> None:
+    """A star on `curve`'s `column` at the epoch whose weights the training kept (its summary.json)."""
+    at_epoch = curve[curve["epoch"] == epoch]
+    if len(at_epoch):
+        axes.plot([epoch], [float(at_epoch[column].iloc[0])], color=colour, **KEPT_MARKER)
+
+
+def legend_with_kept_epoch(axes, **options) -> None:
+    """The axes' legend, with one grey star last for the kept epochs."""
+    handles, labels = axes.get_legend_handles_labels()
+    star = Line2D([], [], color="#bbbbbb", **KEPT_MARKER)
+    axes.legend([*handles, star], [*labels, KEPT_LEGEND], **options)
+
+
+def mean_iou_curves(curves: dict[str, object], kept: dict[str, int]) -> str:
+    """Validation mean IoU per epoch of each titled curve (dashed: with the confidence rule), a star at
+    the epoch each training kept (`kept`: title -> epoch), as a PNG URI."""
     with matplotlib.rc_context(STYLE):
         figure = new_figure(6.5, 3.2)
         axes = figure.add_subplot()
@@ -184,21 +206,36 @@ def mean_iou_curves(curves: dict[str, object]) -> str:
             line, = axes.plot(curve["epoch"], curve["val_mean_iou"], marker="o", markersize=3, label=title)
             axes.plot(curve["epoch"], curve["val_mean_iou_thresholded"], linestyle="--", color=line.get_color(),
                       label=f"{title}, confidence rule")
+            if title in kept:
+                mark_kept_epoch(axes, curve, "val_mean_iou", kept[title], line.get_color())
         axes.set_xlabel("epoch")
         axes.xaxis.set_major_locator(MaxNLocator(integer=True))
         axes.set_ylabel("validation mean IoU")
         axes.grid(alpha=0.3)
-        axes.legend()
+        legend_with_kept_epoch(axes)
         return png_data_uri(figure)
 
 
+def kept_caption(summaries: dict[str, dict], training: str) -> str:
+    """The stars of a curve figure: the epoch each training kept, by which rule, at which schedule."""
+    rules = sorted({summary["checkpoint_rule"] for summary in summaries.values()})
+    schedules = sorted({summary["lr_schedule"] for summary in summaries.values()})
+    epochs = ", ".join(f"{name} {int(summary['epoch'])}" for name, summary in summaries.items())
+    return (f"Star: the epoch whose weights the training kept and the tables score ({epochs}): "
+            f"{'; '.join(rule_phrase(rule, training) for rule in rules)}; lr_schedule: {', '.join(schedules)}.")
+
+
 def segmentation_curves(inputs: ReportInputs) -> FigureImage:
-    """The training curves behind Fig. 2: validation mean IoU per epoch of both networks."""
-    uri = mean_iou_curves({thesis.NETWORK_TITLES.get(network, network): curve
-                           for network, curve in inputs.segmentation_curves.items()})
+    """The training curves behind Fig. 2: validation mean IoU per epoch of both networks, the kept epochs starred."""
+    titles = {network: thesis.NETWORK_TITLES.get(network, network) for network in inputs.segmentation_curves}
+    uri = mean_iou_curves({titles[network]: curve for network, curve in inputs.segmentation_curves.items()},
+                          {titles[network]: int(summary["epoch"])
+                           for network, summary in inputs.segmentation_summaries.items() if network in titles})
+    summaries = {titles.get(network, network): summary for network, summary in inputs.segmentation_summaries.items()}
     return FigureImage("curves-networks", "SegNet vs ENet validation curves", "Fig. 2 (its training curves)",
-                       f"stage train_segmentation → {SEGMENTATION_MODELS}/<network>/history.tsv",
-                       "Validation mean IoU after each epoch (dashed: with the confidence rule). The thesis has no "
+                       f"stage train_segmentation → {SEGMENTATION_MODELS}/<network>/history.tsv, summary.json (epoch)",
+                       "Validation mean IoU after each epoch (dashed: with the confidence rule). "
+                       f"{kept_caption(summaries, 'segmentation')} The thesis has no "
                        "such figure; its Fig. B.4 compares two learning rates of SegNet: python -m src.sweep "
                        "+experiment=segmentation_lr.",
                        uri, "validation mean IoU per epoch")
@@ -206,13 +243,15 @@ def segmentation_curves(inputs: ReportInputs) -> FigureImage:
 
 def init_curves(inputs: ReportInputs) -> FigureImage:
     """Fig. C.2: validation mean IoU per epoch from each initial weights file (stage compare_init)."""
-    uri = mean_iou_curves({f"from {name}": curve for name, curve in inputs.init_curves.items()})
+    uri = mean_iou_curves({f"from {name}": curve for name, curve in inputs.init_curves.items()},
+                          {f"from {name}": int(summary["epoch"]) for name, summary in inputs.init_summaries.items()})
     network = thesis.NETWORK_TITLES.get(inputs.init_comparison["network"], inputs.init_comparison["network"])
     return FigureImage("figure-c2", f"{network}: validation mean IoU per epoch from each initial weights file",
-                       "Fig. C.2", f"stage compare_init → {INIT_MODELS}/<name>/history.tsv",
+                       "Fig. C.2", f"stage compare_init → {INIT_MODELS}/<name>/history.tsv, summary.json (epoch)",
                        "Validation mean IoU after each epoch of the fine-tuning from each file (dashed: with the "
-                       "confidence rule); one training per file.", uri,
-                       "validation mean IoU per epoch per initialisation")
+                       "confidence rule); one training per file. "
+                       f"{kept_caption(inputs.init_summaries, 'segmentation')}",
+                       uri, "validation mean IoU per epoch per initialisation")
 
 
 def roughness_curves(inputs: ReportInputs) -> FigureImage:
@@ -225,7 +264,8 @@ def roughness_curves(inputs: ReportInputs) -> FigureImage:
         axes = figure.add_subplot()
         for name in names:
             curve = inputs.roughness_curves[name]
-            axes.plot(curve["epoch"], curve["val_rmse"], marker="o", markersize=3, label=name)
+            line, = axes.plot(curve["epoch"], curve["val_rmse"], marker="o", markersize=3, label=name)
+            mark_kept_epoch(axes, curve, "val_rmse", int(inputs.roughness_summaries[name]["epoch"]), line.get_color())
         for baseline in baselines:
             axes.axhline(baseline, color="black", linestyle=":", linewidth=1.2,
                          label=f"mean baseline {baseline:.4f}" if baseline == baselines[0] else None)
@@ -233,13 +273,14 @@ def roughness_curves(inputs: ReportInputs) -> FigureImage:
         axes.xaxis.set_major_locator(MaxNLocator(integer=True))
         axes.set_ylabel("validation RMSE (cm)")
         axes.grid(alpha=0.3)
-        axes.legend(fontsize=7, ncols=2)
+        legend_with_kept_epoch(axes, fontsize=7, ncols=2)
         uri = png_data_uri(figure)
     return FigureImage("curves-roughness-grid", "Optimizer x loss validation curves", "Table B.4 (its training curves)",
                        f"stage train_roughness → {ROUGHNESS_MODELS}/<optimizer>-<loss>/history.tsv, summary.json "
-                       "(mean_baseline)",
+                       "(epoch, mean_baseline)",
                        "Validation RMSE after each epoch for every optimizer x loss; dotted: predicting the training "
-                       "mean. The thesis has no such figure; its Fig. B.6 compares the branch with and without its "
+                       f"mean. {kept_caption(inputs.roughness_summaries, 'roughness')} "
+                       "The thesis has no such figure; its Fig. B.6 compares the branch with and without its "
                        "skip connection: python -m src.sweep +experiment=skip.", uri,
                        "validation RMSE per epoch")
 

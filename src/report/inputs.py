@@ -46,11 +46,13 @@ INIT_COMPARISON = paths.INIT_COMPARISON.as_posix()
 TRAVERSE_METRICS = paths.TRAVERSE_METRICS.as_posix()
 TRAVERSE_DECISIONS = paths.TRAVERSE_DECISIONS.as_posix()
 SWEEP_FIXED_COLUMNS = ("job", *outputs.SWEEP_COLUMNS)
+REFERENCE = paths.REFERENCE.as_posix()
+DATA_FOLDERS = tuple(folder.as_posix() for folder in (paths.RAW, paths.TERRAIN, paths.ROUGHNESS))
 # python -m benchmarks.<name> -> reports/benchmarks/<name>.json: run by hand, not by dvc repro
 BENCHMARK_FILES = {name: (paths.BENCHMARKS / f"{name}.json").as_posix() for name in BENCHMARK_SCHEMAS}
 
-__all__ = ["BENCHMARK_FILES", "CONFUSION_MATRICES", "INIT_COMPARISON", "INIT_MODELS", "QUANTIZED_VARIANTS",
-           "ROUGHNESS_MODELS", "ROUGHNESS_SAMPLES",
+__all__ = ["BENCHMARK_FILES", "CONFUSION_MATRICES", "DATA_FOLDERS", "INIT_COMPARISON", "INIT_MODELS",
+           "QUANTIZED_VARIANTS", "REFERENCE", "ROUGHNESS_MODELS", "ROUGHNESS_SAMPLES",
            "SEGMENTATION_MODELS", "SEGMENTATION_SAMPLES", "TERRAIN_STATS", "TIMING", "TRAINING_STEP_PARTS",
            "TRAVERSE_DECISIONS", "TRAVERSE_METRICS", "WINOGRAD_TRAINED_PATHS", "ReportInputs", "Sweep", "load_inputs",
            "ordered"]
@@ -113,6 +115,30 @@ def load_decisions(root: Path, frames: int) -> list[dict]:
         raise DataError(TRAVERSE_DECISIONS, f"{len(records)} frames, but {TRAVERSE_METRICS} counts {frames} "
                                             "(written by different runs)")
     return records
+
+
+def tree_digest(folder: Path) -> str | None:
+    """One sha256 over the sorted relative paths and bytes of every file under `folder` (a data stage's
+    output); None when there is no such folder."""
+    if not folder.is_dir():
+        return None
+    digest = hashlib.sha256()
+    for path in sorted(folder.rglob("*")):
+        if path.is_file():
+            digest.update(path.relative_to(folder).as_posix().encode())
+            with path.open("rb") as handle:
+                for block in iter(lambda handle=handle: handle.read(1 << 20), b""):
+                    digest.update(block)
+    return digest.hexdigest()
+
+
+def load_reference(root: Path) -> tuple[dict | None, dict[str, str | None]]:
+    """reports/reference.json (None when not there: no run committed yet) and, beside it, this run's
+    tree digest of each data folder (None for a folder not there)."""
+    if not (root / REFERENCE).is_file():
+        return None, {}
+    reference = read_output(root, REFERENCE, outputs.RunReference)
+    return reference, {folder: tree_digest(root / folder) for folder in DATA_FOLDERS}
 
 
 # ----------------------------------------------------------------------------------- arrays, tables
@@ -249,6 +275,8 @@ class ReportInputs:
     traverse: dict = field(default_factory=dict)                # metrics/traverse.json
     traverse_decisions: list[dict] = field(default_factory=list)   # traverse/decisions.jsonl, one per frame
     benchmarks: dict = field(default_factory=dict)              # name -> reports/benchmarks/<name>.json
+    reference: dict | None = None                               # reports/reference.json, None when absent
+    data_digests: dict = field(default_factory=dict)            # data folder -> this run's tree digest (or None)
     files: list[tuple[str, str]] = field(default_factory=list)   # (path, sha256) of every file read
 
     @property
@@ -307,6 +335,7 @@ def load_inputs(root: Path, params: Params | dict, params_file: Path) -> ReportI
     inputs.sweeps = load_sweeps(root, params.report.sweeps_dir)
     inputs.experiments = [load_sweep(root, root / paths.experiment_table(name)) for name in PIPELINE_EXPERIMENTS]
     inputs.benchmarks = load_benchmarks(root)
+    inputs.reference, inputs.data_digests = load_reference(root)
     read = [TERRAIN_STATS, SEGMENTATION_METRICS, ROUGHNESS_METRICS, TIMING, CONFUSION_MATRICES, SEGMENTATION_SAMPLES,
             ROUGHNESS_SAMPLES, *(f"{SEGMENTATION_MODELS}/{network}/{file}" for network in inputs.networks
                                  for file in ("history.tsv", "summary.json")), INIT_COMPARISON,
@@ -316,6 +345,7 @@ def load_inputs(root: Path, params: Params | dict, params_file: Path) -> ReportI
               for file in ("history.tsv", "summary.json")), TRAVERSE_METRICS, TRAVERSE_DECISIONS,
             *(sweep.csv for sweep in [*inputs.experiments, *inputs.sweeps]),
             *(sweep.summary_csv for sweep in [*inputs.experiments, *inputs.sweeps] if sweep.summary_csv),
-            *(BENCHMARK_FILES[name] for name in inputs.benchmarks)]
+            *(BENCHMARK_FILES[name] for name in inputs.benchmarks),
+            *([REFERENCE] if inputs.reference is not None else [])]
     inputs.files = [(relative, sha256_of(root / relative)) for relative in read]   # root / absolute = absolute
     return inputs

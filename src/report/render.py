@@ -16,6 +16,7 @@ from src.report.inputs import load_inputs
 from src.report.lineage import load_lineage
 from src.report.performance import performance_tables
 from src.report.provenance import RERUN, provenance
+from src.report.reference import reference_table
 from src.report.study_settings import study_settings_table
 from src.report.tables import all_tables
 
@@ -46,7 +47,7 @@ def build_report(root: Path, params: Params | dict, params_file: Path, report: s
         provenance=provenance(root, params, inputs.params_sha256),
         generated_at=generated_at or generation_time(),
         rerun=RERUN,
-        tables={**all_tables(inputs, report_dir), **performance_tables(inputs)},
+        tables={**all_tables(inputs, report_dir), **performance_tables(inputs), "reference": reference_table(inputs)},
         experiment_tables=[study_settings_table(inputs), *all_experiment_tables(inputs)],
         lineage=load_lineage(root),
         figures=all_figures(inputs),

@@ -13,6 +13,13 @@ from src.train.caffe_solver import study_settings
 from src.train.sweep_summary import same_value
 
 MIN_SEEDS = 5          # a departure from the study's value is a choice measured over at least this many seeds
+TRAININGS = ("segmentation_training", "roughness_training")
+# Beside the solver's keys, per training: the rate over the epochs, where the study ran Caffe's `fixed`
+# lr_policy (Sec. III-A, "a constant learning rate"; the branch "with the same setting", Sec. III-B),
+# and which epoch's weights are scored, which the study does not say (None).
+EPOCH_SETTINGS = {**{f"{training}.lr_schedule": ("fixed (lr_policy)", "constant") for training in TRAININGS},
+                  **{f"{training}.checkpoint_rule": None for training in TRAININGS}}
+NOT_STATED = "not stated"
 
 
 def params_value(params: object, key: str) -> object:
@@ -58,12 +65,25 @@ def evidence(inputs: ReportInputs, key: str, ours: object, converted: object) ->
 
 
 def shown(value: object) -> str:
+    if isinstance(value, str):
+        return value
     return ", ".join(f"{item:g}" for item in value) if isinstance(value, list) else f"{value:g}"
+
+
+def not_stated_row(params: object, key: str) -> list[Cell]:
+    """A key the study does not state: ours is ours, with nothing to compare it with."""
+    return [label(key), label(NOT_STATED, "the study does not say which epoch's weights it reports"), label("—"),
+            label(shown(params_value(params, key))), label("ours (the study does not say)"), Cell("—"), Cell("—"),
+            label("—")]
 
 
 def study_settings_table(inputs: ReportInputs) -> Table:
     params, rows = inputs.params, []
-    for key, (caffe, converted) in study_settings(params.roughness.patch_size).items():
+    for key, settings in {**study_settings(params.roughness.patch_size), **EPOCH_SETTINGS}.items():
+        if settings is None:
+            rows.append(not_stated_row(params, key))
+            continue
+        caffe, converted = settings
         ours = params_value(params, key)
         if same_setting(ours, converted):
             rows.append([label(key), label(shown(caffe)), label(shown(converted)), label(shown(ours)),
@@ -73,7 +93,10 @@ def study_settings_table(inputs: ReportInputs) -> Table:
                          label("ours, not the study's"), *evidence(inputs, key, ours, converted)])
     notes = ["The study's value is its Caffe solver's; the converted value takes the same steps with this project's "
              "losses (docs/training.md, \"From Caffe's settings\"; tested step by step against Caffe's update). The "
-             "thesis profile trains with every converted value."]
+             "thesis profile trains with every converted value.",
+             "lr_schedule: the study's rate is constant (Caffe's fixed policy); cosine is ours (docs/training.md, "
+             "\"Learning-rate schedule\"). checkpoint_rule: which epoch's weights are kept and scored, best_val or "
+             "last; the study does not say (docs/training.md, \"Which epoch is kept\")."]
     return Table("study-settings", "The study's solver settings, converted, and the ones trained here",
                  "Sec. III-A, Sec. III-B, App. B.1.3, App. B.2.3",
                  f"params.yaml (profile {params.profile}) and src/train/caffe_solver.py",

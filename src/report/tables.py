@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 import numbers
 import os
+from dataclasses import replace
 from pathlib import Path
 
 from src.config.robot import STATES, TERRAINS
@@ -23,12 +24,14 @@ from src.report.cells import (
     ours,
     thesis_cell,
 )
+from src.report.epochs import init_epoch, roughness_epoch, segmentation_epoch, stale_rules
 from src.report.experiments import format_p, init_over_seeds, init_seed_values, over_seeds, seeds_note
 from src.report.formatting import NOT_COMPARABLE, format_number
 from src.report.inputs import (
     INIT_COMPARISON,
     INIT_MODELS,
     ROUGHNESS_METRICS,
+    ROUGHNESS_MODELS,
     SEGMENTATION_METRICS,
     SEGMENTATION_MODELS,
     TERRAIN_STATS,
@@ -65,7 +68,8 @@ def figure_2(inputs: ReportInputs) -> Table:
                                    ("pixel_accuracy", "pixel accuracy", {})):
             value = quoted.get(network, ThesisValue(None, "not in the thesis"))
             plain = ours(metrics, SEGMENTATION_METRICS, f"models.{network}.without_threshold.{key}")
-            rows.append([label(name), label(title), thesis_cell(value), plain,
+            kept = f"weights of {segmentation_epoch(inputs, network)}" if key == "mean_iou" else ""
+            rows.append([label(name, kept), label(title), thesis_cell(value), plain,
                          difference(plain.value, value.value, on_real_data(inputs)),
                          ours(metrics, SEGMENTATION_METRICS, f"models.{network}.with_threshold.{key}"),
                          over_seeds(inputs, "networks", {"model": network}, f"val_{key}")])
@@ -76,7 +80,16 @@ def figure_2(inputs: ReportInputs) -> Table:
                  rows, [f"Ours without the confidence rule; the last column with it (max softmax < {threshold:g} → "
                         "unlabelled, a miss of the true class). The thesis gives Fig. 2 as a bar chart: its mean IoU "
                         "here is the mean of Table B.3's row; its class-average accuracy has no number in the text.",
-                        seeds_note(inputs, "networks"), *comparability_notes(inputs), *threshold_mismatch(inputs)])
+                        segmentation_weights_note(inputs), seeds_note(inputs, "networks"), *comparability_notes(inputs),
+                        *threshold_mismatch(inputs), *stale_rules(inputs, "segmentation")])
+
+
+def segmentation_weights_note(inputs: ReportInputs) -> str:
+    """Which epoch's weights stage evaluate scored, per network."""
+    kept = "; ".join(f"{thesis.NETWORK_TITLES.get(network, network)}: {segmentation_epoch(inputs, network)}"
+                     for network in inputs.networks)
+    return (f"Stage evaluate scores the weights each training kept ({SEGMENTATION_MODELS}/<network>/summary.json): "
+            f"{kept}.")
 
 
 def table_b3(inputs: ReportInputs) -> Table:
@@ -105,7 +118,8 @@ def table_b3(inputs: ReportInputs) -> Table:
         columns += [f"{title}: thesis", f"{title}: ours", f"{title}: ours − thesis"]
     absent = metrics["absent_classes"]["names"]
     notes = ["Without the confidence rule. A class absent from the validation ground truth has no IoU (n/a, "
-             "undefined — not 0) and is left out of the mean.", *comparability_notes(inputs)]
+             "undefined — not 0) and is left out of the mean.", segmentation_weights_note(inputs),
+             *comparability_notes(inputs)]
     if absent:
         notes.append(f"Absent from the validation ground truth: {absent}. {note}")
     return Table("table-b3", "Per-class IoU of SegNet and ENet", "Table B.3",
@@ -139,17 +153,20 @@ def figure_c2(inputs: ReportInputs) -> Table:
         summary, file = inputs.init_summaries[name], f"{INIT_MODELS}/{name}/summary.json"
         curve = inputs.init_curves[name]
         best = int(curve["val_mean_iou"].idxmax())
+        kept = init_epoch(inputs, name)
         rows.append([label(name), *weights_file_cells(summary["pretrained"]),
-                     ours(summary, file, "val_mean_iou"),
+                     replace(ours(summary, file, "val_mean_iou"), note=kept),
                      derived(float(curve["val_mean_iou"][best]), 4, f"epoch {int(curve['epoch'][best])} of "
                                                                      f"{INIT_MODELS}/{name}/history.tsv"),
-                     ours(summary, file, "val_class_average_accuracy"), init_over_seeds(comparison, name)])
+                     replace(ours(summary, file, "val_class_average_accuracy"), note=kept),
+                     init_over_seeds(comparison, name)])
     network = thesis.NETWORK_TITLES.get(comparison["network"], comparison["network"])
     notes = ["The thesis (App. C.1, Fig. C.2, curves without numbers): Cityscapes initialises SegNet better than "
              "SUN RGB-D, an indoor dataset less related to terrain."]
     if rows:
-        notes.append(f"The curves and the first columns are seed 0's training. Over the seeds: "
-                     f"{init_spread(comparison)}")
+        notes.append(f"The curves and the first columns are seed 0's training, scored at the epoch its checkpoint "
+                     f"rule kept (each cell names it; the best epoch's column is the highest point of its curve, "
+                     f"which that rule need not pick). Over the seeds: {init_spread(comparison)}")
     else:
         given = ", ".join(comparison["given"]) or "none"
         notes.append(f"Not run: it needs two or more weights files (given: {given}). Set "
@@ -157,8 +174,9 @@ def figure_c2(inputs: ReportInputs) -> Table:
                      + " (python -m src.models.caffe converts the study's Caffe files), then dvc repro.")
     return Table("figure-c2", f"{network} fine-tuned from different initial weights (validation set)", "Fig. C.2",
                  f"stage compare_init → {INIT_COMPARISON}, {INIT_MODELS}/<name>/summary.json, history.tsv",
-                 ("initial weights", "weights file", "sha256", "converted from", "mean IoU, last epoch",
-                  "mean IoU, best epoch", "class-average accuracy, last epoch", "mean IoU over the seeds"), rows, notes)
+                 ("initial weights", "weights file", "sha256", "converted from", "mean IoU, kept epoch",
+                  "mean IoU, best epoch", "class-average accuracy, kept epoch", "mean IoU over the seeds"), rows,
+                 [*notes, *stale_rules(inputs, "init")])
 
 
 def init_spread(comparison: dict) -> str:
@@ -291,21 +309,25 @@ def table_b4(inputs: ReportInputs) -> Table:
             row += [thesis_cell(quoted), cell, difference(cell.value, quoted.value, on_real_data(inputs)),
                     over_seeds(inputs, "roughness_grid", dict(zip(("optimizer", "loss"), name.split("-"), strict=True)),
                                f"val_{key}")]
-        rows.append(row)
+        rows.append([*row, label(roughness_epoch(inputs, name)) if name in inputs.roughness_summaries
+                     else label("—")])
     baseline = [label("mean baseline"), label(f"predict {format_number(metrics['baseline']['mean_cm'])} cm",
                                               "the training mean everywhere")]
     for key in ("rmse", "rmsle"):
         baseline += [Cell("not reported", "thesis", note="Table B.4 has no baseline"),
                      ours(metrics, ROUGHNESS_METRICS, f"baseline.{key}"), difference(None, None, on_real_data(inputs)),
                      Cell(NOT_COMPARABLE, "ours", note="the same data: the same baseline")]
-    rows.append(baseline)
+    rows.append([*baseline, label("— (not trained)")])
     return Table("table-b4", "Roughness: RMSE / RMSLE of optimizer x loss (validation, cm)", "Table B.4",
                  f"stage evaluate → {ROUGHNESS_METRICS} (models.<optimizer>-<loss>, baseline)",
                  ("optimizer", "loss", "RMSE: thesis", "RMSE: ours", "RMSE: ours − thesis", "RMSE: ours over the seeds",
-                  "RMSLE: thesis", "RMSLE: ours", "RMSLE: ours − thesis", "RMSLE: ours over the seeds"), rows,
+                  "RMSLE: thesis", "RMSLE: ours", "RMSLE: ours − thesis", "RMSLE: ours over the seeds",
+                  "weights scored: the epoch kept"), rows,
                  [f"Selected by the params optimizer and loss (what stage export_model deploys): {selected}. A branch "
-                  "worse than the mean baseline has learnt nothing useful.", seeds_note(inputs, "roughness_grid"),
-                  *comparability_notes(inputs)])
+                  "worse than the mean baseline has learnt nothing useful.",
+                  f"Stage evaluate scores the weights each branch's training kept ({ROUGHNESS_MODELS}/<optimizer>-"
+                  "<loss>/summary.json; the last column).", seeds_note(inputs, "roughness_grid"),
+                  *comparability_notes(inputs), *stale_rules(inputs, "roughness")])
 
 
 def table_i(inputs: ReportInputs) -> Table:
@@ -318,7 +340,8 @@ def table_i(inputs: ReportInputs) -> Table:
                      label("quoted, not rerun")])
     for name in thesis.TABLE_I_OURS:
         optimizer, loss = roughness_row_title(inputs, name)
-        row = [label("Ours (SegNet + roughness branch)"), label(optimizer), label(loss)]
+        kept = roughness_epoch(inputs, name) if name in inputs.roughness_summaries else ""
+        row = [label("Ours (SegNet + roughness branch)", kept), label(optimizer), label(loss)]
         for key in ("rmse", "rmsle"):
             quoted = thesis.ROUGHNESS_ERRORS[name][key]
             row += [thesis_cell(ThesisValue(quoted.value, "Table I", quoted.printed)),
@@ -523,7 +546,9 @@ def sweeps_table(inputs: ReportInputs, report_dir: Path) -> Table:
     return Table("sweeps", "Sweeps by hand", "any ablation (the study's experiments are in their own section)",
                  f"python -m src.sweep → {sweeps_dir}/<name>/results.csv",
                  ("sweep", "jobs", "failed", "best by", "best value", "job", "settings", "table"), rows,
-                 [] if rows else [f"no sweeps run (no {sweeps_dir}/<name>/results.csv)"])
+                 ["Each job's scores are those of the epoch its trainings' checkpoint rule kept (<training>."
+                  "checkpoint_rule: params.yaml's, unless the job sets it)."] if rows
+                 else [f"no sweeps run (no {sweeps_dir}/<name>/results.csv)"])
 
 
 def all_tables(inputs: ReportInputs, report_dir: Path) -> dict[str, Table]:

@@ -54,7 +54,7 @@ def segmentation_job(network: str, params: Params | dict, terrain_dir: Path, out
     if distributed.is_main_process():
         metadata = {"network": network, "num_classes": model.num_classes, "model_settings": params.models.of(network),
                     "pretrained": pretrained_source(params.segmentation_training.pretrained_for(network)),
-                    "checkpoint_rule": rule}
+                    "checkpoint_rule": rule, "lr_schedule": params.segmentation_training.lr_schedule}
         write_training_outputs(output, model, history, selected, metadata, (SegmentationEpoch, SegmentationSummary))
         keep_training(key, output, cache)
     return selected
@@ -78,7 +78,8 @@ def roughness_job(optimizer: str, loss: str, params: Params | dict, roughness_di
     if distributed.is_main_process():
         write_training_outputs(output, model, history, selected,
                                {"network": params.roughness_training.network, "optimizer": optimizer, "loss": loss,
-                                "branch": asdict(params.roughness_branch), "checkpoint_rule": rule},
+                                "branch": asdict(params.roughness_branch), "checkpoint_rule": rule,
+                                "lr_schedule": params.roughness_training.lr_schedule},
                                (RoughnessEpoch, RoughnessSummary), {"mean_baseline": baseline})
         keep_training(key, output, cache)
     return selected, baseline

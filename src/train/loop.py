@@ -59,7 +59,7 @@ def epoch_loader(run: Run, epoch: int) -> DataLoader:
 
 def train_epochs(run: Run, batch_loss: Callable[[nn.Module, tuple], torch.Tensor], validate: Callable[[], dict],
                  describe: Callable[[dict], str], progress: bool = True) -> list[dict]:
-    """Train `run` to its last epoch, resuming from its checkpoint; returns one record per epoch:
+    """Train `run` through its epochs, resuming from its checkpoint; returns one record per epoch:
     {"epoch", "train_loss", **validate()} (no wall-clock time: the records are outputs, and the
     same run must give the same bytes). The model ends with the weights of the epoch
     run.checkpoint_rule selects from those records. `batch_loss(trained, batch)` gets the batch on run.device

@@ -19,7 +19,7 @@ writes the results table (src.train.sweep.ResultsTable). Each can be overridden 
 
 A job (one combination of values) writes into its own directory `<hydra.sweep.dir>/<job number>/`:
 it trains segmentation network `model` on `sweep.terrain_dir` into `seg/` (model.pt, history.tsv,
-summary.json) and takes the validation metrics of its last epoch, then trains the roughness branch
+summary.json) and takes the validation metrics of its kept epoch (checkpoint_rule), then trains the roughness branch
 with `optimizer` x `loss` on that network (`rough/`), with `sweep.roughness_dir`. Checkpoints go to
 `checkpoints/`: a job rerun in the same sweep directory resumes where it stopped. A training that
 `dvc repro` or an earlier job already finished with the same fingerprint (settings, data, initial

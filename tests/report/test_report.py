@@ -73,17 +73,29 @@ def segmentation_scores(rng: np.random.Generator) -> dict:
             "pixel_accuracy": round(float(rng.uniform(0.3, 0.9)), 6), "iou": iou, "class_accuracy": accuracy}
 
 
+SEGNET_CURVE = (0.1, 0.3, 0.2)          # val mean IoU per epoch: the best is epoch 2
+SGD_BERHU_CURVE = (0.3, 0.1, 0.2)       # val RMSE per epoch: the lowest is epoch 2
 CAFFE_SOURCES = [{"file": "segnet_cityscapes.prototxt", "sha256": "1" * 64},
                  {"file": "segnet_cityscapes.caffemodel", "sha256": "2" * 64}]
 INIT_FILES = {"cityscapes": {"file": "cityscapes.pt", "sha256": "a" * 64, "converted_from": CAFFE_SOURCES},
               "sun_rgbd": {"file": "sun_rgbd.pt", "sha256": "b" * 64, "converted_from": []}}
 
 
-def write_segmentation_run(directory: Path, network: str, pretrained: dict | None, rows: list[dict]) -> dict:
-    """history.tsv and summary.json of a segmentation training (train_segmentation, compare_init)."""
+def kept(rows: list[dict], training: str, rule: str) -> dict:
+    """The epoch record a training of `rule` keeps (src/train/checkpoint_rule.py), as its summary.json holds it."""
+    from src.train.checkpoint_rule import checkpoint_rule
+
+    record = rows[checkpoint_rule(training, rule).selected(rows)]
+    return {key: value for key, value in record.items() if key != "seconds"}   # seconds: TSV only
+
+
+def write_segmentation_run(directory: Path, network: str, pretrained: dict | None, rows: list[dict],
+                           rule: str = "best_val") -> dict:
+    """history.tsv and summary.json of a segmentation training (train_segmentation, compare_init): the
+    summary holds the epoch `rule` kept."""
     write_tsv(directory / "history.tsv", rows)
     summary = {"network": network, "num_classes": 6, "model_settings": {}, "pretrained": pretrained,
-               **{key: value for key, value in rows[-1].items() if key != "seconds"}}   # seconds: TSV only
+               "checkpoint_rule": rule, "lr_schedule": "constant", **kept(rows, "segmentation", rule)}
     write(directory / "summary.json", outputs.SegmentationSummary, summary)
     return summary
 
@@ -222,8 +234,9 @@ def write_report_inputs(root: Path, sweeps: bool = True, data_source: str = "syn
              images=rng.integers(0, 256, size=(count, 100, 100, 3)).astype(np.uint8), truth=rough_truth, valid=valid,
              **{f"predicted_{name}": rng.uniform(0, 1.4, size=(count, 100, 100)).astype(np.float32) for name in GRID})
 
-    for index, network in enumerate(NETWORKS):
-        rows = [{"epoch": epoch, "train_loss": 2 / epoch, "val_mean_iou": 0.1 * epoch,
+    for index, network in enumerate(NETWORKS):   # SegNet's best val epoch is its second of 3, ENet's its last
+        rows = [{"epoch": epoch, "train_loss": 2 / epoch, "val_mean_iou": SEGNET_CURVE[epoch - 1] if index == 0
+                 else 0.1 * epoch,
                  "val_class_average_accuracy": 0.12 * epoch, "val_mean_iou_thresholded": 0.09 * epoch,
                  **({"seconds": 1.5} if index == 0 else {})} for epoch in range(1, 4)]
         write_segmentation_run(root / f"models/seg/{network}", network,
@@ -242,13 +255,16 @@ def write_report_inputs(root: Path, sweeps: bool = True, data_source: str = "syn
                 for epoch in range(1, 4)]
         init_summaries[f"models/init/{name}/summary.json"] = write_segmentation_run(
             root / f"models/init/{name}", "segnet", INIT_FILES[name], rows)
-    for name in GRID:
-        rows = [{"epoch": epoch, "train_loss": 0.2 / epoch, "val_rmse": 0.3 / epoch, "val_rmsle": 0.2 / epoch,
-                 "val_range_ratio": 0.1 * epoch} for epoch in range(1, 4)]
+    for name in GRID:   # sgd-berhu's lowest val RMSE is its second epoch of 3, the others' their last
+        rows = [{"epoch": epoch, "train_loss": 0.2 / epoch,
+                 "val_rmse": SGD_BERHU_CURVE[epoch - 1] if name == "sgd-berhu" else 0.3 / epoch,
+                 "val_rmsle": 0.2 / epoch, "val_range_ratio": 0.1 * epoch} for epoch in range(1, 4)]
         write_tsv(root / f"models/rough/{name}/history.tsv", rows)
         write(root / f"models/rough/{name}/summary.json", outputs.RoughnessSummary,
               {"network": "segnet", "optimizer": name.split("-")[0], "loss": name.split("-")[1],
-               "branch": {"main_kernel": 5, "skip": True, "block": "thesis"}, **rows[-1],
+               "branch": {"main_kernel": 5, "skip": True, "block": "thesis"}, "checkpoint_rule": "best_val",
+               "lr_schedule": "constant",
+               **kept(rows, "roughness", "best_val"),
                "mean_baseline": {"mean_cm": 0.1243, "val_rmse": 0.131377, "val_rmsle": 0.107347}})
 
     traverse, decisions = traverse_outputs()
@@ -697,7 +713,7 @@ def test_each_trained_network_names_the_weights_file_it_started_from(rendered):
     assert rows["ENet"] == ["none: from scratch", "—", "—"]
 
 
-def test_the_init_comparison_shows_each_file_with_its_last_and_best_epoch(rendered):
+def test_the_init_comparison_shows_each_file_with_its_kept_and_best_epoch(rendered):
     _, payloads, html = rendered
     rows = {row[0]["value_text"]: row for row in parse(html).tables["figure-c2"]}
     assert list(rows) == ["cityscapes", "sun_rgbd"]
@@ -706,7 +722,7 @@ def test_the_init_comparison_shows_each_file_with_its_last_and_best_epoch(render
         summary = payloads[f"models/init/{name}/summary.json"]
         assert [cell["value_text"] for cell in cells[1:3]] == [INIT_FILES[name]["file"], INIT_FILES[name]["sha256"]]
         assert cells[4]["data-source"] == f"models/init/{name}/summary.json#val_mean_iou"
-        assert cells[4]["value_text"] == format_number(summary["val_mean_iou"])        # the last epoch: 0.4 - 0.1 n
+        assert cells[4]["value_text"] == format_number(summary["val_mean_iou"])        # the kept (best val) epoch: 2
         assert cells[5]["value_text"] == format_number(0.5 - 0.1 * number)            # the best: epoch 2
         assert "epoch 2 of" in cells[5]["title"]
         assert cells[7]["value_text"] == f"{0.41 - 0.1 * number:.4f} ± 0.0100"         # seeds 0.4 - 0.1 n + 0.01 k
