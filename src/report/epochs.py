@@ -1,7 +1,8 @@
 """Which epoch a training's scores are of. A training keeps the weights of the epoch its checkpoint
 rule selects (src/train/checkpoint_rule.py: `best_val` or `last`), and its summary.json names the
-rule and the learning-rate schedule it trained with (src/train/schedule.py) and holds that epoch. Every table and curve of the report that shows a training's score names
-that epoch with the phrases below, e.g. "epoch 9 of 12, the best val epoch (checkpoint_rule:
+rule and the learning-rate schedule it trained with (src/train/schedule.py) and holds that epoch.
+Every table and curve of the report that shows a training's score names that epoch with the phrases
+below, e.g. "epoch 9 of 12, the best val epoch (checkpoint_rule:
 best_val, highest val mean IoU), lr_schedule: cosine"."""
 
 from __future__ import annotations
