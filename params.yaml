@@ -44,7 +44,7 @@ init_comparison:
     sun_rgbd: null
 roughness_training:
   network: segnet
-  epochs: 8
+  epochs: 16
   batch_size: 25
   clip_grad_norm: 1.0
   augmentation:
@@ -54,9 +54,10 @@ roughness_training:
   features: segmentation
   lr_schedule: cosine
   checkpoint_rule: best_val
+  berhu_fraction: 0.005
 optimizers:
   sgd:
-    learning_rate: 0.0005
+    learning_rate: 0.02
     momentum: 0.9
     weight_decay: 1.0e-07
   adam:
@@ -78,7 +79,7 @@ experiments:
   - segmentation_training.epochs=3
   - models.segnet.width=0.125
   roughness:
-  - roughness_training.epochs=2
+  - roughness_training.epochs=4
 synthesize:
   ade20k:
     train_images: 240

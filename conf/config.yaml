@@ -72,6 +72,7 @@ roughness_training:
                                   #   learn with it from random weights, no appearance features (Fig. 6)
   lr_schedule: constant           # as segmentation_training's
   checkpoint_rule: best_val       # the weights of the lowest val RMSE epoch | last
+  berhu_fraction: 0.2             # berHu's c = this x the step's largest error (Sec. III-B; docs/training.md)
 
 # The optimizers of the roughness branch (Table B.4): the study's Caffe settings (lr 1e-7, momentum 0.9,
 # weight decay 5e-4 for all three, Sec. III-B) converted to this project's losses by

@@ -20,8 +20,16 @@ segmentation_training:
                                   #   higher rate of Fig. B.4; experiment segmentation_lr measures both
   lr_schedule: cosine             # ours: a few epochs settle only with a falling rate (docs/training.md)
 roughness_training:
-  epochs: 8
+  epochs: 16
   lr_schedule: cosine
+  # Ours, not the study's, both measured (docs/training.md, "The branch on the embedded data"): at the study's
+  # c = 0.2 x the step's largest error nearly every pixel is in berHu's L1 part, and the branch fits the
+  # median roughness (0.04 cm) instead of the mean (0.09); at c = 0.005 it fits the level. SGD then needs a
+  # larger step than the study's converted 5e-4 to move within 16 epochs; the gradient clipping keeps the
+  # ReLU head alive at that rate.
+  berhu_fraction: 0.005
+optimizers:
+  sgd: {learning_rate: 2.0e-2}
 # The experiments' points at a fraction of the pipeline's training, so that 5 seeds of every experiment
 # fit `make repro`'s 30 minutes on 2 cores (docs/training.md "Experiments" has the measured cost). At
 # 3 epochs from scratch the networks barely start to segment, and 2 branch epochs stay near the mean
@@ -29,7 +37,7 @@ roughness_training:
 # trains every point as the pipeline does.
 experiments:
   segmentation: [segmentation_training.epochs=3, models.segnet.width=0.125]
-  roughness: [roughness_training.epochs=2]
+  roughness: [roughness_training.epochs=4]
 traverse:
   frame_size: [128, 256]            # ROI 96x192 = terrain 96x192
 robot:

@@ -158,11 +158,13 @@ class RoughnessTrainingSettings:
     features: str = "segmentation"                 # ROUGHNESS_FEATURES: the trained network's, or none (scratch)
     lr_schedule: str = "constant"
     checkpoint_rule: str = "last"
+    berhu_fraction: float = 0.2                    # berHu's c as a share of the step's largest error (the study's 0.2)
 
     def __post_init__(self) -> None:
         choice("network", self.network, TRAINED_NETWORKS)
         choice("features", self.features, ROUGHNESS_FEATURES)
         epoch_rules(self)
+        positive("berhu_fraction", self.berhu_fraction)
         count("epochs", self.epochs, 1, MAX_EPOCHS)
         count("batch_size", self.batch_size, 1, MAX_BATCH)
         if self.clip_grad_norm is not None:

@@ -18,7 +18,8 @@ TRAININGS = ("segmentation_training", "roughness_training")
 # lr_policy (Sec. III-A, "a constant learning rate"; the branch "with the same setting", Sec. III-B),
 # and which epoch's weights are scored, which the study does not say (None).
 EPOCH_SETTINGS = {**{f"{training}.lr_schedule": ("fixed (lr_policy)", "constant") for training in TRAININGS},
-                  **{f"{training}.checkpoint_rule": None for training in TRAININGS}}
+                  **{f"{training}.checkpoint_rule": None for training in TRAININGS},
+                  "roughness_training.berhu_fraction": (0.2, 0.2)}    # Sec. III-B: c = 0.2 max |e|
 NOT_STATED = "not stated"
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 import torch
 from torch.nn import functional
 
-BERHU_FRACTION = 0.2   # c = 0.2 * the largest absolute error of the step (Sec. III-B)
+BERHU_FRACTION = 0.2   # the study's c = 0.2 * the largest absolute error of the step (Sec. III-B)
 
 
 def _residuals(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
@@ -22,14 +22,15 @@ def _residuals(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor | No
     return error.flatten()
 
 
-def berhu(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+def berhu(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor | None = None,
+          fraction: float = BERHU_FRACTION) -> torch.Tensor:
     """Mean berHu loss over the valid pixels: |e| where |e| <= c, (e^2 + c^2) / (2c) beyond, with
-    c = 0.2 max |e| of this step (a constant for the gradient). c = 0 means every error is 0, and
-    the loss is 0 without a division by zero. No valid pixel gives 0."""
+    c = `fraction` x max |e| of this step (a constant for the gradient). c = 0 means every error is 0,
+    and the loss is 0 without a division by zero. No valid pixel gives 0."""
     error = _residuals(pred, target, mask)
     if error.numel() == 0:
         return pred.sum() * 0.0
-    threshold = BERHU_FRACTION * error.detach().max()
+    threshold = fraction * error.detach().max()
     safe = threshold.clamp_min(torch.finfo(error.dtype).tiny)
     quadratic = (error.square() + threshold.square()) / (2.0 * safe)
     return torch.where(error <= threshold, error, quadratic).mean()

@@ -6,6 +6,7 @@ beside the predict-the-training-mean baseline; checkpoints and resume as for seg
 
 from __future__ import annotations
 
+import functools
 import hashlib
 from collections.abc import Callable
 from dataclasses import asdict
@@ -69,6 +70,8 @@ def roughness_run(optimizer_name: str, loss_name: str, params: Params, roughness
     optimizer_settings = getattr(params.optimizers, optimizer_name, None)
     optimizer = build_optimizer(optimizer_name, [p for p in model.parameters() if p.requires_grad], optimizer_settings)
     loss_function = LOSS_FUNCTIONS[loss_name]
+    if loss_name == "berhu":
+        loss_function = functools.partial(loss_function, fraction=settings.berhu_fraction)
     train_set = RoughnessDataset(roughness_dir, "train", settings.augmentation, seed=seed)
     val_set = RoughnessDataset(roughness_dir, "val")
     taps, val_taps = (None, None) if scratch else (TapCache(model.branch_tap), TapCache(model.branch_tap))

@@ -15,6 +15,13 @@ def test_berhu_equals_its_formula_by_hand():
     assert berhu(pred, target).item() == pytest.approx((0 + 1 + 2 + 26) / 4)
 
 
+def test_berhu_fraction_sets_c_as_a_share_of_the_largest_error():
+    pred = torch.tensor([0.0, 1.0, 2.0, 10.0])
+    # c = 0.05 * 10 = 0.5: only the zero error is in the L1 part; (e^2 + 0.25) / 1 beyond
+    expected = (0 + 1.25 + 4.25 + 100.25) / 4
+    assert berhu(pred, torch.zeros(4), fraction=0.05).item() == pytest.approx(expected)
+
+
 def test_berhu_is_l1_below_and_scaled_l2_above_the_threshold():
     target = torch.zeros(3)
     small = torch.tensor([0.1, -0.2, 1.0])        # c = 0.2: 0.1, 0.2 linear; 1.0 -> (1 + 0.04) / 0.4
