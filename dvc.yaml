@@ -18,6 +18,7 @@ stages:
       - src/terrain_classes.py
       - src/data/synthetic
       - src/data/textures.py
+      - src/data/portable_math.py
       - src/data/images.py
       - src/data/resources
       - src/data/class_lists.py
@@ -372,6 +373,7 @@ stages:
       - src/robot
       - src/models
       - src/data/textures.py
+      - src/data/portable_math.py
       - models/deployed/model.pt
     params:
       - robot

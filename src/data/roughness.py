@@ -64,13 +64,46 @@ def _knn_indices(points: np.ndarray, k: int) -> np.ndarray:
     return indices.numpy()
 
 
+def _newton_step(t: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """One Newton step towards a root of 4 t^3 - 3 t - r."""
+    return t - (4.0 * t * t * t - 3.0 * t - r) / (12.0 * t * t - 3.0)
+
+
+def _smallest_root(r: np.ndarray) -> np.ndarray:
+    """The smallest root t, in [-1, -1/2], of 4 t^3 - 3 t = r (|r| <= 1): cos(arccos(r) / 3 + 2 pi / 3).
+
+    Only arithmetic, because np.arccos and np.cos give other last bits on other CPUs (SIMD
+    dispatch, libm's FMA variant) and the roughness ground truth must have the same bytes
+    everywhere. A cubic in s = sqrt((1 - r) / 2) starts within 2e-4 of the root, on the side
+    t < -1/2 where the cubic is increasing and concave: from there a Newton step lands at or
+    below the root, and every further step moves up towards it. Three steps reach float64
+    precision (later steps only move by an ulp either way) except near r = 1 (two equal
+    eigenvalues, a double root, where each step halves the error): there steps go on while
+    they move up by more than 1e-15.
+    """
+    s = np.sqrt((1.0 - r) * 0.5)
+    t = -0.5001441069858494 + s * (-0.5742369662858878 + s * (0.09510518868362289 - 0.020834594101451803 * s))
+    for _ in range(3):
+        previous, t = t, _newton_step(t, r)
+    active = np.flatnonzero(t - previous > 1e-15)
+    for _ in range(100):
+        if active.size == 0:
+            break
+        u = t[active]
+        moved = _newton_step(u, r[active])
+        t[active] = moved
+        active = active[moved - u > 1e-15]
+    return t
+
+
 def _smallest_eigenvectors(a, b, c, d, e, f) -> np.ndarray:
     """Unit eigenvectors (3, N) of the smallest eigenvalue of [[a,d,e],[d,b,f],[e,f,c]].
 
-    Closed form (trigonometric eigenvalues, then the null vector of C - eigenvalue*I as
-    the longest cross product of two of its rows); it is ~20x faster than a
-    batched ``np.linalg.eigh``, which still handles the rare ill-conditioned
-    cases (near-collinear or coincident neighbours).
+    Closed form (the trigonometric eigenvalue q + 2 p cos(arccos(r) / 3 + 2 pi / 3), its cosine
+    found as the root of the Chebyshev cubic by `_smallest_root`; then the null vector of
+    C - eigenvalue*I as the longest cross product of two of its rows); it is ~20x faster than a
+    batched ``np.linalg.eigh``, which still handles the rare ill-conditioned cases
+    (near-collinear or coincident neighbours).
     """
     q = (a + b + c) / 3
     p2 = (a - q) ** 2 + (b - q) ** 2 + (c - q) ** 2 + 2 * (d * d + e * e + f * f)
@@ -78,7 +111,7 @@ def _smallest_eigenvectors(a, b, c, d, e, f) -> np.ndarray:
         p = np.sqrt(p2 / 6)
         A, B, C, D, E, F = (a - q) / p, (b - q) / p, (c - q) / p, d / p, e / p, f / p
         half_det = (A * (B * C - F * F) - D * (D * C - F * E) + E * (D * F - B * E)) / 2
-        eigenvalue = q + 2 * p * np.cos(np.arccos(np.clip(half_det, -1, 1)) / 3 + 2 * np.pi / 3)
+        eigenvalue = q + 2 * p * _smallest_root(np.clip(half_det, -1, 1))
     m0, m1, m2 = a - eigenvalue, b - eigenvalue, c - eigenvalue
     # Rows of M = C - eigenvalue*I are (m0,d,e), (d,m1,f), (e,f,m2); their pairwise cross products.
     candidates = np.stack([

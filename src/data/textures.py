@@ -13,12 +13,17 @@ Distractors / background: sky, foliage, brick, water, concrete, fabric, earth,
 plaster.
 
 All randomness comes from the ``numpy.random.Generator`` passed in, so a given
-seed reproduces an image bit for bit.  Everything is vectorised numpy / OpenCV
-(value noise = low-resolution random grids interpolated by ``cv2.resize`` or,
-rotated and stretched, by ``cv2.warpAffine``; Voronoi cells via
-``cv2.distanceTransformWithLabels``; grass blades via ``cv2.polylines``), about
-5-10 ms per 256x512 material on one CPU core.  Feature sizes are in pixels and
-tuned for 256x512 scenes, so a region keeps its texture scale whatever its size.
+seed reproduces an image bit for bit, on every CPU: the float math whose last
+bits would depend on the CPU's SIMD dispatch (interpolation, blur, distance
+transform, sin / cos / exp / pow) goes through ``src.data.portable_math``, made
+of exactly rounded operations only.  Everything is vectorised numpy (value noise
+= low-resolution random grids interpolated by ``portable_math.resize`` or,
+rotated and stretched, by ``portable_math.warp_affine``; cell borders by an exact
+Euclidean distance transform); OpenCV only where its result has no rounding to
+vary (Voronoi cell labels via ``cv2.distanceTransformWithLabels``, nearest-pixel
+remap, grass blades via ``cv2.polylines``), about 2-20 ms per 256x512 material on
+one CPU core.  Feature sizes are in pixels and tuned for 256x512 scenes, so a
+region keeps its texture scale whatever its size.
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
+from src.data import portable_math as pm
 from src.terrain_classes import TERRAIN_MATERIALS
 
 __all__ = [
@@ -62,7 +68,7 @@ def _coords(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
 def _rotated(h: int, w: int, angle: float) -> tuple[np.ndarray, np.ndarray]:
     """Full HxW coordinates along (u) and across (v) the direction ``angle`` (radians)."""
     x, y = _coords(h, w)
-    c, s = np.float32(np.cos(angle)), np.float32(np.sin(angle))
+    c, s = np.float32(pm.cos(angle)), np.float32(pm.sin(angle))
     return c * x + s * y, c * y - s * x
 
 
@@ -78,35 +84,35 @@ def _noise(rng: np.random.Generator, h: int, w: int, along: float, across: float
 
     A random grid with one value every ``along`` pixels in direction ``angle`` and
     every ``across`` pixels perpendicular to it is interpolated up to HxW: by
-    ``cv2.resize`` when axis-aligned, by one inverse ``cv2.warpAffine`` otherwise.
+    ``pm.resize`` when axis-aligned, by one inverse affine ``pm.warp_affine`` otherwise.
     """
     across = along if across is None else across
-    interp = cv2.INTER_CUBIC if cubic else cv2.INTER_LINEAR
+    # Large features are interpolated at 1/2 or 1/4 resolution first (smooth there), then
+    # upsampled linearly: most of the cost is output pixels.
+    f = 4 if min(along, across) >= 16 else 2 if min(along, across) >= 8 else 1
+    hs, ws = (h, w) if f == 1 else (-(-h // f) + 1, -(-w // f) + 1)
     if angle == 0.0:
-        # Large features are interpolated at 1/2 or 1/4 resolution first (smooth
-        # there), then upsampled linearly: most of the cost is output pixels.
-        f = 4 if min(along, across) >= 16 else 2 if min(along, across) >= 8 else 1
-        hs, ws = -(-h // f) + 1, -(-w // f) + 1
         gw = int(np.ceil(ws * f / along)) + 2
         gh = int(np.ceil(hs * f / across)) + 2
         grid = rng.random((gh, gw), dtype=_F32) - np.float32(0.5)
-        size = (max(ws, int(round(gw * along / f))), max(hs, int(round(gh * across / f))))
-        out = cv2.resize(grid, size, interpolation=interp)[:hs, :ws]
-        if f > 1:
-            out = cv2.resize(out, (ws * f, hs * f), interpolation=cv2.INTER_LINEAR)
-        return out[:h, :w]
-    c, s = np.cos(angle), np.sin(angle)
-    # Grid coordinates of the four image corners, to size the grid.
-    xs, ys = np.array([0.0, w, 0.0, w]), np.array([0.0, 0.0, h, h])
-    gu = (c * xs + s * ys) / along
-    gv = (c * ys - s * xs) / across
-    gw = int(np.ceil(gu.max() - gu.min())) + 4
-    gh = int(np.ceil(gv.max() - gv.min())) + 4
-    grid = rng.random((gh, gw), dtype=_F32) - np.float32(0.5)
-    m = np.array([[c / along, s / along, 1.5 - gu.min()],
-                  [-s / across, c / across, 1.5 - gv.min()]], dtype=np.float64)
-    return cv2.warpAffine(grid, m, (w, h), flags=interp | cv2.WARP_INVERSE_MAP,
-                          borderMode=cv2.BORDER_REFLECT101)
+        size = (max(hs, int(round(gh * across / f))), max(ws, int(round(gw * along / f))))
+        out = pm.resize(grid, size, cubic)[:hs, :ws]
+    else:
+        c, s = float(pm.cos(angle)), float(pm.sin(angle))
+        # Grid coordinates of the corners of the (upsampled) frame, to size the grid.
+        xs, ys = np.array([0.0, ws * f, 0.0, ws * f]), np.array([0.0, 0.0, hs * f, hs * f])
+        gu = (c * xs + s * ys) / along
+        gv = (c * ys - s * xs) / across
+        gw = int(np.ceil(gu.max() - gu.min())) + 4
+        gh = int(np.ceil(gv.max() - gv.min())) + 4
+        grid = rng.random((gh, gw), dtype=_F32) - np.float32(0.5)
+        o = (f - 1) / 2  # low-resolution pixel X lies at full-resolution x = f X + o
+        m = np.array([[c * f / along, s * f / along, (c + s) * o / along + 1.5 - gu.min()],
+                      [-s * f / across, c * f / across, (c - s) * o / across + 1.5 - gv.min()]])
+        out = pm.warp_affine(grid, m, (hs, ws), cubic)
+    if f > 1:
+        out = pm.resize(out, (hs * f, ws * f), cubic=False)
+    return out[:h, :w]
 
 
 def _fbm(rng: np.random.Generator, h: int, w: int, scale: float, octaves: int = 4,
@@ -138,7 +144,7 @@ def _grain(rng: np.random.Generator, h: int, w: int, sigma: float = 0.6) -> np.n
     """Per-pixel grain (uniform noise, slightly blurred), unit standard deviation."""
     g = rng.random((h, w), dtype=_F32)
     if sigma > 0:
-        g = cv2.GaussianBlur(g, (0, 0), sigma)
+        g = pm.gaussian_blur(g, sigma)
     return _standardise(g)
 
 
@@ -151,7 +157,7 @@ def _smoothstep(e0: float, e1: float, x: np.ndarray) -> np.ndarray:
 def _jitter(rng: np.random.Generator, rgb, value: float = 0.1, tint: float = 0.04) -> np.ndarray:
     """Random brightness (log-normal, std ``value``) and per-channel tint of a colour."""
     rgb = np.asarray(rgb, np.float64)
-    rgb = rgb * np.exp(rng.normal(0.0, value)) * np.exp(rng.normal(0.0, tint, 3))
+    rgb = rgb * pm.exp(rng.normal(0.0, value)) * pm.exp(rng.normal(0.0, tint, 3))
     return np.clip(rgb, 0.0, 1.0).astype(_F32)
 
 
@@ -189,7 +195,7 @@ def _relief(height: np.ndarray, angle: float, strength: float) -> np.ndarray:
     """Cheap directional shading factor ``1 + strength * (slope facing the light)``."""
     gx, gy = _grad(height)
     return np.float32(1.0) + np.float32(strength) * (
-        np.float32(-np.cos(angle)) * gx + np.float32(-np.sin(angle)) * gy)
+        np.float32(-pm.cos(angle)) * gx + np.float32(-pm.sin(angle)) * gy)
 
 
 def _finish(img: np.ndarray, h: int, w: int) -> np.ndarray:
@@ -208,7 +214,7 @@ def _sand(h: int, w: int, rng: np.random.Generator) -> np.ndarray:
     u, _ = _rotated(h, w, rng.uniform(0.0, np.pi))
     warp = _fbm(rng, h, w, period * 4.0, octaves=2)
     phase = (u + warp * np.float32(period * 0.45)) * np.float32(2 * np.pi / period)
-    ripple = np.sin(phase) + np.float32(0.35) * np.sin(2 * phase)  # asymmetric crests
+    ripple = pm.sin(phase) + np.float32(0.35) * pm.sin(2 * phase)  # asymmetric crests
     shade = (1.0 + np.float32(rng.uniform(0.02, 0.08)) * ripple
              + np.float32(rng.uniform(0.06, 0.10)) * _grain(rng, h, w, 0.55)
              + np.float32(0.04) * _fbm(rng, h, w, rng.uniform(60, 140), octaves=3))
@@ -236,7 +242,7 @@ def _wood(h: int, w: int, rng: np.random.Generator) -> np.ndarray:
     ring_period = np.float32(rng.uniform(5.0, 14.0))
     # Growth rings: stripes along the grain that wander slowly; cubed -> thin latewood.
     wobble = _fbm(rng, h, w, rng.uniform(60, 160), octaves=3, aspect=0.25, angle=angle)
-    rings = 0.5 + 0.5 * np.sin(np.float32(2 * np.pi) * (vfrac / ring_period + ring_phase
+    rings = 0.5 + 0.5 * pm.sin(np.float32(2 * np.pi) * (vfrac / ring_period + ring_phase
                                                          + wobble * np.float32(0.9)))
     rings = rings * rings * rings
     fibres = _noise(rng, h, w, rng.uniform(40, 120), rng.uniform(0.8, 1.8), angle, cubic=False)
@@ -257,7 +263,8 @@ def _voronoi(rng: np.random.Generator, h: int, w: int, cell: float, jitter: floa
 
     Seeds sit on a jittered grid; nearest-seed labels come from
     ``cv2.distanceTransformWithLabels`` and are domain-warped by smooth noise so
-    that borders are not straight; border distance is a second distance transform.
+    that borders are not straight; border distance is an exact Euclidean distance
+    transform (``pm.distance_to_zero``).
     """
     # Seeds are placed on a canvas padded by one cell (so that border cells are
     # whole) at half resolution; the nearest-neighbour remap back to full
@@ -289,8 +296,8 @@ def _voronoi(rng: np.random.Generator, h: int, w: int, cell: float, jitter: floa
     border[1:, :] |= labels[1:, :] != labels[:-1, :]
     if not border.any():
         return labels, np.full((h, w), cell, _F32), n
-    dist = cv2.distanceTransform(np.where(border, 0, 255).astype(np.uint8), cv2.DIST_L2, 3)
-    return labels, cv2.GaussianBlur(dist, (0, 0), 0.8), n  # blur hides the pixel staircase
+    dist = pm.distance_to_zero(~border)
+    return labels, pm.gaussian_blur(dist, 0.8), n  # blur hides the pixel staircase
 
 
 def _stone(h: int, w: int, rng: np.random.Generator) -> np.ndarray:
@@ -337,7 +344,7 @@ def _metal(h: int, w: int, rng: np.random.Generator) -> np.ndarray:
         ox, oy = rng.uniform(0, spacing, 2)
         fx = _fmod(x + np.float32(ox), spacing) - spacing / 2
         fy = _fmod(y + np.float32(oy), spacing) - spacing / 2
-        r2 = (fx * fx + fy * fy) * np.float32(1.0 / radius ** 2)
+        r2 = (fx * fx + fy * fy) * np.float32(1.0 / (radius * radius))
         height = np.sqrt(np.clip(1.0 - r2, 0.0, 1.0)) * np.float32(radius)
         # Panel seams every few rivet columns.
         period = spacing * np.float32(rng.integers(2, 5))
@@ -350,12 +357,12 @@ def _metal(h: int, w: int, rng: np.random.Generator) -> np.ndarray:
         ia, ib = np.floor(a), np.floor(b)
         fa, fb = a - ia - 0.5, b - ib - 0.5
         odd = ((ia + ib).astype(np.int32) & 1).astype(bool)
-        la, lb = np.float32(1 / 0.42 ** 2), np.float32(1 / 0.11 ** 2)
+        la, lb = np.float32(1 / (0.42 * 0.42)), np.float32(1 / (0.11 * 0.11))
         fa2, fb2 = fa * fa, fb * fb
         r2 = np.where(odd, fa2 * la + fb2 * lb, fa2 * lb + fb2 * la)
         height = np.sqrt(np.clip(1.0 - r2, 0.0, 1.0)) * (pitch * np.float32(0.15))
     if height is not None:
-        height = cv2.GaussianBlur(height, (0, 0), 0.7)
+        height = pm.gaussian_blur(height, 0.7)
         shade = shade * _relief(height, rng.uniform(0, 2 * np.pi), 0.9)
     return _finish(_paint(shade, base), h, w)
 
@@ -408,7 +415,7 @@ def _grass(h: int, w: int, rng: np.random.Generator) -> np.ndarray:
     y0 = rng.uniform(0, h + length, n)
     ang = lean + rng.normal(0.0, 0.3, n)
     ln = length * rng.uniform(0.6, 1.3, n)
-    pts = np.stack([x0, y0, x0 + ln * np.sin(ang), y0 - ln * np.cos(ang)], 1)
+    pts = np.stack([x0, y0, x0 + ln * pm.sin(ang), y0 - ln * pm.cos(ang)], 1)
     pts = np.round(pts * 4).astype(np.int32).reshape(n_layers, -1, 2, 2)
     dry = rng.uniform(0.0, 0.3)
     for k in range(n_layers):
@@ -432,7 +439,7 @@ def _sky(h: int, w: int, rng: np.random.Generator) -> np.ndarray:
     else:
         zenith = _jitter(rng, (0.22, 0.42, 0.82), 0.12, 0.06)
         horizon = _jitter(rng, (0.70, 0.80, 0.93), 0.06, 0.03)
-    t = (y / np.float32(max(h - 1, 1))) ** np.float32(rng.uniform(0.6, 1.6))
+    t = pm.power(y / np.float32(max(h - 1, 1)), rng.uniform(0.6, 1.6))
     img = _mix(zenith, horizon, t)  # (3, H, 1): broadcast along rows
     clouds = _fbm(rng, h, w, rng.uniform(80, 260), octaves=5, persistence=0.55,
                   aspect=rng.uniform(0.4, 1.0))
@@ -522,7 +529,7 @@ def _fabric(h: int, w: int, rng: np.random.Generator) -> np.ndarray:
     a, b = u / pitch, v / pitch
     over = ((np.floor(a) + np.floor(b)).astype(np.int32) & 1).astype(bool)
     pi = np.float32(np.pi)
-    weave = np.where(over, np.abs(np.sin(pi * b)), np.abs(np.sin(pi * a)))  # thread bulges
+    weave = np.abs(pm.sin(pi * np.where(over, b, a)))  # thread bulges
     dye = _lerp_rgb((0.5, 0.5, 0.5), rng.random(3), rng.uniform(0.2, 0.8)) * rng.uniform(0.35, 1.0)
     c1 = np.clip(dye, 0.04, 0.95).astype(_F32)
     c2 = _lerp_rgb(c1, rng.random(3) * 0.8, rng.uniform(0.3, 0.7)) if rng.random() < 0.5 else c1 * 0.7
@@ -606,22 +613,23 @@ def apply_lighting(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     h, w = img.shape[:2]
     x, y = _coords(h, w)
     ang = rng.uniform(0, 2 * np.pi)
-    ramp = (np.float32(np.cos(ang) / w) * x + np.float32(np.sin(ang) / h) * y
-            - np.float32(0.5 * (np.cos(ang) + np.sin(ang))))
+    cos_ang, sin_ang = float(pm.cos(ang)), float(pm.sin(ang))
+    ramp = (np.float32(cos_ang / w) * x + np.float32(sin_ang / h) * y
+            - np.float32(0.5 * (cos_ang + sin_ang)))
     illum = 1.0 + np.float32(rng.uniform(0.0, 0.5)) * ramp  # linear gradient, mean ~1
     shadow = np.zeros((h, w), _F32)
     if rng.random() < 0.5:  # soft cast shadow with a blurry, blobby outline
         n = _fbm(rng, h, w, max(h, w) * rng.uniform(0.25, 0.6), octaves=2)
         t = rng.uniform(-0.5, 0.8)
         shadow = _smoothstep(t, t + rng.uniform(0.1, 0.6), n) * np.float32(rng.uniform(0.25, 0.55))
-    exposure = np.exp(rng.normal(0.0, 0.15))
+    exposure = pm.exp(rng.normal(0.0, 0.15))
     temp = rng.uniform(-1.0, 1.0)  # > 0 warm, < 0 cool
     gains = (np.array([1.0 + 0.08 * temp, 1.0, 1.0 - 0.08 * temp]) * exposure).astype(_F32)
     lit = illum * (1.0 - shadow)
     blue = np.float32(0.06) * shadow  # shadows are lit by the bluish sky only
     factor = cv2.merge([lit * (gains[0] * (1.0 - blue)), lit * gains[1], lit * (gains[2] * (1.0 + blue))])
     out = np.clip(img * factor.reshape(h, w, 3), 0.0, 1.0)
-    out = cv2.pow(out, float(rng.uniform(0.85, 1.18))).reshape(h, w, 3)
+    out = pm.unit_power(out, float(rng.uniform(0.85, 1.18)))
     sigma = rng.uniform(0.002, 0.015)  # zero-mean sensor noise (uniform, std = sigma)
     noise = rng.random(out.shape, dtype=_F32) - np.float32(0.5)
     out += noise * np.float32(sigma * np.sqrt(12.0))
@@ -645,9 +653,10 @@ def shade_height_field(height: np.ndarray, albedo: np.ndarray, light_direction: 
     if not pixel_size > 0:
         raise ValueError(f"pixel_size must be positive, got {pixel_size}")
     light = np.asarray(light_direction, dtype=np.float64).reshape(-1)
-    if light.shape != (3,) or not np.linalg.norm(light) > 0:
+    norm = np.sqrt((light * light).sum()) if light.shape == (3,) else 0.0  # no BLAS: same bits everywhere
+    if not norm > 0:
         raise ValueError(f"light_direction must be a non-zero 3-vector, got {light_direction!r}")
-    lx, ly, lz = light / np.linalg.norm(light)
+    lx, ly, lz = light / norm
     if min(z.shape) >= 2:
         dzdy, dzdx = np.gradient(z, float(pixel_size))
     else:  # degenerate strip: treat as flat along the missing axis

@@ -27,7 +27,6 @@ from src.data.images import read_color_image, read_label_png
 from src.data.labels import NUM_TERRAIN_CLASSES, TERRAIN_LABELS, UNLABELLED
 from src.errors import DataError
 
-
 PHOTOMETRIC = -1    # the variant of a draw with the brightness / contrast change (a new image each time)
 
 

@@ -16,13 +16,13 @@ import io
 from collections.abc import Mapping
 from pathlib import Path
 
-import cv2
 import numpy as np
 import scipy.io
 
 from src.atomic import write_bytes, write_json
 from src.config import as_settings
 from src.config.data import SyntheticGeoMatSettings
+from src.data import portable_math as pm
 from src.data.geomat import CLASSES
 from src.data.patch_camera import crop_camera
 from src.data.textures import render_material, shade_height_field, to_uint8
@@ -47,11 +47,12 @@ SPLIT_FOLDERS = {"train": "Train", "test": "Test"}
 
 
 def height_field(rng: np.random.Generator, size: int, amplitude_m: float) -> np.ndarray:
-    """Multi-octave value noise with standard deviation `amplitude_m` (metres)."""
+    """Multi-octave value noise with standard deviation `amplitude_m` (metres); bicubic
+    interpolation by src/data/portable_math.py, the same bits on every CPU."""
     field = np.zeros((size, size), np.float64)
     for cells, weight in ((4, 0.6), (10, 0.8), (25, 1.0), (50, 1.0)):
         coarse = rng.standard_normal((cells, cells))
-        field += cv2.resize(coarse, (size, size), interpolation=cv2.INTER_CUBIC) * weight
+        field += pm.resize(coarse, (size, size), cubic=True) * weight
     field -= field.mean()
     return field * (amplitude_m / max(field.std(), 1e-12))
 
@@ -92,8 +93,8 @@ def render_patch(rng: np.random.Generator, class_name: str, scale: int, size: in
     pixel_m = distance / focal
     image = to_uint8(shade_height_field(bumps, albedo, light, pixel_size=pixel_m))
     angle = rng.uniform(-np.pi, np.pi)
-    rotation = np.array([[np.cos(angle), -np.sin(angle), 0.0], [np.sin(angle), np.cos(angle), 0.0],
-                         [0.0, 0.0, 1.0]])
+    c, s = float(pm.cos(angle)), float(pm.sin(angle))
+    rotation = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     extrinsics = np.hstack([rotation, rng.uniform(-5, 5, size=(3, 1))])
     fields = {"Class": np.array([[CLASSES.index(class_name) + 1]], np.float64),
               "Depth": -depth, "Image": image, "Intrinsics": camera, "Extrinsics": extrinsics}
@@ -112,7 +113,7 @@ def write_geomat(root: Path, settings: SyntheticGeoMatSettings | Mapping, seed: 
     """Write `<Class>/Train/` and `<Class>/Test/` patches under `root`; returns counts for the stage summary."""
     config = as_settings(SyntheticGeoMatSettings, settings, "synthesize.geomat")
     per_split = {"train": config.train_per_class_and_scale, "test": config.test_per_class_and_scale}
-    low, high = np.log(config.height_std_cm)
+    low, high = pm.log(config.height_std_cm)
     amplitudes: dict[str, float] = {}
     photo_cameras: list[str] = []
     for split, number in per_split.items():
@@ -121,7 +122,7 @@ def write_geomat(root: Path, settings: SyntheticGeoMatSettings | Mapping, seed: 
             for scale in config.scales:
                 for index in range(number):
                     rng = np.random.default_rng([seed, 40, split == "test", class_number, scale, index])
-                    amplitude = float(np.exp(rng.uniform(low, high)) * relative)   # log-uniform
+                    amplitude = float(pm.exp(rng.uniform(low, high)) * relative)   # log-uniform
                     origin = crop_origin(rng, scale) if rng.random() < config.photo_camera_share else None
                     fields = render_patch(rng, class_name, scale, config.patch_size, amplitude,
                                           config.albedo_contrast, origin)

@@ -9,17 +9,20 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from src.data import portable_math as pm
+
 
 def smooth_field(rng: np.random.Generator, height: int, width: int, cells: int = 6) -> np.ndarray:
-    """A smooth random field in about [-1, 1]: a coarse random grid resized bicubically."""
+    """A smooth random field in about [-1, 1]: a coarse random grid resized bicubically (the same
+    bits on every CPU: src/data/portable_math.py)."""
     coarse = rng.uniform(-1.0, 1.0, size=(cells, max(2, round(cells * width / height)))).astype(np.float32)
-    return cv2.resize(coarse, (width, height), interpolation=cv2.INTER_CUBIC)
+    return pm.resize(coarse, (height, width), cubic=True)
 
 
 def smooth_curve(rng: np.random.Generator, length: int, cells: int = 4) -> np.ndarray:
     """A smooth random 1-D profile in about [-1, 1] over `length` samples, `cells` bumps across."""
     coarse = rng.uniform(-1.0, 1.0, size=(1, cells)).astype(np.float32)
-    return cv2.resize(coarse, (length, 1), interpolation=cv2.INTER_CUBIC)[0]
+    return pm.resize(coarse, (1, length), cubic=True)[0]
 
 
 def warped_voronoi(rng: np.random.Generator, height: int, width: int, seeds: np.ndarray,

@@ -21,6 +21,7 @@ import numpy as np
 from src.atomic import write_text
 from src.config import as_settings
 from src.config.data import SyntheticOpenSurfacesSettings
+from src.data import portable_math as pm
 from src.data.class_lists import opensurfaces_substances
 from src.data.images import write_jpeg, write_png
 from src.data.synthetic.layout import render_regions, smooth_curve
@@ -38,6 +39,18 @@ PAIRS_PER_MISSING_PHOTO = 24
 
 
 
+def box_corners(centre: tuple[float, float], size: tuple[float, float], degrees: float) -> np.ndarray:
+    """The 4x2 corners (x, y) of a box of `size` (width, height) about `centre`, turned by `degrees`,
+    in cv2.boxPoints' order; its cos and sin from src/data/portable_math.py (the same bits on
+    every CPU, where boxPoints takes libm's)."""
+    radians = degrees * (np.pi / 180.0)
+    c, s = float(pm.cos(radians)) * 0.5, float(pm.sin(radians)) * 0.5
+    (x, y), (width, height) = centre, size
+    first = (x - s * height - c * width, y + c * height - s * width)
+    second = (x + s * height - c * width, y - c * height - s * width)
+    return np.array([first, second, (2 * x - first[0], 2 * y - first[1]), (2 * x - second[0], 2 * y - second[1])])
+
+
 def indoor_layout(rng: np.random.Generator, height: int, width: int, objects: int) -> np.ndarray:
     """Region 0 wall, 1 floor below a wavy floor line, 2.. rotated boxes (furniture, panels)."""
     rows = (np.arange(height, dtype=np.float32)[:, None] + 0.5) / height
@@ -46,7 +59,7 @@ def indoor_layout(rng: np.random.Generator, height: int, width: int, objects: in
     for index in range(objects):
         centre = (float(rng.uniform(0.15, 0.85) * width), float(rng.uniform(0.25, 0.9) * height))
         size = (float(rng.uniform(0.12, 0.4) * width), float(rng.uniform(0.12, 0.4) * height))
-        box = cv2.boxPoints((centre, size, float(rng.uniform(-25, 25))))
+        box = box_corners(centre, size, float(rng.uniform(-25, 25)))
         cv2.fillPoly(regions, [np.round(box).astype(np.int32)], 2 + index)
     return regions
 
