@@ -22,7 +22,7 @@ roughness_branch:
 inference:
   confidence_threshold: 0.4
 segmentation_training:
-  epochs: 12
+  epochs: 24
   batch_size: 10
   learning_rate: 0.01
   momentum: 0.9
@@ -79,7 +79,7 @@ experiments:
   - segmentation_training.epochs=3
   - models.segnet.width=0.125
   roughness:
-  - roughness_training.epochs=4
+  - roughness_training.epochs=3
 synthesize:
   ade20k:
     train_images: 240

@@ -15,7 +15,7 @@ models:
   segnet: {width: 0.25}
   fcn8s: {width: 0.25}
 segmentation_training:
-  epochs: 12
+  epochs: 24                      # 12 left SegNet at 0.35 +- 0.03 val mIoU over 5 seeds, still climbing; 24: 0.6 (docs/training.md)
   learning_rate: 1.0e-2           # ours, not the study's 1e-3: from scratch (no pretrained weights here), the
                                   #   higher rate of Fig. B.4; experiment segmentation_lr measures both
   lr_schedule: cosine             # ours: a few epochs settle only with a falling rate (docs/training.md)
@@ -32,12 +32,12 @@ optimizers:
   sgd: {learning_rate: 2.0e-2}
 # The experiments' points at a fraction of the pipeline's training, so that 5 seeds of every experiment
 # fit `make repro`'s 30 minutes on 2 cores (docs/training.md "Experiments" has the measured cost). At
-# 3 epochs from scratch the networks barely start to segment, and 2 branch epochs stay near the mean
+# 3 epochs from scratch the networks barely start to segment, and 3 branch epochs barely leave the mean
 # baseline: most claims stay "not decided", which the report says; `experiments.segmentation=[]`
 # trains every point as the pipeline does.
 experiments:
   segmentation: [segmentation_training.epochs=3, models.segnet.width=0.125]
-  roughness: [roughness_training.epochs=4]
+  roughness: [roughness_training.epochs=3]
 traverse:
   frame_size: [128, 256]            # ROI 96x192 = terrain 96x192
 robot:
