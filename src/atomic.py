@@ -5,7 +5,10 @@ A process killed mid-write (SIGKILL, power loss) cannot clean up: it leaves its 
 `.{name}.tmp-<random suffix>` and, if it died while replacing a folder, the previous one `.{name}.old-PID`.
 The next write of the same target removes them before it stages. This assumes one writer per target
 at a time (DVC locks the repository while a stage runs; sweep jobs write folders of their own): a
-second, concurrent writer of the same target would lose its staging file."""
+second, concurrent writer of the same target would lose its staging file.
+
+A folder's `.gitignore` is git's, not the writer's: DVC puts one beside the outputs it tracks
+(models/seg/<network>/.gitignore lists model.pt), and a rewrite of the folder keeps it."""
 
 from __future__ import annotations
 
@@ -30,6 +33,7 @@ _FILE_MODE, _DIRECTORY_MODE = 0o666 & ~_umask(), 0o777 & ~_umask()
 # The staging folders this process is filling. Each was new and empty when made, so nothing stale is
 # inside; writes under them skip the sweep (else writing N images into one folder costs N listings).
 _STAGING: set[Path] = set()
+KEPT_FILES = (".gitignore",)     # in a folder atomic_directory replaces: kept unless the write makes its own
 
 
 def _remove_stale_siblings(target: Path) -> None:
@@ -77,6 +81,9 @@ def atomic_directory(target: str | Path) -> Iterator[Path]:
         _STAGING.discard(staging.absolute())
     previous = target.with_name(f".{target.name}.old-{os.getpid()}")
     try:
+        for name in KEPT_FILES:
+            if (target / name).is_file() and not (staging / name).exists():
+                shutil.copy2(target / name, staging / name)
         os.chmod(staging, _DIRECTORY_MODE)
         if target.exists():
             os.replace(target, previous)     # fails for a mount point (EBUSY): target stays as it was

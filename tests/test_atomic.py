@@ -128,3 +128,16 @@ def test_a_folder_that_cannot_be_renamed_keeps_its_content_and_no_staging_is_lef
         (staging / "new.txt").write_text("new")
     assert sorted(path.name for path in tmp_path.iterdir()) == ["mounted"]
     assert (target / "old.txt").read_text() == "old" and not (target / "new.txt").exists()
+
+
+def test_a_rewritten_folder_keeps_the_gitignore_dvc_put_there(tmp_path):
+    target = tmp_path / "models" / "segnet"
+    target.mkdir(parents=True)
+    (target / ".gitignore").write_text("/model.pt\n")
+    (target / "model.pt").write_bytes(b"old")
+    with atomic_directory(target) as staging:
+        (staging / "model.pt").write_bytes(b"new")
+    assert (target / ".gitignore").read_text() == "/model.pt\n" and (target / "model.pt").read_bytes() == b"new"
+    with atomic_directory(target) as staging:           # a write that makes its own keeps that one
+        (staging / ".gitignore").write_text("/other\n")
+    assert (target / ".gitignore").read_text() == "/other\n" and not (target / "model.pt").exists()
