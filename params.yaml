@@ -113,6 +113,28 @@ synthesize:
     - 8.5
     albedo_contrast: 0.4
     photo_camera_share: 0.25
+camera_split:
+  images: 120
+  size:
+  - 480
+  - 640
+  near_width:
+  - 0.45
+  - 0.8
+  far_row:
+  - 0.0
+  - 0.3
+  white_balance: 0.25
+  exposure_stops: 1.0
+  blur_sigma:
+  - 0.6
+  - 1.6
+  noise_std:
+  - 0.01
+  - 0.04
+  jpeg_quality:
+  - 30
+  - 70
 terrain:
   path_class: unlabelled
   min_terrain_fraction: 0.1
@@ -289,4 +311,5 @@ data:
   ade20k_layout: sceneparsing
   opensurfaces_root: data/raw/opensurfaces
   geomat_root: data/raw/geomat
+  camera_root: data/camera
 profile: default

@@ -114,6 +114,20 @@ synthesize:
     albedo_contrast: 0.4            # texture contrast of the material colour; 1 = as in the scenes (docs/data.md)
     photo_camera_share: 0.25        # patches whose file holds their photo's camera and crop position
 
+# Stage synthesize_camera: the held-out camera split (docs/data.md, "The held-out camera split"): terrain
+# scenes seen by another camera than the training sets' (Sec. IV-A.1 tests on "images collected from mobile
+# RGB cameras"). Each photo draws its view and rendering uniformly from these ranges.
+camera_split:
+  images: 120
+  size: [480, 640]                # a phone's VGA frame, 4:3 (the networks see it resized to terrain's size)
+  near_width: [0.45, 0.8]         # share of the scene's width the bottom row sees: the ground nearer, magnified
+  far_row: [0.0, 0.3]             # the scene row the top row sees (0 = the scene's top)
+  white_balance: 0.25             # red and blue gains within 1 +- 0.25
+  exposure_stops: 1.0             # exposure within +- 1 stop
+  blur_sigma: [0.6, 1.6]          # px: defocus and shake
+  noise_std: [0.01, 0.04]         # sensor noise, of the [0, 1] intensities
+  jpeg_quality: [30, 70]          # a phone's strong compression
+
 # Stage build_terrain (Sec. IV-A.1, App. D.1, Table D.1, App. C.3).
 terrain:
   path_class: unlabelled          # ADE "path" holds sand and road alike: unlabelled | sand | road_sidewalk

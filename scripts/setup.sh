@@ -20,7 +20,10 @@ optional=()
 if [ ${#missing[@]} -gt 0 ] || [ ${#optional[@]} -gt 0 ]; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
     echo "setup: installing system packages: ${missing[*]} ${optional[*]}"
-    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${missing[@]}" "${optional[@]}" >/dev/null
+    # A fresh machine's unattended upgrades (or a second setup) may hold dpkg's lock: wait for it.
+    wait_lock=(-o DPkg::Lock::Timeout=600)
+    apt-get "${wait_lock[@]}" update -qq \
+      && DEBIAN_FRONTEND=noninteractive apt-get "${wait_lock[@]}" install -y -qq "${missing[@]}" "${optional[@]}" >/dev/null
   elif [ ${#missing[@]} -gt 0 ]; then
     echo "setup: missing system packages, install them first: sudo apt-get install ${missing[*]} ${optional[*]}" >&2
     exit 1

@@ -46,10 +46,11 @@ def raw_root(tmp_path_factory, smoke_params) -> Path:
 
 @pytest.fixture(scope="session")
 def smoke_data(tmp_path_factory, raw_root, smoke_params) -> Path:
-    """terrain/ and roughness/ (build_terrain's and build_roughness's outputs) of the smoke profile,
-    built once per session from raw_root; tests must not modify them."""
+    """terrain/, roughness/ and camera/ (build_terrain's, build_roughness's and synthesize_camera's
+    outputs) of the smoke profile, built once per session from raw_root; tests must not modify them."""
     from src.atomic import write_json
     from src.data.roughness_dataset import build_roughness_dataset
+    from src.data.synthetic.camera_writer import write_camera_split
     from src.data.terrain_dataset import build_terrain_dataset
 
     root = tmp_path_factory.mktemp("smoke-data")
@@ -60,6 +61,7 @@ def smoke_data(tmp_path_factory, raw_root, smoke_params) -> Path:
     write_json(root / "terrain" / "stats.json", stats)
     write_json(root / "roughness" / "stats.json",
                build_roughness_dataset(str(raw_root / "geomat"), smoke_params["roughness"], root / "roughness"))
+    write_camera_split(root / "camera", smoke_params["camera_split"], 0)
     return root
 
 

@@ -114,9 +114,13 @@ def committed() -> dict:
     (lambda params: params["robot"]["states"]["bent"].update(height=1), "robot.states.bent.height", "unknown key"),
     (lambda params: params["benchmark"].update(sizes=[32, 64]), "benchmark.sizes", "not a ListConfig"),
     (lambda params: params["robot"].update(hold_distance_m=float("inf")), "robot.hold_distance_m", "inf"),
+    (lambda params: params["camera_split"].update(near_width=[0.0, 0.5]), "camera_split.near_width[0]",
+     "0.0 must be within (0.0, 1.0]"),
+    (lambda params: params["camera_split"].update(jpeg_quality=[80, 20]), "camera_split.jpeg_quality",
+     "within 1..100"),
 ], ids=["unknown-nested-key", "wrong-type", "misspelt-key", "unknown-section", "learning-rate", "threshold",
         "neighbours", "list-item", "list-item-type", "list-item-unknown-key", "dict-item-unknown-key",
-        "list-of-lists", "infinite"])
+        "list-of-lists", "infinite", "camera-view", "camera-jpeg"])
 @pytest.mark.parametrize("form", ["dict", "DictConfig", "file"])
 def test_a_bad_value_anywhere_is_one_config_error_naming_its_full_path(committed, tmp_path, change, key, problem,
                                                                       form):

@@ -6,3 +6,4 @@ ade20k_root: ???
 ade20k_layout: sceneparsing
 opensurfaces_root: ???
 geomat_root: ???
+camera_root: data/camera           # the synthesized camera split, unless you have labelled photos of your own

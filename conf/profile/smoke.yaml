@@ -5,6 +5,7 @@ synthesize:
   ade20k: {train_images: 10, val_images: 4, height: [48, 64], width: [64, 96]}
   opensurfaces: {photos: 6, height: [48, 64], width: [64, 96], label_height: 128}
   geomat: {train_per_class_and_scale: 1, test_per_class_and_scale: 1}
+camera_split: {images: 3, size: [48, 64]}
 terrain:
   height: 32
   width: 64

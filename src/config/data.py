@@ -1,5 +1,5 @@
-"""The data sections of params.yaml: `data`, `synthesize`, `terrain` (with its label mapping),
-`roughness`, and the `augmentation` tables of both trainings (Sec. IV-A, App. C.2, App. D)."""
+"""The data sections of params.yaml: `data`, `synthesize`, `camera_split`, `terrain` (with its label
+mapping), `roughness`, and the `augmentation` tables of both trainings (Sec. IV-A, App. C.2, App. D)."""
 
 from __future__ import annotations
 
@@ -39,6 +39,7 @@ class DataSettings:
     ade20k_layout: str
     opensurfaces_root: str
     geomat_root: str
+    camera_root: str                   # the held-out camera split (src/data/camera_split.py)
 
     def __post_init__(self) -> None:
         choice("source", self.source, DATA_SOURCES)
@@ -105,6 +106,43 @@ class SynthesizeSettings:
     ade20k: SyntheticADE20KSettings
     opensurfaces: SyntheticOpenSurfacesSettings
     geomat: SyntheticGeoMatSettings
+
+
+def _fraction_range(key: str, values: list[float], high: float, open_low: bool = False) -> None:
+    """A [low, high] range within [0, `high`] (0 itself excluded when open_low)."""
+    if len(values) != 2 or not all(math.isfinite(v) for v in values) or not values[0] <= values[1]:
+        raise ConfigError(key, f"must be [low, high] with low <= high, got {list(values)}")
+    within(f"{key}[0]", values[0], 0.0, high, open_low=open_low)
+    within(f"{key}[1]", values[1], 0.0, high, open_low=open_low)
+
+
+@dataclass
+class CameraSplitSettings:
+    """`camera_split`: the held-out camera split stage synthesize_camera writes (src/data/synthetic/
+    camera_writer.py): how many photos of what size, and the ranges another camera's view and
+    rendering are drawn from, uniformly, per photo."""
+
+    images: int
+    size: list[int]                    # height, width of the photos
+    near_width: list[float]            # share of the scene's width the bottom row sees (< 1: nearer ground)
+    far_row: list[float]               # where in the scene the top row looks (0 = the scene's top)
+    white_balance: float               # red and blue gains within 1 +- this
+    exposure_stops: float              # exposure within +- this many stops
+    blur_sigma: list[float]            # px
+    noise_std: list[float]             # of the [0, 1] intensities
+    jpeg_quality: list[int]
+
+    def __post_init__(self) -> None:
+        count("images", self.images, 1, MAX_ITEMS)
+        pair("size", self.size, 8)
+        _fraction_range("near_width", self.near_width, 1.0, open_low=True)
+        _fraction_range("far_row", self.far_row, 0.9)
+        within("white_balance", self.white_balance, 0.0, 0.9)
+        within("exposure_stops", self.exposure_stops, 0.0, 4.0)
+        positive_range("blur_sigma", self.blur_sigma)
+        positive_range("noise_std", self.noise_std)
+        if len(self.jpeg_quality) != 2 or not 1 <= self.jpeg_quality[0] <= self.jpeg_quality[1] <= 100:
+            raise ConfigError("jpeg_quality", f"must be [low, high] within 1..100, got {list(self.jpeg_quality)}")
 
 
 @dataclass

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from src.config.data import DataSettings, RoughnessSettings, SynthesizeSettings, TerrainSettings
+from src.config.data import CameraSplitSettings, DataSettings, RoughnessSettings, SynthesizeSettings, TerrainSettings
 from src.config.evaluation import BenchmarkSettings, EvaluateSettings, ReportSettings
 from src.config.models import (
     DEVICES,
@@ -51,6 +51,7 @@ class Params:
     optimizers: OptimizersSettings
     experiments: ExperimentsSettings
     synthesize: SynthesizeSettings
+    camera_split: CameraSplitSettings
     terrain: TerrainSettings
     roughness: RoughnessSettings
     export: ExportSettings

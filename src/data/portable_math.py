@@ -23,7 +23,7 @@ import functools
 import numpy as np
 
 __all__ = ["sin", "cos", "exp", "log", "power", "unit_power", "resize", "gaussian_blur",
-           "warp_affine", "distance_to_zero"]
+           "warp_affine", "sample", "distance_to_zero"]
 
 # fdlibm's (Sun Microsystems, 1993) constants and minimax polynomials, evaluated as written there.
 _TWO_OVER_PI = 6.36619772367581382433e-01
@@ -263,13 +263,18 @@ def warp_affine(image: np.ndarray, matrix: np.ndarray, shape: tuple[int, int], c
     """out[y, x] = image sampled at matrix @ (x, y, 1), bicubic (or bilinear), BORDER_REFLECT_101:
     cv2.warpAffine(image, matrix, (cols, rows), flags=INTER_CUBIC | WARP_INVERSE_MAP, ...) without
     its 1/32-pixel rounding of the position, the same bits on every CPU. 2-D float image."""
-    a = np.asarray(image)
     m = np.asarray(matrix, np.float64)
     rows, cols = shape
     x = np.arange(cols, dtype=np.float64)[None, :]
     y = np.arange(rows, dtype=np.float64)[:, None]
-    sx = m[0, 0] * x + (m[0, 1] * y + m[0, 2])
-    sy = m[1, 0] * x + (m[1, 1] * y + m[1, 2])
+    return sample(image, m[0, 0] * x + (m[0, 1] * y + m[0, 2]), m[1, 0] * x + (m[1, 1] * y + m[1, 2]), cubic)
+
+
+def sample(image: np.ndarray, sx: np.ndarray, sy: np.ndarray, cubic: bool = True) -> np.ndarray:
+    """out[i] = the 2-D float `image` at the float64 pixel position (sx[i], sy[i]), bicubic (OpenCV's
+    kernel) or bilinear, BORDER_REFLECT_101 outside; the same bits on every CPU (no FMA, no
+    dispatched kernel: products and sums in a fixed order)."""
+    a = np.asarray(image)
     fx, fy = np.floor(sx), np.floor(sy)
     tx, ty = (sx - fx).astype(np.float32), (sy - fy).astype(np.float32)
     fx, fy = fx.astype(np.intp), fy.astype(np.intp)

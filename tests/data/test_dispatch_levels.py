@@ -2,8 +2,8 @@
 
 NumPy, OpenCV, glibc's libm and OpenBLAS choose AVX-512, AVX2 or SSE code at run time, and their
 float results differ in the last bits between those; DVC hashes the data stages' outputs, so an
-AVX2 machine must write what an AVX-512 one does. The smoke profile's synthesize, build_terrain
-and build_roughness run in a subprocess at every NumPy dispatch level this CPU has, with
+AVX2 machine must write what an AVX-512 one does. The smoke profile's synthesize, synthesize_camera,
+build_terrain and build_roughness run in a subprocess at every NumPy dispatch level this CPU has, with
 OpenCV's optimised code off, and with the other libraries held to older CPUs' code; every
 written file must have the same hash in all. Then src/data/portable_math.py, which makes this
 so, against the NumPy and OpenCV functions it replaces."""
@@ -26,7 +26,7 @@ from src.data.roughness import _smallest_root
 from src.data.synthetic.opensurfaces_writer import box_corners
 from tests.helpers import REPOSITORY
 
-# The three stages on the smoke profile (params.json in the working folder), paths relative to it so
+# The data stages on the smoke profile (params.json in the working folder), paths relative to it so
 # that index.csv names the same files in every run; prints the hash of every file it wrote, and what
 # NumPy and OpenCV say they run.
 CHILD = r"""
@@ -39,6 +39,7 @@ import numpy as np
 from src.atomic import write_json
 from src.data.roughness_dataset import build_roughness_dataset
 from src.data.synthetic.ade20k_writer import write_ade20k
+from src.data.synthetic.camera_writer import write_camera_split
 from src.data.synthetic.geomat_writer import write_geomat
 from src.data.synthetic.opensurfaces_writer import write_opensurfaces
 from src.data.terrain_dataset import build_terrain_dataset
@@ -48,6 +49,7 @@ ade_root = raw / "ade20k" / "ADEChallengeData2016"
 write_ade20k(ade_root, config["ade20k"], seed)
 write_opensurfaces(raw / "opensurfaces", config["opensurfaces"], seed)
 write_geomat(raw / "geomat", config["geomat"], seed)
+write_camera_split(Path("camera"), params["camera_split"], seed)
 Path("terrain").mkdir()
 data = {**params["data"], "ade20k_root": str(ade_root), "opensurfaces_root": str(raw / "opensurfaces")}
 write_json(Path("terrain/stats.json"), build_terrain_dataset(data, params["terrain"], 0, Path("terrain")))
@@ -121,6 +123,7 @@ def test_data_stages_write_the_same_bytes_at_every_dispatch_level(tmp_path, smok
     reference = reports["default"]["files"]
     assert any(path.startswith("raw/geomat/") for path in reference) and "terrain/stats.json" in reference
     assert any(path.startswith("roughness/train/") for path in reference)
+    assert any(path.startswith("camera/images/") for path in reference)
     for name, report in reports.items():
         files = report["files"]
         differ = sorted(path for path in set(reference) | set(files) if reference.get(path) != files.get(path))

@@ -1,0 +1,20 @@
+"""Stage synthesize_camera: the embedded default's held-out camera split (src/data/synthetic/camera_writer.py)."""
+
+from __future__ import annotations
+
+from src import paths
+from src.atomic import atomic_directory
+from src.config import Params
+from src.data.synthetic.camera_writer import write_camera_split
+from src.stage import run_stage
+
+
+def synthesize_camera(params: Params) -> None:
+    with atomic_directory(paths.CAMERA) as staging:
+        written = write_camera_split(staging, params.camera_split, params.seed)
+    print(f"synthesize_camera: wrote {paths.CAMERA} ({written['images']} photos, "
+          f"{written['labelled_pixels']} labelled pixels)")
+
+
+if __name__ == "__main__":
+    run_stage("synthesize_camera", synthesize_camera)
