@@ -32,6 +32,28 @@ stages:
     outs:
       - data/raw
 
+  # The held-out camera split (docs/data.md): terrain scenes of its own, seen by another camera.
+  synthesize_camera:
+    cmd: python -m stages.synthesize_camera
+    deps:
+      - stages/synthesize_camera.py
+      - src/config
+      - src/stage.py
+      - src/errors.py
+      - src/atomic.py
+      - src/files.py
+      - src/paths.py
+      - src/terrain_classes.py
+      - src/data/synthetic
+      - src/data/textures.py
+      - src/data/portable_math.py
+      - src/data/images.py
+    params:
+      - seed
+      - camera_split
+    outs:
+      - data/camera
+
   build_terrain:
     cmd: python -m stages.build_terrain
     deps:
@@ -234,13 +256,18 @@ stages:
         - src/evaluation/metrics.py
         - src/evaluation/predictions.py
         - src/evaluation/baseline.py
+        - src/evaluation/camera.py
+        - src/evaluation/segmentation.py
         - src/data/torch_datasets.py
         - src/data/augmentation.py
         - src/data/labels.py
         - src/data/class_lists.py
         - src/data/images.py
+        - src/data/camera_split.py
+        - src/data/inventory.py
         - data/terrain
         - data/roughness
+        - ${data.camera_root}          # the held-out camera split the segmentation points are also scored on
         - models/seg/segnet/model.pt   # the network the roughness experiments' branches read
       params:                          # not model / optimizer / loss: each experiment fixes its own
         - device
@@ -251,6 +278,9 @@ stages:
         - roughness_training
         - optimizers
         - experiments
+        - terrain.height
+        - terrain.width
+        - data.camera_root
       outs:
         - experiments/${item}
 
@@ -333,6 +363,39 @@ stages:
     outs:
       - evaluation
 
+  # Both networks on the held-out camera split: how the segmentation carries over to another camera.
+  evaluate_camera:
+    cmd: python -m stages.evaluate_camera
+    deps:
+      - stages/evaluate_camera.py
+      - src/config
+      - src/stage.py
+      - src/errors.py
+      - src/atomic.py
+      - src/files.py
+      - src/paths.py
+      - src/terrain_classes.py
+      - src/outputs.py
+      - src/evaluation
+      - src/models
+      - src/data/camera_split.py
+      - src/data/images.py
+      - src/data/inventory.py
+      - ${data.camera_root}
+      - models/seg/segnet/model.pt
+      - models/seg/enet/model.pt
+    params:
+      - seed
+      - models.segnet
+      - models.enet
+      - inference.confidence_threshold
+      - terrain.height
+      - terrain.width
+      - data.camera_root
+    metrics:
+      - metrics/camera.json:
+          cache: false
+
   # Inference time of the study's networks (Table B.1, Table A.1, Sec. V-B). Its numbers vary from run
   # to run: it is the one output exempt from the byte-for-byte reproducibility check.
   benchmark:
@@ -407,11 +470,13 @@ stages:
       - src/statistics.py            # the claims' t-tests and Holm's correction
       - src/colours.py
       - data/raw                     # the data folders' tree digests, beside the committed run's
+      - data/camera
       - data/terrain
       - data/roughness
       - reports/reference.json       # the committed run (python -m src.report.reference, in git)
       - metrics/segmentation.json
       - metrics/roughness.json
+      - metrics/camera.json
       - metrics/timing.json
       - metrics/traverse.json
       - traverse/decisions.jsonl

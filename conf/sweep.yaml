@@ -9,6 +9,7 @@ sweep:
   name: null                        # table reports/sweeps/<name>/; null = made from the overrides
   terrain_dir: data/terrain         # build_terrain's output
   roughness_dir: data/roughness     # build_roughness's output
+  camera_dir: ${data.camera_root}   # the held-out camera split the kept network is also scored on; null: none
   reports_dir: reports/sweeps
   overwrite: false                  # true: write the table into a <name>/ folder that holds other files too
                                     # (only the sweep's own files there are replaced)

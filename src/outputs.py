@@ -156,6 +156,19 @@ class SegmentationMetrics(TypedDict):
 
 
 @output
+class CameraMetrics(TypedDict):
+    """metrics/camera.json (evaluate_camera): both networks on the held-out camera split."""
+
+    root: str                                 # data.camera_root
+    photos: Count
+    left_out_files: Count                     # without their pair, or not a photo / label PNG: not read
+    threshold: float
+    labelled_pixels: Count
+    models: dict[str, WithAndWithoutThreshold]
+    absent_classes: AbsentClasses
+
+
+@output
 class ValueRange(TypedDict):
     min: float
     max: float
@@ -355,6 +368,8 @@ class SweepMetrics(TypedDict):
     val_rmsle: float | None
     val_range_ratio: float | None
     baseline_val_rmse: float | None
+    camera_mean_iou: float | None             # the kept epoch on the held-out camera split
+    camera_class_average_accuracy: float | None
 
 
 @output
@@ -958,6 +973,7 @@ def write_lines(path: str | Path, schema: object, records: list) -> None:
 def written_by(relative: str) -> str | None:
     """The stage that writes `relative` (for the hint of a missing file)."""
     stages = {paths.TERRAIN: "build_terrain", paths.METRICS / "segmentation.json": "evaluate",
+              paths.CAMERA_METRICS: "evaluate_camera", paths.CAMERA: "synthesize_camera",
               paths.METRICS / "roughness.json": "evaluate", paths.EVALUATION: "evaluate", paths.TIMING: "benchmark",
               paths.SEGMENTATION_MODELS: "train_segmentation", paths.ROUGHNESS_MODELS: "train_roughness",
               paths.TRAVERSE_METRICS: "traverse", paths.TRAVERSE: "traverse"}

@@ -192,6 +192,7 @@ class SweepSettings:
     name: str | None = None                        # the table's folder name; None = made from the overrides
     terrain_dir: str = paths.TERRAIN.as_posix()
     roughness_dir: str = paths.ROUGHNESS.as_posix()
+    camera_dir: str | None = paths.CAMERA.as_posix()   # the held-out camera split, also scored; None = none
     reports_dir: str = paths.SWEEPS.as_posix()
     stages: list[str] = field(default_factory=lambda: list(SWEEP_STAGES))
     segmentation_weights: str | None = None        # model.pt of a roughness-only sweep

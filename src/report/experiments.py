@@ -205,12 +205,11 @@ def not_run(claim: thesis.Claim) -> str:
 
 
 def claim_comparisons(inputs: ReportInputs) -> list[tuple[thesis.Claim, tuple | None, Comparison | None]]:
-    """Each claim with its two arms (None: not run or not testable yet) and their comparison."""
+    """Each claim with its two arms (None: not run) and their comparison."""
     sweeps, found = experiment_sweeps(inputs), []
     for claim in thesis.CLAIMS:
-        arms = None if claim.needs else tuple(arm(sweeps, inputs, claim, setting) for setting in (claim.better,
-                                                                                                   claim.than))
-        if arms is None or None in arms:
+        arms = tuple(arm(sweeps, inputs, claim, setting) for setting in (claim.better, claim.than))
+        if None in arms:
             found.append((claim, arms, None))
         else:
             found.append((claim, arms, compare(arms[0][0], arms[1][0])))
@@ -228,10 +227,12 @@ def interval_cell(comparison: Comparison) -> Cell:
 
 
 def decision(claim: thesis.Claim, arms, comparison: Comparison | None, adjusted: float | None) -> str:
-    if claim.needs:
-        return f"not testable yet: needs {claim.needs}"
-    if arms is None or None in arms:
+    if None in arms:
         return not_run(claim)
+    if not all(values for values, _ in arms):
+        return (f"not measured: no {claim.metric} in experiment {claim.experiment}'s table"
+                + (" (its points were not scored on the camera split: sweep.camera_dir)"
+                   if claim.metric.startswith("camera_") else ""))
     if comparison.p is None:
         return f"not decided: {comparison.reason}"
     found = verdict(comparison, adjusted, claim.higher_is_better)

@@ -35,6 +35,7 @@ from src.outputs import (
 TERRAIN_STATS = paths.TERRAIN_STATS.as_posix()
 SEGMENTATION_METRICS = paths.SEGMENTATION_METRICS.as_posix()
 ROUGHNESS_METRICS = paths.ROUGHNESS_METRICS.as_posix()
+CAMERA_METRICS = paths.CAMERA_METRICS.as_posix()
 TIMING = paths.TIMING.as_posix()
 CONFUSION_MATRICES = (paths.EVALUATION / "confusion_matrices.json").as_posix()
 SEGMENTATION_SAMPLES = (paths.EVALUATION / "segmentation_samples.npz").as_posix()
@@ -47,7 +48,7 @@ TRAVERSE_METRICS = paths.TRAVERSE_METRICS.as_posix()
 TRAVERSE_DECISIONS = paths.TRAVERSE_DECISIONS.as_posix()
 SWEEP_FIXED_COLUMNS = ("job", *outputs.SWEEP_COLUMNS)
 REFERENCE = paths.REFERENCE.as_posix()
-DATA_FOLDERS = tuple(folder.as_posix() for folder in (paths.RAW, paths.TERRAIN, paths.ROUGHNESS))
+DATA_FOLDERS = tuple(folder.as_posix() for folder in (paths.RAW, paths.CAMERA, paths.TERRAIN, paths.ROUGHNESS))
 # python -m benchmarks.<name> -> reports/benchmarks/<name>.json: run by hand, not by dvc repro
 BENCHMARK_FILES = {name: (paths.BENCHMARKS / f"{name}.json").as_posix() for name in BENCHMARK_SCHEMAS}
 
@@ -259,6 +260,7 @@ class ReportInputs:
     terrain_stats: dict
     segmentation: dict
     roughness: dict
+    camera: dict                                                # metrics/camera.json
     confusion: dict
     timing: dict
     segmentation_samples: dict[str, np.ndarray]
@@ -308,6 +310,7 @@ def load_inputs(root: Path, params: Params | dict, params_file: Path) -> ReportI
         params=params, params_sha256=sha256_of(params_file),
         terrain_stats=read_output(root, TERRAIN_STATS, outputs.TerrainStats),
         segmentation=read_output(root, SEGMENTATION_METRICS, outputs.SegmentationMetrics), roughness=roughness,
+        camera=read_output(root, CAMERA_METRICS, outputs.CameraMetrics),
         confusion=read_output(root, CONFUSION_MATRICES, outputs.ConfusionMatrices),
         timing=read_output(root, TIMING, outputs.Timing), segmentation_samples={}, roughness_samples={})
     check_confusion_matrices(inputs.confusion, inputs.networks)
@@ -336,9 +339,10 @@ def load_inputs(root: Path, params: Params | dict, params_file: Path) -> ReportI
     inputs.experiments = [load_sweep(root, root / paths.experiment_table(name)) for name in PIPELINE_EXPERIMENTS]
     inputs.benchmarks = load_benchmarks(root)
     inputs.reference, inputs.data_digests = load_reference(root)
-    read = [TERRAIN_STATS, SEGMENTATION_METRICS, ROUGHNESS_METRICS, TIMING, CONFUSION_MATRICES, SEGMENTATION_SAMPLES,
-            ROUGHNESS_SAMPLES, *(f"{SEGMENTATION_MODELS}/{network}/{file}" for network in inputs.networks
-                                 for file in ("history.tsv", "summary.json")), INIT_COMPARISON,
+    read = [TERRAIN_STATS, SEGMENTATION_METRICS, ROUGHNESS_METRICS, CAMERA_METRICS, TIMING, CONFUSION_MATRICES,
+            SEGMENTATION_SAMPLES, ROUGHNESS_SAMPLES,
+            *(f"{SEGMENTATION_MODELS}/{network}/{file}" for network in inputs.networks
+              for file in ("history.tsv", "summary.json")), INIT_COMPARISON,
             *(f"{INIT_MODELS}/{name}/{file}" for name in inputs.init_comparison["trained"]
               for file in ("history.tsv", "summary.json")),
             *(f"{ROUGHNESS_MODELS}/{name}/{file}" for name in inputs.roughness_models

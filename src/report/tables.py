@@ -12,6 +12,7 @@ from pathlib import Path
 
 from src.config.robot import STATES, TERRAINS
 from src.report import thesis
+from src.report.camera import camera_split
 from src.report.cells import (
     Cell,
     Table,
@@ -555,7 +556,7 @@ def all_tables(inputs: ReportInputs, report_dir: Path) -> dict[str, Table]:
     """Every table of the report, by key, in the order of the report; `report_dir`: where the page goes
     (the sweep tables are linked relative to it)."""
     tables = [datasets(inputs), selection(inputs), class_weights(inputs), figure_2(inputs), table_b3(inputs),
-              initial_weights(inputs), figure_c2(inputs),
+              camera_split(inputs), initial_weights(inputs), figure_c2(inputs),
               table_b4(inputs), table_i(inputs), roughness_range(inputs), table_b1(inputs), table_a1(inputs),
               section_vb(inputs), timing_records(inputs), section_vc(inputs), traverse_switches(inputs),
               traverse_roughness(inputs), table_b2(), sweeps_table(inputs, report_dir)]

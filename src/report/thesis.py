@@ -119,8 +119,7 @@ ROBOT_RULE = ("the majority of the ROI's pixels above the threshold → bent; af
 
 # The conclusions the study draws from its ablations, each as "`better` beats `than` on `metric`", for
 # the experiments of conf/experiment/ (python -m src.sweep +experiment=<name>) and stage compare_init
-# (experiment INIT_COMPARISON, settings {"weights": <name>}) to support or contradict. `needs`: what the
-# pipeline must build before the claim can be tested; the row says so instead of a verdict.
+# (experiment INIT_COMPARISON, settings {"weights": <name>}) to support or contradict.
 INIT_COMPARISON = "init_comparison"
 
 
@@ -133,7 +132,6 @@ class Claim:
     higher_is_better: bool
     better: dict[str, str]            # swept key -> value of the setting the thesis prefers
     than: dict[str, str]
-    needs: str = ""
 
 
 def optimizer_claims() -> tuple[Claim, ...]:
@@ -146,7 +144,6 @@ def optimizer_claims() -> tuple[Claim, ...]:
         for other, title in (("adam", "Adam"), ("rmsprop", "RMSProp")))
 
 
-ANOTHER_CAMERA = "a held-out split from another camera, which the embedded default does not build yet"
 KERNEL_5_AT_1E7 = {"roughness_branch.main_kernel": "5", "optimizers.sgd.learning_rate": "5e-4"}
 CLAIMS = (
     Claim("networks", "SegNet segments better than ENet (mean IoU)", "Fig. 2, Table B.3", "val_mean_iou", True,
@@ -160,10 +157,10 @@ CLAIMS = (
     Claim("augmentation", "the photometric augmentation improves the segmentation", "Fig. 4, App. C.2",
           "val_mean_iou", True, {"segmentation_training.augmentation.photometric_probability": "0.25"},
           {"segmentation_training.augmentation.photometric_probability": "0.0"}),
-    Claim("augmentation", "the photometric augmentation makes the segmentation generalise to unseen scenes",
-          "Sec. IV-B.1, Fig. 4, App. C.2", "val_mean_iou", True,
+    Claim("augmentation", "the photometric augmentation makes the segmentation generalise to another camera "
+          "(mean IoU on the held-out camera split)", "Sec. IV-B.1, Fig. 4, App. C.2", "camera_mean_iou", True,
           {"segmentation_training.augmentation.photometric_probability": "0.25"},
-          {"segmentation_training.augmentation.photometric_probability": "0.0"}, needs=ANOTHER_CAMERA),
+          {"segmentation_training.augmentation.photometric_probability": "0.0"}),
     Claim("segmentation_lr", "lr 1e-3 reaches a higher mean IoU than 1e-2", "Fig. B.4, App. B.1.3", "val_mean_iou",
           True, {"segmentation_training.learning_rate": "1e-3"}, {"segmentation_training.learning_rate": "1e-2"}),
     Claim(INIT_COMPARISON, "the Cityscapes weights initialise SegNet better than SUN RGB-D's", "Fig. C.2, App. C.1",
@@ -173,9 +170,9 @@ CLAIMS = (
           {"segmentation_training.freeze_first_convs": "0"}),
     Claim("freeze", "freezing the second convolution too underfits", "App. C.1, Fig. C.3", "val_mean_iou", True,
           {"segmentation_training.freeze_first_convs": "1"}, {"segmentation_training.freeze_first_convs": "2"}),
-    Claim("freeze", "fine-tuning every layer overfits: frozen first layer generalises better to unseen images",
-          "App. C.1, Fig. C.3", "val_mean_iou", True, {"segmentation_training.freeze_first_convs": "1"},
-          {"segmentation_training.freeze_first_convs": "0"}, needs=ANOTHER_CAMERA),
+    Claim("freeze", "fine-tuning every layer overfits: a frozen first layer generalises better to another camera "
+          "(mean IoU on the held-out camera split)", "App. C.1, Fig. C.3", "camera_mean_iou", True,
+          {"segmentation_training.freeze_first_convs": "1"}, {"segmentation_training.freeze_first_convs": "0"}),
     Claim("tap", "attaching the branch deeper than the second pooling layer does not improve it (pool2 at least as "
           "good as pool3; equality itself cannot be shown, the detectable difference bounds a gain)", "Sec. III-B",
           "val_rmse", False, {"roughness_branch.tap": "pool2"}, {"roughness_branch.tap": "pool3"}),

@@ -100,6 +100,7 @@ from src.config.training import SweepSettings
 from src.errors import DataError, UsageError, one_line_errors
 from src.outputs import SWEEP_COLUMNS, SWEEP_METRICS, SweepResult, read_output, write_output
 from src.owned_folder import check_replaceable, owned_folder
+from src.train.sweep_check import sweep_settings
 from src.train.sweep_summary import summarise
 
 log = logging.getLogger(__name__)
@@ -189,6 +190,23 @@ def dataset_directory(value: str, key: str, base: Path, builder: str) -> Path:
     return path
 
 
+def camera_directory(value: str, base: Path) -> Path:
+    path = resolve_path(value, base)
+    if not path.is_dir():
+        raise DataError(path, "no camera split here: build it with `dvc repro synthesize_camera`, point "
+                              "sweep.camera_dir at one, or set sweep.camera_dir=null")
+    return path
+
+
+def scores_on_camera(params: SweepParams, weights: Path, camera_dir: Path) -> dict[str, float]:
+    """The kept segmentation network at `weights` on the held-out camera split (src/evaluation/camera.py)."""
+    from src.evaluation.camera import camera_scores, camera_split
+    from src.models.trained import load_segmentation
+
+    model = load_segmentation(params.model, params.models, weights, params.seed)
+    return camera_scores(model, camera_split(params, camera_dir))
+
+
 def train_and_evaluate(params: SweepParams, job_dir: Path, base: Path, progress: bool = True) -> dict:
     """The job's trainings (src.train.jobs, as the DVC stages run them); returns its metrics (None for
     a part sweep.stages left out)."""
@@ -204,12 +222,16 @@ def train_and_evaluate(params: SweepParams, job_dir: Path, base: Path, progress:
     metrics: dict[str, float | None] = dict.fromkeys(METRICS)
     if "segmentation" in settings.stages:
         terrain_dir = dataset_directory(settings.terrain_dir, "terrain_dir", base, "build_terrain")
+        camera_dir = camera_directory(settings.camera_dir, base) if settings.camera_dir else None
         last = segmentation_job(network, params, terrain_dir, job_dir / "seg", job_dir / "checkpoints" /
                                 "segmentation.pt", progress=progress, cache=base / paths.RUN_CACHE)
         metrics.update({key: last[key] for key in ("val_mean_iou", "val_class_average_accuracy")})
         log.info("segmentation %s: val mIoU %.4f, class-average accuracy %.4f", network, metrics["val_mean_iou"],
                  metrics["val_class_average_accuracy"])
         weights = job_dir / "seg" / "model.pt"
+        if camera_dir is not None:
+            metrics.update(scores_on_camera(params, weights, camera_dir))
+            log.info("segmentation %s on the camera split: mIoU %.4f", network, metrics["camera_mean_iou"])
     else:
         weights = resolve_path(settings.segmentation_weights, base)
         if not weights.is_file():
@@ -377,7 +399,7 @@ class ResultsTable(Callback):
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         sweep_dir = Path(str(config.hydra.sweep.dir)).absolute()
-        settings, overrides = as_settings(SweepSettings, config.sweep, "sweep"), list(config.hydra.overrides.task)
+        settings, overrides = sweep_settings(config), list(config.hydra.overrides.task)
         write_json(sweep_dir / SWEEP_FILE, {"id": uuid.uuid4().hex, "name": sweep_name(settings, overrides),
                                             "table_dir": str(table_folder(settings, overrides)),
                                             "overwrite": settings.overwrite, "figure": settings.figure,

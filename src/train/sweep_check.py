@@ -10,13 +10,19 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from omegaconf import OmegaConf, open_dict
+from omegaconf import DictConfig, OmegaConf, open_dict
 
 from src.config import SweepParams, as_settings
 from src.config.training import SweepSettings
 from src.errors import ConfigError
 
 BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"
+
+
+def sweep_settings(config: DictConfig) -> SweepSettings:
+    """The composed config's `sweep` section, its interpolations (camera_dir: ${data.camera_root})
+    resolved against the whole tree first: the section alone does not hold what they point at."""
+    return as_settings(SweepSettings, OmegaConf.to_container(config.sweep, resolve=True), "sweep")
 
 
 def check_sweep(config_dir: Path, config_name: str, overrides: list[str]) -> tuple[list[list[str]], SweepSettings,
@@ -52,6 +58,6 @@ def check_sweep(config_dir: Path, config_name: str, overrides: list[str]) -> tup
             except ConfigError as error:
                 raise ConfigError(error.key, f"{error.problem} (job {number} of {len(jobs)}: "
                                              f"{' '.join(job)})") from None
-        return jobs, as_settings(SweepSettings, config.sweep, "sweep"), task
+        return jobs, sweep_settings(config), task
     finally:
         GlobalHydra.instance().clear()

@@ -18,8 +18,9 @@ from src.evaluation.run import ROUGHNESS_GRID
 from src.train.experiment import experiment_names
 from tests.helpers import REPOSITORY
 
-STAGE_MODULES = ("synthesize", "build_terrain", "build_roughness", "train_segmentation", "compare_init",
-                 "train_roughness", "experiment", "export_model", "evaluate", "benchmark", "traverse", "report")
+STAGE_MODULES = ("synthesize", "synthesize_camera", "build_terrain", "build_roughness", "train_segmentation",
+                 "compare_init", "train_roughness", "experiment", "export_model", "evaluate", "evaluate_camera",
+                 "benchmark", "traverse", "report")
 
 # In one fresh interpreter: import each stage module with no project module loaded, and list the
 # project files that the import brought in.

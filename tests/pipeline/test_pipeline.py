@@ -12,10 +12,11 @@ import pytest
 from src.config.training import PIPELINE_EXPERIMENTS
 from tests.helpers import copy_workspace, run
 
-STAGES = ("synthesize", "build_terrain", "build_roughness", "train_segmentation@segnet", "train_segmentation@enet",
+STAGES = ("synthesize", "synthesize_camera", "build_terrain", "build_roughness", "train_segmentation@segnet",
+          "train_segmentation@enet",
           *(f"train_roughness@{o}-{loss}" for o in ("sgd", "adam", "rmsprop") for loss in ("berhu", "euclidean")),
           *(f"experiment@{name}" for name in PIPELINE_EXPERIMENTS),
-          "export_model", "evaluate", "benchmark", "traverse", "report")
+          "export_model", "evaluate", "evaluate_camera", "benchmark", "traverse", "report")
 
 
 @pytest.mark.slow
@@ -40,6 +41,11 @@ def test_dvc_repro_builds_the_data_stages_then_does_nothing(smoke_build):
     for name in PIPELINE_EXPERIMENTS:
         table = (repository_copy / "experiments" / name / "summary.csv").read_text(encoding="utf-8")
         assert table.count("\n") >= 3, name                    # a header and two or more settings
+    camera = json.loads((repository_copy / "metrics/camera.json").read_text())
+    assert camera["photos"] == 3 and set(camera["models"]) == {"segnet", "enet"}
+    networks = (repository_copy / "experiments/networks/results.csv").read_text(encoding="utf-8").splitlines()
+    column = networks[0].split(",").index("camera_mean_iou")
+    assert all(0 <= float(row.split(",")[column]) <= 1 for row in networks[1:])   # every point scored on it
 
     second = run([sys.executable, "-m", "dvc", "repro"], repository_copy)
     assert "Running stage" not in second

@@ -29,6 +29,8 @@ def write_data_folders(root: Path) -> None:
     (root / "data/raw/ade20k").mkdir(parents=True, exist_ok=True)
     (root / "data/raw/ade20k/a.jpg").write_bytes(b"\xff\xd8 an image")
     (root / "data/raw/b.txt").write_text("b\n")
+    (root / "data/camera/images").mkdir(parents=True, exist_ok=True)
+    (root / "data/camera/images/c_0001.jpg").write_bytes(b"\xff\xd8 a photo")
     (root / "data/roughness/train").mkdir(parents=True, exist_ok=True)
     (root / "data/roughness/train/p_0001.npz").write_bytes(b"PK patch")
 
@@ -88,7 +90,7 @@ def test_an_identical_run_is_identical_in_every_row(workspace):
     table = reference.reference_table(inputs_of(workspace))
     verdicts = [row[-1].text for row in table.rows]
     assert set(verdicts) == {"identical"}
-    assert len(verdicts) == 3 + 2 * 2 + 6 * 2 + 1 + len(reference.TRAVERSE_KEYS)
+    assert len(verdicts) == 4 + 2 * 2 + 6 * 2 + 1 + len(reference.TRAVERSE_KEYS)
     assert all(row[-1].role == "verdict identical" for row in table.rows)
     assert table.notes[0] == f"{len(verdicts)} headline values: {len(verdicts)} identical."
     rows = {row[0].text: row for row in table.rows}
@@ -157,9 +159,9 @@ def test_a_setting_no_experiment_measured_has_no_spread(workspace):
 
 
 def test_the_section_names_the_machines_the_rule_and_the_spreads_origin(workspace):
-    edit_reference(workspace, lambda payload: payload["machine"].update(isa="AVX2", cpu="Old CPU (4 cores)"))
+    edit_reference(workspace, lambda payload: payload["machine"].update(isa="SSE2", cpu="Old CPU (4 cores)"))
     notes = " ".join(reference.reference_table(inputs_of(workspace)).notes)
-    assert "made on Old CPU (4 cores), AVX2, at commit unknown (outside git), profile smoke" in notes
+    assert "made on Old CPU (4 cores), SSE2, at commit unknown (outside git), profile smoke" in notes
     assert "Another ISA than the committed run's" in notes and "oneDNN picks its kernels by ISA" in notes
     assert "|this − committed| ≤ 2 × the standard deviation over the seeds" in notes
     assert "experiments' reduced-size trainings" in notes
@@ -211,7 +213,7 @@ def test_the_writer_round_trips_the_workspace_run(workspace, capsys):
     payloads = {name: json.loads((workspace / name).read_text()) for name in
                 ("metrics/segmentation.json", "metrics/roughness.json", "metrics/traverse.json")}
     assert written["data"] == {folder: helpers_tree_digest(workspace / folder)
-                               for folder in ("data/raw", "data/terrain", "data/roughness")}
+                               for folder in ("data/raw", "data/camera", "data/terrain", "data/roughness")}
     segmentation = payloads["metrics/segmentation.json"]["models"]
     assert written["segmentation"] == {network: {key: scores["without_threshold"][key]
                                                  for key in ("mean_iou", "class_average_accuracy")}

@@ -150,8 +150,8 @@ def write_experiment(table_dir: Path, name: str, run: tuple, pipeline: bool) -> 
     for setting, scores in values.items():
         for seed, score in enumerate(scores):
             metrics = dict.fromkeys(outputs.SWEEP_METRICS)
-            metrics.update({metric: score, "val_class_average_accuracy": score + 0.1} if metric == "val_mean_iou"
-                           else {metric: score})
+            metrics.update({metric: score, "val_class_average_accuracy": score + 0.1, "camera_mean_iou": score - 0.2}
+                           if metric == "val_mean_iou" else {metric: score})
             rows.append({"job": len(rows), "overrides": [*(SIZES_OF_POINTS if pipeline else []), *setting.split(),
                                                          f"seed={seed}"],
                          "metrics": metrics, "seconds": 2.0, "error": None, "sweep_id": None, "dir": str(len(rows))})
@@ -189,6 +189,11 @@ def write_report_inputs(root: Path, sweeps: bool = True, data_source: str = "syn
                                for network in NETWORKS},
                     "absent_classes": {"count": 1, "names": ABSENT, "note": ABSENT_NOTE}}
     write(root / "metrics/segmentation.json", outputs.SegmentationMetrics, segmentation)
+    camera = {"root": "data/camera", "photos": 12, "left_out_files": 1, "threshold": 0.4, "labelled_pixels": 7000,
+              "models": {network: {variant: segmentation_scores(rng)
+                                   for variant in ("with_threshold", "without_threshold")} for network in NETWORKS},
+              "absent_classes": {"count": 0, "names": "", "note": "every class occurs"}}
+    write(root / "metrics/camera.json", outputs.CameraMetrics, camera)
 
     roughness = {"val_patches": 30, "valid_pixels": 290000, "ground_truth_range_cm": {"min": 0.0, "max": 3.512},
                  "baseline": {"mean_cm": 0.1243, "rmse": 0.131377, "rmsle": 0.107347}, "selected": "sgd-berhu",
@@ -287,7 +292,8 @@ def write_report_inputs(root: Path, sweeps: bool = True, data_source: str = "syn
     for name, run in EXPERIMENT_RUNS.items():
         write_experiment(root / "experiments" / name, name, run, pipeline=True)
     return {"data/terrain/stats.json": stats, "metrics/segmentation.json": segmentation,
-            "metrics/roughness.json": roughness, "metrics/timing.json": timing, "metrics/traverse.json": traverse,
+            "metrics/camera.json": camera, "metrics/roughness.json": roughness, "metrics/timing.json": timing,
+            "metrics/traverse.json": traverse,
             "params": params, **init_summaries}
 
 
@@ -439,9 +445,9 @@ def figures_drawn_once(monkeypatch, fixture_figures) -> None:
 def test_the_report_holds_every_study_table_with_its_thesis_reference(rendered):
     _, _, html = rendered
     parsed = parse(html)
-    for key in ("figure-2", "table-b3", "table-b4", "table-i", "table-b1", "table-a1", "section-vb", "sweeps",
-                "roughness-range", "datasets", "timing-records", "table-b2", "section-vc", "traverse-switches",
-                "traverse-roughness"):
+    for key in ("figure-2", "table-b3", "camera-split", "table-b4", "table-i", "table-b1", "table-a1", "section-vb",
+                "sweeps", "roughness-range", "datasets", "timing-records", "table-b2", "section-vc",
+                "traverse-switches", "traverse-roughness"):
         assert parsed.tables.get(key), f"table {key} missing or empty"
     for reference in ("thesis: Fig. 2", "thesis: Table B.3", "thesis: Table B.4", "thesis: Table I",
                       "thesis: Table B.1", "thesis: Table A.1", "thesis: Sec. V-B", "thesis: Sec. IV-B.2",
@@ -459,7 +465,8 @@ def test_every_number_of_ours_equals_the_metrics_json(rendered):
     _, payloads, html = rendered
     parsed = parse(html)
     by_source = cells_by_source(parsed)
-    checked = {file: 0 for file in ("metrics/segmentation.json", "metrics/roughness.json", "metrics/timing.json",
+    checked = {file: 0 for file in ("metrics/segmentation.json", "metrics/camera.json", "metrics/roughness.json",
+                                    "metrics/timing.json",
                                     "data/terrain/stats.json", "metrics/traverse.json",
                                     "models/init/cityscapes/summary.json", "models/init/sun_rgbd/summary.json")}
     for source, cells in by_source.items():
@@ -685,9 +692,12 @@ def test_the_study_conclusions_are_decided_by_paired_t_tests_holm_adjusted(rende
         "supports"
     tap = [key for key in rows if key[0] == "tap"]
     assert len(tap) == 1 and verdicts[tap[0]] == undecided
-    generalise = [key for key in rows if "generalise" in key[1]]
-    assert len(generalise) == 2 and all(verdicts[key].startswith("not testable yet: needs a held-out split")
-                                        for key in generalise)
+    # on the camera split, 0.2 below val in every point: the same verdicts as on val
+    augmentation = ("augmentation", "the photometric augmentation improves the segmentation")
+    assert verdicts[("augmentation", "the photometric augmentation makes the segmentation generalise to another "
+                     "camera (mean IoU on the held-out camera split)")] == verdicts[augmentation] == "contradicts"
+    assert verdicts[("freeze", "fine-tuning every layer overfits: a frozen first layer generalises better to another "
+                     "camera (mean IoU on the held-out camera split)")] == "supports"
     assert "trained their points at the profile&#39;s smaller sizes" in html
 
 
@@ -696,6 +706,17 @@ def test_a_claim_whose_experiment_did_not_run_says_how_to_run_it():
 
     assert decision(thesis.CLAIMS[0], (None, None), None, None) == \
         "not run: python -m src.sweep +experiment=networks (or dvc repro experiment@networks)"
+
+
+def test_a_generalisation_claim_of_points_not_scored_on_the_camera_split_says_so():
+    from src.report.cells import Cell
+    from src.report.experiments import decision
+
+    claim = next(claim for claim in thesis.CLAIMS if claim.metric == "camera_mean_iou")
+    unscored = ({}, Cell("n/a"))
+    assert decision(claim, (unscored, unscored), None, None) == (
+        f"not measured: no camera_mean_iou in experiment {claim.experiment}'s table (its points were not scored on "
+        "the camera split: sweep.camera_dir)")
 
 
 def test_no_sweeps_is_said_so(tmp_path, figures_drawn_once):
@@ -743,7 +764,8 @@ def test_without_two_weights_files_the_init_comparison_says_what_it_needs(tmp_pa
 # ------------------------------------------------------------------------------------------- errors
 
 @pytest.mark.parametrize("relative", ["data/terrain/stats.json", "metrics/segmentation.json", "metrics/roughness.json",
-                                      "metrics/timing.json", "evaluation/confusion_matrices.json",
+                                      "metrics/camera.json", "metrics/timing.json",
+                                      "evaluation/confusion_matrices.json",
                                       "evaluation/segmentation_samples.npz", "evaluation/roughness_samples.npz",
                                       "models/seg/enet/history.tsv", "models/rough/adam-euclidean/history.tsv",
                                       "models/rough/sgd-berhu/summary.json", "metrics/traverse.json",

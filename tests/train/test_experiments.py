@@ -37,7 +37,8 @@ def jobs(values: dict[str, list[float]], key: str = "setting", errors: dict[tupl
             error = (errors or {}).get((setting, seed))
             rows.append({"job": len(rows), key: setting, "seed": str(seed), METRIC: None if error else value,
                          "val_class_average_accuracy": None, "val_rmse": None, "val_rmsle": None,
-                         "val_range_ratio": None, "baseline_val_rmse": None, "seconds": 1.0, "error": error,
+                         "val_range_ratio": None, "baseline_val_rmse": None, "camera_mean_iou": None,
+                         "camera_class_average_accuracy": None, "seconds": 1.0, "error": error,
                          "overrides": ""})
     return pd.DataFrame.from_records(rows)
 
@@ -136,7 +137,8 @@ def test_each_experiment_runs_and_summarises_its_settings_over_the_seeds(workspa
     command = [sys.executable, "-m", "src.sweep", f"+experiment={name}", "profile=smoke", "experiments.seeds=2",
                "segmentation_training.epochs=1", "roughness_training.epochs=1", "optimizer=sgd", "loss=berhu",
                f"hydra.sweep.dir={workspace / 'jobs' / name}", f"sweep.terrain_dir={smoke_data / 'terrain'}",
-               f"sweep.roughness_dir={smoke_data / 'roughness'}", f"sweep.reports_dir={workspace / 'reports'}"]
+               f"sweep.roughness_dir={smoke_data / 'roughness'}", f"sweep.camera_dir={smoke_data / 'camera'}",
+               f"sweep.reports_dir={workspace / 'reports'}"]
     if name == "roughness_grid":
         command = [part for part in command if part not in ("optimizer=sgd", "loss=berhu")]
     environment = {**os.environ, "OMP_NUM_THREADS": "1", "HYDRA_FULL_ERROR": "1", "TSRE_REUSE": "0",

@@ -42,7 +42,7 @@ from tests.helpers import REPOSITORY
 
 ONE_EPOCH = ("profile=smoke", "segmentation_training.epochs=1", "roughness_training.epochs=1")
 METRICS = ("val_mean_iou", "val_class_average_accuracy", "val_rmse", "val_rmsle", "val_range_ratio",
-           "baseline_val_rmse")
+           "baseline_val_rmse", "camera_mean_iou", "camera_class_average_accuracy")
 
 
 def sweep_config(*overrides: str, hydra: bool = False):
@@ -112,7 +112,7 @@ def test_the_table_lists_this_sweeps_jobs_escapes_values_and_shows_failures(tmp_
     table = pd.read_csv(csv)
     assert list(table.columns) == ["job", "sweep.note", *METRICS, "seconds", "error", "overrides"]
     assert table["sweep.note"].tolist()[:3] == ["<script>x</script>", "plain", "killed"]   # swept; optimizer is not
-    assert table.loc[0, list(METRICS)].tolist() == [0.5] * 6 and pd.isna(table.loc[0, "error"])
+    assert table.loc[0, list(METRICS)].tolist() == [0.5] * len(METRICS) and pd.isna(table.loc[0, "error"])
     assert table.loc[1, "error"].startswith("ConfigError: ") and table.loc[1, list(METRICS)].isna().all()
     assert table.loc[2, "error"].startswith("JobIncomplete: ") and table.loc[3, "error"].startswith("UnreadableResult")
 
@@ -216,21 +216,9 @@ def test_a_job_that_raises_or_diverges_returns_normally_with_its_error(in_a_job,
 # ------------------------------------------------------------------------------- end-to-end sweeps
 
 @pytest.fixture(scope="module")
-def datasets(tmp_path_factory, smoke_params, raw_root) -> dict[str, Path]:
-    """data/terrain and data/roughness of the smoke profile, built once for this module."""
-    from src.data.roughness_dataset import build_roughness_dataset
-    from src.data.terrain_dataset import build_terrain_dataset
-
-    root = tmp_path_factory.mktemp("sweep-data")
-    data = {**smoke_params["data"], "ade20k_root": str(raw_root / "ade20k" / "ADEChallengeData2016"),
-            "opensurfaces_root": str(raw_root / "opensurfaces")}
-    (root / "terrain").mkdir()
-    write_json(root / "terrain" / "stats.json",
-               build_terrain_dataset(data, smoke_params["terrain"], 0, root / "terrain"))
-    (root / "roughness").mkdir()
-    write_json(root / "roughness" / "stats.json",
-               build_roughness_dataset(str(raw_root / "geomat"), smoke_params["roughness"], root / "roughness"))
-    return {"terrain": root / "terrain", "roughness": root / "roughness"}
+def datasets(smoke_data) -> dict[str, Path]:
+    """data/terrain, data/roughness and data/camera of the smoke profile (tests/conftest.py)."""
+    return {name: smoke_data / name for name in ("terrain", "roughness", "camera")}
 
 
 def sweep(datasets: dict[str, Path], out: Path, *overrides: str, cwd: Path | None = None,
@@ -241,8 +229,11 @@ def sweep(datasets: dict[str, Path], out: Path, *overrides: str, cwd: Path | Non
     from the working tree or from another test."""
     cwd = out if cwd is None else cwd
     jobs = [f"hydra.sweep.dir={out / 'jobs'}"] if own_directory else []
+    camera = [] if any(o.startswith("sweep.camera_dir=") for o in overrides) else [
+        f"sweep.camera_dir={datasets['camera']}"]
     command = [sys.executable, "-m", "src.sweep", *ONE_EPOCH, *jobs, f"sweep.terrain_dir={datasets['terrain']}",
-               f"sweep.roughness_dir={datasets['roughness']}", f"sweep.reports_dir={out / 'reports'}", *overrides]
+               f"sweep.roughness_dir={datasets['roughness']}", *camera, f"sweep.reports_dir={out / 'reports'}",
+               *overrides]
     environment = {**os.environ, "OMP_NUM_THREADS": "1", "HYDRA_FULL_ERROR": "1",
                    "PYTHONPATH": os.pathsep.join(filter(None, [str(REPOSITORY), os.environ.get("PYTHONPATH")]))}
     result = subprocess.run(command, cwd=cwd, capture_output=True, text=True, check=False, timeout=240,
@@ -323,6 +314,15 @@ def test_the_parallel_launchers_give_the_same_table(datasets, tmp_path, launcher
         assert_finite(row)
     if "submitit" in launcher[0]:
         assert (tmp_path / "jobs" / ".submitit").is_dir()
+
+
+@pytest.mark.slow
+def test_a_missing_camera_split_fails_the_job_before_it_trains(datasets, tmp_path):
+    missing = tmp_path / "no-camera"
+    _, csv = sweep(datasets, tmp_path, "sweep.stages=[segmentation]", f"sweep.camera_dir={missing}", exit_status=1)
+    error = pd.read_csv(csv).iloc[0]["error"]
+    assert error.startswith("DataError: ") and f"{missing}: no camera split here" in error and "\n" not in error
+    assert not (tmp_path / "jobs" / "0" / "seg").exists()                 # refused before any training
 
 
 @pytest.mark.slow

@@ -1,0 +1,25 @@
+"""Stage evaluate_camera: models/seg/{segnet,enet} on the held-out camera split (data.camera_root) ->
+metrics/camera.json (src/evaluation/camera.py; its shape: src/outputs.py CameraMetrics)."""
+
+from __future__ import annotations
+
+from src import outputs, paths
+from src.config import Params
+from src.evaluation.camera import camera_split, evaluate_camera
+from src.evaluation.files import rounded
+from src.stage import run_stage
+
+
+def stage(params: Params) -> None:
+    split = camera_split(params)
+    metrics = evaluate_camera(params, paths.MODELS, split)
+    outputs.write_output(paths.CAMERA_METRICS, outputs.CameraMetrics, rounded(metrics))
+    print(f"evaluate_camera: read {split.describe()}; wrote {paths.CAMERA_METRICS}")
+    for network, modes in metrics["models"].items():
+        print(f"evaluate_camera: {network:8s} mIoU {modes['without_threshold']['mean_iou']:.4f} "
+              f"(with the threshold {modes['with_threshold']['mean_iou']:.4f}), class-average accuracy "
+              f"{modes['without_threshold']['class_average_accuracy']:.4f}")
+
+
+if __name__ == "__main__":
+    run_stage("evaluate_camera", stage)
