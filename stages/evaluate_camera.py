@@ -14,7 +14,9 @@ def stage(params: Params) -> None:
     split = camera_split(params)
     metrics = evaluate_camera(params, paths.MODELS, split)
     outputs.write_output(paths.CAMERA_METRICS, outputs.CameraMetrics, rounded(metrics))
-    print(f"evaluate_camera: read {split.describe()}; wrote {paths.CAMERA_METRICS}")
+    for line in split.describe():
+        print(f"evaluate_camera: read {line}")
+    print(f"evaluate_camera: wrote {paths.CAMERA_METRICS}")
     for network, modes in metrics["models"].items():
         print(f"evaluate_camera: {network:8s} mIoU {modes['without_threshold']['mean_iou']:.4f} "
               f"(with the threshold {modes['with_threshold']['mean_iou']:.4f}), class-average accuracy "

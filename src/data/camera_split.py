@@ -9,8 +9,10 @@ On disk, under the root:
 - labels/<name>.png: one channel, the photo's size, the study's labels (Table D.1: 0 sand, 1 wood,
   2 stone, 3 metal, 4 road/sidewalk, 5 grass, 6 unlabelled).
 
-Each pair is resized as build_terrain resizes (area for the photo, nearest for the labels) to the
-size the networks take. A file without its pair, or of another kind, is counted and reported, not
+Each pair is resized to the size the networks take: area for the photo, and for the labels the
+nearest pixel to each output pixel's centre (cv2.INTER_NEAREST_EXACT; plain INTER_NEAREST takes the
+top-left source pixel of each output pixel, which shifts the labels by up to half an output pixel
+against the area-resized photo). A file without its pair, or of another kind, is counted and reported, not
 read; a bad file is an error that names it."""
 
 from __future__ import annotations
@@ -85,7 +87,7 @@ def read_camera_pair(photo_path: Path, label_path: Path, size: tuple[int, int]) 
         raise DataError(label_path, f"label values {outside[:5]} outside 0..{UNLABELLED} (Table D.1)")
     height, width = size
     return (cv2.resize(photo, (width, height), interpolation=cv2.INTER_AREA),
-            cv2.resize(labels, (width, height), interpolation=cv2.INTER_NEAREST))
+            cv2.resize(labels, (width, height), interpolation=cv2.INTER_NEAREST_EXACT))
 
 
 class CameraSplitDataset(Dataset):
@@ -99,6 +101,9 @@ class CameraSplitDataset(Dataset):
         read = [read_camera_pair(photo, labels, size) for _, photo, labels in found.pairs]
         self._images = np.stack([photo for photo, _ in read])
         self._labels = np.stack([labels for _, labels in read])
+        if not (self._labels != UNLABELLED).any():
+            raise DataError(self.root, f"no labelled pixel in the camera split (every label is {UNLABELLED}, "
+                                       "unlabelled): no score is defined")
 
     def __len__(self) -> int:
         return len(self.names)
@@ -107,8 +112,9 @@ class CameraSplitDataset(Dataset):
         image = np.ascontiguousarray(self._images[index].transpose(2, 0, 1), dtype=np.float32) / 255.0
         return torch.from_numpy(image), torch.from_numpy(self._labels[index].astype(np.int64))
 
-    def describe(self) -> str:
-        """What was read, for a stage's log: photos, and the entries left out."""
-        left = (f", {len(self.left_out)} file(s) without a pair or of another kind left out (e.g. "
-                f"{self.left_out[0]})" if self.left_out else "")
-        return f"{self.root}: {len(self)} photos{left}"
+    def describe(self) -> list[str]:
+        """What was read, for a stage's log: the photos, then every entry left out, one line each."""
+        head = f"{self.root}: {len(self)} photos" + (
+            f", {len(self.left_out)} entries left out (without their pair, or not a photo / label PNG):"
+            if self.left_out else "")
+        return [head, *(f"  left out: {path}" for path in self.left_out)]

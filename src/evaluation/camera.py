@@ -11,7 +11,6 @@ from torch import nn
 from src.config import Params, as_params
 from src.config.models import TRAINED_NETWORKS
 from src.data.camera_split import CameraSplitDataset
-from src.errors import DataError
 from src.evaluation import segmentation
 from src.evaluation.metrics import class_average_accuracy, mean_iou
 from src.evaluation.predictions import MODES, segmentation_confusions
@@ -49,8 +48,6 @@ def evaluate_camera(params: Params | dict, models_dir: Path, split: CameraSplitD
         models[network] = {mode: segmentation.scores(confusions[mode]) for mode in MODES}
         matrix = confusions["without_threshold"]
     labelled = int(matrix.sum())
-    if labelled == 0:
-        raise DataError(split.root, "no labelled pixel in the camera split (every label is 6, unlabelled)")
     absent = segmentation.absent_classes(matrix)
     return {"root": split.root.as_posix(), "photos": len(split), "left_out_files": len(split.left_out),
             "threshold": threshold, "labelled_pixels": labelled, "models": models,

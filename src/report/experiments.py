@@ -174,6 +174,8 @@ def arm(sweeps: dict[str, Sweep], inputs: ReportInputs, claim: thesis.Claim, set
     row = None if sweep is None else matching_row(sweep, setting)
     if row is None:
         return None
+    if claim.metric not in sweep.frame.columns:          # a table written before the pipeline had the metric
+        return {}, not_measured()
     jobs = [job for _, job in sweep.frame.iterrows()
             if all(key in job and same_value(job[key], value) for key, value in setting.items())
             and not (isinstance(job.get("error"), str) and job["error"])]

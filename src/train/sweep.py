@@ -190,21 +190,24 @@ def dataset_directory(value: str, key: str, base: Path, builder: str) -> Path:
     return path
 
 
-def camera_directory(value: str, base: Path) -> Path:
+def read_camera_split(params: SweepParams, value: str, base: Path):
+    """The held-out camera split at sweep.camera_dir, read before any training, so that a missing or bad
+    split fails the job before it trains (src/data/camera_split.py)."""
+    from src.evaluation.camera import camera_split
+
     path = resolve_path(value, base)
     if not path.is_dir():
         raise DataError(path, "no camera split here: build it with `dvc repro synthesize_camera`, point "
                               "sweep.camera_dir at one, or set sweep.camera_dir=null")
-    return path
+    return camera_split(params, path)
 
 
-def scores_on_camera(params: SweepParams, weights: Path, camera_dir: Path) -> dict[str, float]:
+def scores_on_camera(params: SweepParams, weights: Path, split) -> dict[str, float]:
     """The kept segmentation network at `weights` on the held-out camera split (src/evaluation/camera.py)."""
-    from src.evaluation.camera import camera_scores, camera_split
+    from src.evaluation.camera import camera_scores
     from src.models.trained import load_segmentation
 
-    model = load_segmentation(params.model, params.models, weights, params.seed)
-    return camera_scores(model, camera_split(params, camera_dir))
+    return camera_scores(load_segmentation(params.model, params.models, weights, params.seed), split)
 
 
 def train_and_evaluate(params: SweepParams, job_dir: Path, base: Path, progress: bool = True) -> dict:
@@ -222,15 +225,15 @@ def train_and_evaluate(params: SweepParams, job_dir: Path, base: Path, progress:
     metrics: dict[str, float | None] = dict.fromkeys(METRICS)
     if "segmentation" in settings.stages:
         terrain_dir = dataset_directory(settings.terrain_dir, "terrain_dir", base, "build_terrain")
-        camera_dir = camera_directory(settings.camera_dir, base) if settings.camera_dir else None
+        camera = read_camera_split(params, settings.camera_dir, base) if settings.camera_dir else None
         last = segmentation_job(network, params, terrain_dir, job_dir / "seg", job_dir / "checkpoints" /
                                 "segmentation.pt", progress=progress, cache=base / paths.RUN_CACHE)
         metrics.update({key: last[key] for key in ("val_mean_iou", "val_class_average_accuracy")})
         log.info("segmentation %s: val mIoU %.4f, class-average accuracy %.4f", network, metrics["val_mean_iou"],
                  metrics["val_class_average_accuracy"])
         weights = job_dir / "seg" / "model.pt"
-        if camera_dir is not None:
-            metrics.update(scores_on_camera(params, weights, camera_dir))
+        if camera is not None:
+            metrics.update(scores_on_camera(params, weights, camera))
             log.info("segmentation %s on the camera split: mIoU %.4f", network, metrics["camera_mean_iou"])
     else:
         weights = resolve_path(settings.segmentation_weights, base)

@@ -47,7 +47,18 @@ def test_pairs_are_read_resized_and_the_files_without_a_pair_counted(tmp_path):
     # nearest for the labels: only values of the file, the halves where they were
     assert set(truth.unique().tolist()) == {0, 5, UNLABELLED}
     assert (truth[-1, :SIZE[1] // 2] == 0).all() and (truth[-1, SIZE[1] // 2:] == 5).all()
-    assert "2 photos, 3 file(s) without a pair or of another kind left out" in split.describe()
+    log = split.describe()
+    assert log[0].endswith("2 photos, 3 entries left out (without their pair, or not a photo / label PNG):")
+    assert [line.rsplit("/", 1)[-1] for line in log[1:]] == ["lonely.png", "notes.txt", "orphan.png"]
+
+
+def test_the_labels_are_resized_on_the_pixel_centres_the_photo_is_averaged_over(tmp_path):
+    """A 5x downscale: output pixel i averages source pixels 5i .. 5i+4, so its label is source pixel
+    5i+2's (plain nearest would take 5i's, half an output pixel up and left)."""
+    labels = np.tile((np.arange(160) % 5 == 2).astype(np.uint8) * 5, (80, 1))   # grass at columns 5i + 2
+    write_pair(tmp_path, "a", labels)
+    _, truth = CameraSplitDataset(tmp_path, SIZE)[0]
+    assert (truth == 5).all()
 
 
 @pytest.mark.parametrize(("damage", "message"), [
@@ -65,6 +76,12 @@ def test_a_bad_file_is_an_error_naming_it(tmp_path, damage, message):
     with pytest.raises(DataError) as raised:
         CameraSplitDataset(tmp_path, SIZE)
     assert message in str(raised.value) and "\n" not in str(raised.value)
+
+
+def test_a_split_without_a_labelled_pixel_is_refused_when_read(tmp_path):
+    write_pair(tmp_path, "a", np.full((40, 60), UNLABELLED, np.uint8))
+    with pytest.raises(DataError, match="no labelled pixel in the camera split"):
+        CameraSplitDataset(tmp_path, SIZE)
 
 
 def test_a_root_without_pairs_says_what_it_found(tmp_path):

@@ -14,6 +14,7 @@ from html.parser import HTMLParser
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 import yaml
 
@@ -717,6 +718,24 @@ def test_a_generalisation_claim_of_points_not_scored_on_the_camera_split_says_so
     assert decision(claim, (unscored, unscored), None, None) == (
         f"not measured: no camera_mean_iou in experiment {claim.experiment}'s table (its points were not scored on "
         "the camera split: sweep.camera_dir)")
+
+
+def test_a_table_written_before_the_camera_columns_existed_gives_not_measured(tmp_path):
+    from src.report.experiments import claim_comparisons, decision
+    from src.report.inputs import load_inputs
+
+    write_report_inputs(tmp_path)
+    for table in ("results.csv", "summary.csv"):
+        path = tmp_path / "experiments" / "freeze" / table
+        frame = pd.read_csv(path)
+        frame.drop(columns=[column for column in frame if column.startswith("camera_")]).to_csv(path, index=False)
+    params = yaml.safe_load((tmp_path / "params.yaml").read_text(encoding="utf-8"))
+    found = {claim.statement: decision(claim, arms, comparison, None)
+             for claim, arms, comparison in claim_comparisons(load_inputs(tmp_path, params, tmp_path / "params.yaml"))
+             if claim.experiment == "freeze"}
+    assert found["fine-tuning every layer overfits: a frozen first layer generalises better to another camera "
+                 "(mean IoU on the held-out camera split)"].startswith("not measured: no camera_mean_iou")
+    assert not found["freezing the second convolution too underfits"].startswith("not measured")
 
 
 def test_no_sweeps_is_said_so(tmp_path, figures_drawn_once):
