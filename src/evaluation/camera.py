@@ -47,11 +47,7 @@ def evaluate_camera(params: Params | dict, models_dir: Path, split: CameraSplitD
         confusions, _ = segmentation_confusions(model, split, threshold)
         models[network] = {mode: segmentation.scores(confusions[mode]) for mode in MODES}
         matrix = confusions["without_threshold"]
-    labelled = int(matrix.sum())
-    absent = segmentation.absent_classes(matrix)
     return {"root": split.root.as_posix(), "photos": len(split), "left_out_files": len(split.left_out),
-            "threshold": threshold, "labelled_pixels": labelled, "models": models,
-            "absent_classes": {"count": len(absent), "names": ", ".join(absent),
-                               "note": "absent from the camera split's ground truth: IoU and accuracy undefined "
-                                       "(null), left out of the means" if absent else
-                                       "every class occurs in the camera split's ground truth"}}
+            "threshold": threshold, "labelled_pixels": int(matrix.sum()), "models": models,
+            "absent_classes": segmentation.absent_note(segmentation.absent_classes(matrix),
+                                                       "the camera split's ground truth")}

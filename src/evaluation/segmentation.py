@@ -36,9 +36,9 @@ def scores(cm: np.ndarray) -> dict:
             "class_accuracy": dict(zip(CLASSES, map(float, class_accuracy(cm)), strict=True))}
 
 
-def absent_note(absent: list[str]) -> dict:
-    """The metrics file's record of classes absent from the val ground truth."""
+def absent_note(absent: list[str], ground_truth: str = "the val ground truth") -> dict:
+    """The metrics file's record of classes absent from `ground_truth` (val's, or the camera split's)."""
     if not absent:
-        return {"count": 0, "names": "", "note": "every class occurs in the val ground truth"}
+        return {"count": 0, "names": "", "note": f"every class occurs in {ground_truth}"}
     return {"count": len(absent), "names": ", ".join(absent),
-            "note": "absent from the val ground truth: IoU and accuracy undefined (null), left out of the means"}
+            "note": f"absent from {ground_truth}: IoU and accuracy undefined (null), left out of the means"}
