@@ -86,11 +86,25 @@ class _AugmentedSplit(Dataset):
         return index % len(self)
 
 
-class TerrainSegmentationDataset(_AugmentedSplit):
-    """`root/<split>/images/<name>.png` (RGB) with `root/<split>/labels/<name>.png` (uint8 0..6,
-    6 = unlabelled), as build_terrain writes them (Sec. IV-A.1).
+class SegmentationArrays(_AugmentedSplit):
+    """Images (N, H, W, 3) uint8 with integer labels (N, H, W) held in memory: a segmentation split.
 
     Item i: (image float32 3xHxW in [0, 1], labels int64 HxW)."""
+
+    def __init__(self, folder: Path, names: list[str], images: np.ndarray, labels: np.ndarray,
+                 augmentation: AugmentationSettings | Mapping | None = None, seed: int = 0):
+        super().__init__(folder, names, augmentation, seed)
+        self._images, self._labels = images, labels
+
+    def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor]:
+        index = self._index(index)
+        image, (labels,) = self._augment(index, self._images[index], [self._labels[index]])
+        return _image_tensor(image), torch.from_numpy(labels.astype(np.int64))
+
+
+class TerrainSegmentationDataset(SegmentationArrays):
+    """`root/<split>/images/<name>.png` (RGB) with `root/<split>/labels/<name>.png` (uint8 0..6,
+    6 = unlabelled), as build_terrain writes them (Sec. IV-A.1)."""
 
     def __init__(self, root: str | Path, split: str, augmentation: AugmentationSettings | Mapping | None = None,
                  seed: int = 0):
@@ -106,10 +120,9 @@ class TerrainSegmentationDataset(_AugmentedSplit):
             raise DataError(folder, f"{len(unpaired)} unpaired sample(s), e.g. '{unpaired[0]}' has no "
                                     f"{side}/{unpaired[0]}.png")
         names = sorted(images)
-        super().__init__(folder, names, augmentation, seed)
         first = read_color_image(images[names[0]])
-        self._images = np.empty((len(names), *first.shape), np.uint8)
-        self._labels = np.empty((len(names), *first.shape[:2]), np.uint8)
+        image_array = np.empty((len(names), *first.shape), np.uint8)
+        label_array = np.empty((len(names), *first.shape[:2]), np.uint8)
         for i, name in enumerate(names):
             image = first if i == 0 else read_color_image(images[name])
             label = read_label_png(labels[name], 1)
@@ -121,12 +134,8 @@ class TerrainSegmentationDataset(_AugmentedSplit):
                                               f"{image.shape[1]}x{image.shape[0]}")
             if label.max() > UNLABELLED:
                 raise DataError(labels[name], f"label value {int(label.max())} is outside 0..{UNLABELLED}")
-            self._images[i], self._labels[i] = image, label
-
-    def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor]:
-        index = self._index(index)
-        image, (labels,) = self._augment(index, self._images[index], [self._labels[index]])
-        return _image_tensor(image), torch.from_numpy(labels.astype(np.int64))
+            image_array[i], label_array[i] = image, label
+        super().__init__(folder, names, image_array, label_array, augmentation, seed)
 
 
 class RoughnessDataset(_AugmentedSplit):
