@@ -301,6 +301,42 @@ class SegmentationSummary(SegmentationEpoch):
 
 
 @output
+class PretrainingEpoch(TypedDict):
+    """One row of models/pretrained/<task>/<network>/history.tsv: the source task's held-out photos."""
+
+    epoch: int
+    train_loss: float
+    val_mean_iou: float
+    val_pixel_accuracy: float
+
+
+@output
+class PretrainingImages(TypedDict):
+    """The photos of a source task: trained on, held out to score epochs, left out as photos of the
+    terrain val split, and counted as unpaired."""
+
+    train: int
+    val: int
+    terrain_val_left_out: int
+    unpaired: int
+
+
+@output
+class PretrainingSummary(PretrainingEpoch):
+    """models/pretrained/<task>/<network>/summary.json (stage pretrain, App. C.1): the source task, its
+    classes, the photos, the network, the rule that chose the epoch, and that epoch."""
+
+    network: str
+    task: str
+    num_classes: int
+    classes: list[str]
+    images: PretrainingImages
+    model_settings: NetworkSettings
+    checkpoint_rule: str
+    lr_schedule: str
+
+
+@output
 class InitSeedResult(TypedDict):
     """One seed of a weights file in models/init/comparison.json: its kept epoch's validation scores."""
 

@@ -14,6 +14,7 @@ CAMERA = Path("data/camera")                            # synthesize_camera: the
 MODELS = Path("models")
 SEGMENTATION_MODELS = MODELS / "seg"                    # train_segmentation@<network>
 ROUGHNESS_MODELS = MODELS / "rough"                     # train_roughness@<optimizer>-<loss>
+PRETRAINED_MODELS = MODELS / "pretrained"                # pretrain@<task>-<network> (App. C.1 stand-ins)
 INIT_MODELS = MODELS / "init"                           # compare_init: comparison.json, <name>/ (Fig. C.2)
 INIT_COMPARISON = INIT_MODELS / "comparison.json"
 DEPLOYED = MODELS / "deployed"                          # export_model
@@ -43,6 +44,11 @@ def segmentation_model(network: str, models: Path = MODELS) -> Path:
 def roughness_model(optimizer: str, loss: str, models: Path = MODELS) -> Path:
     """models/rough/<optimizer>-<loss>/: model.pt, history.tsv, summary.json."""
     return Path(models) / ROUGHNESS_MODELS.name / f"{optimizer}-{loss}"
+
+
+def pretrained_model(task: str, network: str, models: Path = MODELS) -> Path:
+    """models/pretrained/<task>/<network>/: model.pt, history.tsv, summary.json of a source task."""
+    return Path(models) / PRETRAINED_MODELS.name / task / network
 
 
 def training_checkpoint(folder: Path) -> Path:

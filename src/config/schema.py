@@ -25,6 +25,7 @@ from src.config.training import (
     ExperimentsSettings,
     InitComparisonSettings,
     OptimizersSettings,
+    PretrainingSettings,
     RoughnessTrainingSettings,
     SegmentationTrainingSettings,
     SweepSettings,
@@ -46,6 +47,7 @@ class Params:
     roughness_branch: BranchSettings
     inference: InferenceSettings
     segmentation_training: SegmentationTrainingSettings
+    pretraining: PretrainingSettings
     init_comparison: InitComparisonSettings
     roughness_training: RoughnessTrainingSettings
     optimizers: OptimizersSettings

@@ -147,6 +147,37 @@ class InitComparisonSettings:
 
 
 @dataclass
+class PretrainingSettings:
+    """`pretraining` (App. C.1): each network trained on a source task of the raw releases
+    (src/data/source_tasks.py), the stand-in for the study's Cityscapes / SUN RGB-D weights; its
+    weights are what segmentation_training.pretrained and init_comparison.weights point at when no
+    real file is given. Unweighted cross-entropy, SGD, the source photos outside the terrain val split,
+    of which `val_fraction` is held out to score each epoch."""
+
+    epochs: int
+    batch_size: int
+    learning_rate: float
+    momentum: float
+    weight_decay: float
+    val_fraction: float = 0.15
+    augmentation: AugmentationSettings = field(default_factory=AugmentationSettings)
+    lr_schedule: str = "cosine"
+    checkpoint_rule: str = "best_val"
+
+    def __post_init__(self) -> None:
+        count("epochs", self.epochs, 1, MAX_EPOCHS)
+        count("batch_size", self.batch_size, 1, MAX_BATCH)
+        optimizer_rules(self)
+        epoch_rules(self)
+        if not 0.0 < self.val_fraction < 1.0:
+            raise ConfigError("val_fraction", f"{self.val_fraction}: a share strictly between 0 and 1")
+
+    @property
+    def optimizer(self) -> SGDSettings:
+        return SGDSettings(self.learning_rate, self.momentum, self.weight_decay)
+
+
+@dataclass
 class RoughnessTrainingSettings:
     """`roughness_training`: the branch on the frozen segmentation network (Sec. III-B, App. B.2.3)."""
 

@@ -1,0 +1,107 @@
+"""Pretraining a segmentation network on a source task (App. C.1): the stand-in for the study's
+Cityscapes / SUN RGB-D weights when no real file is given. The network (models.<network>, with a
+classifier for the task's classes) trains on the task's photos outside the terrain val split with
+unweighted cross-entropy and SGD; a seeded `pretraining.val_fraction` of them scores each epoch,
+and the checkpoint rule keeps one. Its model.pt loads through segmentation_training.pretrained like
+any weights file: every tensor but the classifier carries over to the terrain network."""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+from torch.utils.data import DataLoader
+
+from src.atomic import atomic_directory, write_text
+from src.config import Params, as_params
+from src.data.source_tasks import SourceTask, read_source_task
+from src.data.torch_datasets import SegmentationArrays
+from src.evaluation.metrics import confusion_matrix, mean_iou
+from src.models import build_model
+from src.outputs import PretrainingEpoch, PretrainingSummary, check, write_output
+from src.train.checkpoint import fingerprint, save_weights
+from src.train.checkpoint_rule import checkpoint_rule
+from src.train.history import history_tsv
+from src.train.loop import Run, train_epochs
+from src.train.losses import weighted_cross_entropy
+from src.train.optimizers import build_optimizer
+
+
+def split_source(task: SourceTask, val_fraction: float, seed: int
+                 ) -> tuple[SegmentationArrays, SegmentationArrays, dict]:
+    """(train, val) of the task: a seeded permutation's first round(val_fraction x N) photos (at least
+    one) are val."""
+    order = np.random.default_rng([seed, 11]).permutation(len(task.names))
+    count = max(1, round(val_fraction * len(order)))
+    if count >= len(order):
+        raise ValueError(f"source task {task.name}: {len(order)} photo(s) leave none to train on")
+    val, train = np.sort(order[:count]), np.sort(order[count:])
+
+    def part(indices: np.ndarray) -> tuple[list[str], np.ndarray, np.ndarray]:
+        return [task.names[i] for i in indices], task.images[indices], task.labels[indices]
+    return (part(train), part(val),
+            {"train": len(train), "val": len(val), "terrain_val_left_out": task.held_out, "unpaired": task.unpaired})
+
+
+def pretraining_fingerprint(network: str, task: SourceTask, params: Params) -> str:
+    """What decides the bytes of a pretraining: the network, the settings, the seed, the task's data
+    (by sha256) and the code; a checkpoint of another fingerprint is not resumed."""
+    data = hashlib.sha256(task.images.tobytes() + task.labels.tobytes()).hexdigest()
+    return fingerprint({"network": network, "task": task.name, "model": params.models.of(network),
+                        "pretraining": asdict(params.pretraining), "seed": params.seed, "data": data})
+
+
+@torch.inference_mode()
+def score(model: nn.Module, val_set: SegmentationArrays, num_classes: int) -> dict:
+    """Mean IoU (over the classes the val photos hold) and pixel accuracy of the labelled pixels."""
+    model.eval()
+    total = np.zeros((num_classes, num_classes + 1), np.int64)
+    for images, labels in DataLoader(val_set, batch_size=8):
+        predicted = model(images).argmax(dim=1)
+        total += confusion_matrix(predicted.numpy(), labels.numpy(), num_classes, ignore_index=num_classes)
+    labelled = total.sum()
+    return {"val_mean_iou": mean_iou(total),
+            "val_pixel_accuracy": float(np.trace(total[:, :num_classes]) / labelled) if labelled else float("nan")}
+
+
+def pretrain(network: str, task_name: str, params: Params | dict, terrain_val_index: Path, output: Path,
+             checkpoint: Path, progress: bool = True) -> dict:
+    """Train `network` on source task `task_name` into `output` (model.pt, history.tsv, summary.json,
+    in one atomic step); returns the summary."""
+    params = as_params(params)
+    settings, seed = params.pretraining, params.seed
+    task = read_source_task(task_name, params.data, terrain_val_index, (params.terrain.width, params.terrain.height))
+    (train_names, train_images, train_labels), (val_names, val_images, val_labels), images = split_source(
+        task, settings.val_fraction, seed)
+    torch.manual_seed(seed)
+    classes = len(task.classes)
+    model = build_model(network, classes, **params.models.of(network))
+    optimizer = build_optimizer("sgd", list(model.parameters()), settings.optimizer)
+    train_set = SegmentationArrays(output, train_names, train_images, train_labels, settings.augmentation, seed)
+    val_set = SegmentationArrays(output, val_names, val_images, val_labels)
+    rule = checkpoint_rule("segmentation", settings.checkpoint_rule)
+    run = Run(f"pretrain {task_name} {network}", model, model, optimizer, train_set, settings.epochs,
+              settings.batch_size, seed, checkpoint, pretraining_fingerprint(network, task, params), rule,
+              lr_schedule=settings.lr_schedule)
+    uniform = torch.ones(classes)
+    history = train_epochs(
+        run, batch_loss=lambda trained, batch: weighted_cross_entropy(trained(batch[0]), batch[1], uniform, classes),
+        validate=lambda: score(model, val_set, classes),
+        describe=lambda r: f"val mIoU {r['val_mean_iou']:.4f}, pixel accuracy {r['val_pixel_accuracy']:.4f}",
+        progress=progress)
+    for record in history:
+        check(PretrainingEpoch, record, output / "history.tsv")
+    metadata = {"network": network, "task": task_name, "num_classes": classes, "classes": task.classes,
+                "images": images, "model_settings": params.models.of(network),
+                "checkpoint_rule": settings.checkpoint_rule, "lr_schedule": settings.lr_schedule}
+    summary = {**metadata, **history[rule.selected(history)]}
+    with atomic_directory(output) as staging:
+        save_weights(staging / "model.pt", model, **{key: metadata[key] for key in
+                                                      ("network", "task", "num_classes", "model_settings")})
+        write_text(staging / "history.tsv", history_tsv(history))
+        write_output(staging / "summary.json", PretrainingSummary, summary)
+    return summary
