@@ -111,6 +111,66 @@ stages:
     outs:
       - data/roughness
 
+  # The stand-in initial weights (App. C.1; docs/training.md, "Initial weights"): a network trained on a
+  # source task of data/raw, without the photos of the terrain val split. The default profile fine-tunes
+  # both networks from scenes, and Fig. C.2 compares SegNet from scenes and from materials.
+  pretrain:
+    foreach:
+      scenes-segnet: {task: scenes, network: segnet}
+      scenes-enet: {task: scenes, network: enet}
+      materials-segnet: {task: materials, network: segnet}
+    do:
+      cmd: python -m stages.pretrain --task ${item.task} --network ${item.network}
+      deps:
+        - stages/pretrain.py
+        - src/config
+        - src/stage.py
+        - src/errors.py
+        - src/atomic.py
+        - src/files.py
+        - src/paths.py
+        - src/terrain_classes.py
+        - src/outputs.py
+        - src/train/pretraining.py
+        - src/train/loop.py
+        - src/train/checkpoint.py
+        - src/train/checkpoint_rule.py
+        - src/train/history.py
+        - src/train/losses.py
+        - src/train/optimizers.py
+        - src/train/schedule.py
+        - src/train/distributed.py
+        - src/models
+        - src/evaluation/metrics.py
+        - src/data/source_tasks.py
+        - src/data/ade20k.py
+        - src/data/mat_files.py
+        - src/data/opensurfaces.py
+        - src/data/inventory.py
+        - src/data/torch_datasets.py
+        - src/data/augmentation.py
+        - src/data/labels.py
+        - src/data/class_lists.py
+        - src/data/images.py
+        - ${data.ade20k_root}
+        - ${data.opensurfaces_root}
+        - data/terrain/val/index.csv   # whose photos the source task leaves out
+      params:
+        - seed
+        - models.${item.network}
+        - pretraining
+        - terrain.height
+        - terrain.width
+        - data.ade20k_root
+        - data.ade20k_layout
+        - data.opensurfaces_root
+      outs:
+        - models/pretrained/${item.task}/${item.network}/model.pt
+        - models/pretrained/${item.task}/${item.network}/summary.json:
+            cache: false
+        - models/pretrained/${item.task}/${item.network}/history.tsv:
+            cache: false
+
   # Training checkpoints live in checkpoints/ (git-ignored, not DVC outputs, so `dvc repro` keeps
   # them): a killed run resumes from its last epoch; a checkpoint of other settings is ignored.
   train_segmentation:
@@ -138,6 +198,7 @@ stages:
         - src/data/class_lists.py
         - src/data/images.py
         - data/terrain
+        - models/pretrained/scenes/${item}/model.pt   # the default profile's initial weights
       params:
         - seed
         - device
@@ -151,9 +212,9 @@ stages:
         - models/seg/${item}/history.tsv:
             cache: false
 
-  # Fig. C.2: the network fine-tuned from each weights file of init_comparison.weights (the paths are
-  # params: after replacing a file at the same path, dvc repro -f compare_init); with fewer than two
-  # given, models/init/comparison.json says which are missing and nothing trains.
+  # Fig. C.2: the network fine-tuned from each weights file of init_comparison.weights at the experiments'
+  # sizes (the paths are params: after replacing a file at the same path, dvc repro -f compare_init); with
+  # fewer than two given, models/init/comparison.json says which are missing and nothing trains.
   compare_init:
     cmd: python -m stages.compare_init
     deps:
@@ -177,6 +238,8 @@ stages:
       - src/data/class_lists.py
       - src/data/images.py
       - data/terrain
+      - models/pretrained/scenes/segnet/model.pt      # the default profile's two initial weights
+      - models/pretrained/materials/segnet/model.pt
     params:
       - seed
       - device
@@ -184,6 +247,7 @@ stages:
       - segmentation_training
       - inference.confidence_threshold
       - init_comparison
+      - experiments
     outs:
       - models/init
 
@@ -269,6 +333,8 @@ stages:
         - data/roughness
         - ${data.camera_root}          # the held-out camera split the segmentation points are also scored on
         - models/seg/segnet/model.pt   # the network the roughness experiments' branches read
+        - models/pretrained/scenes/segnet/model.pt   # the segmentation points' initial weights (default profile)
+        - models/pretrained/scenes/enet/model.pt
       params:                          # not model / optimizer / loss: each experiment fixes its own
         - device
         - models
@@ -486,6 +552,9 @@ stages:
       - models/seg/enet/history.tsv
       - models/seg/enet/summary.json
       - models/init
+      - models/pretrained/scenes/segnet/summary.json      # the stand-ins the default profile starts from
+      - models/pretrained/scenes/enet/summary.json
+      - models/pretrained/materials/segnet/summary.json
       - experiments/networks
       - experiments/augmentation
       - experiments/segmentation_lr

@@ -5,7 +5,7 @@ optimizer: sgd
 loss: berhu
 models:
   segnet:
-    width: 0.25
+    width: 0.125
     preprocessing: unit
   enet:
     preprocessing: unit
@@ -29,8 +29,21 @@ segmentation_training:
   weight_decay: 0.0005
   freeze_first_convs: 1
   pretrained:
-    segnet: null
-    enet: null
+    segnet: models/pretrained/scenes/segnet/model.pt
+    enet: models/pretrained/scenes/enet/model.pt
+  augmentation:
+    enabled: true
+    flip_probability: 0.25
+    photometric_probability: 0.25
+  lr_schedule: cosine
+  checkpoint_rule: best_val
+pretraining:
+  epochs: 30
+  batch_size: 10
+  learning_rate: 0.01
+  momentum: 0.9
+  weight_decay: 0.0005
+  val_fraction: 0.15
   augmentation:
     enabled: true
     flip_probability: 0.25
@@ -42,6 +55,8 @@ init_comparison:
   weights:
     cityscapes: null
     sun_rgbd: null
+    scenes: models/pretrained/scenes/segnet/model.pt
+    materials: models/pretrained/materials/segnet/model.pt
 roughness_training:
   network: segnet
   epochs: 16
@@ -77,7 +92,6 @@ experiments:
   seeds: 5
   segmentation:
   - segmentation_training.epochs=3
-  - models.segnet.width=0.125
   roughness:
   - roughness_training.epochs=3
 synthesize:

@@ -54,6 +54,21 @@ segmentation_training:
   lr_schedule: constant           # the study's (Caffe's fixed policy) | cosine: ours, towards 0 over the epochs
   checkpoint_rule: best_val       # the weights of the best val mIoU epoch | last (the study does not say; docs/training.md)
 
+# Pretraining, the stand-in for the study's initial weights (App. C.1) when no file is given: stage pretrain
+# trains each network on a source task of the raw releases (scenes: ADE20K's own classes, in place of
+# Cityscapes; materials: OpenSurfaces' substances, in place of SUN RGB-D), without the terrain val split's
+# photos -> models/pretrained/<task>/<network>/ (docs/training.md, "Initial weights"). Ours, not the study's.
+pretraining:
+  epochs: 30
+  batch_size: 10
+  learning_rate: 1.0e-2
+  momentum: 0.9
+  weight_decay: 5.0e-4
+  val_fraction: 0.15              # of the source photos, held out to score each epoch
+  augmentation: {enabled: true, flip_probability: 0.25, photometric_probability: 0.25}
+  lr_schedule: cosine
+  checkpoint_rule: best_val
+
 # Fig. C.2 (App. C.1): SegNet fine-tuned from each of these weights files (name: path), the rest as in
 # segmentation_training; stage compare_init runs it when two or more are set (python -m src.models.caffe
 # converts the study's Caffe files: docs/training.md, "Initial weights").

@@ -1,15 +1,18 @@
 """Stage compare_init (Fig. C.2, App. C.1): init_comparison.network fine-tuned from each weights file
-of init_comparison.weights, over seeds 0 .. experiments.seeds - 1 -> models/init/<name>/ (seed 0's
-training) and models/init/comparison.json (every seed's kept-epoch scores). With fewer than two files
-given there is nothing to compare: comparison.json says which are missing."""
+of init_comparison.weights, over seeds 0 .. experiments.seeds - 1, at the experiments' sizes
+(experiments.segmentation, as every experiment's points) -> models/init/<name>/ (seed 0's training)
+and models/init/comparison.json (every seed's kept-epoch scores). With fewer than two files given
+there is nothing to compare: comparison.json says which are missing."""
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import asdict, replace
+
+from omegaconf import OmegaConf
 
 from src import paths
 from src.atomic import atomic_directory
-from src.config import Params
+from src.config import Params, as_params
 from src.outputs import InitComparison, write_output
 from src.stage import run_stage
 from src.train.jobs import segmentation_job
@@ -17,10 +20,17 @@ from src.train.jobs import segmentation_job
 SCORES = ("val_mean_iou", "val_class_average_accuracy")
 
 
+def experiment_sized(params: Params) -> Params:
+    """`params` with the `key=value` overrides of experiments.segmentation applied."""
+    sized = OmegaConf.merge(OmegaConf.create(asdict(params)), OmegaConf.from_dotlist(params.experiments.segmentation))
+    return as_params(OmegaConf.to_container(sized))
+
+
 def compare_init(params: Params) -> dict:
     """Train one network per given weights file and seed (the rest of segmentation_training
     unchanged); returns what comparison.json holds."""
     settings = params.init_comparison
+    params = experiment_sized(params)
     given = settings.given
     trained = list(given) if len(given) >= 2 else []
     network, seeds = settings.network, range(params.experiments.seeds)

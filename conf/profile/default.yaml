@@ -12,13 +12,21 @@ terrain:
   # balance room to choose, as the study's 1380 of the real releases did (docs/data.md, "Dataset selection").
   selection: {images: 300}
 models:
-  segnet: {width: 0.25}
+  segnet: {width: 0.125}          # the experiments' width too, so one set of pretrained weights serves both
   fcn8s: {width: 0.25}
+# The study fine-tunes from published weights (App. C.1); here from the pretrain stage's stand-ins
+# (docs/training.md, "Initial weights"): scenes for both networks, and Fig. C.2 compares scenes with materials.
 segmentation_training:
-  epochs: 24                      # 12 left SegNet at 0.35 +- 0.03 val mIoU over 5 seeds, still climbing; 24: 0.6 (docs/training.md)
-  learning_rate: 1.0e-2           # ours, not the study's 1e-3: from scratch (no pretrained weights here), the
-                                  #   higher rate of Fig. B.4; experiment segmentation_lr measures both
+  epochs: 24
+  learning_rate: 1.0e-2           # ours, not the study's 1e-3 (docs/training.md); experiment segmentation_lr measures both
   lr_schedule: cosine             # ours: a few epochs settle only with a falling rate (docs/training.md)
+  pretrained:
+    segnet: models/pretrained/scenes/segnet/model.pt
+    enet: models/pretrained/scenes/enet/model.pt
+init_comparison:
+  weights:
+    scenes: models/pretrained/scenes/segnet/model.pt
+    materials: models/pretrained/materials/segnet/model.pt
 roughness_training:
   epochs: 16
   lr_schedule: cosine
@@ -31,12 +39,11 @@ roughness_training:
 optimizers:
   sgd: {learning_rate: 2.0e-2}
 # The experiments' points at a fraction of the pipeline's training, so that 5 seeds of every experiment
-# fit `make repro`'s 30 minutes on 2 cores (docs/training.md "Experiments" has the measured cost). At
-# 3 epochs from scratch the networks barely start to segment, and 3 branch epochs barely leave the mean
-# baseline: most claims stay "not decided", which the report says; `experiments.segmentation=[]`
-# trains every point as the pipeline does.
+# stay within minutes on 2 cores (docs/training.md "Experiments" has the measured cost): 3 epochs from the
+# pretrain stage's weights (from scratch, 3 epochs left SegNet at 0.12 val mIoU); 3 branch epochs barely
+# leave the mean baseline. `experiments.segmentation=[]` trains every point as the pipeline does.
 experiments:
-  segmentation: [segmentation_training.epochs=3, models.segnet.width=0.125]
+  segmentation: [segmentation_training.epochs=3]
   roughness: [roughness_training.epochs=3]
 traverse:
   frame_size: [128, 256]            # ROI 96x192 = terrain 96x192

@@ -14,6 +14,9 @@ terrain:
 models:
   segnet: {width: 0.125}
   fcn8s: {width: 0.125}
+pretraining:
+  epochs: 1
+  batch_size: 4
 segmentation_training:
   epochs: 2
   batch_size: 4

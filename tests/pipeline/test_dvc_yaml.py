@@ -7,6 +7,7 @@ import ast
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 import yaml
@@ -18,9 +19,9 @@ from src.evaluation.run import ROUGHNESS_GRID
 from src.train.experiment import experiment_names
 from tests.helpers import REPOSITORY
 
-STAGE_MODULES = ("synthesize", "synthesize_camera", "build_terrain", "build_roughness", "train_segmentation",
-                 "compare_init", "train_roughness", "experiment", "export_model", "evaluate", "evaluate_camera",
-                 "benchmark", "traverse", "report")
+STAGE_MODULES = ("synthesize", "synthesize_camera", "build_terrain", "build_roughness", "pretrain",
+                 "train_segmentation", "compare_init", "train_roughness", "experiment", "export_model", "evaluate",
+                 "evaluate_camera", "benchmark", "traverse", "report")
 
 # In one fresh interpreter: import each stage module with no project module loaded, and list the
 # project files that the import brought in.
@@ -75,6 +76,9 @@ def test_the_outputs_are_the_paths_the_code_writes():
     assert outputs(pipeline["synthesize"]) == {paths.RAW.as_posix()}
     assert outputs(pipeline["build_terrain"]) == {paths.TERRAIN.as_posix()}
     assert outputs(pipeline["build_roughness"]) == {paths.ROUGHNESS.as_posix()}
+    pretrained = paths.pretrained_model("${item.task}", "${item.network}")
+    assert outputs(pipeline["pretrain"]) == {(pretrained / name).as_posix()
+                                             for name in ("model.pt", "summary.json", "history.tsv")}
     segmentation = paths.segmentation_model("${item}")
     assert outputs(pipeline["train_segmentation"]) == {(segmentation / name).as_posix()
                                                        for name in ("model.pt", "summary.json", "history.tsv")}
@@ -89,6 +93,17 @@ def test_the_outputs_are_the_paths_the_code_writes():
     assert outputs(pipeline["traverse"]) == {paths.TRAVERSE.as_posix(), paths.TRAVERSE_METRICS.as_posix()}
     assert outputs(pipeline["experiment"]) == {paths.experiment_table("${item}").as_posix()}
     assert outputs(pipeline["report"]) == {paths.REPORT.as_posix()}
+
+
+def test_the_default_profile_fine_tunes_from_the_weights_the_pretrain_stage_writes():
+    pipeline, params = stages(), yaml.safe_load((REPOSITORY / paths.PARAMS).read_text(encoding="utf-8"))
+    written = {paths.pretrained_model(item["task"], item["network"]) / "model.pt"
+               for item in pipeline["pretrain"]["foreach"].values()}
+    starts = {Path(path) for path in [*params["segmentation_training"]["pretrained"].values(),
+                                      *params["init_comparison"]["weights"].values()] if path}
+    assert starts and starts <= written
+    assert {(paths.pretrained_model("scenes", network) / "model.pt").as_posix() for network in TRAINED_NETWORKS} <= set(
+        pipeline["experiment"]["do"]["deps"])
 
 
 def test_the_pipeline_runs_the_experiments_the_report_reads():
