@@ -8,6 +8,7 @@ where the adjusted p < 0.05, otherwise not decided."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 from src.report import thesis
 from src.report.cells import Cell, Table, label, not_measured, thesis_cell
@@ -168,8 +169,12 @@ def arm(sweeps: dict[str, Sweep], inputs: ReportInputs, claim: thesis.Claim, set
         ) -> tuple[dict[int, float], Cell] | None:
     """seed -> value of claim.metric for `setting`, and its mean ± std cell; None when not run."""
     if claim.experiment == thesis.INIT_COMPARISON:
-        values = init_seed_values(inputs.init_comparison, setting["weights"], claim.metric)
-        return (values, init_over_seeds(inputs.init_comparison, setting["weights"], claim.metric)) if values else None
+        name = init_arm(inputs.init_comparison, setting["weights"])
+        values = init_seed_values(inputs.init_comparison, name, claim.metric)
+        cell = init_over_seeds(inputs.init_comparison, name, claim.metric)
+        if name != setting["weights"]:
+            cell = replace(cell, note=f"{cell.note}; '{name}' (stage pretrain) stands in for {setting['weights']}")
+        return (values, cell) if values else None
     sweep = sweeps.get(claim.experiment)
     row = None if sweep is None else matching_row(sweep, setting)
     if row is None:
@@ -180,6 +185,13 @@ def arm(sweeps: dict[str, Sweep], inputs: ReportInputs, claim: thesis.Claim, set
             if all(key in job and same_value(job[key], value) for key, value in setting.items())
             and not (isinstance(job.get("error"), str) and job["error"])]
     return seed_values(jobs, claim.metric), mean_std_cell(sweep, row, claim.metric)
+
+
+def init_arm(comparison: dict, name: str) -> str:
+    """The weights compare_init trained that stand for the study's `name`: that file when it was given,
+    else its stand-in of the pretrain stage (thesis.INIT_STAND_INS)."""
+    trained = comparison.get("results", {})
+    return name if name in trained else thesis.INIT_STAND_INS.get(name, name)
 
 
 def init_seed_values(comparison: dict, name: str, metric: str = "val_mean_iou") -> dict[int, float]:
@@ -202,7 +214,7 @@ def init_over_seeds(comparison: dict, name: str, metric: str = "val_mean_iou") -
 def not_run(claim: thesis.Claim) -> str:
     if claim.experiment == thesis.INIT_COMPARISON:
         return ("not run: stage compare_init needs two weights files (init_comparison.weights.cityscapes=PATH "
-                "init_comparison.weights.sun_rgbd=PATH)")
+                "init_comparison.weights.sun_rgbd=PATH, or the pretrain stage's scenes and materials)")
     return f"not run: {COMMAND.format(claim.experiment)} (or dvc repro experiment@{claim.experiment})"
 
 

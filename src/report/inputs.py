@@ -43,6 +43,7 @@ ROUGHNESS_SAMPLES = (paths.EVALUATION / "roughness_samples.npz").as_posix()
 SEGMENTATION_MODELS = paths.SEGMENTATION_MODELS.as_posix()
 ROUGHNESS_MODELS = paths.ROUGHNESS_MODELS.as_posix()
 INIT_MODELS = paths.INIT_MODELS.as_posix()
+PRETRAINED_MODELS = paths.PRETRAINED_MODELS.as_posix()
 INIT_COMPARISON = paths.INIT_COMPARISON.as_posix()
 TRAVERSE_METRICS = paths.TRAVERSE_METRICS.as_posix()
 TRAVERSE_DECISIONS = paths.TRAVERSE_DECISIONS.as_posix()
@@ -53,7 +54,7 @@ DATA_FOLDERS = tuple(folder.as_posix() for folder in (paths.RAW, paths.CAMERA, p
 BENCHMARK_FILES = {name: (paths.BENCHMARKS / f"{name}.json").as_posix() for name in BENCHMARK_SCHEMAS}
 
 __all__ = ["BENCHMARK_FILES", "CONFUSION_MATRICES", "DATA_FOLDERS", "INIT_COMPARISON", "INIT_MODELS",
-           "QUANTIZED_VARIANTS", "REFERENCE", "ROUGHNESS_MODELS", "ROUGHNESS_SAMPLES",
+           "PRETRAINED_MODELS", "QUANTIZED_VARIANTS", "REFERENCE", "ROUGHNESS_MODELS", "ROUGHNESS_SAMPLES",
            "SEGMENTATION_MODELS", "SEGMENTATION_SAMPLES", "TERRAIN_STATS", "TIMING", "TRAINING_STEP_PARTS",
            "TRAVERSE_DECISIONS", "TRAVERSE_METRICS", "WINOGRAD_TRAINED_PATHS", "ReportInputs", "Sweep", "load_inputs",
            "ordered"]
@@ -270,6 +271,7 @@ class ReportInputs:
     init_comparison: dict = field(default_factory=dict)         # models/init/comparison.json (Fig. C.2)
     init_curves: dict = field(default_factory=dict)             # name -> DataFrame (models/init/<name>/)
     init_summaries: dict = field(default_factory=dict)          # name -> summary.json
+    pretraining: dict = field(default_factory=dict)             # models/pretrained/<task>/<network> -> summary.json
     roughness_curves: dict = field(default_factory=dict)       # <optimizer>-<loss> -> DataFrame
     roughness_summaries: dict = field(default_factory=dict)    # <optimizer>-<loss> -> summary.json
     sweeps: list[Sweep] = field(default_factory=list)           # reports/sweeps/<name>/ (python -m src.sweep)
@@ -301,6 +303,14 @@ def sha256_of(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+def load_pretraining(root: Path, summaries: list[dict]) -> dict[str, dict]:
+    """The pretrain stage's summary.json of each stand-in these trainings started from, by its folder
+    (models/pretrained/<task>/<network>); files from elsewhere have none."""
+    started = {Path(summary["pretrained"]["file"]).parent.as_posix() for summary in summaries if summary["pretrained"]}
+    return {folder: read_output(root, f"{folder}/summary.json", outputs.PretrainingSummary)
+            for folder in sorted(started) if folder.startswith(f"{PRETRAINED_MODELS}/")}
+
+
 def load_inputs(root: Path, params: Params | dict, params_file: Path) -> ReportInputs:
     """Read and check everything the report shows; DataError on the first problem."""
     root, params = Path(root), as_params(params)
@@ -328,6 +338,8 @@ def load_inputs(root: Path, params: Params | dict, params_file: Path) -> ReportI
         inputs.init_curves[name] = load_tsv(root, f"{INIT_MODELS}/{name}/history.tsv", SEGMENTATION_CURVE_COLUMNS)
         inputs.init_summaries[name] = read_output(root, f"{INIT_MODELS}/{name}/summary.json",
                                                   outputs.SegmentationSummary)
+    inputs.pretraining = load_pretraining(root, [*inputs.segmentation_summaries.values(),
+                                                 *inputs.init_summaries.values()])
     for name in inputs.roughness_models:
         inputs.roughness_curves[name] = load_tsv(root, f"{ROUGHNESS_MODELS}/{name}/history.tsv",
                                                  ROUGHNESS_CURVE_COLUMNS)
@@ -347,6 +359,7 @@ def load_inputs(root: Path, params: Params | dict, params_file: Path) -> ReportI
               for file in ("history.tsv", "summary.json")),
             *(f"{ROUGHNESS_MODELS}/{name}/{file}" for name in inputs.roughness_models
               for file in ("history.tsv", "summary.json")), TRAVERSE_METRICS, TRAVERSE_DECISIONS,
+            *(f"{folder}/summary.json" for folder in inputs.pretraining),
             *(sweep.csv for sweep in [*inputs.experiments, *inputs.sweeps]),
             *(sweep.summary_csv for sweep in [*inputs.experiments, *inputs.sweeps] if sweep.summary_csv),
             *(BENCHMARK_FILES[name] for name in inputs.benchmarks),

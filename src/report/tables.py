@@ -31,6 +31,7 @@ from src.report.formatting import NOT_COMPARABLE, format_number
 from src.report.inputs import (
     INIT_COMPARISON,
     INIT_MODELS,
+    PRETRAINED_MODELS,
     ROUGHNESS_METRICS,
     ROUGHNESS_MODELS,
     SEGMENTATION_METRICS,
@@ -136,15 +137,39 @@ def weights_file_cells(pretrained: dict | None) -> list[Cell]:
     return [label(pretrained["file"]), label(pretrained["sha256"]), label(converted or "—")]
 
 
+def pretraining_cells(inputs: ReportInputs, pretrained: dict | None) -> list[Cell]:
+    """What the pretrain stage trained a stand-in on and how well it scored there; dashes for any other file."""
+    folder = None if pretrained is None else Path(pretrained["file"]).parent.as_posix()
+    if folder not in inputs.pretraining:
+        return [label("—"), label("—"), label("—")]
+    summary, file = inputs.pretraining[folder], f"{folder}/summary.json"
+    images = summary["images"]
+    return [label(f"{summary['task']} ({summary['num_classes']} classes; {images['train']} photos, "
+                  f"{images['terrain_val_left_out']} of the terrain val split left out)"),
+            replace(ours(summary, file, "val_mean_iou"),
+                    note=f"epoch {summary['epoch']} ({summary['checkpoint_rule']})"),
+            ours(summary, file, "val_pixel_accuracy")]
+
+
 def initial_weights(inputs: ReportInputs) -> Table:
-    """App. C.1: the weights file each trained network started from, by name and sha256."""
-    rows = [[label(thesis.NETWORK_TITLES.get(network, network)),
-             *weights_file_cells(inputs.segmentation_summaries[network]["pretrained"])] for network in inputs.networks]
+    """App. C.1: the weights file each trained network started from, by name and sha256, and for the
+    pretrain stage's stand-ins the source task they learnt."""
+    rows = []
+    for network in inputs.networks:
+        pretrained = inputs.segmentation_summaries[network]["pretrained"]
+        rows.append([label(thesis.NETWORK_TITLES.get(network, network)), *weights_file_cells(pretrained),
+                     *pretraining_cells(inputs, pretrained)])
     return Table("initial-weights", "Initial weights of the trained networks", "App. C.1",
-                 f"stage train_segmentation → {SEGMENTATION_MODELS}/<network>/summary.json (pretrained)",
-                 ("network", "weights file", "sha256", "converted from"), rows,
+                 f"stage train_segmentation → {SEGMENTATION_MODELS}/<network>/summary.json (pretrained); stage "
+                 f"pretrain → {PRETRAINED_MODELS}/<task>/<network>/summary.json",
+                 ("network", "weights file", "sha256", "converted from", "source task (stage pretrain)",
+                  "source val mean IoU", "source val pixel accuracy"), rows,
                  ["The study fine-tunes each network from its published Caffe weights, SegNet from Cityscapes' "
-                  "(segmentation_training.pretrained.<network>; python -m src.models.caffe converts the files)."])
+                  "(segmentation_training.pretrained.<network>; python -m src.models.caffe converts the files).",
+                  "Without them, the pretrain stage's stand-ins (ours): each network trained on a labelling the raw "
+                  "releases hold (scenes: ADE20K's classes; materials: OpenSurfaces' substances), scored on a "
+                  "share of that task's photos held out (pretraining.val_fraction; docs/training.md, "
+                  "\"Initial weights\")."])
 
 
 def figure_c2(inputs: ReportInputs) -> Table:
@@ -164,6 +189,13 @@ def figure_c2(inputs: ReportInputs) -> Table:
     network = thesis.NETWORK_TITLES.get(comparison["network"], comparison["network"])
     notes = ["The thesis (App. C.1, Fig. C.2, curves without numbers): Cityscapes initialises SegNet better than "
              "SUN RGB-D, an indoor dataset less related to terrain."]
+    stand_ins = [f"{stand_in} for {study}" for study, stand_in in thesis.INIT_STAND_INS.items()
+                 if stand_in in comparison["trained"] and study not in comparison["trained"]]
+    if stand_ins:
+        notes.append("Ours: the study's files are not given, so the pretrain stage's source tasks stand in ("
+                     + ", ".join(stand_ins) + "): SegNet trained on the raw releases' own labels, the terrain val "
+                     "split's photos left out (models/pretrained/<task>/segnet/summary.json). Trained at the "
+                     "experiments' sizes (experiments.segmentation), as every experiment point.")
     if rows:
         notes.append(f"The curves and the first columns are seed 0's training, scored at the epoch its checkpoint "
                      f"rule kept (each cell names it; the best epoch's column is the highest point of its curve, "

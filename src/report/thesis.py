@@ -121,6 +121,10 @@ ROBOT_RULE = ("the majority of the ROI's pixels above the threshold → bent; af
 # the experiments of conf/experiment/ (python -m src.sweep +experiment=<name>) and stage compare_init
 # (experiment INIT_COMPARISON, settings {"weights": <name>}) to support or contradict.
 INIT_COMPARISON = "init_comparison"
+# Without the study's files, the pretrain stage's source tasks stand in for them (docs/training.md, "Initial
+# weights"): ADE20K's scene classes for Cityscapes' street scenes, OpenSurfaces' substances for SUN RGB-D's
+# indoor scenes.
+INIT_STAND_INS = {"cityscapes": "scenes", "sun_rgbd": "materials"}
 
 
 @dataclass(frozen=True)
