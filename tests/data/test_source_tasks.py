@@ -4,6 +4,7 @@ classes present, without the terrain val split's photos, resized as the camera s
 from __future__ import annotations
 
 import csv
+import shutil
 
 import cv2
 import numpy as np
@@ -80,3 +81,13 @@ def test_a_val_index_without_its_column_names_the_file(tmp_path):
 def test_an_unknown_task_is_refused(raw_root, smoke_params, tmp_path):
     with pytest.raises(DataError, match="unknown source task"):
         read_source_task("streets", _data(smoke_params, raw_root), tmp_path / "x.csv", (64, 32))
+
+
+def test_a_photo_without_its_annotation_is_left_out_and_counted(raw_root, smoke_params, tmp_path):
+    shutil.copytree(raw_root / "opensurfaces", tmp_path / "opensurfaces")
+    data = _data(smoke_params, tmp_path)
+    before = read_source_task("materials", data, _val_index(tmp_path / "none.csv", []), (64, 32))
+    label = sorted((tmp_path / "opensurfaces" / "photos-labels").glob("*.png"))[0]
+    label.unlink()
+    task = read_source_task("materials", data, _val_index(tmp_path / "none.csv", []), (64, 32))
+    assert task.unpaired == before.unpaired + 1 and label.stem in before.names and label.stem not in task.names
