@@ -26,7 +26,7 @@ from src.report.cells import (
     thesis_cell,
 )
 from src.report.epochs import init_epoch, roughness_epoch, segmentation_epoch, stale_rules
-from src.report.experiments import format_p, init_over_seeds, init_seed_values, over_seeds, seeds_note
+from src.report.experiments import format_p, init_arm, init_over_seeds, init_seed_values, over_seeds, seeds_note
 from src.report.formatting import NOT_COMPARABLE, format_number
 from src.report.inputs import (
     INIT_COMPARISON,
@@ -144,8 +144,9 @@ def pretraining_cells(inputs: ReportInputs, pretrained: dict | None) -> list[Cel
         return [label("—"), label("—"), label("—")]
     summary, file = inputs.pretraining[folder], f"{folder}/summary.json"
     images = summary["images"]
-    return [label(f"{summary['task']} ({summary['num_classes']} classes; {images['train']} photos, "
-                  f"{images['terrain_val_left_out']} of the terrain val split left out)"),
+    return [replace(label(f"{summary['task']} ({summary['num_classes']} classes; {images['train']} train + "
+                          f"{images['val']} val photos, {images['terrain_val_left_out']} of the terrain val split "
+                          "left out)"), note=file),
             replace(ours(summary, file, "val_mean_iou"),
                     note=f"epoch {summary['epoch']} ({summary['checkpoint_rule']})"),
             ours(summary, file, "val_pixel_accuracy")]
@@ -194,12 +195,15 @@ def figure_c2(inputs: ReportInputs) -> Table:
     if stand_ins:
         notes.append("Ours: the study's files are not given, so the pretrain stage's source tasks stand in ("
                      + ", ".join(stand_ins) + "): SegNet trained on the raw releases' own labels, the terrain val "
-                     "split's photos left out (models/pretrained/<task>/segnet/summary.json). Trained at the "
-                     "experiments' sizes (experiments.segmentation), as every experiment point.")
+                     "split's photos left out (models/pretrained/<task>/segnet/summary.json). Both tasks label the "
+                     "photos the terrain train split comes from, and scenes holds the very ADE20K classes the "
+                     "terrain mapping merges: its lead over materials says how close a source task is to the "
+                     "target, not what Cityscapes' street scenes would bring.")
     if rows:
-        notes.append(f"The curves and the first columns are seed 0's training, scored at the epoch its checkpoint "
-                     f"rule kept (each cell names it; the best epoch's column is the highest point of its curve, "
-                     f"which that rule need not pick). Over the seeds: {init_spread(comparison)}")
+        notes.append("Every training here runs at the experiments' sizes (experiments.segmentation), as every "
+                     "experiment point. The curves and the first columns are seed 0's training, scored at the epoch "
+                     "its checkpoint rule kept (each cell names it; the best epoch's column is the highest point of "
+                     f"its curve, which that rule need not pick). Over the seeds: {init_spread(comparison)}")
     else:
         given = ", ".join(comparison["given"]) or "none"
         notes.append(f"Not run: it needs two or more weights files (given: {given}). Set "
@@ -212,9 +216,17 @@ def figure_c2(inputs: ReportInputs) -> Table:
                  [*notes, *stale_rules(inputs, "init")])
 
 
+def init_pair(comparison: dict) -> tuple[str, str]:
+    """The two trainings Fig. C.2's claim compares: Cityscapes' and SUN RGB-D's, each its file or its stand-in
+    (init_arm, as the conclusions table pairs them), else the first two trained."""
+    pair = tuple(init_arm(comparison, name) for name in ("cityscapes", "sun_rgbd"))
+    trained = comparison["trained"]
+    return pair if pair[0] != pair[1] and set(pair) <= set(trained) else tuple(trained[:2])
+
+
 def init_spread(comparison: dict) -> str:
-    """The first two files' mean IoU difference over the seeds, with its t-test (src/statistics.py)."""
-    first, second = comparison["trained"][:2]
+    """The mean IoU difference of init_pair over the seeds, with its t-test (src/statistics.py)."""
+    first, second = init_pair(comparison)
     compared = compare(init_seed_values(comparison, first), init_seed_values(comparison, second))
     if compared.difference is None:
         return f"{first} − {second}: not measured."
