@@ -157,6 +157,7 @@ stages:
         - data/terrain/val/index.csv   # whose photos the source task leaves out
       params:
         - seed
+        - device
         - models.${item.network}
         - pretraining
         - terrain.height
@@ -247,7 +248,8 @@ stages:
       - segmentation_training
       - inference.confidence_threshold
       - init_comparison
-      - experiments
+      - experiments.seeds
+      - experiments.segmentation
     outs:
       - models/init
 

@@ -1,6 +1,7 @@
 # @package _global_
-# Fig. B.4: SegNet's mean IoU at learning rates 1e-2 and 1e-3 (constant SGD), over the seeds. The
-# study picks 1e-3 (with pretrained weights); the default profile fine-tunes at 1e-2 with a cosine schedule.
+# Fig. B.4: SegNet's mean IoU at learning rates 1e-2 and 1e-3 (SGD at segmentation_training's
+# schedule), over the seeds. The study picks 1e-3 (with pretrained weights, its rate constant); the
+# default profile fine-tunes at 1e-2 with a cosine schedule.
 model: segnet                     # the figure's network, whatever `model` deploys
 sweep:
   name: segmentation_lr

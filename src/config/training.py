@@ -149,10 +149,10 @@ class InitComparisonSettings:
 @dataclass
 class PretrainingSettings:
     """`pretraining` (App. C.1): each network trained on a source task of the raw releases
-    (src/data/source_tasks.py), the stand-in for the study's Cityscapes / SUN RGB-D weights; its
-    weights are what segmentation_training.pretrained and init_comparison.weights point at when no
-    real file is given. Unweighted cross-entropy, SGD, the source photos outside the terrain val split,
-    of which `val_fraction` is held out to score each epoch."""
+    (src/data/source_tasks.py), the stand-in for the study's Cityscapes / SUN RGB-D weights; the
+    default profile points segmentation_training.pretrained and init_comparison.weights at them.
+    Unweighted cross-entropy, SGD, the source photos outside the terrain val split, of which
+    `val_fraction` is held out to score each epoch."""
 
     epochs: int
     batch_size: int

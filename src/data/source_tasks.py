@@ -62,7 +62,7 @@ def _scenes(data: DataSettings) -> _Labelling:
     if data.ade20k_layout == "sceneparsing":
         samples, problems = ade20k.list_sceneparsing(data.ade20k_root)
         names = ade20k.read_object_info(ade20k.object_info_file(data.ade20k_root))
-        classes = [names.get(index, f"class {index}") for index in range(1, ade20k.NUM_SCENEPARSING_CLASSES + 1)]
+        classes = [names[index] for index in range(1, ade20k.NUM_SCENEPARSING_CLASSES + 1)]
 
         def read(path: Path, shape: tuple[int, int]) -> np.ndarray:
             return ade20k.read_sceneparsing_annotation(path, shape)
@@ -137,7 +137,7 @@ def read_source_task(task: str, data: DataSettings, terrain_val_index: Path, siz
 
 def present_classes(classes: list[str], labels: np.ndarray) -> tuple[list[str], np.ndarray]:
     """Only the classes some pixel holds, renumbered in their order (unlabelled = their count): a
-    release's list names classes its photos may lack (the synthetic ADE20K draws 16 of the 150), and
+    release's list names classes its photos may lack (the synthetic ADE20K draws 15 of the 150), and
     each would cost the classifier a full-resolution output channel that never learns."""
     unlabelled = len(classes)
     present = np.flatnonzero(np.bincount(labels.ravel(), minlength=unlabelled + 1)[:unlabelled])

@@ -32,11 +32,12 @@ def converted_from(checkpoint: dict) -> list[dict[str, str]]:
 
 def pretrained_source(path: str | Path | None) -> dict | None:
     """{"file", "sha256", "converted_from": [{"file", "sha256"}, ...]} of a weights file, None without
-    one (trained from scratch). "file" is a relative path as given (models/pretrained/scenes/segnet/model.pt
-    says which stand-in), an absolute one by its name only (outputs never hold a user's folders).
-    DataError if it is not a readable checkpoint."""
+    one (trained from scratch). "file" is a path inside the repository as given
+    (models/pretrained/scenes/segnet/model.pt says which stand-in), any other path by its name only
+    (outputs never hold a user's folders). DataError if it is not a readable checkpoint."""
     if not path:
         return None
     checkpoint = read_checkpoint(path)
-    file = Path(path).name if Path(path).is_absolute() else Path(path).as_posix()
+    inside = not Path(path).is_absolute() and ".." not in Path(path).parts
+    file = Path(path).as_posix() if inside else Path(path).name
     return {"file": file, "sha256": file_sha256(path), "converted_from": converted_from(checkpoint)}

@@ -23,6 +23,7 @@ from src.data.torch_datasets import SegmentationArrays
 from src.evaluation.metrics import confusion_matrix, mean_iou
 from src.models import build_model
 from src.outputs import PretrainingEpoch, PretrainingSummary, check, write_output
+from src.train import distributed
 from src.train.checkpoint import fingerprint, save_weights
 from src.train.checkpoint_rule import checkpoint_rule
 from src.train.history import history_tsv
@@ -30,29 +31,34 @@ from src.train.loop import Run, train_epochs
 from src.train.losses import weighted_cross_entropy
 from src.train.optimizers import build_optimizer
 
+Part = tuple[list[str], np.ndarray, np.ndarray]            # names, images, labels of some photos
 
-def split_source(task: SourceTask, val_fraction: float, seed: int
-                 ) -> tuple[SegmentationArrays, SegmentationArrays, dict]:
-    """(train, val) of the task: a seeded permutation's first round(val_fraction x N) photos (at least
-    one) are val."""
+
+def split_source(task: SourceTask, val_fraction: float, seed: int) -> tuple[Part, Part, dict]:
+    """(train, val, counts) of the task: a seeded permutation's first round(val_fraction x N) photos
+    (at least one) are val; counts says how many photos went where (PretrainingImages)."""
     order = np.random.default_rng([seed, 11]).permutation(len(task.names))
     count = max(1, round(val_fraction * len(order)))
     if count >= len(order):
         raise ValueError(f"source task {task.name}: {len(order)} photo(s) leave none to train on")
     val, train = np.sort(order[:count]), np.sort(order[count:])
 
-    def part(indices: np.ndarray) -> tuple[list[str], np.ndarray, np.ndarray]:
+    def part(indices: np.ndarray) -> Part:
         return [task.names[i] for i in indices], task.images[indices], task.labels[indices]
     return (part(train), part(val),
             {"train": len(train), "val": len(val), "terrain_val_left_out": task.held_out, "unpaired": task.unpaired})
 
 
 def pretraining_fingerprint(network: str, task: SourceTask, params: Params) -> str:
-    """What decides the bytes of a pretraining: the network, the settings, the seed, the task's data
-    (by sha256) and the code; a checkpoint of another fingerprint is not resumed."""
-    data = hashlib.sha256(task.images.tobytes() + task.labels.tobytes()).hexdigest()
+    """What decides the bytes of a pretraining: the network, the settings, the seed, the device, the
+    task's data (by sha256, read in place) and the code; a checkpoint of another fingerprint is not
+    resumed."""
+    data = hashlib.sha256()
+    for array in (task.images, task.labels):
+        data.update(np.ascontiguousarray(array))
     return fingerprint({"network": network, "task": task.name, "model": params.models.of(network),
-                        "pretraining": asdict(params.pretraining), "seed": params.seed, "data": data})
+                        "pretraining": asdict(params.pretraining), "seed": params.seed, "device": params.device,
+                        "data": data.hexdigest()})
 
 
 @torch.inference_mode()
@@ -60,8 +66,9 @@ def score(model: nn.Module, val_set: SegmentationArrays, num_classes: int) -> di
     """Mean IoU (over the classes the val photos hold) and pixel accuracy of the labelled pixels."""
     model.eval()
     total = np.zeros((num_classes, num_classes + 1), np.int64)
+    device = next(model.parameters()).device
     for images, labels in DataLoader(val_set, batch_size=8):
-        predicted = model(images).argmax(dim=1)
+        predicted = model(images.to(device)).argmax(dim=1).cpu()
         total += confusion_matrix(predicted.numpy(), labels.numpy(), num_classes, ignore_index=num_classes)
     labelled = total.sum()
     return {"val_mean_iou": mean_iou(total),
@@ -70,12 +77,14 @@ def score(model: nn.Module, val_set: SegmentationArrays, num_classes: int) -> di
 
 def pretrain(network: str, task_name: str, params: Params | dict, terrain_val_index: Path, output: Path,
              checkpoint: Path, progress: bool = True) -> dict:
-    """Train `network` on source task `task_name` into `output` (model.pt, history.tsv, summary.json,
-    in one atomic step); returns the summary."""
+    """Train `network` on source task `task_name` on params.device into `output` (model.pt, history.tsv,
+    summary.json, in one atomic step); returns the summary."""
     params = as_params(params)
+    device = distributed.training_device(params.device)
+    distributed.start(device)
     settings, seed = params.pretraining, params.seed
     task = read_source_task(task_name, params.data, terrain_val_index, (params.terrain.width, params.terrain.height))
-    (train_names, train_images, train_labels), (val_names, val_images, val_labels), images = split_source(
+    (train_names, train_images, train_labels), (val_names, val_images, val_labels), counts = split_source(
         task, settings.val_fraction, seed)
     torch.manual_seed(seed)
     classes = len(task.classes)
@@ -86,8 +95,8 @@ def pretrain(network: str, task_name: str, params: Params | dict, terrain_val_in
     rule = checkpoint_rule("segmentation", settings.checkpoint_rule)
     run = Run(f"pretrain {task_name} {network}", model, model, optimizer, train_set, settings.epochs,
               settings.batch_size, seed, checkpoint, pretraining_fingerprint(network, task, params), rule,
-              lr_schedule=settings.lr_schedule)
-    uniform = torch.ones(classes)
+              lr_schedule=settings.lr_schedule, device=device)
+    uniform = torch.ones(classes, device=device)
     history = train_epochs(
         run, batch_loss=lambda trained, batch: weighted_cross_entropy(trained(batch[0]), batch[1], uniform, classes),
         validate=lambda: score(model, val_set, classes),
@@ -96,7 +105,7 @@ def pretrain(network: str, task_name: str, params: Params | dict, terrain_val_in
     for record in history:
         check(PretrainingEpoch, record, output / "history.tsv")
     metadata = {"network": network, "task": task_name, "num_classes": classes, "classes": task.classes,
-                "images": images, "model_settings": params.models.of(network),
+                "images": counts, "model_settings": params.models.of(network),
                 "checkpoint_rule": settings.checkpoint_rule, "lr_schedule": settings.lr_schedule}
     summary = {**metadata, **history[rule.selected(history)]}
     with atomic_directory(output) as staging:

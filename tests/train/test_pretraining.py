@@ -14,7 +14,7 @@ import pytest
 import torch
 
 from src.config import as_params
-from src.models.pretrained import file_sha256
+from src.models.pretrained import file_sha256, pretrained_source
 from src.models.trained import build_segmentation_network
 from src.train.checkpoint import read_checkpoint
 from src.train.jobs import segmentation_job
@@ -85,3 +85,14 @@ print(pretraining_fingerprint("segnet", task, params))
     keys = {subprocess.run([sys.executable, "-c", script, json.dumps(source_params), str(index)], cwd=REPOSITORY,
                            capture_output=True, text=True, check=True).stdout.strip() for _ in range(2)}
     assert len(keys) == 1 and len(keys.pop()) == 16
+
+
+def test_a_weights_file_is_named_by_its_path_inside_the_repository_and_by_its_name_outside(tmp_path, monkeypatch):
+    weights = tmp_path / "inside" / "w.pt"
+    weights.parent.mkdir()
+    torch.save({"state_dict": {}}, weights)
+    monkeypatch.chdir(tmp_path)
+    assert pretrained_source("inside/w.pt")["file"] == "inside/w.pt"
+    assert pretrained_source(str(weights))["file"] == "w.pt"
+    monkeypatch.chdir(tmp_path / "inside")
+    assert pretrained_source("../inside/w.pt")["file"] == "w.pt"
