@@ -749,8 +749,8 @@ def test_each_trained_network_names_the_weights_file_it_started_from(rendered):
     rows = {row[0]["value_text"]: [cell["value_text"] for cell in row[1:]]
             for row in parse(html).tables["initial-weights"]}
     assert rows["SegNet"] == ["cityscapes.pt", "a" * 64, f"segnet_cityscapes.prototxt (sha256 {'1' * 64}); "
-                              f"segnet_cityscapes.caffemodel (sha256 {'2' * 64})"]
-    assert rows["ENet"] == ["none: from scratch", "—", "—"]
+                              f"segnet_cityscapes.caffemodel (sha256 {'2' * 64})", "—", "—", "—"]
+    assert rows["ENet"] == ["none: from scratch", "—", "—", "—", "—", "—"]     # no source task: not a stand-in
 
 
 def test_the_init_comparison_shows_each_file_with_its_kept_and_best_epoch(rendered):
