@@ -225,6 +225,7 @@ stages:
       - src/errors.py
       - src/atomic.py
       - src/files.py
+      - src/owned_folder.py
       - src/paths.py
       - src/terrain_classes.py
       - src/outputs.py

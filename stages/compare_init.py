@@ -15,14 +15,16 @@ from src.atomic import atomic_directory
 from src.config import Params, as_params
 from src.outputs import InitComparison, write_output
 from src.stage import run_stage
+from src.train.experiment import applied, parse_overrides
 from src.train.jobs import segmentation_job
 
 SCORES = ("val_mean_iou", "val_class_average_accuracy")
 
 
 def experiment_sized(params: Params) -> Params:
-    """`params` with the `key=value` overrides of experiments.segmentation applied."""
-    sized = OmegaConf.merge(OmegaConf.create(asdict(params)), OmegaConf.from_dotlist(params.experiments.segmentation))
+    """`params` at the sizes of experiments.segmentation, parsed and set as every experiment point's are."""
+    overrides = parse_overrides(params.experiments.segmentation, "experiments")
+    sized = applied(OmegaConf.create(asdict(params)), [(o.get_key_element(), "", o.value()) for o in overrides])
     return as_params(OmegaConf.to_container(sized))
 
 
