@@ -10,6 +10,7 @@ from jinja2 import Environment, FileSystemLoader, StrictUndefined
 
 from src import paths
 from src.config import Params, as_params
+from src.report.convergence import convergence_table
 from src.report.experiments import all_experiment_tables
 from src.report.figures import all_figures
 from src.report.inputs import load_inputs
@@ -47,7 +48,8 @@ def build_report(root: Path, params: Params | dict, params_file: Path, report: s
         provenance=provenance(root, params, inputs.params_sha256),
         generated_at=generated_at or generation_time(),
         rerun=RERUN,
-        tables={**all_tables(inputs, report_dir), **performance_tables(inputs), "reference": reference_table(inputs)},
+        tables={**all_tables(inputs, report_dir), **performance_tables(inputs), "reference": reference_table(inputs),
+                "convergence-targets": convergence_table(inputs)},
         experiment_tables=[study_settings_table(inputs), *all_experiment_tables(inputs)],
         lineage=load_lineage(root),
         figures=all_figures(inputs),

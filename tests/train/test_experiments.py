@@ -25,7 +25,8 @@ from tests.helpers import REPOSITORY
 EXPERIMENTS = sorted(path.stem for path in (CONFIG_DIR / "experiment").glob("*.yaml"))
 FIGURES = {"networks": "Fig. 2", "roughness_grid": "Table B.4", "augmentation": "Fig. 4", "segmentation_lr": "Fig. B.4",
            "freeze": "Fig. C.3", "skip": "Fig. B.6", "kernel_lr": "Fig. B.7", "features": "Fig. 6",
-           "tap": "Sec. III-B", "block": "App. B.2.2", "enet_branch": "real time (ENet + roughness)"}
+           "tap": "Sec. III-B", "block": "App. B.2.2", "enet_branch": "real time (ENet + roughness)",
+           "deployed_seeds": "seed spread of the deployed trainings"}
 METRIC = "val_mean_iou"
 
 
@@ -151,6 +152,6 @@ def test_each_experiment_runs_and_summarises_its_settings_over_the_seeds(workspa
     assert len(results) == 2 * len(summary) and (summary["seeds"] == 2).all()
     assert summary["reference"].sum() == 1
     metric = "val_mean_iou" if "segmentation" in result.stdout.split("Launching")[0] or name in (
-        "networks", "augmentation", "segmentation_lr", "freeze") else "val_rmse"
+        "networks", "augmentation", "segmentation_lr", "freeze", "deployed_seeds") else "val_rmse"
     for _, row in summary.iterrows():
         assert math.isfinite(row[f"{metric}_mean"]) and math.isfinite(row[f"{metric}_std"])
