@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from src.config.models import TRAINED_NETWORKS
 from src.report.cells import Cell, Table, derived, label, ours
-from src.report.experiments import experiment_sweeps, matching_row, number, origin, setting_keys
+from src.report.experiments import experiment_sweeps, is_reference, matching_row, number, origin, setting_keys
 from src.report.formatting import format_number
 from src.report.inputs import ReportInputs, Sweep
 from src.report.performance import PERFORMANCE_DOC, yes_no
@@ -56,7 +56,7 @@ def reference_arm_row(inputs: ReportInputs) -> list[list[Cell]]:
     for sweep in inputs.experiments:
         if sweep.summary is None or "val_mean_iou_mean" not in sweep.summary:
             continue
-        reference = [row for _, row in sweep.summary.iterrows() if str(row["reference"]).lower() == "true"]
+        reference = [row for _, row in sweep.summary.iterrows() if is_reference(row)]
         cell = summary_cell(sweep, reference[0], "val_mean_iou_mean") if reference else None
         if cell is not None:                     # a roughness experiment has no mIoU
             arms.append((cell, sweep, reference[0]))

@@ -50,6 +50,11 @@ def origin(sweep: Sweep) -> str:
     return f"dvc repro {stage} ({sizes}) → {sweep.summary_csv}"
 
 
+def is_reference(row) -> bool:
+    """Whether a summary row is its sweep's reference setting (summary.csv writes True / False)."""
+    return str(row["reference"]).strip().lower() == "true"
+
+
 def setting_keys(sweep: Sweep) -> list[str]:
     return [key for key in sweep.swept if key != SEED]
 
@@ -133,7 +138,7 @@ def experiment_table(sweep: Sweep, params: object) -> Table:
             f"{title}: ours", f"{title}: − reference", f"{title}: p"]
     rows = []
     for _, row in sweep.summary.iterrows():
-        reference = str(row["reference"]).strip().lower() == "true"
+        reference = is_reference(row)
         cells = [label(row[key], "the reference (the study's setting)" if reference and index == 0 else "")
                  for index, key in enumerate(keys)]
         cells += [label(int(row["seeds"])), label(int(row["failed"]))]

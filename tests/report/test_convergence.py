@@ -19,7 +19,7 @@ def sweep(name: str, summary: pd.DataFrame, folder: str = "experiments", swept=(
 
 
 def inputs_with(experiments=(), sweeps=(), range_ratio=0.6) -> SimpleNamespace:
-    return SimpleNamespace(params=SimpleNamespace(optimizer="sgd", loss="berhu"), roughness=ROUGHNESS,
+    return SimpleNamespace(roughness=ROUGHNESS,
                            roughness_summaries={"sgd-berhu": {"val_range_ratio": range_ratio}},
                            experiments=list(experiments), sweeps=list(sweeps))
 
