@@ -367,6 +367,14 @@ stages:
       - src/terrain_classes.py
       - src/models
       - src/sizes.py
+      - src/data/torch_datasets.py
+      - src/data/augmentation.py
+      - src/data/labels.py
+      - src/data/class_lists.py
+      - src/data/images.py
+      - src/evaluation
+      - src/robot/threshold.py
+      - data/roughness
       - models/rough/${optimizer}-${loss}/model.pt
     params:
       - seed
@@ -378,6 +386,7 @@ stages:
       - roughness_branch
       - inference
       - export
+      - robot.roughness_cut_cm
     outs:
       - models/deployed/model.pt
       - models/deployed/model.onnx
@@ -548,7 +557,8 @@ stages:
       - metrics/camera.json
       - metrics/timing.json
       - metrics/traverse.json
-      - traverse/decisions.jsonl
+      - traverse                     # one <course>.jsonl per course
+      - src/robot                    # the traverse files' shapes and the targets
       - evaluation
       - models/seg/segnet/history.tsv
       - models/seg/segnet/summary.json

@@ -22,7 +22,7 @@ roughness_branch:
 inference:
   confidence_threshold: 0.4
 segmentation_training:
-  epochs: 24
+  epochs: 36
   batch_size: 10
   learning_rate: 0.01
   momentum: 0.9
@@ -255,7 +255,8 @@ robot:
     left: 64
     height: 192
     width: 384
-  roughness_threshold_cm: 0.12
+  roughness_threshold_cm: null
+  roughness_cut_cm: 0.3
   majority_fraction: 0.5
   deformable_classes:
   - sand
@@ -278,47 +279,180 @@ traverse:
   - 256
   mm_per_pixel: 6.0
   albedo_contrast: 0.4
-  light:
-  - 0.4
-  - -0.5
-  - 1.0
   batch_size: 16
-  segments:
-  - name: approach
-    terrain: flat
-    material: asphalt
-    length_m: 1.5
-    height_std_cm: 0.05
-  - name: rough patch
-    terrain: rough
-    material: stone
-    length_m: 1.5
-    height_std_cm: 8.5
-  - name: after rough
-    terrain: flat
-    material: asphalt
-    length_m: 2.0
-    height_std_cm: 0.05
-  - name: grass
-    terrain: deformable
-    material: grass
-    length_m: 1.0
-    height_std_cm: 1.0
-  - name: after grass
-    terrain: flat
-    material: asphalt
-    length_m: 1.5
-    height_std_cm: 0.05
-  - name: sand
-    terrain: deformable
-    material: sand
-    length_m: 1.0
-    height_std_cm: 0.3
-  - name: exit
-    terrain: flat
-    material: asphalt
-    length_m: 1.5
-    height_std_cm: 0.05
+  courses:
+  - name: default
+    seed: 0
+    light:
+    - 0.4
+    - -0.5
+    - 1.0
+    exposure: 1.0
+    segments:
+    - name: approach
+      terrain: flat
+      material: asphalt
+      length_m: 1.5
+      height_std_cm: 0.05
+    - name: rough patch
+      terrain: rough
+      material: stone
+      length_m: 1.5
+      height_std_cm: 8.5
+    - name: after rough
+      terrain: flat
+      material: asphalt
+      length_m: 2.0
+      height_std_cm: 0.05
+    - name: grass
+      terrain: deformable
+      material: grass
+      length_m: 1.0
+      height_std_cm: 1.0
+    - name: after grass
+      terrain: flat
+      material: asphalt
+      length_m: 1.5
+      height_std_cm: 0.05
+    - name: sand
+      terrain: deformable
+      material: sand
+      length_m: 1.0
+      height_std_cm: 0.3
+    - name: exit
+      terrain: flat
+      material: asphalt
+      length_m: 1.5
+      height_std_cm: 0.05
+  - name: stones-sand
+    seed: 11
+    light:
+    - -0.3
+    - -0.6
+    - 1.0
+    exposure: 0.8
+    segments:
+    - name: start
+      terrain: flat
+      material: asphalt
+      length_m: 1.2
+      height_std_cm: 0.05
+    - name: stones
+      terrain: rough
+      material: stone
+      length_m: 1.2
+      height_std_cm: 6.0
+    - name: gap
+      terrain: flat
+      material: asphalt
+      length_m: 0.7
+      height_std_cm: 0.05
+    - name: sand
+      terrain: deformable
+      material: sand
+      length_m: 1.2
+      height_std_cm: 0.3
+    - name: boards
+      terrain: flat
+      material: wood
+      length_m: 1.5
+      height_std_cm: 0.05
+    - name: lawn
+      terrain: deformable
+      material: grass
+      length_m: 0.9
+      height_std_cm: 1.0
+    - name: exit
+      terrain: flat
+      material: asphalt
+      length_m: 1.5
+      height_std_cm: 0.05
+  - name: grass-rubble
+    seed: 23
+    light:
+    - 0.6
+    - 0.3
+    - 1.0
+    exposure: 1.2
+    segments:
+    - name: plate
+      terrain: flat
+      material: metal
+      length_m: 1.2
+      height_std_cm: 0.05
+    - name: lawn
+      terrain: deformable
+      material: grass
+      length_m: 1.0
+      height_std_cm: 1.0
+    - name: gap
+      terrain: flat
+      material: asphalt
+      length_m: 0.8
+      height_std_cm: 0.05
+    - name: rubble
+      terrain: rough
+      material: stone
+      length_m: 1.5
+      height_std_cm: 8.0
+    - name: road
+      terrain: flat
+      material: asphalt
+      length_m: 2.0
+      height_std_cm: 0.05
+    - name: sand
+      terrain: deformable
+      material: sand
+      length_m: 0.8
+      height_std_cm: 0.3
+    - name: exit
+      terrain: flat
+      material: metal
+      length_m: 1.5
+      height_std_cm: 0.05
+  - name: two-patches
+    seed: 37
+    light:
+    - 0.0
+    - -0.8
+    - 1.0
+    exposure: 0.95
+    segments:
+    - name: boards
+      terrain: flat
+      material: wood
+      length_m: 1.0
+      height_std_cm: 0.05
+    - name: long patch
+      terrain: rough
+      material: stone
+      length_m: 2.5
+      height_std_cm: 7.0
+    - name: gap
+      terrain: flat
+      material: asphalt
+      length_m: 0.6
+      height_std_cm: 0.05
+    - name: short patch
+      terrain: rough
+      material: stone
+      length_m: 0.8
+      height_std_cm: 5.0
+    - name: road
+      terrain: flat
+      material: asphalt
+      length_m: 1.5
+      height_std_cm: 0.05
+    - name: sand
+      terrain: deformable
+      material: sand
+      length_m: 1.0
+      height_std_cm: 0.3
+    - name: exit
+      terrain: flat
+      material: asphalt
+      length_m: 1.2
+      height_std_cm: 0.05
 data:
   source: synthetic
   ade20k_root: data/raw/ade20k/ADEChallengeData2016

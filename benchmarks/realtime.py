@@ -33,6 +33,7 @@ import random
 import tempfile
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -236,6 +237,8 @@ def main(argv: list[str] | None = None) -> dict:
 
     with one_line("realtime"):
         settings = load_params().robot
+        if settings.roughness_threshold_cm is None:     # random weights have no calibrated threshold; the
+            settings = replace(settings, roughness_threshold_cm=settings.roughness_cut_cm)   # value costs no time
         previous_torch, previous_cv = torch.get_num_threads(), cv2.getNumThreads()
         torch.set_num_threads(args.threads)
         cv2.setNumThreads(args.threads)

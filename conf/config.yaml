@@ -204,7 +204,9 @@ report:
 robot:
   reference_frame: [256, 512]       # the camera frame the ROI is given in (height, width)
   roi: {top: 64, left: 64, height: 192, width: 384}   # the bottom 192x384 crop (Sec. V-B); scaled for other sizes
-  roughness_threshold_cm: 0.3       # on the model's output, as the study (Sec. V-C, footnote 2)
+  roughness_threshold_cm: null      # on the model's output (Sec. V-C, footnote 2); null: the deployed model's
+                                    #   own, calibrated on the val split by export_model (docs/robot.md)
+  roughness_cut_cm: 0.3             # the calibration's cut on the ground truth: the study's 0.3 cm (Sec. V-C)
   majority_fraction: 0.5            # share of ROI pixels above the threshold that means "rough"
   deformable_classes: [sand, grass] # roughness means little there: the class decides (Sec. V)
   deformable_fraction: 0.5          # share of ROI pixels of those classes that means "rough" too
@@ -216,20 +218,64 @@ robot:
     stretched: {com_height_m: 0.95, support_polygon_m2: 0.36}
     bent: {com_height_m: 0.75, support_polygon_m2: 0.63}
 
-# Stage traverse: the CoM policy over a synthetic drive (Sec. V-C, Fig. 9), see src/robot/drive.py.
+# Stage traverse: the CoM policy over synthetic drives (Sec. V-C, Fig. 9), see src/robot/drive.py.
 traverse:
   frame_size: [256, 512]            # camera frame (H, W): its scaled ROI must be terrain.height x width (the
                                     #   segmentation's training size): 256x512 here, 128x256 default, 44x88 smoke
   mm_per_pixel: 6.0                 # ground per pixel (top-down view): inside the roughness training patches'
                                     #   4-8 mm (100 px over 400/800 mm crops)
   albedo_contrast: 0.4              # texture contrast, as synthesize.geomat.albedo_contrast (roughness patches)
-  light: [0.4, -0.5, 1.0]           # direction towards the light (x right, y down the image, z up)
   batch_size: 16                    # frames per forward pass (fixed: the same bytes on every run)
-  segments:                         # the drive, in order; terrain is the ground truth the policy should follow
-    - {name: approach, terrain: flat, material: asphalt, length_m: 1.5, height_std_cm: 0.05}
-    - {name: rough patch, terrain: rough, material: stone, length_m: 1.5, height_std_cm: 8.5}  # GeoMat rough end
-    - {name: after rough, terrain: flat, material: asphalt, length_m: 2.0, height_std_cm: 0.05}
-    - {name: grass, terrain: deformable, material: grass, length_m: 1.0, height_std_cm: 1.0}
-    - {name: after grass, terrain: flat, material: asphalt, length_m: 1.5, height_std_cm: 0.05}
-    - {name: sand, terrain: deformable, material: sand, length_m: 1.0, height_std_cm: 0.3}
-    - {name: exit, terrain: flat, material: asphalt, length_m: 1.5, height_std_cm: 0.05}
+  # Each course: its segments in order (terrain is the ground truth the policy should follow), the seed of
+  # its ground, the direction towards the light (x right, y down the image, z up) and a gain on brightness.
+  # The first is the drive the report draws; the others were written before any was run and are not tuned:
+  # each has a flat gap shorter than the hold distance, so a terrain change comes while the hold runs.
+  courses:
+    - name: default
+      seed: 0
+      light: [0.4, -0.5, 1.0]
+      exposure: 1.0
+      segments:
+        - {name: approach, terrain: flat, material: asphalt, length_m: 1.5, height_std_cm: 0.05}
+        - {name: rough patch, terrain: rough, material: stone, length_m: 1.5, height_std_cm: 8.5}  # GeoMat rough end
+        - {name: after rough, terrain: flat, material: asphalt, length_m: 2.0, height_std_cm: 0.05}
+        - {name: grass, terrain: deformable, material: grass, length_m: 1.0, height_std_cm: 1.0}
+        - {name: after grass, terrain: flat, material: asphalt, length_m: 1.5, height_std_cm: 0.05}
+        - {name: sand, terrain: deformable, material: sand, length_m: 1.0, height_std_cm: 0.3}
+        - {name: exit, terrain: flat, material: asphalt, length_m: 1.5, height_std_cm: 0.05}
+    - name: stones-sand
+      seed: 11
+      light: [-0.3, -0.6, 1.0]
+      exposure: 0.8
+      segments:
+        - {name: start, terrain: flat, material: asphalt, length_m: 1.2, height_std_cm: 0.05}
+        - {name: stones, terrain: rough, material: stone, length_m: 1.2, height_std_cm: 6.0}
+        - {name: gap, terrain: flat, material: asphalt, length_m: 0.7, height_std_cm: 0.05}
+        - {name: sand, terrain: deformable, material: sand, length_m: 1.2, height_std_cm: 0.3}
+        - {name: boards, terrain: flat, material: wood, length_m: 1.5, height_std_cm: 0.05}
+        - {name: lawn, terrain: deformable, material: grass, length_m: 0.9, height_std_cm: 1.0}
+        - {name: exit, terrain: flat, material: asphalt, length_m: 1.5, height_std_cm: 0.05}
+    - name: grass-rubble
+      seed: 23
+      light: [0.6, 0.3, 1.0]
+      exposure: 1.2
+      segments:
+        - {name: plate, terrain: flat, material: metal, length_m: 1.2, height_std_cm: 0.05}
+        - {name: lawn, terrain: deformable, material: grass, length_m: 1.0, height_std_cm: 1.0}
+        - {name: gap, terrain: flat, material: asphalt, length_m: 0.8, height_std_cm: 0.05}
+        - {name: rubble, terrain: rough, material: stone, length_m: 1.5, height_std_cm: 8.0}
+        - {name: road, terrain: flat, material: asphalt, length_m: 2.0, height_std_cm: 0.05}
+        - {name: sand, terrain: deformable, material: sand, length_m: 0.8, height_std_cm: 0.3}
+        - {name: exit, terrain: flat, material: metal, length_m: 1.5, height_std_cm: 0.05}
+    - name: two-patches
+      seed: 37
+      light: [0.0, -0.8, 1.0]
+      exposure: 0.95
+      segments:
+        - {name: boards, terrain: flat, material: wood, length_m: 1.0, height_std_cm: 0.05}
+        - {name: long patch, terrain: rough, material: stone, length_m: 2.5, height_std_cm: 7.0}
+        - {name: gap, terrain: flat, material: asphalt, length_m: 0.6, height_std_cm: 0.05}
+        - {name: short patch, terrain: rough, material: stone, length_m: 0.8, height_std_cm: 5.0}
+        - {name: road, terrain: flat, material: asphalt, length_m: 1.5, height_std_cm: 0.05}
+        - {name: sand, terrain: deformable, material: sand, length_m: 1.0, height_std_cm: 0.3}
+        - {name: exit, terrain: flat, material: asphalt, length_m: 1.2, height_std_cm: 0.05}

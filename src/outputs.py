@@ -460,99 +460,15 @@ class Timing(TypedDict):
     records: list[TimingRecord]
 
 
-# ------------------------------------------------------------------- traverse/ and metrics/traverse.json
-
-@output
-class Posture(TypedDict):
-    com_height_m: float
-    support_polygon_m2: float
-
+# ------------------------------------------------------------------- metrics/traverse.json
+# The traverse stage's files are defined in src/robot/records.py (outside the training's code hash);
+# the committed reference's counts below share this one piece with them.
 
 @output
 class WrongState(TypedDict):
     stretched_on_rough: Count
     stretched_in_hold: Count
     bent_on_flat: Count
-
-
-Switch = output(TypedDict("Switch", {
-    "frame": Count, "from": Terrain, "to": Terrain, "target_state": State,
-    "latency_frames": Count | None,           # None: the policy never switched before the next change
-    "expected_latency_frames": Count | None}))
-
-
-@output
-class MedianSpread(TypedDict):
-    min: float
-    median: float
-    max: float
-
-
-@output
-class TerrainRoughness(TypedDict):
-    frames: Count
-    median_cm: MedianSpread
-    p95_cm_median: float
-    seen_as: dict[Terrain, Count]
-
-
-@output
-class TraverseMetrics(TypedDict):
-    """metrics/traverse.json: the CoM policy over the synthetic drive (Sec. V-C, Fig. 9/10)."""
-
-    frames: Count
-    roughness_threshold_cm: float
-    majority_fraction: float
-    deformable_fraction: float
-    confirm_frames: Count
-    hold_frames: Count
-    hold_distance_m: float
-    speed_m_s: float
-    frame_rate_hz: float
-    states: dict[State, Posture]
-    wrong_state_frames: Count
-    wrong_state: WrongState
-    toggles: Count
-    expected_toggles: Count
-    missed_switches: Count
-    switches: list[Switch]
-    terrain_accuracy: float
-    roughness_by_terrain: dict[Terrain, TerrainRoughness]
-    frame_size: list[int]
-    roi: list[int]
-
-
-@output
-class FrameObservation(TypedDict):
-    rough_fraction: float
-    deformable_fraction: float
-    mean_roughness_cm: float
-    roughness_cm_p05: float
-    roughness_cm_median: float
-    roughness_cm_p95: float
-    class_fractions: dict[str, float]
-
-
-@output
-class FrameDecision(TypedDict):
-    state: State
-    com_height_m: float
-    support_polygon_m2: float
-    terrain: Terrain
-    reason: str
-
-
-@output
-class FrameRecord(TypedDict):
-    """One line of traverse/decisions.jsonl: a frame of the drive."""
-
-    frame: Count
-    segment: str
-    truth: Terrain
-    truth_coverage: float
-    observation: FrameObservation
-    decision: FrameDecision
-    expected_state: State
 
 
 # ------------------------------------------------------------- reports/benchmarks/*.json (by hand)

@@ -2,7 +2,9 @@
 summary.json}, the model the robot runs (Fig. 1, Sec. V-B) for the `model`, `optimizer`, `loss`
 selection (so `dvc exp run -S optimizer=adam` deploys another branch). The ONNX graph has BN merged
 into the convolutions (App. A, Table A.1), takes any batch and image size, and is checked against
-PyTorch on an input of export.check_size (the robot's 192x384 crop)."""
+PyTorch on an input of export.check_size (the robot's 192x384 crop). The model's roughness threshold
+for the CoM policy is calibrated here on data/roughness/val (src/robot/threshold.py) and stored in
+the model's metadata, which the robot's tools read when robot.roughness_threshold_cm is null."""
 
 from __future__ import annotations
 
@@ -11,9 +13,12 @@ import torch
 from src import paths
 from src.atomic import atomic_directory, write_json
 from src.config import Params
+from src.data.torch_datasets import RoughnessDataset
+from src.evaluation.predictions import roughness_predictions
 from src.models import fold_batchnorm
 from src.models.deployed import assemble, save_deployed
 from src.models.export import export_onnx, onnx_max_abs_diff
+from src.robot import threshold
 from src.stage import run_stage
 
 OUTPUT = paths.DEPLOYED
@@ -24,6 +29,10 @@ def export_model(params: Params) -> None:
     height, width = settings.check_size
     source = paths.roughness_model(params.optimizer, params.loss) / "model.pt"
     model, metadata = assemble(params, source)
+    val = paths.ROUGHNESS / "val"
+    predicted, truth, valid = roughness_predictions(model, RoughnessDataset(paths.ROUGHNESS, "val"))
+    metadata["roughness_threshold"] = threshold.calibrate(predicted, truth, valid, params.robot.roughness_cut_cm,
+                                                          val.as_posix())
     graph_model = fold_batchnorm(model) if settings.fold_batchnorm else model
     example = torch.rand(1, 3, height, width, generator=torch.Generator().manual_seed(params.seed))
     with torch.inference_mode():
@@ -42,6 +51,11 @@ def export_model(params: Params) -> None:
     print(f"export_model: wrote {OUTPUT}/model.pt and model.onnx ({metadata['network']} + {source.parent.name} "
           f"branch{', BN folded' if settings.fold_batchnorm else ''}); ONNX vs PyTorch at {height}x{width}: "
           + ", ".join(f"{k} {v:.1e}" for k, v in onnx_error.items()))
+    calibration = metadata["roughness_threshold"]
+    print(f"export_model: roughness threshold {calibration['threshold_cm']:g} cm on the model's output; of the val "
+          f"pixels above the {calibration['cut_cm']:g} cm cut of the ground truth "
+          f"{calibration['true_positive_rate']:.3f} are above it, of those below "
+          f"{calibration['false_positive_rate']:.3f}")
 
 
 if __name__ == "__main__":

@@ -1,9 +1,11 @@
-"""Stage traverse: the deployed model and the CoM policy over a synthetic drive (Sec. V-C, Figs. 9/10).
+"""Stage traverse: the deployed model and the CoM policy over every course (Sec. V-C, Figs. 9/10).
 
-models/deployed/model.pt sees each frame's ROI (src/robot/drive.py renders flat -> rough -> flat, grass
-and sand); src/robot/policy.py decides stretched or bent. Writes traverse/decisions.jsonl (one line per
-frame) and metrics/traverse.json (wrong-state frames, switch latency, toggles, the roughness the model
-predicted per ground-truth terrain). The timeline figure is the report's, made from the JSONL."""
+models/deployed/model.pt sees each frame's ROI (src/robot/drive.py renders each course of
+traverse.courses); src/robot/policy.py decides stretched or bent, at robot.roughness_threshold_cm or,
+when that is null, the threshold export_model calibrated on the val split. Writes
+traverse/<course>.jsonl (one line per frame, with why its state is wrong) and metrics/traverse.json
+(per course: wrong-state frames by kind and cause, switch latency, toggles, the roughness the model
+predicted per ground-truth terrain, the targets met). The report draws the first course's timeline."""
 
 from __future__ import annotations
 
@@ -13,36 +15,53 @@ from src import paths
 from src.atomic import atomic_directory
 from src.config import Params, as_params
 from src.models.deployed import load_deployed
-from src.outputs import FrameRecord, TraverseMetrics, write_lines, write_output
-from src.robot.drive import build_drive, run_drive, score_drive
-from src.robot.policy import CoMPolicy
+from src.outputs import write_lines, write_output
+from src.robot.drive import build_drive, run_drive
+from src.robot.policy import CoMPolicy, roi_box, with_threshold
+from src.robot.records import FrameRecord, TraverseMetrics, course_decisions
+from src.robot.scoring import frame_causes, score_course
 
 MODEL = paths.DEPLOYED / "model.pt"
 
 
 def traverse(params: Params | dict, model_path: Path = MODEL, output: Path = paths.TRAVERSE,
-             metrics: Path = paths.TRAVERSE_METRICS, policy: CoMPolicy | None = None) -> dict:
+             metrics: Path = paths.TRAVERSE_METRICS, policy: type[CoMPolicy] = CoMPolicy) -> dict:
+    """Every course through the model and a fresh `policy`; returns metrics/traverse.json's payload."""
     import torch
 
     params = as_params(params)
-    settings, drive_settings = params.robot, params.traverse
-    drive = build_drive(drive_settings, settings, params.seed)
-    model, _ = load_deployed(model_path)
-    torch.manual_seed(params.seed)
-    records = run_drive(drive, model, policy or CoMPolicy(settings), params.inference.confidence_threshold,
-                        drive_settings.batch_size)
-    scores = score_drive(records, settings)
-    scores["frame_size"], scores["roi"] = list(drive_settings.frame_size), list(drive.roi)
+    drive_settings = params.traverse
+    model, metadata = load_deployed(model_path)
+    settings, threshold = with_threshold(params.robot, metadata, Path(model_path).as_posix())
+    scores = {"roughness_threshold": threshold, "majority_fraction": settings.majority_fraction,
+              "deformable_fraction": settings.deformable_fraction, "confirm_frames": settings.confirm_frames,
+              "hold_frames": settings.hold_frames, "hold_distance_m": settings.hold_distance_m,
+              "speed_m_s": settings.speed_m_s, "frame_rate_hz": settings.frame_rate_hz,
+              "states": {name: {"com_height_m": posture.com_height_m, "support_polygon_m2": posture.support_polygon_m2}
+                         for name, posture in settings.states.items()},
+              "frame_size": list(drive_settings.frame_size),
+              "roi": list(roi_box(drive_settings.frame_size, settings)),
+              "course_order": [course.name for course in drive_settings.courses], "courses": {}}
     with atomic_directory(output) as staging:
-        write_lines(staging / "decisions.jsonl", FrameRecord, records)
+        for course in drive_settings.courses:
+            drive = build_drive(drive_settings, course, settings)
+            torch.manual_seed(params.seed)
+            records = run_drive(drive, model, policy(settings), params.inference.confidence_threshold,
+                                drive_settings.batch_size)
+            for record, cause in zip(records, frame_causes(records), strict=True):
+                record["cause"] = cause
+            write_lines(course_decisions(course.name, staging), FrameRecord, records)
+            scores["courses"][course.name] = score_course(records, settings, course.seed)
     write_output(metrics, TraverseMetrics, scores)
-    flat = scores["roughness_by_terrain"].get("flat", {}).get("median_cm", {})
-    rough = scores["roughness_by_terrain"].get("rough", {}).get("median_cm", {})
-    print(f"traverse: {len(records)} frames of {drive_settings.frame_size[0]}x{drive_settings.frame_size[1]} "
-          f"(ROI {drive.roi[2]}x{drive.roi[3]}); wrong-state frames {scores['wrong_state_frames']}, toggles "
-          f"{scores['toggles']} (reference {scores['expected_toggles']}), missed switches {scores['missed_switches']}; "
-          f"ROI median roughness flat {flat.get('median')} cm, rough {rough.get('median')} cm vs threshold "
-          f"{settings.roughness_threshold_cm} cm")
+    print(f"traverse: threshold {threshold['cm']:g} cm ({threshold['source']}); ROI {scores['roi'][2]}x"
+          f"{scores['roi'][3]} of {drive_settings.frame_size[0]}x{drive_settings.frame_size[1]} frames")
+    for name in scores["course_order"]:
+        course = scores["courses"][name]
+        met = [key for key, ok in course["targets"].items() if not ok]
+        print(f"traverse: {name}: {course['frames']} frames, wrong-state {course['wrong_state_frames']} "
+              f"({100 * course['wrong_state_share']:.1f} %: {course['causes']}), missed switches "
+              f"{course['missed_switches']}, toggles {course['toggles']} (reference {course['expected_toggles']}); "
+              f"targets {'met' if not met else 'missed: ' + ', '.join(met)}")
     return scores
 
 

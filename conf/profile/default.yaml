@@ -17,7 +17,7 @@ models:
 # The study fine-tunes from published weights (App. C.1); here from the pretrain stage's stand-ins
 # (docs/training.md, "Initial weights"): scenes for both networks, and Fig. C.2 compares scenes with materials.
 segmentation_training:
-  epochs: 24
+  epochs: 36
   learning_rate: 1.0e-2           # ours, not the study's 1e-3 (docs/training.md); experiment segmentation_lr measures both
   lr_schedule: cosine             # ours: a few epochs settle only with a falling rate (docs/training.md)
   pretrained:
@@ -47,10 +47,3 @@ experiments:
   roughness: [roughness_training.epochs=3]
 traverse:
   frame_size: [128, 256]            # ROI 96x192 = terrain 96x192
-robot:
-  # The study's 0.3 cm is on ITS model's output (0.05-1.4 cm predicted for 0-3.7 cm ground truth), and
-  # footnote 2 allows rescaling it. 0.12 is the same place in the range an earlier embedded model
-  # predicted (0-0.63 cm): (0.3 - 0.05) / (1.4 - 0.05) x 0.63. The branch trained at the study's converted
-  # settings predicts a narrower range within this profile's epochs (metrics/roughness.json), so the
-  # value is to be derived again from the model it thresholds (docs/robot.md).
-  roughness_threshold_cm: 0.12

@@ -70,6 +70,7 @@ class Params:
         choice("model", self.model, TRAINED_NETWORKS)
         choice("optimizer", self.optimizer, OPTIMIZERS)
         choice("loss", self.loss, LOSSES)
+        self.traverse.check_against(self.robot)
 
 
 @dataclass

@@ -128,6 +128,7 @@ def run(args: argparse.Namespace) -> dict:
     from src.inference.read_ahead import read_ahead
     from src.inference.sources import open_source, quiet_native_logs
     from src.owned_folder import check_replaceable, owned_folder
+    from src.robot.policy import with_threshold
 
     quiet_native_logs()
     settings = read_settings(PolicySettings, args.params, "robot", section=True)
@@ -135,6 +136,7 @@ def run(args: argparse.Namespace) -> dict:
     check_replaceable(out, COMMAND, "--force", args.force)
     source = open_source(args.input, args.max_pixels)
     backend = open_backend(args.model, args.backend)
+    settings, roughness_threshold = with_threshold(settings, backend.metadata, str(backend.path))
     settings = stream_settings(settings, source)
     summary_stream = sys.stderr if args.jsonl_stdout else sys.stdout
     if source.skipped:
@@ -176,6 +178,7 @@ def run(args: argparse.Namespace) -> dict:
             "dropped": {"total": source.dropped, "frames": dropped_frames(source)},
             "model": str(backend.path), "backend": backend.name, "network": backend.network,
             "confidence_threshold": backend.threshold, "size": list(args.size),
+            "roughness_threshold": {key: roughness_threshold[key] for key in ("cm", "source")},
             "policy_frame_rate_hz": settings.frame_rate_hz, "hold_frames": settings.hold_frames,
             "roughness_heatmap": {"colour_map": "magma", "min_cm": 0.0, "max_cm": ROUGHNESS_SCALE_MAX_CM},
             "latency_ms_total_median": round(statistics.median(totals), 3),

@@ -6,7 +6,8 @@ roughness as a heat map.
   the report use the same colours.
 - Roughness: the report's heat-map colour map (magma) on ONE fixed scale for every frame and every
   run, 0 cm (black) to ROUGHNESS_SCALE_MAX_CM (pale yellow); values above it are drawn as the top
-  colour. The policy's 0.3 cm threshold (robot.roughness_threshold_cm) sits at 30 % of the scale.
+  colour. The study's 0.3 cm threshold sits at 30 % of the scale; the policy's own (the model's
+  calibrated one, run.json's roughness_threshold) is lower on the embedded models.
 
 Both images have the size the network saw (the ROI resized to --size)."""
 

@@ -30,9 +30,9 @@ from src.report.inputs import (
     SEGMENTATION_MODELS,
     SEGMENTATION_SAMPLES,
     TERRAIN_STATS,
-    TRAVERSE_DECISIONS,
     TRAVERSE_METRICS,
     ReportInputs,
+    course_decisions,
     ordered,
 )
 from src.terrain_classes import TERRAIN_LABELS
@@ -335,9 +335,10 @@ def terrain_runs(truths: list[str]) -> list[tuple[str, int, int]]:
     return runs
 
 
-def traverse_timeline(inputs: ReportInputs) -> FigureImage:
-    """Figs. 9/10 (our variant): ROI roughness vs the threshold, the rough share, and the CoM height per frame."""
-    records, metrics = inputs.traverse_decisions, inputs.traverse
+def traverse_timeline(inputs: ReportInputs, course: str, key: str) -> FigureImage:
+    """Figs. 9/10 (our variant) on one course: ROI roughness vs the threshold, the rough share, and the CoM
+    height per frame, with the frames whose state is wrong marked."""
+    records, metrics = inputs.traverse_decisions[course], inputs.traverse
     frames = np.arange(len(records))
 
     def series(key: str) -> np.ndarray:
@@ -348,7 +349,8 @@ def traverse_timeline(inputs: ReportInputs) -> FigureImage:
     states = metrics["states"]
     com = series("decision.com_height_m")
     expected = np.array([states[record["expected_state"]]["com_height_m"] for record in records], dtype=np.float64)
-    threshold = float(metrics["roughness_threshold_cm"])
+    threshold = float(metrics["roughness_threshold"]["cm"])
+    wrong = np.array([record["cause"] is not None for record in records])
     with matplotlib.rc_context(STYLE):
         figure = new_figure(9.5, 6.4)
         grid = figure.subplots(3, 1, sharex=True, height_ratios=(1.3, 1, 1))
@@ -379,30 +381,37 @@ def traverse_timeline(inputs: ReportInputs) -> FigureImage:
         bottom.step(frames, expected, where="mid", color="black", linestyle="--", linewidth=1,
                     label="reference (policy on the ground truth)")
         bottom.step(frames, com, where="mid", color="#ff7f0e", linewidth=1.6, label="ours")
+        if wrong.any():
+            bottom.scatter(frames[wrong], com[wrong], marker="x", s=14, color="#d62728", zorder=3,
+                           label=f"wrong state ({int(wrong.sum())} frames)")
         heights = {name: float(states[name]["com_height_m"]) for name in STATES}
         bottom.set_yticks(list(heights.values()), [f"{name}\n{value:g} m" for name, value in heights.items()])
         margin = 0.15 * abs(heights["stretched"] - heights["bent"]) or 0.05
         bottom.set_ylim(min(heights.values()) - margin, max(heights.values()) + margin)
         bottom.set_ylabel("CoM height")
         bottom.set_xlabel(f"frame ({float(metrics['frame_rate_hz']):g} per second)")
-        bottom.legend(loc="lower right", fontsize=7, ncols=2)
+        bottom.legend(loc="lower right", fontsize=7, ncols=3)
         figure.legend(handles=[Patch(facecolor=TERRAIN_SHADES["rough"], label="ground truth: rough"),
                                Patch(facecolor=TERRAIN_SHADES["deformable"], label="ground truth: sand/grass"),
                                Patch(facecolor="white", edgecolor="#999999", label="ground truth: flat")],
                       loc="outside lower center", ncols=3, frameon=False)
         uri = png_data_uri(figure)
-    return FigureImage("figure-9", "The CoM policy over the synthetic drive", "Figs. 9 and 10",
-                       f"stage traverse → {TRAVERSE_DECISIONS} (per frame), {TRAVERSE_METRICS} (states, threshold)",
+    return FigureImage(key, f"The CoM policy over the course {course}", "Figs. 9 and 10",
+                       f"stage traverse → {course_decisions(course)} (per frame), {TRAVERSE_METRICS} (states, "
+                       "threshold)",
                        "Per camera frame: the roughness the deployed model predicts in the ROI against the threshold "
                        "(top), the share of ROI pixels above it and of sand/grass against the majority (middle), and "
-                       "the CoM height the policy chose beside the reference (bottom); shading: the ground truth under "
-                       "the ROI. The thesis shows photographs (Fig. 9) and hip torques (Fig. 10) of the real robot.",
+                       "the CoM height the policy chose beside the reference, crosses where it is wrong (bottom); "
+                       "shading: the ground truth under the ROI. The thesis shows photographs (Fig. 9) and hip "
+                       "torques (Fig. 10) of the real robot.",
                        uri, "timeline of predicted roughness, rough share and CoM height per frame")
 
 
 def all_figures(inputs: ReportInputs) -> dict[str, FigureImage]:
     figures = [class_pixel_counts(inputs), segmentation_examples(inputs),
                *(confusion_figure(inputs, network) for network in inputs.networks), segmentation_curves(inputs),
-               roughness_examples(inputs), roughness_curves(inputs), traverse_timeline(inputs),
+               roughness_examples(inputs), roughness_curves(inputs),
+               *(traverse_timeline(inputs, course, "figure-9" if index == 0 else f"figure-9-{course}")
+                 for index, course in enumerate(inputs.traverse["course_order"])),
                *([init_curves(inputs)] if inputs.init_curves else [])]
     return {figure.key: figure for figure in figures}

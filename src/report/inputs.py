@@ -31,6 +31,7 @@ from src.outputs import (
     read_lines,
     read_output,
 )
+from src.robot import records as traverse_files
 
 TERRAIN_STATS = paths.TERRAIN_STATS.as_posix()
 SEGMENTATION_METRICS = paths.SEGMENTATION_METRICS.as_posix()
@@ -46,7 +47,6 @@ INIT_MODELS = paths.INIT_MODELS.as_posix()
 PRETRAINED_MODELS = paths.PRETRAINED_MODELS.as_posix()
 INIT_COMPARISON = paths.INIT_COMPARISON.as_posix()
 TRAVERSE_METRICS = paths.TRAVERSE_METRICS.as_posix()
-TRAVERSE_DECISIONS = paths.TRAVERSE_DECISIONS.as_posix()
 SWEEP_FIXED_COLUMNS = ("job", *outputs.SWEEP_COLUMNS)
 REFERENCE = paths.REFERENCE.as_posix()
 DATA_FOLDERS = tuple(folder.as_posix() for folder in (paths.RAW, paths.CAMERA, paths.TERRAIN, paths.ROUGHNESS))
@@ -56,7 +56,7 @@ BENCHMARK_FILES = {name: (paths.BENCHMARKS / f"{name}.json").as_posix() for name
 __all__ = ["BENCHMARK_FILES", "CONFUSION_MATRICES", "DATA_FOLDERS", "INIT_COMPARISON", "INIT_MODELS",
            "PRETRAINED_MODELS", "QUANTIZED_VARIANTS", "REFERENCE", "ROUGHNESS_MODELS", "ROUGHNESS_SAMPLES",
            "SEGMENTATION_MODELS", "SEGMENTATION_SAMPLES", "TERRAIN_STATS", "TIMING", "TRAINING_STEP_PARTS",
-           "TRAVERSE_DECISIONS", "TRAVERSE_METRICS", "WINOGRAD_TRAINED_PATHS", "ReportInputs", "Sweep", "load_inputs",
+           "TRAVERSE_METRICS", "course_decisions", "WINOGRAD_TRAINED_PATHS", "ReportInputs", "Sweep", "load_inputs",
            "ordered"]
 
 
@@ -104,19 +104,32 @@ def load_benchmarks(root: Path) -> dict[str, dict | list]:
     return results
 
 
-def load_decisions(root: Path, frames: int) -> list[dict]:
-    """traverse/decisions.jsonl: one record per frame of metrics/traverse.json, in frame order."""
-    records = read_lines(root, TRAVERSE_DECISIONS, outputs.FrameRecord)
-    for number, record in enumerate(records):
+def course_decisions(course: str) -> str:
+    """A course's per-frame record, relative to the repository: traverse/<course>.jsonl."""
+    return traverse_files.course_decisions(course).as_posix()
+
+
+def check_course_order(traverse: dict) -> None:
+    """metrics/traverse.json's course_order names each of its courses once, and at least one."""
+    order, courses = traverse["course_order"], traverse["courses"]
+    if not order or len(set(order)) != len(order) or set(order) != set(courses):
+        raise DataError(f"{TRAVERSE_METRICS}: course_order", f"{order} does not list each of the courses "
+                                                            f"{sorted(courses)} once")
+
+
+def load_decisions(root: Path, course: str, frames: int) -> list[dict]:
+    """traverse/<course>.jsonl: one record per frame of the course in metrics/traverse.json, in frame order."""
+    file = course_decisions(course)
+    lines = read_lines(root, file, traverse_files.FrameRecord)
+    for number, record in enumerate(lines):
         if record["frame"] != number:
-            raise DataError(f"{TRAVERSE_DECISIONS}: line {number + 1}",
-                            f"'frame' is {record['frame']}, not {number} (frame order)")
-    if not records:
-        raise DataError(TRAVERSE_DECISIONS, "no frames")
-    if len(records) != frames:
-        raise DataError(TRAVERSE_DECISIONS, f"{len(records)} frames, but {TRAVERSE_METRICS} counts {frames} "
-                                            "(written by different runs)")
-    return records
+            raise DataError(f"{file}: line {number + 1}", f"'frame' is {record['frame']}, not {number} (frame order)")
+    if not lines:
+        raise DataError(file, "no frames")
+    if len(lines) != frames:
+        raise DataError(file, f"{len(lines)} frames, but {TRAVERSE_METRICS} counts {frames} "
+                              "(written by different runs)")
+    return lines
 
 
 def tree_digest(folder: Path) -> str | None:
@@ -277,7 +290,7 @@ class ReportInputs:
     sweeps: list[Sweep] = field(default_factory=list)           # reports/sweeps/<name>/ (python -m src.sweep)
     experiments: list[Sweep] = field(default_factory=list)      # experiments/<name>/ (stage experiment)
     traverse: dict = field(default_factory=dict)                # metrics/traverse.json
-    traverse_decisions: list[dict] = field(default_factory=list)   # traverse/decisions.jsonl, one per frame
+    traverse_decisions: dict[str, list[dict]] = field(default_factory=dict)  # course -> traverse/<course>.jsonl
     benchmarks: dict = field(default_factory=dict)              # name -> reports/benchmarks/<name>.json
     reference: dict | None = None                               # reports/reference.json, None when absent
     data_digests: dict = field(default_factory=dict)            # data folder -> this run's tree digest (or None)
@@ -345,8 +358,10 @@ def load_inputs(root: Path, params: Params | dict, params_file: Path) -> ReportI
                                                  ROUGHNESS_CURVE_COLUMNS)
         inputs.roughness_summaries[name] = read_output(root, f"{ROUGHNESS_MODELS}/{name}/summary.json",
                                                        outputs.RoughnessSummary)
-    inputs.traverse = read_output(root, TRAVERSE_METRICS, outputs.TraverseMetrics)
-    inputs.traverse_decisions = load_decisions(root, inputs.traverse["frames"])
+    inputs.traverse = read_output(root, TRAVERSE_METRICS, traverse_files.TraverseMetrics)
+    check_course_order(inputs.traverse)
+    inputs.traverse_decisions = {course: load_decisions(root, course, inputs.traverse["courses"][course]["frames"])
+                                 for course in inputs.traverse["course_order"]}
     inputs.sweeps = load_sweeps(root, params.report.sweeps_dir)
     inputs.experiments = [load_sweep(root, root / paths.experiment_table(name)) for name in PIPELINE_EXPERIMENTS]
     inputs.benchmarks = load_benchmarks(root)
@@ -358,7 +373,8 @@ def load_inputs(root: Path, params: Params | dict, params_file: Path) -> ReportI
             *(f"{INIT_MODELS}/{name}/{file}" for name in inputs.init_comparison["trained"]
               for file in ("history.tsv", "summary.json")),
             *(f"{ROUGHNESS_MODELS}/{name}/{file}" for name in inputs.roughness_models
-              for file in ("history.tsv", "summary.json")), TRAVERSE_METRICS, TRAVERSE_DECISIONS,
+              for file in ("history.tsv", "summary.json")), TRAVERSE_METRICS,
+            *map(course_decisions, inputs.traverse["course_order"]),
             *(f"{folder}/summary.json" for folder in inputs.pretraining),
             *(sweep.csv for sweep in [*inputs.experiments, *inputs.sweeps]),
             *(sweep.summary_csv for sweep in [*inputs.experiments, *inputs.sweeps] if sweep.summary_csv),

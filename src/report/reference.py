@@ -47,6 +47,7 @@ from src.report.inputs import (
     tree_digest,
 )
 from src.report.provenance import git_state
+from src.robot import records as traverse_files
 
 TITLE = "The data folders and headline metrics, this run beside the committed one"
 SPREAD_FACTOR = 2.0            # within the seed spread: |this − committed| <= 2 x the std over the seeds
@@ -121,14 +122,21 @@ def source(root: Path, params: Params, params_file: Path) -> dict:
             "written_at": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")}   # noqa: UP017 (py3.10)
 
 
+def default_drive(traverse: dict) -> str:
+    """metrics/traverse.json's first course, the default drive: the one a run's headline counts."""
+    return traverse["course_order"][0]
+
+
 def headline(segmentation: dict, roughness: dict, traverse: dict) -> dict:
-    """The headline values of one run's metrics files: RunReference's segmentation, roughness, traverse."""
+    """The headline values of one run's metrics files: RunReference's segmentation, roughness, traverse
+    (the default drive's)."""
+    drive = traverse["courses"][default_drive(traverse)]
     return {"segmentation": {network: {key: scores["without_threshold"][key] for key, _ in SEGMENTATION_KEYS}
                              for network, scores in segmentation["models"].items()},
             "roughness": {"models": {name: {key: scores[key] for key, _ in ROUGHNESS_KEYS}
                                      for name, scores in roughness["models"].items()},
                           "baseline_rmse": roughness["baseline"]["rmse"]},
-            "traverse": {key: traverse[key] for key in outputs.ReferenceTraverse.__annotations__}}
+            "traverse": {key: drive[key] for key in outputs.ReferenceTraverse.__annotations__}}
 
 
 def data_digests(root: Path) -> dict[str, str]:
@@ -147,7 +155,7 @@ def snapshot(root: Path, params: Params, params_file: Path) -> dict:
     root = Path(root)
     metrics = headline(read(root, SEGMENTATION_METRICS, outputs.SegmentationMetrics),
                        read(root, ROUGHNESS_METRICS, outputs.RoughnessMetrics),
-                       read(root, TRAVERSE_METRICS, outputs.TraverseMetrics))
+                       read(root, TRAVERSE_METRICS, traverse_files.TraverseMetrics))
     payload = {"machine": cpu_info(), "source": source(root, params, Path(params_file)), "data": data_digests(root),
                **metrics}
     outputs.check(outputs.RunReference, payload, REFERENCE)
@@ -329,9 +337,10 @@ def reference_rows(inputs: ReportInputs, reference: dict) -> list[list[Cell]]:
                                    seed_spread(inputs, experiment, setting, metric.format(key=key))))
     rows.append(metric_row("mean baseline: val RMSE (cm)", ours(roughness, ROUGHNESS_METRICS, "baseline.rmse"),
                            reference, "roughness.baseline_rmse", 4, None))
+    drive = f"courses.{default_drive(traverse)}"
     for key, title, digits in TRAVERSE_KEYS:
-        rows.append(metric_row(f"drive: {title}", ours(traverse, TRAVERSE_METRICS, key, digits=digits), reference,
-                               f"traverse.{key}", digits, None))
+        rows.append(metric_row(f"default drive: {title}", ours(traverse, TRAVERSE_METRICS, f"{drive}.{key}", digits),
+                               reference, f"traverse.{key}", digits, None))
     return rows
 
 

@@ -10,7 +10,6 @@ import os
 from dataclasses import replace
 from pathlib import Path
 
-from src.config.robot import STATES, TERRAINS
 from src.report import thesis
 from src.report.camera import camera_split
 from src.report.cells import (
@@ -38,11 +37,11 @@ from src.report.inputs import (
     SEGMENTATION_MODELS,
     TERRAIN_STATS,
     TIMING,
-    TRAVERSE_METRICS,
     ReportInputs,
     Sweep,
     ordered,
 )
+from src.report.robot import robot_tables
 from src.report.thesis import ThesisValue
 from src.statistics import compare
 from src.terrain_classes import TERRAIN_CLASSES, TERRAIN_LABELS
@@ -602,106 +601,6 @@ def all_tables(inputs: ReportInputs, report_dir: Path) -> dict[str, Table]:
     tables = [datasets(inputs), selection(inputs), class_weights(inputs), figure_2(inputs), table_b3(inputs),
               camera_split(inputs), initial_weights(inputs), figure_c2(inputs),
               table_b4(inputs), table_i(inputs), roughness_range(inputs), table_b1(inputs), table_a1(inputs),
-              section_vb(inputs), timing_records(inputs), section_vc(inputs), traverse_switches(inputs),
-              traverse_roughness(inputs), table_b2(), sweeps_table(inputs, report_dir)]
+              section_vb(inputs), timing_records(inputs), *robot_tables(inputs), table_b2(),
+              sweeps_table(inputs, report_dir)]
     return {table.key: table for table in tables}
-
-
-# -------------------------------------------------------------------------------- robot (Sec. V-C)
-
-TRAVERSE_CHANGE_TITLES = {"flat": "flat", "rough": "rough", "deformable": "deformable (sand/grass)"}
-
-
-def section_vc(inputs: ReportInputs) -> Table:
-    """Sec. V-C: the policy's settings beside the thesis's, and how the drive went."""
-    metrics, file = inputs.traverse, TRAVERSE_METRICS
-    states = thesis.ROBOT_STATES
-    not_given = Cell("not given", "thesis")
-    rows = [
-        [label("roughness threshold (cm, on the model's output)"), thesis_cell(thesis.ROBOT_THRESHOLD_CM),
-         ours(metrics, file, "roughness_threshold_cm", digits=3)],
-        [label("share of ROI pixels above it that means rough (strictly more)"),
-         Cell("majority", "thesis", note="Sec. V-C"), ours(metrics, file, "majority_fraction", digits=2)],
-        [label("share of sand/grass pixels that means deformable"), not_given,
-         ours(metrics, file, "deformable_fraction", digits=2)],
-        *([label(f"{state}: {what}"), thesis_cell(states[state][key]),
-           ours(metrics, file, f"states.{state}.{key}", digits=2)]
-          for state in STATES
-          for key, what in (("com_height_m", "CoM height (m)"), ("support_polygon_m2", "support polygon (m²)"))),
-        [label("camera rate (frames/s)"), thesis_cell(thesis.ROBOT_FRAME_RATE_HZ),
-         ours(metrics, file, "frame_rate_hz", digits=0)],
-        [label("hold after rough → flat (m at m/s → frames)"), Cell("not given", "thesis", note=thesis.ROBOT_RULE),
-         ours(metrics, file, "hold_frames", digits=0)],
-        [label("frames in a row before flat → bent"), not_given, ours(metrics, file, "confirm_frames", digits=0)],
-        [label("frames of the drive"), not_given, ours(metrics, file, "frames", digits=0)],
-        [label("wrong-state frames"), not_given, ours(metrics, file, "wrong_state_frames", digits=0)],
-        [label("… stretched on rough/deformable ground (unsafe)"), not_given,
-         ours(metrics, file, "wrong_state.stretched_on_rough", digits=0)],
-        [label("… stretched inside the hold (unsafe: wheels still on the patch)"), not_given,
-         ours(metrics, file, "wrong_state.stretched_in_hold", digits=0)],
-        [label("… bent on flat ground outside the hold (costs energy, Fig. 10)"), not_given,
-         ours(metrics, file, "wrong_state.bent_on_flat", digits=0)],
-        [label("state toggles"), not_given, ours(metrics, file, "toggles", digits=0)],
-        [label("state toggles of the reference (the policy fed the ground truth)"), not_given,
-         ours(metrics, file, "expected_toggles", digits=0)],
-        [label("terrain changes without a switch"), not_given, ours(metrics, file, "missed_switches", digits=0)],
-        [label("share of frames whose terrain the model saw right"), not_given,
-         ours(metrics, file, "terrain_accuracy", digits=3)],
-    ]
-    return Table("section-vc", "Robot application: the CoM policy over a synthetic drive", "Sec. V-C, Figs. 9/10",
-                 f"stage traverse → {file}", ("what", "thesis", "ours"), rows,
-                 ["The thesis ran CENTAURO over an artificial rough patch and shows the hip torques (Fig. 10), no "
-                  "counts; ours is a rendered drive (flat → rough → flat, grass, sand; src/robot/drive.py) through "
-                  "the deployed model and the policy, scored against the same policy fed the ground truth. Sand and "
-                  "grass: the class decides and the robot goes bent (roughness means little on deformable ground, "
-                  "Sec. V; the large support polygon is the stable one, Sec. V-C).",
-                  *threshold_note(inputs)])
-
-
-def threshold_note(inputs: ReportInputs) -> list[str]:
-    """Say so when the threshold is not the thesis's (the model's output scale differs)."""
-    ours_value = float(inputs.traverse["roughness_threshold_cm"])
-    if ours_value == thesis.ROBOT_THRESHOLD_CM.value:
-        return []
-    return [f"The threshold is not the thesis's 0.3 cm: that one is on the study's model output (0.05–1.4 cm "
-            f"predicted, Sec. IV-B.2), ours predicts another range (table below, and Sec. IV-B.2 above); the profile "
-            f"sets {format_number(ours_value, 3)} cm at the same place in our range (thesis footnote 2: the output "
-            "may be rescaled)."]
-
-
-def traverse_switches(inputs: ReportInputs) -> Table:
-    """Frames from each ground-truth change of flat vs not-flat until the state follows."""
-    metrics, file, rows = inputs.traverse, TRAVERSE_METRICS, []
-    for index, switch in enumerate(metrics["switches"]):
-        rows.append([ours(metrics, file, f"switches.{index}.frame", digits=0),
-                     label(f"{TRAVERSE_CHANGE_TITLES.get(switch['from'], switch['from'])} → "
-                           f"{TRAVERSE_CHANGE_TITLES.get(switch['to'], switch['to'])}"),
-                     label(switch["target_state"]),
-                     ours(metrics, file, f"switches.{index}.latency_frames", digits=0,
-                          note_if_null="never switched before the next change"),
-                     ours(metrics, file, f"switches.{index}.expected_latency_frames", digits=0)])
-    return Table("traverse-switches", "Switch latency after each terrain change (frames)", "Sec. V-C",
-                 f"stage traverse → {file} (switches)",
-                 ("frame", "ground truth change", "state to reach", "ours", "reference (policy on ground truth)"),
-                 rows, ["The ground truth of a frame is the segment under most of its ROI. To bent, the reference "
-                        "waits confirm_frames − 1 frames; to stretched, it holds for hold_frames. Ours can be "
-                        "earlier where the model reacts to a partly covered ROI."])
-
-
-def traverse_roughness(inputs: ReportInputs) -> Table:
-    """What the model predicted in the ROI on each ground-truth terrain, beside the threshold."""
-    metrics, file, rows = inputs.traverse, TRAVERSE_METRICS, []
-    for terrain in ordered(metrics["roughness_by_terrain"], TERRAINS):
-        prefix = f"roughness_by_terrain.{terrain}"
-        rows.append([label(TRAVERSE_CHANGE_TITLES.get(terrain, terrain)), ours(metrics, file, f"{prefix}.frames", 0),
-                     *(ours(metrics, file, f"{prefix}.median_cm.{key}", 3) for key in ("min", "median", "max")),
-                     ours(metrics, file, f"{prefix}.p95_cm_median", 3),
-                     *(ours(metrics, file, f"{prefix}.seen_as.{seen}", 0) for seen in ("flat", "rough", "deformable"))])
-    threshold = format_number(float(metrics["roughness_threshold_cm"]), 3)
-    return Table("traverse-roughness", "Predicted ROI roughness on each ground-truth terrain (cm)", "Sec. V-C",
-                 f"stage traverse → {file} (roughness_by_terrain)",
-                 ("ground truth", "frames", "ROI median: min", "ROI median: median", "ROI median: max",
-                  "ROI 95th percentile (median)", "seen as flat", "seen as rough", "seen as deformable"), rows,
-                 [f"Per frame, the median and 95th percentile of the predicted roughness in the ROI; the policy's "
-                  f"threshold is {threshold} cm and a frame is rough when more than the majority share of its pixels "
-                  "exceed it."])

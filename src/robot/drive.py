@@ -1,14 +1,16 @@
-"""A synthetic drive for the CoM policy (Sec. V-C, Fig. 9): the robot rolls over a ground strip of
-terrain segments (flat -> rough -> flat, then grass and sand stretches) and its camera sees one frame
-per 1/frame_rate_hz s; each frame's ground truth is the segment under the ROI.
+"""The synthetic drives for the CoM policy (Sec. V-C, Fig. 9): on each course the robot rolls over a
+ground strip of terrain segments (the default: flat -> rough -> flat, then grass and sand stretches)
+and its camera sees one frame per 1/frame_rate_hz s; each frame's ground truth is the segment under
+the ROI. `run_drive` puts every frame's ROI through the model and the policy.
 
 NOT the study's experiment (that is a real CENTAURO run on an artificial rough patch). The ground is
 rendered with the synthesizer's blocks as the GeoMat patches are (src/data/synthetic/geomat_writer.py):
 a multi-octave height field of the segment's height std, the material's texture at reduced contrast,
-Lambertian shading (src/data/textures.py). The view is top-down (no perspective), at
-traverse.mm_per_pixel, so the texture and relief have the scale of the roughness training patches
-(100 px over 400 or 800 mm: 4-8 mm per pixel); the frame is traverse.frame_size, chosen so that the
-ROI crop (the reference ROI scaled, Sec. V-B) has the size the segmentation trained at."""
+Lambertian shading (src/data/textures.py) under the course's light, times its exposure. The view
+is top-down (no perspective), at traverse.mm_per_pixel, so the texture and relief have the scale of
+the roughness training patches (100 px over 400 or 800 mm: 4-8 mm per pixel); the frame is
+traverse.frame_size, chosen so that the ROI crop (the reference ROI scaled, Sec. V-B) has the size
+the segmentation trained at."""
 
 from __future__ import annotations
 
@@ -20,10 +22,11 @@ import cv2
 import numpy as np
 
 from src.config import as_settings
-from src.config.robot import DriveSettings, Segment
+from src.config.robot import Course, DriveSettings, Segment
 from src.data.textures import render_material, shade_height_field
 from src.errors import ConfigError
-from src.robot.policy import TERRAINS, CoMPolicy, Observation, PolicySettings, observe, policy_settings, roi_box
+from src.robot.policy import CoMPolicy, PolicySettings, observe, policy_settings, roi_box
+from src.robot.scoring import reference_states, rounded
 
 # Feature sizes (px) and weights of the height-field octaves: those of a 100 px GeoMat patch
 # (geomat_writer.height_field: 4, 10, 25, 50 cells across 100 px).
@@ -46,9 +49,9 @@ class Drive:
     rows p .. p+H-1, the nearest at the bottom of the image."""
 
     def __init__(self, ground: np.ndarray, segment_of_row: np.ndarray, positions: np.ndarray,
-                 settings: DriveSettings, roi: tuple[int, int, int, int]):
+                 settings: DriveSettings, course: Course, roi: tuple[int, int, int, int]):
         self.ground, self.segment_of_row, self.positions = ground, segment_of_row, positions
-        self.settings, self.roi = settings, roi
+        self.settings, self.course, self.roi = settings, course, roi
 
     def __len__(self) -> int:
         return len(self.positions)
@@ -65,9 +68,9 @@ class Drive:
         start = int(self.positions[index])
         near = start + height - top - roi_height              # ground row at the ROI's bottom edge
         rows = self.segment_of_row[near:near + roi_height]
-        counts = np.bincount(rows, minlength=len(self.settings.segments))
+        counts = np.bincount(rows, minlength=len(self.course.segments))
         best = int(np.argmax(counts))                          # ties: the earlier segment
-        segment = self.settings.segments[best]
+        segment = self.course.segments[best]
         return FrameTruth(segment.name, segment.terrain, float(counts[best] / roi_height))
 
     def frames(self) -> Iterator[tuple[int, np.ndarray, FrameTruth]]:
@@ -87,52 +90,33 @@ def height_field(rng: np.random.Generator, rows: int, cols: int, std_m: float) -
 
 
 def render_segment(rng: np.random.Generator, segment: Segment, rows: int, cols: int,
-                   settings: DriveSettings) -> np.ndarray:
+                   settings: DriveSettings, light: list[float]) -> np.ndarray:
     """One segment's ground, float32 (rows, cols, 3) in [0, 1], as geomat_writer.render_patch shades it."""
     albedo = render_material(segment.material, rows, cols, rng)
     mean_colour = albedo.reshape(-1, 3).mean(axis=0)
     albedo = mean_colour + settings.albedo_contrast * (albedo - mean_colour)
     relief = height_field(rng, rows, cols, segment.height_std_cm / 100.0)
-    return shade_height_field(relief, albedo, np.asarray(settings.light), pixel_size=settings.mm_per_pixel / 1000.0)
+    return shade_height_field(relief, albedo, np.asarray(light), pixel_size=settings.mm_per_pixel / 1000.0)
 
 
-def build_drive(settings: DriveSettings | Mapping, robot: PolicySettings | Mapping, seed: int) -> Drive:
-    """Render the strip and place one frame per 1/frame_rate_hz s at speed_m_s (robot settings)."""
+def build_drive(settings: DriveSettings | Mapping, course: Course, robot: PolicySettings | Mapping) -> Drive:
+    """Render `course`'s strip and place one frame per 1/frame_rate_hz s at speed_m_s (robot settings)."""
     settings, robot = as_settings(DriveSettings, settings, "traverse"), policy_settings(robot)
     height, width = settings.frame_size
-    lengths = [max(1, round(s.length_m * 1000.0 / settings.mm_per_pixel)) for s in settings.segments]
+    lengths = [max(1, round(s.length_m * 1000.0 / settings.mm_per_pixel)) for s in course.segments]
     parts = []
-    for index, (segment, rows) in enumerate(zip(settings.segments, lengths, strict=True)):
-        rng = np.random.default_rng([int(seed), 70, index])
-        parts.append(render_segment(rng, segment, rows, width, settings))
-    ground = np.rint(np.clip(np.concatenate(parts), 0.0, 1.0) * 255.0).astype(np.uint8)
+    for index, (segment, rows) in enumerate(zip(course.segments, lengths, strict=True)):
+        rng = np.random.default_rng([course.seed, 70, index])
+        parts.append(render_segment(rng, segment, rows, width, settings, course.light))
+    ground = np.rint(np.clip(np.concatenate(parts) * course.exposure, 0.0, 1.0) * 255.0).astype(np.uint8)
     segment_of_row = np.repeat(np.arange(len(lengths)), lengths)
     step_px = robot.speed_m_s / robot.frame_rate_hz * 1000.0 / settings.mm_per_pixel
     count = math.floor((len(ground) - height) / step_px + 1e-9) + 1 if len(ground) >= height else 0
     if count < 1:
-        raise ConfigError("traverse.segments", f"the drive ({sum(lengths)} px) is shorter than one frame ({height} px)")
+        raise ConfigError(f"traverse.courses.{course.name}.segments",
+                          f"the drive ({sum(lengths)} px) is shorter than one frame ({height} px)")
     positions = np.floor(np.arange(count) * step_px + 1e-9).astype(np.int64)
-    return Drive(ground, segment_of_row, positions, settings, roi_box(settings.frame_size, robot))
-
-
-# ------------------------------------------------------------------------------ running and scoring
-
-def rounded(value: float, digits: int = 6) -> float:
-    """A float cut to `digits` significant digits: stable, short JSON."""
-    return float(f"{value:.{digits}g}")
-
-
-def oracle_observation(terrain: str) -> Observation:
-    """What a perfect model would report for ground-truth `terrain` (the reference run)."""
-    return Observation(rough_fraction=1.0 if terrain == "rough" else 0.0,
-                       deformable_fraction=1.0 if terrain == "deformable" else 0.0,
-                       mean_roughness_cm=0.0, class_fractions={})
-
-
-def reference_states(truths: list[str], settings: PolicySettings) -> list[str]:
-    """The states of the policy fed the ground truth: what the robot should do, hysteresis and hold included."""
-    policy = CoMPolicy(settings)
-    return [policy.step(oracle_observation(terrain)).state for terrain in truths]
+    return Drive(ground, segment_of_row, positions, settings, course, roi_box(settings.frame_size, robot))
 
 
 def run_drive(drive: Drive, model, policy: CoMPolicy, confidence_threshold: float,
@@ -174,68 +158,3 @@ def run_drive(drive: Drive, model, policy: CoMPolicy, confidence_threshold: floa
                              "reason": decision.reason},
                 "expected_state": expected[index]})
     return records
-
-
-def wrong_state(state: str, expected: str, truth: str) -> str | None:
-    """Why `state` is wrong at a frame ("stretched_on_rough", "stretched_in_hold", "bent_on_flat"), or None.
-
-    Expected is the reference run's state. Bent on rough or deformable ground is never wrong (sooner
-    than the reference's confirm window is safe); stretched there after the window is unsafe,
-    stretched on flat ground inside the hold leaves the wheels on the patch (Sec. V-C), bent on flat
-    ground outside the hold costs energy (Fig. 10)."""
-    if state == expected or (state == "bent" and truth != "flat"):
-        return None
-    if state == "stretched":
-        return "stretched_on_rough" if truth != "flat" else "stretched_in_hold"
-    return "bent_on_flat"
-
-
-def score_drive(records: list[dict], settings: PolicySettings | Mapping) -> dict:
-    """metrics/traverse.json: wrong-state frames, switch latency after each terrain change, toggles,
-    and what the model predicted on each ground-truth terrain."""
-    settings = policy_settings(settings)
-    states = [record["decision"]["state"] for record in records]
-    expected = [record["expected_state"] for record in records]
-    truths = [record["truth"] for record in records]
-    kinds = {"stretched_on_rough": 0, "stretched_in_hold": 0, "bent_on_flat": 0}
-    for state, want, truth in zip(states, expected, truths, strict=True):
-        reason = wrong_state(state, want, truth)
-        if reason:
-            kinds[reason] += 1
-    changes = [i for i in range(1, len(truths)) if (truths[i] == "flat") != (truths[i - 1] == "flat")]
-    switches = []
-    for number, change in enumerate(changes):
-        end = changes[number + 1] if number + 1 < len(changes) else len(truths)
-        target = "stretched" if truths[change] == "flat" else "bent"
-
-        def first(sequence: list[str], change: int = change, end: int = end, target: str = target) -> int | None:
-            return next((i - change for i in range(change, end) if sequence[i] == target), None)
-
-        switches.append({"frame": change, "from": truths[change - 1], "to": truths[change], "target_state": target,
-                         "latency_frames": first(states), "expected_latency_frames": first(expected)})
-    toggles = sum(a != b for a, b in zip(states, states[1:], strict=False))
-    by_terrain = {}
-    for terrain in TERRAINS:
-        medians = [r["observation"]["roughness_cm_median"] for r in records if r["truth"] == terrain]
-        p95 = [r["observation"]["roughness_cm_p95"] for r in records if r["truth"] == terrain]
-        observed = [r["decision"]["terrain"] for r in records if r["truth"] == terrain]
-        if medians:
-            by_terrain[terrain] = {
-                "frames": len(medians),
-                "median_cm": {"min": rounded(min(medians)), "median": rounded(float(np.median(medians))),
-                              "max": rounded(max(medians))},
-                "p95_cm_median": rounded(float(np.median(p95))),
-                "seen_as": {name: observed.count(name) for name in TERRAINS}}
-    return {"frames": len(records), "roughness_threshold_cm": settings.roughness_threshold_cm,
-            "majority_fraction": settings.majority_fraction, "deformable_fraction": settings.deformable_fraction,
-            "confirm_frames": settings.confirm_frames, "hold_frames": settings.hold_frames,
-            "hold_distance_m": settings.hold_distance_m, "speed_m_s": settings.speed_m_s,
-            "frame_rate_hz": settings.frame_rate_hz,
-            "states": {name: {"com_height_m": posture.com_height_m, "support_polygon_m2": posture.support_polygon_m2}
-                       for name, posture in settings.states.items()},
-            "wrong_state_frames": sum(kinds.values()), "wrong_state": kinds,
-            "toggles": toggles, "expected_toggles": sum(a != b for a, b in zip(expected, expected[1:], strict=False)),
-            "missed_switches": sum(s["latency_frames"] is None for s in switches), "switches": switches,
-            "terrain_accuracy": rounded(sum(r["decision"]["terrain"] == r["truth"] for r in records) / len(records))
-            if records else 0.0,
-            "roughness_by_terrain": by_terrain}

@@ -2,7 +2,8 @@
 
 Per frame, the ROI in front of the front wheels (Sec. V-B: the bottom 192x384 crop of a 256x512
 frame) is summarised (`observe`) and classified: "rough" when the majority of its pixels exceed the
-roughness threshold on the model's output (0.3 cm, Sec. V-C and its footnote 2); "deformable" when
+roughness threshold on the model's output (the study's 0.3 cm, Sec. V-C; ours calibrated per model
+as its footnote 2 allows, src/robot/threshold.py); "deformable" when
 most of it is sand or grass, where roughness means little and the class decides (Sec. V intro:
 "roughness is not very much applicable to non-rigid terrain ... the implicit knowledge associated
 with a terrain class enables better decision making"); else "flat".
@@ -19,16 +20,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from src.config import as_settings
 from src.config.robot import STATES, TERRAINS, PolicySettings
+from src.errors import ConfigError, DataError
 from src.terrain_classes import TERRAIN_LABELS, UNLABELLED
 
 __all__ = ["STATES", "TERRAINS", "CoMPolicy", "Decision", "Observation", "PolicySettings", "classify",
-           "com_decision", "observe", "policy_settings", "roi_box"]
+           "com_decision", "observe", "policy_settings", "roi_box", "with_threshold"]
 
 
 def policy_settings(robot: PolicySettings | Mapping) -> PolicySettings:
@@ -36,27 +38,27 @@ def policy_settings(robot: PolicySettings | Mapping) -> PolicySettings:
     return as_settings(PolicySettings, robot, "robot")
 
 
-def roi_box(frame_shape: tuple[int, int], settings: PolicySettings | Mapping) -> tuple[int, int, int, int]:
-    """(top, left, height, width) of the ROI in a frame of `frame_shape`: the reference ROI scaled (Sec. V-B).
-
-    Edges are scaled and rounded separately, so the box keeps its place (bottom-aligned when the
-    reference ROI is) and is at least one pixel in each direction."""
+def with_threshold(settings: PolicySettings | Mapping, model_metadata: Mapping,
+                   model: str) -> tuple[PolicySettings, dict]:
+    """The settings with their roughness threshold decided, and where it came from:
+    robot.roughness_threshold_cm when set, else the calibration that stage export_model stored in the
+    deployed model `model` (src/robot/threshold.py)."""
     settings = policy_settings(settings)
-    frame_h, frame_w = int(frame_shape[0]), int(frame_shape[1])
-    if frame_h < 1 or frame_w < 1:
-        raise ValueError(f"frame shape must be positive, got {frame_shape}")
-    ref_h, ref_w = settings.reference_frame
-    top, left, height, width = settings.roi.box
+    if settings.roughness_threshold_cm is not None:
+        return settings, {"cm": settings.roughness_threshold_cm, "source": "robot.roughness_threshold_cm"}
+    calibration = model_metadata.get("roughness_threshold")
+    value = calibration.get("threshold_cm") if isinstance(calibration, Mapping) else None
+    if not isinstance(value, int | float) or isinstance(value, bool) or not math.isfinite(value):
+        raise DataError(model, "holds no calibrated roughness threshold (stage export_model writes one): "
+                               "set robot.roughness_threshold_cm")
+    threshold = {"cm": float(value), "source": f"calibrated on the val split ({model})",
+                 "calibration": dict(calibration)}
+    return replace(settings, roughness_threshold_cm=float(value)), threshold
 
-    def edges(start: int, size: int, reference: int, actual: int) -> tuple[int, int]:
-        low = math.floor(start * actual / reference + 0.5)
-        high = math.floor((start + size) * actual / reference + 0.5)
-        low = min(low, actual - 1)
-        return low, max(high, low + 1)
 
-    row0, row1 = edges(top, height, ref_h, frame_h)
-    col0, col1 = edges(left, width, ref_w, frame_w)
-    return row0, col0, row1 - row0, col1 - col0
+def roi_box(frame_shape: tuple[int, int], settings: PolicySettings | Mapping) -> tuple[int, int, int, int]:
+    """(top, left, height, width) of the ROI in a frame of `frame_shape`: the reference ROI scaled (Sec. V-B)."""
+    return policy_settings(settings).roi_in(frame_shape)
 
 
 @dataclass(frozen=True)
@@ -78,6 +80,9 @@ def observe(roughness_cm: np.ndarray, labels: np.ndarray, settings: PolicySettin
     labels = np.asarray(labels)
     if roughness_cm.ndim != 2 or roughness_cm.shape != labels.shape or roughness_cm.size == 0:
         raise ValueError(f"roughness {roughness_cm.shape} and labels {labels.shape} must be the same non-empty (H, W)")
+    if settings.roughness_threshold_cm is None:
+        raise ConfigError("robot.roughness_threshold_cm", "is null (the deployed model's calibrated threshold), "
+                                                          "but no model's threshold was applied (with_threshold)")
     valid = np.isfinite(roughness_cm)
     values = roughness_cm[valid]
     threshold = roughness_cm.dtype.type(settings.roughness_threshold_cm)     # compared in the map's precision

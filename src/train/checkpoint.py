@@ -24,12 +24,16 @@ _SOURCE = Path(__file__).resolve().parents[1]     # src/
 # What training never runs (a test checks that no training module imports them): editing the report,
 # the robot policy or the inference tools keeps the checkpoints and the kept trainings valid.
 NOT_TRAINING = ("report", "robot", "inference")
+# What training imports but never reads: the robot sections' settings are checked with the rest of
+# params.yaml (src/config/schema.py), and no training looks at them (a test checks the attribute use).
+CHECKED_NOT_READ = ("config/robot.py",)
 
 
 def training_sources() -> list[Path]:
-    """The Python files under src/ that a training may run: all but the packages of NOT_TRAINING."""
+    """The Python files under src/ that a training may run: all but NOT_TRAINING and CHECKED_NOT_READ."""
     return [path for path in sorted(_SOURCE.rglob("*.py"))
-            if path.relative_to(_SOURCE).parts[0] not in NOT_TRAINING]
+            if path.relative_to(_SOURCE).parts[0] not in NOT_TRAINING
+            and path.relative_to(_SOURCE).as_posix() not in CHECKED_NOT_READ]
 
 
 def source_hash() -> str:

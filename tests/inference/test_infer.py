@@ -38,7 +38,8 @@ SMALL = "48x96"                  # a quick network size for tests that are not a
 
 @pytest.fixture(scope="module")
 def settings(smoke_params) -> PolicySettings:
-    return policy_settings(smoke_params["robot"])
+    """The policy of a pipeline built by hand: the threshold set (the CLI takes the model's)."""
+    return policy_settings({**smoke_params["robot"], "roughness_threshold_cm": 0.3})
 
 
 def frames(count: int, seed: int = 0, shape: tuple[int, int] = FRAME_SHAPE) -> list[np.ndarray]:
@@ -125,6 +126,7 @@ def test_a_folder_gives_one_json_line_per_image_and_reports_what_it_skipped(depl
     run = json.loads((out / "run.json").read_text())
     assert run["frames"] == 3 and run["skipped"] == {"total": 1, "names": ["notes.txt"]}
     assert run["backend"] == "pytorch" and run["size"] == [192, 384]
+    assert run["roughness_threshold"] == {"cm": 0.3, "source": f"calibrated on the val split ({deployed / 'model.pt'})"}
     assert "notes.txt" in stderr and "1 entry not an image file" in stderr
     assert len(stdout.strip().splitlines()) == 1 and "3 frame(s)" in stdout
 
@@ -475,3 +477,26 @@ def test_params_needs_only_the_robot_section_and_its_errors_name_the_key(deploye
                          "--params", tmp_path / "none.yaml")
     assert code == 1 and err.strip() == f"error: config key robot: is not set in {tmp_path / 'none.yaml'}"
     assert not (tmp_path / "out2").exists() and not (tmp_path / "out3").exists()
+
+
+def test_a_model_without_a_calibrated_threshold_needs_one_set(deployed, smoke_params, tmp_path, capfd):
+    """robot.roughness_threshold_cm null takes the model's; a model without one is refused before any frame."""
+    import yaml
+
+    from src.models.deployed import load_deployed, save_deployed
+
+    cv2.imwrite(str(tmp_path / "shot.png"), frames(1)[0])
+    model, metadata = load_deployed(deployed / "model.pt")
+    save_deployed(tmp_path / "old.pt", model, {k: v for k, v in metadata.items() if k != "roughness_threshold"})
+    code, _, err = infer(capfd, tmp_path / "shot.png", "--model", tmp_path / "old.pt", "--size", SMALL,
+                         "--out", tmp_path / "out")
+    assert code == 1 and err.strip() == (f"error: {tmp_path / 'old.pt'}: holds no calibrated roughness threshold "
+                                         "(stage export_model writes one): set robot.roughness_threshold_cm")
+    assert not (tmp_path / "out").exists()
+    (tmp_path / "robot.yaml").write_text(yaml.safe_dump({"robot": {**smoke_params["robot"],
+                                                                    "roughness_threshold_cm": 0.25}}))
+    code, _, err = infer(capfd, tmp_path / "shot.png", "--model", tmp_path / "old.pt", "--size", SMALL,
+                         "--out", tmp_path / "out", "--params", tmp_path / "robot.yaml")
+    assert code == 0, err
+    assert json.loads((tmp_path / "out/run.json").read_text())["roughness_threshold"] == {
+        "cm": 0.25, "source": "robot.roughness_threshold_cm"}

@@ -272,10 +272,13 @@ def test_a_pool3_model_folds_and_exports_to_onnx_matching_pytorch(network, tmp_p
     assert 0.2 < (roughness > 0).float().mean() < 0.8, "roughness output (almost) constant"
 
 
-def test_the_tap_travels_with_the_deployed_model_and_its_absence_means_pool2(smoke_params, tmp_path, monkeypatch):
+def test_the_tap_travels_with_the_deployed_model_and_its_absence_means_pool2(smoke_params, smoke_data, tmp_path,
+                                                                              monkeypatch):
     from stages.export_model import export_model
 
     monkeypatch.chdir(tmp_path)
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data/roughness").symlink_to(smoke_data / "roughness", target_is_directory=True)
     params = copy.deepcopy(smoke_params)
     params.update(optimizer="adam", loss="euclidean")
     params["export"]["check_size"] = [24, 40]

@@ -33,8 +33,15 @@ def params(smoke_params):
     return chosen
 
 
-def test_export_writes_a_model_that_rebuilds_itself_and_an_onnx_graph(params, tmp_path, monkeypatch):
+def with_roughness_val(root, smoke_data):
+    """data/roughness under `root`: the split export_model calibrates the robot's threshold on."""
+    (root / "data").mkdir(exist_ok=True)
+    (root / "data/roughness").symlink_to(smoke_data / "roughness", target_is_directory=True)
+
+
+def test_export_writes_a_model_that_rebuilds_itself_and_an_onnx_graph(params, tmp_path, monkeypatch, smoke_data):
     monkeypatch.chdir(tmp_path)
+    with_roughness_val(tmp_path, smoke_data)
     params.update(optimizer="adam", loss="euclidean")
     trained = _branch_output(params, tmp_path, "adam-euclidean")
     export_model(as_params(params))
@@ -44,6 +51,10 @@ def test_export_writes_a_model_that_rebuilds_itself_and_an_onnx_graph(params, tm
     assert max(summary["max_abs_diff_onnx_vs_pytorch"].values()) < 1e-4
     model, metadata = load_deployed(tmp_path / "models/deployed/model.pt")
     assert metadata["confidence_threshold"] == params["inference"]["confidence_threshold"]
+    calibration = metadata["roughness_threshold"]
+    assert summary["roughness_threshold"] == calibration
+    assert calibration["cut_cm"] == params["robot"]["roughness_cut_cm"]
+    assert 0 < calibration["pixels_above_cut"] < calibration["pixels"] and calibration["threshold_cm"] > 0
     image = torch.rand(1, 3, 33, 47)                     # another size than the export's
     with torch.inference_mode():
         for ours, theirs in zip(model(image), trained(image), strict=True):

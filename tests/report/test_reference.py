@@ -143,8 +143,8 @@ def test_each_verdict_of_the_section(workspace):
     assert rows["sgd-berhu: val RMSLE"][3] == "no seed spread measured"
     assert rows["sgd-berhu: val RMSLE"][-1] == "differs; no seed spread measured"
     assert rows["mean baseline: val RMSE (cm)"][-1] == "differs; no seed spread measured"
-    assert rows["drive: state toggles"][-1] == "differs; no seed spread measured"
-    assert rows["drive: state toggles"][2] == "-2"                            # this run − the committed one
+    assert rows["default drive: state toggles"][-1] == "differs; no seed spread measured"
+    assert rows["default drive: state toggles"][2] == "-2"                            # this run − the committed one
     assert rows["adam-berhu: val RMSE (cm)"][1] == "—"
     assert rows["adam-berhu: val RMSE (cm)"][-1] == "not in the committed run"
     assert rows["fcn8s: val mean IoU"][0] == "—" and rows["fcn8s: val mean IoU"][-1] == "not in this run"
@@ -222,7 +222,7 @@ def test_the_writer_round_trips_the_workspace_run(workspace, capsys):
     assert written["roughness"]["models"]["sgd-berhu"] == {key: roughness["models"]["sgd-berhu"][key]
                                                            for key in ("rmse", "rmsle")}
     assert written["roughness"]["baseline_rmse"] == roughness["baseline"]["rmse"]
-    traverse = payloads["metrics/traverse.json"]
+    traverse = payloads["metrics/traverse.json"]["courses"]["default"]            # the first course
     assert written["traverse"]["wrong_state_frames"] == traverse["wrong_state_frames"] == 3
     assert written["traverse"]["wrong_state"] == traverse["wrong_state"]
     params = as_params(yaml.safe_load((workspace / "params.yaml").read_text()))

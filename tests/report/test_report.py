@@ -4,6 +4,7 @@ errors for bad inputs, atomic output. Inputs are fixtures in the exact schemas t
 
 from __future__ import annotations
 
+import copy
 import csv
 import hashlib
 import json
@@ -24,6 +25,7 @@ from src.params import compose_params
 from src.report import build_report, thesis
 from src.report.cells import at
 from src.report.formatting import format_number
+from src.robot import records as robot_records
 
 CLASSES = ["sand", "wood", "stone", "metal", "road_sidewalk", "grass"]
 NETWORKS = ["segnet", "enet"]
@@ -274,9 +276,10 @@ def write_report_inputs(root: Path, sweeps: bool = True, data_source: str = "syn
                "mean_baseline": {"mean_cm": 0.1243, "val_rmse": 0.131377, "val_rmsle": 0.107347}})
 
     traverse, decisions = traverse_outputs()
-    write(root / "metrics/traverse.json", outputs.TraverseMetrics, traverse)
+    write(root / "metrics/traverse.json", robot_records.TraverseMetrics, traverse)
     (root / "traverse").mkdir(parents=True, exist_ok=True)
-    outputs.write_lines(root / "traverse/decisions.jsonl", outputs.FrameRecord, decisions)
+    for course, lines in decisions.items():
+        outputs.write_lines(root / f"traverse/{course}.jsonl", robot_records.FrameRecord, lines)
 
     if sweeps:
         table = root / "reports/sweeps/optimizer=sgd,adam"
@@ -303,8 +306,14 @@ TRAVERSE_STATES = (["stretched"] * 10 + ["bent"] * 4 + ["bent"] * 5 + ["stretche
                    + ["stretched"] * 3)
 
 
-def traverse_outputs() -> tuple[dict, list[dict]]:
-    """metrics/traverse.json and traverse/decisions.jsonl of a 30-frame drive, in stage traverse's schema."""
+CALIBRATION = {"rule": "Youden's J on the val split", "cut_cm": 0.3, "threshold_cm": 0.1, "true_positive_rate": 0.81,
+               "false_positive_rate": 0.12, "pixels": 5000, "pixels_above_cut": 400,
+               "predicted_median_cm": {"above_cut": 0.16, "below_cut": 0.03}}
+
+
+def traverse_outputs() -> tuple[dict, dict[str, list[dict]]]:
+    """metrics/traverse.json and traverse/<course>.jsonl of two 30-frame courses (the default drive first,
+    the second ending with a missed target), in stage traverse's schema."""
     heights = {"stretched": 0.95, "bent": 0.75}
     decisions = []
     for frame, (truth, state) in enumerate(zip(TRAVERSE_TRUTH, TRAVERSE_STATES, strict=True)):
@@ -318,29 +327,35 @@ def traverse_outputs() -> tuple[dict, list[dict]]:
                             "roughness_cm_p95": 0.3 if rough else 0.07, "class_fractions": {"road_sidewalk": 1.0}},
             "decision": {"state": state, "com_height_m": heights[state], "support_polygon_m2": 0.36,
                          "terrain": truth, "reason": "fixture"},
-            "expected_state": state})
-    metrics = {"frames": len(decisions), "roughness_threshold_cm": 0.1, "majority_fraction": 0.5,
-               "deformable_fraction": 0.5, "confirm_frames": 3, "hold_frames": 5, "hold_distance_m": 0.083,
-               "speed_m_s": 0.5, "frame_rate_hz": 30.0,
+            "expected_state": state, "cause": "policy_carry" if frame in (8, 9, 10) else None})
+    course = {"seed": 0, "frames": len(decisions), "wrong_state_frames": 3, "wrong_state_share": 0.1,
+              "wrong_state": {"stretched_on_rough": 1, "stretched_in_hold": 0, "bent_on_flat": 2},
+              "causes": {"segmentation": 0, "roughness_threshold": 1, "roughness_branch": 0, "policy_carry": 2},
+              "toggles": 4, "expected_toggles": 4, "missed_switches": 1, "terrain_accuracy": 0.9667,
+              "bent_latency_excess_frames": 0, "deformable_seen_share": 1.0,
+              "targets": {"wrong_state_share": False, "no_missed_switch": False, "bent_latency": True,
+                          "deformable_seen": True},
+              "switches": [{"frame": 8, "from": "flat", "to": "rough", "target_state": "bent", "latency_frames": 2,
+                            "expected_latency_frames": 2},
+                           {"frame": 14, "from": "rough", "to": "flat", "target_state": "stretched",
+                            "latency_frames": 5, "expected_latency_frames": 5},
+                           {"frame": 22, "from": "flat", "to": "deformable", "target_state": "bent",
+                            "latency_frames": None, "expected_latency_frames": 2}],
+              "roughness_by_terrain": {terrain: {"frames": TRAVERSE_TRUTH.count(terrain),
+                                                 "median_cm": {"min": 0.031, "median": 0.04 + index / 10,
+                                                               "max": 0.25},
+                                                 "p95_cm_median": 0.07, "seen_as": {"flat": 3, "rough": 1,
+                                                                                    "deformable": 0}}
+                                       for index, terrain in enumerate(("flat", "rough", "deformable"))}}
+    metrics = {"roughness_threshold": {"cm": 0.1, "source": "calibrated on the val split (models/deployed/model.pt)",
+                                       "calibration": CALIBRATION},
+               "majority_fraction": 0.5, "deformable_fraction": 0.5, "confirm_frames": 3, "hold_frames": 5,
+               "hold_distance_m": 0.083, "speed_m_s": 0.5, "frame_rate_hz": 30.0,
                "states": {"stretched": {"com_height_m": 0.95, "support_polygon_m2": 0.36},
                           "bent": {"com_height_m": 0.75, "support_polygon_m2": 0.63}},
-               "wrong_state_frames": 3, "wrong_state": {"stretched_on_rough": 1, "stretched_in_hold": 0,
-                                                        "bent_on_flat": 2},
-               "toggles": 4, "expected_toggles": 4, "missed_switches": 1, "terrain_accuracy": 0.9667,
-               "switches": [{"frame": 8, "from": "flat", "to": "rough", "target_state": "bent", "latency_frames": 2,
-                             "expected_latency_frames": 2},
-                            {"frame": 14, "from": "rough", "to": "flat", "target_state": "stretched",
-                             "latency_frames": 5, "expected_latency_frames": 5},
-                            {"frame": 22, "from": "flat", "to": "deformable", "target_state": "bent",
-                             "latency_frames": None, "expected_latency_frames": 2}],
-               "roughness_by_terrain": {terrain: {"frames": TRAVERSE_TRUTH.count(terrain),
-                                                  "median_cm": {"min": 0.031, "median": 0.04 + index / 10,
-                                                                "max": 0.25},
-                                                  "p95_cm_median": 0.07, "seen_as": {"flat": 3, "rough": 1,
-                                                                                     "deformable": 0}}
-                                        for index, terrain in enumerate(("flat", "rough", "deformable"))},
-               "frame_size": [128, 256], "roi": [32, 32, 96, 192]}
-    return metrics, decisions
+               "frame_size": [128, 256], "roi": [32, 32, 96, 192], "course_order": ["default", "hilly"],
+               "courses": {"default": course, "hilly": {**copy.deepcopy(course), "seed": 11}}}
+    return metrics, {"default": decisions, "hilly": copy.deepcopy(decisions)}
 
 
 def render(root: Path, **kwargs) -> str:
@@ -790,7 +805,7 @@ def test_without_two_weights_files_the_init_comparison_says_what_it_needs(tmp_pa
                                       "models/rough/sgd-berhu/summary.json", "metrics/traverse.json",
                                       "models/seg/segnet/summary.json", "models/init/comparison.json",
                                       "models/init/sun_rgbd/history.tsv",
-                                      "traverse/decisions.jsonl"])
+                                      "traverse/default.jsonl", "traverse/hilly.jsonl"])
 def test_a_missing_input_is_one_line_naming_it(report_root, relative):
     (report_root / relative).unlink()
     with pytest.raises(DataError) as raised:
@@ -806,9 +821,12 @@ def test_a_missing_input_is_one_line_naming_it(report_root, relative):
     ("metrics/timing.json", lambda d: d["records"][0].pop("ms_median"), "no key 'records.0.ms_median'"),
     ("evaluation/confusion_matrices.json", lambda d: d["models"]["enet"]["with_threshold"].pop(),
      "'models.enet.with_threshold' is not a 6x7 matrix"),
-    ("metrics/traverse.json", lambda d: d["wrong_state"].pop("bent_on_flat"), "no key 'wrong_state.bent_on_flat'"),
-    ("metrics/traverse.json", lambda d: d["switches"][0].update(latency_frames="soon"),
-     "'switches.0.latency_frames' is \"soon\": input should be a valid integer"),
+    ("metrics/traverse.json", lambda d: d["courses"]["hilly"]["wrong_state"].pop("bent_on_flat"),
+     "no key 'courses.hilly.wrong_state.bent_on_flat'"),
+    ("metrics/traverse.json", lambda d: d["courses"]["default"]["switches"][0].update(latency_frames="soon"),
+     "'courses.default.switches.0.latency_frames' is \"soon\": input should be a valid integer"),
+    ("metrics/traverse.json", lambda d: d.update(course_order=["default"]),
+     "metrics/traverse.json: course_order: ['default'] does not list each of the courses ['default', 'hilly'] once"),
 ])
 def test_a_malformed_input_is_one_line_naming_file_and_key(report_root, relative, edit, expected):
     path = report_root / relative
@@ -916,42 +934,52 @@ def test_sweeps_outside_the_repository_are_found_and_linked(report_root, tmp_pat
 
 # ------------------------------------------------------------------------------------ robot (Sec. V-C)
 
-def test_the_robot_section_shows_the_policy_and_the_drive(rendered):
+def test_the_robot_section_shows_the_policy_the_threshold_rule_and_every_course(rendered):
     _, payloads, html = rendered
     parsed = parse(html)
     traverse = payloads["metrics/traverse.json"]
     rows = {row[0]["value_text"]: row for row in parsed.tables["section-vc"]}
     threshold = rows["roughness threshold (cm, on the model's output)"]
-    assert threshold[1]["value_text"] == "0.3" and threshold[2]["value_text"] == "0.100"
-    assert threshold[2]["data-source"] == "metrics/traverse.json#roughness_threshold_cm"
-    assert rows["wrong-state frames"][2]["value_text"] == "3"
-    assert "The threshold is not the thesis&#39;s 0.3 cm" in html
+    assert threshold[1]["value_text"] == "0.3" and threshold[2]["value_text"] == "0.1000"
+    assert threshold[2]["data-source"] == "metrics/traverse.json#roughness_threshold.cm"
+    assert rows["… wrong-state frames"][2]["data-source"] == "metrics/traverse.json#courses.default.wrong_state_frames"
+    assert "The threshold is not the thesis&#39;s 0.3 cm" in html and "calibrated on the val split" in html
+    rule = {row[0]["value_text"]: row[1] for row in parsed.tables["robot-threshold"]}
+    assert rule["threshold on the output (cm)"]["data-source"] == (
+        "metrics/traverse.json#roughness_threshold.calibration.threshold_cm")
+    assert rule["… with ground truth above the cut"]["value_text"] == "400"
+    courses = parsed.tables["traverse-courses"]
+    assert [row[0]["value_text"] for row in courses] == ["default", "hilly"]
+    assert [cell["value_text"] for cell in courses[1][-4:]] == ["missed", "missed", "met", "met"]
     switches = parsed.tables["traverse-switches"]
-    assert [row[3]["value_text"] for row in switches] == ["2", "5", "n/a"]
-    assert "never switched before the next change" in switches[2][3]["text"]
-    assert [row[0]["value_text"] for row in parsed.tables["traverse-roughness"]] == [
-        "flat", "rough", "deformable (sand/grass)"]
-    assert traverse["roughness_by_terrain"]["rough"]["median_cm"]["median"] == pytest.approx(0.14)
-    assert 'id="robot"' in html and "traverse/decisions.jsonl" in html
+    assert [(row[0]["value_text"], row[4]["value_text"]) for row in switches] == [
+        ("default", "2"), ("default", "5"), ("default", "n/a"), ("hilly", "2"), ("hilly", "5"), ("hilly", "n/a")]
+    assert "never switched before the next change" in switches[2][4]["text"]
+    assert [row[1]["value_text"] for row in parsed.tables["traverse-roughness"]] == [
+        "flat", "rough", "deformable (sand/grass)"] * 2
+    assert traverse["courses"]["default"]["roughness_by_terrain"]["rough"]["median_cm"]["median"] == pytest.approx(0.14)
+    assert 'id="robot"' in html and "traverse/default.jsonl" in html and "traverse/hilly.jsonl" in html
+    assert re.search(r'<figure id="figure-9-hilly">\s*<img src="data:image/png;base64,', html)
 
 
-def test_the_thesis_threshold_is_not_flagged(report_root, figures_drawn_once):
+def test_a_threshold_set_by_hand_is_said_so(report_root, figures_drawn_once):
     path = report_root / "metrics/traverse.json"
     payload = json.loads(path.read_text())
-    payload["roughness_threshold_cm"] = 0.3
+    payload["roughness_threshold"] = {"cm": 0.3, "source": "robot.roughness_threshold_cm"}
     path.write_text(json.dumps(payload))
-    assert "The threshold is not the thesis" not in render(report_root)
+    html = render(report_root)
+    assert "The threshold is not the thesis" not in html and "is set by hand (robot.roughness_threshold_cm)" in html
 
 
 @pytest.mark.parametrize(("edit", "expected"), [
-    (lambda lines: lines.__setitem__(2, "{broken"), "traverse/decisions.jsonl: line 3: not valid JSON"),
-    (lambda lines: lines.pop(4), "traverse/decisions.jsonl: line 5: 'frame' is 5, not 4"),
+    (lambda lines: lines.__setitem__(2, "{broken"), "traverse/hilly.jsonl: line 3: not valid JSON"),
+    (lambda lines: lines.pop(4), "traverse/hilly.jsonl: line 5: 'frame' is 5, not 4"),
     (lambda lines: lines.__setitem__(0, lines[0].replace('"state":"stretched"', '"state":"crouched"')),
-     "traverse/decisions.jsonl: line 1: 'decision.state' is \"crouched\": input should be 'stretched' or 'bent'"),
-    (lambda lines: lines.pop(), "traverse/decisions.jsonl: 29 frames, but metrics/traverse.json counts 30"),
+     "traverse/hilly.jsonl: line 1: 'decision.state' is \"crouched\": input should be 'stretched' or 'bent'"),
+    (lambda lines: lines.pop(), "traverse/hilly.jsonl: 29 frames, but metrics/traverse.json counts 30"),
 ])
 def test_a_malformed_decisions_file_is_one_line_naming_the_line(report_root, edit, expected):
-    path = report_root / "traverse/decisions.jsonl"
+    path = report_root / "traverse/hilly.jsonl"
     lines = path.read_text().splitlines()
     edit(lines)
     path.write_text("\n".join(lines) + "\n")

@@ -11,15 +11,16 @@ from omegaconf import OmegaConf
 
 from src.config import PARAMS_FILE, as_settings
 from src.data.labels import TERRAIN_LABELS
-from src.errors import ConfigError
-from src.robot.policy import CoMPolicy, PolicySettings, com_decision, observe, policy_settings, roi_box
+from src.errors import ConfigError, DataError
+from src.robot.policy import CoMPolicy, PolicySettings, com_decision, observe, policy_settings, roi_box, with_threshold
 
 ROAD, GRASS, SAND, UNLABELLED = (TERRAIN_LABELS.index(n) for n in ("road_sidewalk", "grass", "sand", "unlabelled"))
 
 
 @pytest.fixture
 def robot(smoke_params) -> dict:
-    return copy.deepcopy(smoke_params["robot"])
+    """The smoke profile's policy at the study's threshold (null there: the deployed model's own)."""
+    return {**copy.deepcopy(smoke_params["robot"]), "roughness_threshold_cm": 0.3}
 
 
 @pytest.fixture
@@ -200,9 +201,11 @@ def test_unknown_keys_and_wrong_types_are_one_error_naming_the_full_path(robot, 
 
 
 def test_com_decision_takes_a_dict_config_a_dict_or_the_settings():
-    """The committed params.yaml's `robot` as OmegaConf loads it, as yaml loads it, and as PolicySettings."""
+    """The committed params.yaml's `robot` (its threshold set) as OmegaConf loads it, as yaml loads it,
+    and as PolicySettings."""
     config = OmegaConf.load(PARAMS_FILE).robot
     plain = yaml.safe_load(PARAMS_FILE.read_text(encoding="utf-8"))["robot"]
+    config.roughness_threshold_cm = plain["roughness_threshold_cm"] = 0.3
     typed = policy_settings(plain)
     assert isinstance(typed, PolicySettings) and policy_settings(typed) is typed
     assert policy_settings(config) == typed and as_settings(PolicySettings, config, "robot") == typed
@@ -216,3 +219,26 @@ def test_com_decision_takes_a_dict_config_a_dict_or_the_settings():
         seen.add(expected["state"])
     assert seen == {"stretched", "bent"}
     assert OmegaConf.to_container(config) == plain                # nothing was changed in place
+
+
+def test_a_null_threshold_takes_the_models_calibrated_one(robot):
+    robot["roughness_threshold_cm"] = None
+    calibration = {"threshold_cm": 0.0815, "cut_cm": 0.3, "rule": "Youden"}
+    settings, threshold = with_threshold(robot, {"roughness_threshold": calibration}, "models/deployed/model.pt")
+    assert settings.roughness_threshold_cm == 0.0815
+    assert threshold == {"cm": 0.0815, "source": "calibrated on the val split (models/deployed/model.pt)",
+                         "calibration": calibration}
+    by_hand, threshold = with_threshold({**robot, "roughness_threshold_cm": 0.2}, {"roughness_threshold": calibration},
+                                        "model.pt")
+    assert by_hand.roughness_threshold_cm == 0.2 and threshold == {"cm": 0.2, "source": "robot.roughness_threshold_cm"}
+
+
+@pytest.mark.parametrize("metadata", [{}, {"roughness_threshold": {"threshold_cm": "high"}},
+                                      {"roughness_threshold": {"threshold_cm": float("nan")}}])
+def test_a_null_threshold_without_a_calibrated_model_is_one_line_naming_the_model(robot, metadata):
+    robot["roughness_threshold_cm"] = None
+    with pytest.raises(DataError, match=r"^old/model.pt: holds no calibrated roughness threshold .* set "
+                                        r"robot.roughness_threshold_cm$"):
+        with_threshold(robot, metadata, "old/model.pt")
+    with pytest.raises(ConfigError, match="^config key robot.roughness_threshold_cm: is null"):
+        com_decision(np.zeros((4, 4)), np.zeros((4, 4), np.uint8), robot)

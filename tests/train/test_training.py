@@ -6,6 +6,7 @@ from __future__ import annotations
 import copy
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -194,8 +195,22 @@ def test_the_code_hash_covers_every_module_a_training_imports():
     loaded = json.loads(subprocess.run([sys.executable, "-c", script], cwd=REPOSITORY, capture_output=True,
                                        text=True, check=True).stdout)
     hashed = {path.resolve() for path in checkpoints.training_sources()}
-    missing = sorted(str(path) for path in map(Path, loaded) if Path(path).resolve() not in hashed)
+    checked_only = {(REPOSITORY / "src" / name).resolve() for name in checkpoints.CHECKED_NOT_READ}
+    missing = sorted(str(path) for path in map(Path, loaded) if Path(path).resolve() not in hashed | checked_only)
     assert not missing, f"training imports code the fingerprint does not hash: {missing}"
+
+
+def test_no_training_code_reads_the_settings_the_fingerprint_leaves_out():
+    """src/config/robot.py is imported (params.yaml is checked whole) but only for the robot sections:
+    the hashed code names it in two imports and reads `robot` and `traverse` only to check them."""
+    from src.train import checkpoint as checkpoints
+
+    use = re.compile(r"""\.(robot|traverse)\b|\[["'](robot|traverse)["']\]|src\.config\.robot""")
+    found = {(path.relative_to(REPOSITORY / "src").as_posix(), line.strip())
+             for path in checkpoints.training_sources() for line in path.read_text().splitlines() if use.search(line)}
+    assert found == {("config/schema.py", "from src.config.robot import DriveSettings, PolicySettings"),
+                     ("config/schema.py", "self.traverse.check_against(self.robot)"),
+                     ("outputs.py", "from src.config.robot import STATES, TERRAINS")}
 
 
 def test_pretrained_file_that_is_not_a_checkpoint_is_a_one_line_data_error(smoke_params, tmp_path):
