@@ -51,17 +51,17 @@ def traverse(params: Params | dict, model_path: Path = MODEL, output: Path = pat
             for record, cause in zip(records, frame_causes(records), strict=True):
                 record["cause"] = cause
             write_lines(course_decisions(course.name, staging), FrameRecord, records)
-            scores["courses"][course.name] = score_course(records, settings, course.seed)
+            scores["courses"][course.name] = score_course(records, course.seed)
     write_output(metrics, TraverseMetrics, scores)
     print(f"traverse: threshold {threshold['cm']:g} cm ({threshold['source']}); ROI {scores['roi'][2]}x"
           f"{scores['roi'][3]} of {drive_settings.frame_size[0]}x{drive_settings.frame_size[1]} frames")
     for name in scores["course_order"]:
         course = scores["courses"][name]
-        met = [key for key, ok in course["targets"].items() if not ok]
+        missed = [key for key, ok in course["targets"].items() if not ok]
         print(f"traverse: {name}: {course['frames']} frames, wrong-state {course['wrong_state_frames']} "
               f"({100 * course['wrong_state_share']:.1f} %: {course['causes']}), missed switches "
               f"{course['missed_switches']}, toggles {course['toggles']} (reference {course['expected_toggles']}); "
-              f"targets {'met' if not met else 'missed: ' + ', '.join(met)}")
+              f"targets {'met' if not missed else 'missed: ' + ', '.join(missed)}")
     return scores
 
 

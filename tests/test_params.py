@@ -118,6 +118,9 @@ def committed() -> dict:
      "traverse.courses[1].segments[2].length_m", "not more than half the ground under the ROI"),
     (lambda params: params["traverse"]["courses"][2].update(name="default"), "traverse.courses[2].name",
      "names two courses"),
+    (lambda params: params["traverse"]["courses"][1].update(segments=[
+        {**params["traverse"]["courses"][1]["segments"][0], "length_m": 0.5}]), "traverse.courses[1].segments",
+     "0.5 m in all is shorter than one frame (128 rows at 6 mm)"),
     (lambda params: params["traverse"]["courses"][1].update(name="../up"), "traverse.courses[1].name",
      "it names a file"),
     (lambda params: params["robot"]["states"]["bent"].update(height=1), "robot.states.bent.height", "unknown key"),
@@ -129,7 +132,8 @@ def committed() -> dict:
      "within 1..100"),
 ], ids=["unknown-nested-key", "wrong-type", "misspelt-key", "unknown-section", "learning-rate", "threshold",
         "neighbours", "list-item", "list-item-type", "list-item-unknown-key", "course-missing-field",
-        "course-missing-light", "segment-too-short", "course-twice", "course-name", "dict-item-unknown-key",
+        "course-missing-light", "segment-too-short", "course-twice", "course-too-short", "course-name",
+        "dict-item-unknown-key",
         "list-of-lists", "infinite", "camera-view", "camera-jpeg"])
 @pytest.mark.parametrize("form", ["dict", "DictConfig", "file"])
 def test_a_bad_value_anywhere_is_one_config_error_naming_its_full_path(committed, tmp_path, change, key, problem,

@@ -173,10 +173,16 @@ class DriveSettings:
         count("batch_size", self.batch_size, 1, MAX_BATCH)
 
     def check_against(self, robot: PolicySettings) -> None:
-        """Each segment covers more than half of the ground under the ROI, so that it is the ground
-        truth (the majority of the ROI's rows) of some frame: a shorter one never is."""
+        """Each course is at least one frame long, and each segment covers more than half of the
+        ground under the ROI, so that it can be the ground truth (the majority of the ROI's rows) of a
+        frame: a shorter one never is."""
         roi_rows = robot.roi_in(self.frame_size)[2]
         for number, course in enumerate(self.courses):
+            length_m = sum(segment.length_m for segment in course.segments)
+            if length_m * 1000.0 / self.mm_per_pixel < self.frame_size[0]:
+                raise ConfigError(f"traverse.courses[{number}].segments",
+                                  f"{length_m:g} m in all is shorter than one frame ({self.frame_size[0]} rows "
+                                  f"at {self.mm_per_pixel:g} mm)")
             for index, segment in enumerate(course.segments):
                 if 2 * segment.length_m * 1000.0 / self.mm_per_pixel <= roi_rows:
                     half = roi_rows * self.mm_per_pixel / 2000.0

@@ -56,8 +56,8 @@ BENCHMARK_FILES = {name: (paths.BENCHMARKS / f"{name}.json").as_posix() for name
 __all__ = ["BENCHMARK_FILES", "CONFUSION_MATRICES", "DATA_FOLDERS", "INIT_COMPARISON", "INIT_MODELS",
            "PRETRAINED_MODELS", "QUANTIZED_VARIANTS", "REFERENCE", "ROUGHNESS_MODELS", "ROUGHNESS_SAMPLES",
            "SEGMENTATION_MODELS", "SEGMENTATION_SAMPLES", "TERRAIN_STATS", "TIMING", "TRAINING_STEP_PARTS",
-           "TRAVERSE_METRICS", "course_decisions", "WINOGRAD_TRAINED_PATHS", "ReportInputs", "Sweep", "load_inputs",
-           "ordered"]
+           "TRAVERSE_METRICS", "WINOGRAD_TRAINED_PATHS", "ReportInputs", "Sweep", "course_decisions", "default_course",
+           "load_inputs", "ordered"]
 
 
 def one_line(text: object) -> str:
@@ -107,6 +107,12 @@ def load_benchmarks(root: Path) -> dict[str, dict | list]:
 def course_decisions(course: str) -> str:
     """A course's per-frame record, relative to the repository: traverse/<course>.jsonl."""
     return traverse_files.course_decisions(course).as_posix()
+
+
+def default_course(traverse: dict) -> str:
+    """metrics/traverse.json's first course, the default drive: the one the report draws first and a
+    run's headline counts."""
+    return traverse["course_order"][0]
 
 
 def check_course_order(traverse: dict) -> None:

@@ -43,6 +43,7 @@ from src.report.inputs import (
     SEGMENTATION_METRICS,
     TRAVERSE_METRICS,
     ReportInputs,
+    default_course,
     ordered,
     tree_digest,
 )
@@ -122,15 +123,10 @@ def source(root: Path, params: Params, params_file: Path) -> dict:
             "written_at": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")}   # noqa: UP017 (py3.10)
 
 
-def default_drive(traverse: dict) -> str:
-    """metrics/traverse.json's first course, the default drive: the one a run's headline counts."""
-    return traverse["course_order"][0]
-
-
 def headline(segmentation: dict, roughness: dict, traverse: dict) -> dict:
     """The headline values of one run's metrics files: RunReference's segmentation, roughness, traverse
     (the default drive's)."""
-    drive = traverse["courses"][default_drive(traverse)]
+    drive = traverse["courses"][default_course(traverse)]
     return {"segmentation": {network: {key: scores["without_threshold"][key] for key, _ in SEGMENTATION_KEYS}
                              for network, scores in segmentation["models"].items()},
             "roughness": {"models": {name: {key: scores[key] for key, _ in ROUGHNESS_KEYS}
@@ -337,7 +333,7 @@ def reference_rows(inputs: ReportInputs, reference: dict) -> list[list[Cell]]:
                                    seed_spread(inputs, experiment, setting, metric.format(key=key))))
     rows.append(metric_row("mean baseline: val RMSE (cm)", ours(roughness, ROUGHNESS_METRICS, "baseline.rmse"),
                            reference, "roughness.baseline_rmse", 4, None))
-    drive = f"courses.{default_drive(traverse)}"
+    drive = f"courses.{default_course(traverse)}"
     for key, title, digits in TRAVERSE_KEYS:
         rows.append(metric_row(f"default drive: {title}", ours(traverse, TRAVERSE_METRICS, f"{drive}.{key}", digits),
                                reference, f"traverse.{key}", digits, None))

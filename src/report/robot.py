@@ -8,7 +8,7 @@ from src.config.robot import STATES, TERRAINS
 from src.report import thesis
 from src.report.cells import Cell, Table, label, ours, thesis_cell
 from src.report.formatting import format_number
-from src.report.inputs import TRAVERSE_METRICS, ReportInputs, ordered
+from src.report.inputs import TRAVERSE_METRICS, ReportInputs, default_course, ordered
 from src.robot.records import CAUSES
 from src.robot.scoring import TARGET_DEFORMABLE_SEEN, TARGET_LATENCY_FRAMES, TARGET_WRONG_SHARE
 
@@ -21,15 +21,10 @@ TARGET_TITLES = {"wrong_state_share": f"wrong-state frames ≤ {TARGET_WRONG_SHA
                  "deformable_seen": f"deformable ground seen so on ≥ {TARGET_DEFORMABLE_SEEN:.0%} of its frames"}
 
 
-def first_course(inputs: ReportInputs) -> str:
-    """The default drive: the first of traverse.courses, the one the report draws."""
-    return inputs.traverse["course_order"][0]
-
-
 def section_vc(inputs: ReportInputs) -> Table:
     """Sec. V-C: the policy's settings beside the thesis's, and how the default drive went."""
     metrics, file = inputs.traverse, TRAVERSE_METRICS
-    course = f"courses.{first_course(inputs)}"
+    course = f"courses.{default_course(inputs.traverse)}"
     not_given = Cell("not given", "thesis")
     rows = [
         [label("roughness threshold (cm, on the model's output)"), thesis_cell(thesis.ROBOT_THRESHOLD_CM),
@@ -158,9 +153,9 @@ def traverse_switches(inputs: ReportInputs) -> Table:
                                f"{CHANGE_TITLES.get(switch['to'], switch['to'])}"),
                          label(switch["target_state"]),
                          ours(metrics, file, f"{key}.latency_frames", digits=0,
-                              note_if_null="never switched before the next change"),
+                              note_if_null="never switched before the next change or the course's end"),
                          ours(metrics, file, f"{key}.expected_latency_frames", digits=0,
-                              note_if_null="the hold outlasts the change")])
+                              note_if_null="the hold outlasts the next change or the course")])
     return Table("traverse-switches", "Switch latency after each terrain change (frames)", "Sec. V-C",
                  f"stage traverse → {file} (courses.*.switches)",
                  ("course", "frame", "ground truth change", "state to reach", "ours",

@@ -7,11 +7,9 @@ policy's confirm window or hold (docs/robot.md, "Why a frame is wrong")."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-
 import numpy as np
 
-from src.robot.policy import TERRAINS, CoMPolicy, Observation, PolicySettings, policy_settings
+from src.robot.policy import TERRAINS, CoMPolicy, Observation, PolicySettings
 from src.robot.records import CAUSES
 
 # The application's targets on every course (docs/robot.md).
@@ -57,21 +55,22 @@ def frame_causes(records: list[dict]) -> list[str | None]:
 
     - "segmentation": the frame was seen wrong and sand/grass is on one side (the classes decide there);
     - "roughness_threshold": rough seen as flat or the reverse, although the frame's ROI median lies
-      beyond every median of the other terrain on this drive: a threshold between them exists;
+      beyond every median of the other terrain's whole frames (ROI on one segment) on this drive: a
+      threshold between them exists;
     - "roughness_branch": the same, where the medians of the two terrains overlap there;
-    - "policy_carry": the frame was seen right; its state follows an earlier frame through the
-      confirm window or the hold.
+    - "policy_carry": the frame was seen right as far as the policy tells (flat or not flat); its
+      state follows an earlier frame through the confirm window or the hold.
 
-    The median decides a frame at the default majority share (0.5): more than half of the ROI above
-    the threshold is a median above it."""
-    medians = {terrain: [r["observation"]["roughness_cm_median"] for r in records if r["truth"] == terrain]
-               for terrain in ("flat", "rough")}
+    At the default majority share (0.5) the ROI median stands for the frame: more than half of its
+    pixels above the threshold puts the median above it."""
+    medians = {terrain: [r["observation"]["roughness_cm_median"] for r in records
+                         if r["truth"] == terrain and r["truth_coverage"] == 1.0] for terrain in ("flat", "rough")}
     causes = []
     for record in records:
         truth, seen = record["truth"], record["decision"]["terrain"]
         if wrong_state(record["decision"]["state"], record["expected_state"], truth) is None:
             causes.append(None)
-        elif seen == truth:
+        elif (seen == "flat") == (truth == "flat"):
             causes.append("policy_carry")
         elif "deformable" in (seen, truth):
             causes.append("segmentation")
@@ -116,10 +115,9 @@ def roughness_by_terrain(records: list[dict]) -> dict:
     return by_terrain
 
 
-def score_course(records: list[dict], settings: PolicySettings | Mapping, seed: int) -> dict:
+def score_course(records: list[dict], seed: int) -> dict:
     """One course of metrics/traverse.json (src/robot/records.py, CourseMetrics). `records` carry their
     "cause" (frame_causes)."""
-    settings = policy_settings(settings)
     states = [record["decision"]["state"] for record in records]
     expected = [record["expected_state"] for record in records]
     truths = [record["truth"] for record in records]

@@ -55,3 +55,20 @@ def test_a_cut_with_one_side_empty_is_one_line_naming_the_split(truth, side):
     with pytest.raises(DataError, match=rf"^data/roughness/val: no valid pixel has ground-truth roughness {side} "
                                         r"0.3 cm: .* \(set robot.roughness_threshold_cm\)$"):
         calibrate(np.array([0.1, 0.2]), np.array(truth), np.ones(2, bool), 0.3, "data/roughness/val")
+
+
+def test_of_equal_j_the_highest_threshold_wins_though_the_float_rates_differ_in_the_last_bit():
+    """J = 1/3 after the 4 (1 of 3 negatives above) and after the 2 (2 of 3): 2/3 - 1/3 and 1 - 2/3
+    differ in floating point; the rule picks the higher cut, 3.5."""
+    predicted, truth = np.array([4.0, 3, 2, 1, 5, 5]), np.array([1.0, 0, 1, 0, 0, 1])
+    found = calibrate(predicted, truth, np.ones(6, bool), 0.5)
+    assert found["threshold_cm"] == 3.5
+    assert (found["true_positive_rate"], found["false_positive_rate"]) == (pytest.approx(2 / 3), pytest.approx(1 / 3))
+
+
+def test_the_rates_are_those_of_the_rounded_threshold():
+    predicted = np.array([0.100004, 0.100006, 0.3, 0.4])
+    truth = np.array([0.0, 1.0, 1.0, 1.0])
+    found = calibrate(predicted, truth, np.ones(4, bool), 0.5)   # the exact cut 0.100005 rounds to 0.1
+    assert found["threshold_cm"] == 0.1
+    assert found["false_positive_rate"] == 1.0 and found["true_positive_rate"] == 1.0

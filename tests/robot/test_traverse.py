@@ -196,18 +196,18 @@ def test_scores_of_hand_made_runs(params):
     assert expected == ["stretched"] * 6 + ["bent"] * 10 + ["stretched"] * 4
 
     def records(states):
-        made = [{"truth": t, "expected_state": e, "decision": {"state": s, "terrain": t},
+        made = [{"truth": t, "truth_coverage": 1.0, "expected_state": e, "decision": {"state": s, "terrain": t},
                  "observation": {"roughness_cm_median": 0.0, "roughness_cm_p95": 0.0}}
                 for t, e, s in zip(truths, expected, states, strict=True)]
         return [{**record, "cause": cause} for record, cause in zip(made, frame_causes(made), strict=True)]
 
-    perfect = score_course(records(expected), settings, seed=0)
+    perfect = score_course(records(expected), seed=0)
     assert perfect["wrong_state_frames"] == 0 and perfect["toggles"] == perfect["expected_toggles"] == 2
     assert [s["latency_frames"] for s in perfect["switches"]] == [1, 6]
-    bent = score_course(records(["bent"] * 20), settings, seed=0)
+    bent = score_course(records(["bent"] * 20), seed=0)
     assert bent["wrong_state"] == {"stretched_on_rough": 0, "stretched_in_hold": 0, "bent_on_flat": 5 + 4}
     assert bent["missed_switches"] == 1
-    early = score_course(records(["stretched"] * 6 + ["bent"] * 5 + ["stretched"] * 9), settings, seed=0)
+    early = score_course(records(["stretched"] * 6 + ["bent"] * 5 + ["stretched"] * 9), seed=0)
     assert early["wrong_state"]["stretched_in_hold"] == 5 and early["wrong_state_frames"] == 5
     assert wrong_state("bent", "stretched", "rough") is None         # bending sooner than the confirm window
 
