@@ -40,6 +40,14 @@ def add_threads_option(parser: argparse.ArgumentParser) -> None:
                         help="threads to run with (default: the cores this process may run on)")
 
 
+def shown(path: Path) -> str:
+    """`path` relative to the repository when inside it, else its name (a record names no machine's folders)."""
+    try:
+        return path.resolve().relative_to(REPOSITORY.resolve()).as_posix()
+    except ValueError:
+        return path.name
+
+
 def machine(threads: int, device: torch.device | None = None) -> dict:
     """What measured a record: the device (the CPU unless given), the torch threads and torch's version."""
     return {"device": device_name(device or torch.device("cpu")), "threads": threads, "torch": torch.__version__}

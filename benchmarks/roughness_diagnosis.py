@@ -32,7 +32,7 @@ import cv2
 import numpy as np
 import torch
 
-from benchmarks.common import REPOSITORY, add_out_option, argument_parser, machine
+from benchmarks.common import REPOSITORY, add_out_option, argument_parser, machine, shown
 from src import paths
 from src.atomic import write_json
 from src.config import load_params
@@ -198,14 +198,6 @@ def _scores(branch: torch.nn.Module, split: Split) -> dict:
                            for start in range(0, len(split.features), 50)]).numpy()
     truth, valid = split.roughness.numpy(), split.valid.numpy()
     return {"rmse_cm": rmse(predicted, truth, valid), "range_ratio": range_ratio(predicted, truth, valid)}
-
-
-def shown(path: Path) -> str:
-    """`path` relative to the repository when inside it (a record names no machine's folders)."""
-    try:
-        return path.resolve().relative_to(REPOSITORY.resolve()).as_posix()
-    except ValueError:
-        return path.name
 
 
 def main(argv: list[str] | None = None) -> dict:
