@@ -50,12 +50,16 @@ def resident_mb(pid: int) -> float:
 
 
 def untrained_model(network: str, path: Path) -> Path:
-    """A deployed model.pt of the untrained full-width `network` with the roughness branch."""
+    """A deployed model.pt of the untrained full-width `network` with the roughness branch. Untrained
+    weights have nothing to calibrate a roughness threshold on: it carries the study's 0.3 cm (the value
+    does not change what memory the path holds)."""
     params = load_params()
     settings = params.models.of(network)
     if "width" in settings:
         settings["width"] = 1.0                       # the study's width
-    metadata = {**deployed_metadata(params), "network": network, "model_settings": settings}
+    stand_in = {"rule": "none: untrained weights, the study's value", "threshold_cm": params.robot.roughness_cut_cm}
+    metadata = {**deployed_metadata(params), "network": network, "model_settings": settings,
+                "roughness_threshold": stand_in}
     torch.manual_seed(0)
     save_deployed(path, randomise_batchnorm(build_deployed(metadata), seed=0).eval(), metadata)
     return path

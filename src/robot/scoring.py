@@ -3,7 +3,7 @@ one course's metrics against the application's targets.
 
 The reference is the same policy fed the ground truth, so a wrong state always traces back to a
 frame seen wrong: at that frame (the segmentation or the roughness), or earlier, carried by the
-policy's confirm window or hold (docs/robot.md, "Why a frame is wrong")."""
+policy's confirm window or hold (docs/robot.md, "The targets, and why a frame is wrong")."""
 
 from __future__ import annotations
 
