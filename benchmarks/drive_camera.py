@@ -26,21 +26,11 @@ from src.atomic import write_json
 from src.config import load_params
 from src.models.deployed import load_deployed
 from src.robot.camera import GroundCamera, PerspectiveDrive
-from src.robot.drive import Drive, build_drive, run_drive
-from src.robot.policy import CoMPolicy, PolicySettings, with_threshold
-from src.robot.scoring import frame_causes, score_course
+from src.robot.drive import build_drive, run_and_score
+from src.robot.policy import CoMPolicy, with_threshold
 
 KEPT = ("frames", "wrong_state_frames", "wrong_state_share", "causes", "missed_switches",
         "bent_latency_excess_frames", "deformable_seen_share", "terrain_accuracy", "targets")
-
-
-def scored(drive: Drive, model: torch.nn.Module, settings: PolicySettings, confidence: float, batch: int) -> dict:
-    """One view of a course through the model and a fresh policy, scored as stage traverse scores it."""
-    records = run_drive(drive, model, CoMPolicy(settings), confidence, batch)
-    for record, cause in zip(records, frame_causes(records), strict=True):
-        record["cause"] = cause
-    scores = score_course(records, drive.course.seed)
-    return {key: scores[key] for key in KEPT}
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -68,8 +58,9 @@ def main(argv: list[str] | None = None) -> dict:
         top_down = build_drive(params.traverse, course, settings)
         for view, drive in (("top-down", top_down), ("camera", PerspectiveDrive(top_down, camera))):
             torch.manual_seed(params.seed)
-            scores = scored(drive, model, settings, params.inference.confidence_threshold,
-                            params.traverse.batch_size)
+            _, scores = run_and_score(drive, model, CoMPolicy(settings), params.inference.confidence_threshold,
+                                      params.traverse.batch_size)      # scored as stage traverse scores it
+            scores = {key: scores[key] for key in KEPT}
             result["courses"].append({"course": course.name, "view": view, **scores})
             seen = scores["deformable_seen_share"]
             print(f"| {course.name} | {view} | {scores['frames']} | {scores['wrong_state_frames']} "

@@ -16,10 +16,9 @@ from src.atomic import atomic_directory
 from src.config import Params, as_params
 from src.models.deployed import load_deployed
 from src.outputs import write_lines, write_output
-from src.robot.drive import build_drive, run_drive
+from src.robot.drive import build_drive, run_and_score
 from src.robot.policy import CoMPolicy, roi_box, with_threshold
 from src.robot.records import FrameRecord, TraverseMetrics, course_decisions
-from src.robot.scoring import frame_causes, score_course
 
 MODEL = paths.DEPLOYED / "model.pt"
 
@@ -46,12 +45,9 @@ def traverse(params: Params | dict, model_path: Path = MODEL, output: Path = pat
         for course in drive_settings.courses:
             drive = build_drive(drive_settings, course, settings)
             torch.manual_seed(params.seed)
-            records = run_drive(drive, model, policy(settings), params.inference.confidence_threshold,
-                                drive_settings.batch_size)
-            for record, cause in zip(records, frame_causes(records), strict=True):
-                record["cause"] = cause
+            records, scores["courses"][course.name] = run_and_score(
+                drive, model, policy(settings), params.inference.confidence_threshold, drive_settings.batch_size)
             write_lines(course_decisions(course.name, staging), FrameRecord, records)
-            scores["courses"][course.name] = score_course(records, course.seed)
     write_output(metrics, TraverseMetrics, scores)
     print(f"traverse: threshold {threshold['cm']:g} cm ({threshold['source']}); ROI {scores['roi'][2]}x"
           f"{scores['roi'][3]} of {drive_settings.frame_size[0]}x{drive_settings.frame_size[1]} frames")

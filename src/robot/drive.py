@@ -26,7 +26,7 @@ from src.config.robot import Course, DriveSettings, Segment
 from src.data.textures import render_material, shade_height_field
 from src.errors import ConfigError
 from src.robot.policy import CoMPolicy, PolicySettings, observe, policy_settings, roi_box
-from src.robot.scoring import reference_states, rounded
+from src.robot.scoring import frame_causes, reference_states, rounded, score_course
 
 # Feature sizes (px) and weights of the height-field octaves: those of a 100 px GeoMat patch
 # (geomat_writer.height_field: 4, 10, 25, 50 cells across 100 px).
@@ -158,3 +158,12 @@ def run_drive(drive: Drive, model, policy: CoMPolicy, confidence_threshold: floa
                              "reason": decision.reason},
                 "expected_state": expected[index]})
     return records
+
+
+def run_and_score(drive: Drive, model, policy: CoMPolicy, confidence_threshold: float,
+                  batch_size: int) -> tuple[list[dict], dict]:
+    """`run_drive`, each record with its cause of a wrong state, and the course's metrics (score_course)."""
+    records = run_drive(drive, model, policy, confidence_threshold, batch_size)
+    for record, cause in zip(records, frame_causes(records), strict=True):
+        record["cause"] = cause
+    return records, score_course(records, drive.course.seed)
