@@ -11,12 +11,12 @@ setup:
 # dvc runs each stage's `python`: the one of .venv, first on PATH.
 repro: setup
 	PATH="$(abspath $(BIN)):$$PATH" dvc repro
-	@echo "metrics: metrics/segmentation.json metrics/roughness.json metrics/timing.json (dvc metrics show)"
+	@echo "metrics: $(abspath metrics/headline.json) (dvc metrics show; the detail: metrics/*.json)"
 	@echo "report: $(abspath reports/index.html)"
 
 test: setup
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n 2 --dist loadgroup   # two workers, grouped as tests/conftest.py says
 
 lint: setup
 	$(BIN)/ruff check .

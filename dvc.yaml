@@ -1,21 +1,14 @@
 # The pipeline (docs/architecture.md). Each stage: its script, the code it runs, the exact params it
-# reads from params.yaml (composed from conf/, typed by src/config), and its outputs, at the paths of
-# src/paths.py (tests/pipeline/test_dvc_yaml.py checks both lists). `dvc repro` rebuilds what changed.
-# Every stage also runs src/config (the settings' schema), src/stage.py, src/errors.py, src/atomic.py,
-# src/files.py, src/paths.py and src/terrain_classes.py; those whose outputs the report reads,
-# src/outputs.py (their shape).
+# reads from params.yaml (composed from conf/, typed by src/core/config), and its outputs, at the paths of
+# src/core/paths.py (tests/pipeline/test_dvc_yaml.py checks both lists). `dvc repro` rebuilds what changed.
+# Every stage runs src/core: the settings, the stage runner, errors, atomic writes, the files' paths and shapes.
+# The trainings run the files src/train/code_hash.py finds; no training runs src/caffe_import or src/deploy.
 stages:
   synthesize:
     cmd: python -m stages.synthesize
     deps:
       - stages/synthesize.py
-      - src/config
-      - src/stage.py
-      - src/errors.py
-      - src/atomic.py
-      - src/files.py
-      - src/paths.py
-      - src/terrain_classes.py
+      - src/core
       - src/data/synthetic
       - src/data/textures.py
       - src/data/portable_math.py
@@ -37,13 +30,7 @@ stages:
     cmd: python -m stages.synthesize_camera
     deps:
       - stages/synthesize_camera.py
-      - src/config
-      - src/stage.py
-      - src/errors.py
-      - src/atomic.py
-      - src/files.py
-      - src/paths.py
-      - src/terrain_classes.py
+      - src/core
       - src/data/synthetic
       - src/data/textures.py
       - src/data/portable_math.py
@@ -58,15 +45,8 @@ stages:
     cmd: python -m stages.build_terrain
     deps:
       - stages/build_terrain.py
-      - src/config
-      - src/stage.py
-      - src/errors.py
-      - src/atomic.py
-      - src/files.py
-      - src/paths.py
-      - src/terrain_classes.py
-      - src/outputs.py
-      - src/data/terrain_dataset.py
+      - src/core
+      - src/data/build_terrain.py
       - src/data/selection.py
       - src/data/ade20k.py
       - src/data/opensurfaces.py
@@ -91,14 +71,8 @@ stages:
     cmd: python -m stages.build_roughness
     deps:
       - stages/build_roughness.py
-      - src/config
-      - src/stage.py
-      - src/errors.py
-      - src/atomic.py
-      - src/files.py
-      - src/paths.py
-      - src/terrain_classes.py
-      - src/data/roughness_dataset.py
+      - src/core
+      - src/data/build_roughness.py
       - src/data/roughness.py
       - src/data/geomat.py
       - src/data/patch_camera.py
@@ -123,35 +97,11 @@ stages:
       cmd: python -m stages.pretrain --task ${item.task} --network ${item.network}
       deps:
         - stages/pretrain.py
-        - src/config
-        - src/stage.py
-        - src/errors.py
-        - src/atomic.py
-        - src/files.py
-        - src/paths.py
-        - src/terrain_classes.py
-        - src/outputs.py
-        - src/train/pretraining.py
-        - src/train/loop.py
-        - src/train/checkpoint.py
-        - src/train/checkpoint_rule.py
-        - src/train/history.py
-        - src/train/losses.py
-        - src/train/optimizers.py
-        - src/train/schedule.py
-        - src/train/distributed.py
+        - src/core
+        - src/train
         - src/models
-        - src/evaluation/metrics.py
-        - src/data/source_tasks.py
-        - src/data/ade20k.py
-        - src/data/mat_files.py
-        - src/data/opensurfaces.py
-        - src/data/inventory.py
-        - src/data/torch_datasets.py
-        - src/data/augmentation.py
-        - src/data/labels.py
-        - src/data/class_lists.py
-        - src/data/images.py
+        - src/evaluation
+        - src/data
         - ${data.ade20k_root}
         - ${data.opensurfaces_root}
         - data/terrain/val/index.csv   # whose photos the source task leaves out
@@ -180,24 +130,11 @@ stages:
       cmd: python -m stages.train_segmentation --network ${item}
       deps:
         - stages/train_segmentation.py
-        - src/config
-        - src/stage.py
-        - src/errors.py
-        - src/atomic.py
-        - src/files.py
-        - src/paths.py
-        - src/terrain_classes.py
-        - src/outputs.py
+        - src/core
         - src/train
         - src/models
-        - src/evaluation/metrics.py
-        - src/evaluation/predictions.py
-        - src/evaluation/baseline.py
-        - src/data/torch_datasets.py
-        - src/data/augmentation.py
-        - src/data/labels.py
-        - src/data/class_lists.py
-        - src/data/images.py
+        - src/evaluation
+        - src/data
         - data/terrain
         - models/pretrained/scenes/${item}/model.pt   # the default profile's initial weights
       params:
@@ -220,25 +157,12 @@ stages:
     cmd: python -m stages.compare_init
     deps:
       - stages/compare_init.py
-      - src/config
-      - src/stage.py
-      - src/errors.py
-      - src/atomic.py
-      - src/files.py
-      - src/owned_folder.py
-      - src/paths.py
-      - src/terrain_classes.py
-      - src/outputs.py
+      - src/core
       - src/train
       - src/models
-      - src/evaluation/metrics.py
-      - src/evaluation/predictions.py
-      - src/evaluation/baseline.py
-      - src/data/torch_datasets.py
-      - src/data/augmentation.py
-      - src/data/labels.py
-      - src/data/class_lists.py
-      - src/data/images.py
+      - src/evaluation
+      - src/data
+      - src/statistics.py
       - data/terrain
       - models/pretrained/scenes/segnet/model.pt      # the default profile's two initial weights
       - models/pretrained/materials/segnet/model.pt
@@ -261,24 +185,11 @@ stages:
     cmd: python -m stages.train_roughness --optimizer ${item.optimizer} --loss ${item.loss}
     deps:
       - stages/train_roughness.py
-      - src/config
-      - src/stage.py
-      - src/errors.py
-      - src/atomic.py
-      - src/files.py
-      - src/paths.py
-      - src/terrain_classes.py
-      - src/outputs.py
+      - src/core
       - src/train
       - src/models
-      - src/evaluation/metrics.py
-      - src/evaluation/predictions.py
-      - src/evaluation/baseline.py
-      - src/data/torch_datasets.py
-      - src/data/augmentation.py
-      - src/data/labels.py
-      - src/data/class_lists.py
-      - src/data/images.py
+      - src/evaluation
+      - src/data
       - data/roughness
       - models/seg/${model}/model.pt
     params:
@@ -308,30 +219,12 @@ stages:
         - stages/experiment.py
         - conf/experiment/${item}.yaml
         - conf/sweep.yaml
-        - src/config
-        - src/stage.py
-        - src/errors.py
-        - src/atomic.py
-        - src/files.py
-        - src/statistics.py
-        - src/owned_folder.py
-        - src/paths.py
-        - src/terrain_classes.py
-        - src/outputs.py
+        - src/core
         - src/train
         - src/models
-        - src/evaluation/metrics.py
-        - src/evaluation/predictions.py
-        - src/evaluation/baseline.py
-        - src/evaluation/camera.py
-        - src/evaluation/segmentation.py
-        - src/data/torch_datasets.py
-        - src/data/augmentation.py
-        - src/data/labels.py
-        - src/data/class_lists.py
-        - src/data/images.py
-        - src/data/camera_split.py
-        - src/data/inventory.py
+        - src/evaluation
+        - src/data
+        - src/statistics.py
         - data/terrain
         - data/roughness
         - ${data.camera_root}          # the held-out camera split the segmentation points are also scored on
@@ -358,16 +251,11 @@ stages:
     cmd: python -m stages.export_model
     deps:
       - stages/export_model.py
-      - src/config
-      - src/stage.py
-      - src/errors.py
-      - src/atomic.py
-      - src/files.py
-      - src/paths.py
-      - src/terrain_classes.py
+      - src/core
       - src/models
+      - src/deploy
       - src/sizes.py
-      - src/data/torch_datasets.py
+      - src/data/datasets.py
       - src/data/augmentation.py
       - src/data/labels.py
       - src/data/class_lists.py
@@ -398,31 +286,18 @@ stages:
     cmd: python -m stages.evaluate
     deps:
       - stages/evaluate.py
-      - src/config
-      - src/stage.py
-      - src/errors.py
-      - src/atomic.py
-      - src/files.py
-      - src/paths.py
-      - src/terrain_classes.py
-      - src/outputs.py
+      - src/core
       - src/evaluation
       - src/models
-      - src/data/torch_datasets.py
+      - src/data/datasets.py
       - src/data/augmentation.py
       - src/data/labels.py
       - src/data/class_lists.py
       - src/data/images.py
       - data/terrain
       - data/roughness
-      - models/seg/segnet/model.pt
-      - models/seg/enet/model.pt
-      - models/rough/sgd-berhu/model.pt
-      - models/rough/sgd-euclidean/model.pt
-      - models/rough/adam-berhu/model.pt
-      - models/rough/adam-euclidean/model.pt
-      - models/rough/rmsprop-berhu/model.pt
-      - models/rough/rmsprop-euclidean/model.pt
+      - models/seg                 # both networks
+      - models/rough               # every branch of the grid
     params:
       - seed
       - optimizer
@@ -433,12 +308,11 @@ stages:
       - roughness_branch
       - inference.confidence_threshold
       - evaluate
-    metrics:
+    outs:
       - metrics/segmentation.json:
           cache: false
       - metrics/roughness.json:
           cache: false
-    outs:
       - evaluation
 
   # Both networks on the held-out camera split: how the segmentation carries over to another camera.
@@ -446,14 +320,7 @@ stages:
     cmd: python -m stages.evaluate_camera
     deps:
       - stages/evaluate_camera.py
-      - src/config
-      - src/stage.py
-      - src/errors.py
-      - src/atomic.py
-      - src/files.py
-      - src/paths.py
-      - src/terrain_classes.py
-      - src/outputs.py
+      - src/core
       - src/evaluation
       - src/models
       - src/data/camera_split.py
@@ -470,7 +337,7 @@ stages:
       - terrain.height
       - terrain.width
       - data.camera_root
-    metrics:
+    outs:
       - metrics/camera.json:
           cache: false
 
@@ -480,20 +347,14 @@ stages:
     cmd: python -m stages.benchmark
     deps:
       - stages/benchmark.py
-      - src/config
-      - src/stage.py
-      - src/errors.py
-      - src/atomic.py
-      - src/files.py
-      - src/paths.py
-      - src/terrain_classes.py
-      - src/outputs.py
+      - src/core
       - src/inference/timing.py
+      - src/inference/network_timing.py
       - src/models
     params:
       - seed
       - benchmark
-    metrics:
+    outs:
       - metrics/timing.json:
           cache: false
 
@@ -503,16 +364,10 @@ stages:
     cmd: python -m stages.traverse
     deps:
       - stages/traverse.py
-      - src/config
-      - src/stage.py
-      - src/errors.py
-      - src/atomic.py
-      - src/files.py
-      - src/paths.py
-      - src/terrain_classes.py
-      - src/outputs.py
+      - src/core
       - src/robot
       - src/models
+      - src/deploy
       - src/data/textures.py
       - src/data/portable_math.py
       - models/deployed/model.pt
@@ -523,8 +378,27 @@ stages:
       - inference
     outs:
       - traverse
-    metrics:
       - metrics/traverse.json:
+          cache: false
+
+  # The few numbers `dvc metrics show` and `dvc metrics diff` print; the files above hold the detail.
+  headline:
+    cmd: python -m stages.headline
+    deps:
+      - stages/headline.py
+      - src/core
+      - src/report/__init__.py
+      - src/report/headline.py
+      - src/robot/records.py
+      - metrics/segmentation.json
+      - metrics/roughness.json
+      - metrics/camera.json
+      - metrics/timing.json
+      - metrics/traverse.json
+    params:
+      - robot.roi
+    metrics:
+      - metrics/headline.json:
           cache: false
 
   # One self-contained HTML file (no network fetches) with the study's tables side by side.
@@ -533,67 +407,29 @@ stages:
     cmd: python -m stages.report
     deps:
       - stages/report.py
-      - src/config
-      - src/stage.py
-      - src/errors.py
-      - src/atomic.py
-      - src/files.py
-      - src/paths.py
-      - src/terrain_classes.py
-      - src/outputs.py
+      - src/core
       - src/report
-      - src/train/sweep_summary.py   # the experiments' tables over the seeds
-      - src/train/checkpoint_rule.py # which epoch each training kept, named beside its scores
-      - src/train/caffe_solver.py    # the study's settings converted, beside params.yaml's
-      - src/statistics.py            # the claims' t-tests and Holm's correction
+      - src/robot                  # the traverse files' shapes and the targets
+      - src/statistics.py          # the claims' t-tests and Holm's correction
       - src/colours.py
-      - data/raw                     # the data folders' tree digests, beside the committed run's
+      - data/raw                   # the data folders' tree digests, beside the committed run's
       - data/camera
       - data/terrain
       - data/roughness
-      - reports/reference.json       # the committed run (python -m src.report.reference, in git)
-      - metrics/segmentation.json
-      - metrics/roughness.json
-      - metrics/camera.json
-      - metrics/timing.json
-      - metrics/traverse.json
-      - traverse                     # one <course>.jsonl per course
-      - src/robot                    # the traverse files' shapes and the targets
+      - metrics
       - evaluation
-      - models/seg/segnet/history.tsv
-      - models/seg/segnet/summary.json
-      - models/seg/enet/history.tsv
-      - models/seg/enet/summary.json
+      - traverse
+      - models/pretrained          # each training's summary.json and history.tsv
+      - models/seg
+      - models/rough
       - models/init
-      - models/pretrained/scenes/segnet/summary.json      # the stand-ins the default profile starts from
-      - models/pretrained/scenes/enet/summary.json
-      - models/pretrained/materials/segnet/summary.json
-      - experiments/networks
-      - experiments/augmentation
-      - experiments/segmentation_lr
-      - experiments/freeze
-      - experiments/roughness_grid
-      - experiments/skip
-      - experiments/kernel_lr
-      - experiments/features
-      - experiments/tap
-      - models/rough/sgd-berhu/history.tsv
-      - models/rough/sgd-berhu/summary.json
-      - models/rough/sgd-euclidean/history.tsv
-      - models/rough/sgd-euclidean/summary.json
-      - models/rough/adam-berhu/history.tsv
-      - models/rough/adam-berhu/summary.json
-      - models/rough/adam-euclidean/history.tsv
-      - models/rough/adam-euclidean/summary.json
-      - models/rough/rmsprop-berhu/history.tsv
-      - models/rough/rmsprop-berhu/summary.json
-      - models/rough/rmsprop-euclidean/history.tsv
-      - models/rough/rmsprop-euclidean/summary.json
+      - experiments
+      - reports/reference.json     # the committed run (python -m src.report.reference, in git)
       - reports/benchmarks         # benchmarks/*.py results (in git, run by hand): the performance section
     params:
       - params.yaml:
     outs:
-      - reports/index.html         # 1.8 MB of inline figures: in the DVC cache, not in git
+      - reports/index.html         # inline figures: in the DVC cache, not in git
 
 plots:
   - segmentation_val_mean_iou:

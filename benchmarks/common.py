@@ -10,8 +10,8 @@ from pathlib import Path
 
 import torch
 
-from src import paths
-from src.errors import one_line_errors
+from src.core import paths
+from src.core.errors import one_line_errors
 from src.inference.timing import default_threads, device_name
 from src.params import REPOSITORY
 from src.sizes import parse_size
@@ -69,5 +69,5 @@ def error_line(error: BaseException, limit: int = 200) -> str:
 
 def one_line(name: str) -> contextlib.AbstractContextManager[None]:
     """Inside it, a DataError, ConfigError or OSError ends the run as `error: benchmarks.<name>: <what>`
-    on stderr, exit status 1, no traceback (src.errors.one_line_errors)."""
+    on stderr, exit status 1, no traceback (src.core.errors.one_line_errors)."""
     return one_line_errors(f"benchmarks.{name}")

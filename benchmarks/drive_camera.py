@@ -21,10 +21,10 @@ from pathlib import Path
 import torch
 
 from benchmarks.common import REPOSITORY, add_out_option, argument_parser, machine, one_line, shown
-from src import paths
-from src.atomic import write_json
-from src.config import load_params
-from src.models.deployed import load_deployed
+from src.core import paths
+from src.core.atomic import write_json
+from src.core.config import load_params
+from src.deploy.deployed import load_deployed
 from src.robot.camera import GroundCamera, PerspectiveDrive
 from src.robot.drive import build_drive, run_and_score
 from src.robot.policy import CoMPolicy, with_threshold

@@ -24,9 +24,9 @@ channels on one side, >= 128 on the other) computed as Winograd F(2x2, 3x3) GEMM
 `python -m benchmarks.winograd`); aot_compiled: the folded channels_last network compiled ahead of time by
 AOTInductor (src.inference.compiled.AheadOfTimeNetwork: the same inductor kernels, called from C++ without
 Dynamo's guards or Python between them); onnxruntime: the folded network exported with
-src.models.export.export_onnx, run by onnxruntime's CPUExecutionProvider with all graph optimisations
+src.deploy.export.export_onnx, run by onnxruntime's CPUExecutionProvider with all graph optimisations
 and intra-op threads = the torch thread count; onnxruntime_int8: that graph statically quantised
-(src/models/quantize.py, calibrated on seeded random inputs; its accuracy on the trained networks:
+(src/deploy/quantize.py, calibrated on seeded random inputs; its accuracy on the trained networks:
 `python -m benchmarks.quantization`). A path that fails (or whose compilation runs
 past --compile-timeout) becomes a record with "skipped": "<reason>" and no times. Without --paths every
 path runs (CUDA: the torch ones; the onnxruntime paths are skipped there), so a plain run shows the real best.
@@ -59,8 +59,12 @@ from benchmarks.common import (
     machine,
     parse_sizes,
 )
-from src.config.evaluation import TIMED_PATHS
-from src.config.models import MODEL_NAMES
+from src.core.config.evaluation import TIMED_PATHS
+from src.core.config.models import MODEL_NAMES
+from src.core.outputs import write_output
+from src.core.terrain_classes import NUM_TERRAIN_CLASSES
+from src.deploy.quantize import METHOD as QUANTIZATION_METHOD
+from src.deploy.quantize import quantize_int8
 from src.inference.compiled import AheadOfTimeNetwork, CompiledNetwork
 from src.inference.timing import (
     count_gflops,
@@ -80,10 +84,7 @@ from src.inference.timing import (
 from src.inference.winograd import NARROW_CHANNELS, WIDE_CHANNELS, WinogradConv2d
 from src.models import build_model
 from src.models.fold import fold_batchnorm
-from src.models.quantize import METHOD as QUANTIZATION_METHOD
-from src.models.quantize import quantize_int8
-from src.outputs import BENCHMARK_SCHEMAS, write_output
-from src.terrain_classes import NUM_TERRAIN_CLASSES
+from src.report.hand_run_files import BENCHMARK_SCHEMAS
 
 COMPILED_PATHS = ("compiled", "compiled_winograd", "aot_compiled")
 PATHS = (*TIMED_PATHS, *COMPILED_PATHS, "onnxruntime", "onnxruntime_int8")
@@ -215,7 +216,7 @@ def prepare(
     if path in ONNX_PATHS:
         if example.device.type != "cpu":
             raise RuntimeError("the onnxruntime paths run on the CPU only")
-        from src.models.export import INPUT_NAME, export_onnx
+        from src.deploy.export import INPUT_NAME, export_onnx
 
         fp32 = workdir / "folded.onnx"
         if not fp32.exists():

@@ -17,9 +17,10 @@ import torch
 from torch.profiler import ProfilerActivity, profile
 
 from benchmarks.common import add_out_option, add_threads_option, argument_parser, machine, parse_sizes
-from src.atomic import write_json
-from src.config.evaluation import TIMED_PATHS
-from src.config.models import MODEL_NAMES
+from src.core.atomic import write_json
+from src.core.config.evaluation import TIMED_PATHS
+from src.core.config.models import MODEL_NAMES
+from src.core.terrain_classes import NUM_TERRAIN_CLASSES
 from src.inference.timing import (
     count_gflops,
     prepare_path,
@@ -28,7 +29,6 @@ from src.inference.timing import (
     torch_threads,
 )
 from src.models import build_model
-from src.terrain_classes import NUM_TERRAIN_CLASSES
 
 CONVOLUTIONS = ("aten::mkldnn_convolution", "aten::convolution_overrideable", "aten::slow_conv_transpose2d",
                 "aten::_slow_conv2d_forward", "aten::thnn_conv2d")

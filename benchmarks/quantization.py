@@ -6,7 +6,7 @@ int8 path is kept only where val mean IoU drops by <= 1 point; Fig. 2 / Table B.
         [--out reports/benchmarks/quantization.json]
 
 Per trained network (models/seg/<network>/model.pt, rebuilt with params.yaml's settings, the evaluate
-stage's loader): BN folded, exported to ONNX, quantised to int8 by src/models/quantize.py with its
+stage's loader): BN folded, exported to ONNX, quantised to int8 by src/deploy/quantize.py with its
 activation ranges calibrated on the first --calibration images of the TRAIN split (never val), once
 all int8 and once with the first and last layers left fp32 (per-layer exclusion). The whole val split
 is then scored four ways with the evaluate stage's code (one confusion matrix, with and without the
@@ -29,10 +29,13 @@ import torch
 from torch import nn
 
 from benchmarks.common import add_out_option, add_threads_option, argument_parser, machine, one_line
-from src import paths
-from src.config import PARAMS_FILE, Params, load_params
-from src.config.models import TRAINED_NETWORKS
-from src.data.torch_datasets import TerrainSegmentationDataset
+from src.core import paths
+from src.core.config import PARAMS_FILE, Params, load_params
+from src.core.config.models import TRAINED_NETWORKS
+from src.core.outputs import write_output
+from src.data.datasets import TerrainSegmentationDataset
+from src.deploy.export import INPUT_NAME, export_onnx
+from src.deploy.quantize import METHOD, quantize_int8
 from src.evaluation.predictions import MODES, segmentation_confusions
 from src.evaluation.segmentation import scores
 from src.inference.timing import (
@@ -42,11 +45,9 @@ from src.inference.timing import (
     time_interleaved,
     torch_threads,
 )
-from src.models.export import INPUT_NAME, export_onnx
 from src.models.fold import fold_batchnorm
-from src.models.quantize import METHOD, quantize_int8
 from src.models.trained import load_segmentation, require_file, segmentation_weights
-from src.outputs import BENCHMARK_SCHEMAS, write_output
+from src.report.hand_run_files import BENCHMARK_SCHEMAS
 
 MAX_LOSS_POINTS = 1.0           # an int8 path is kept only where val mIoU drops by <= 1 point
 VARIANTS = ("eager", "onnxruntime", "onnxruntime_int8", "onnxruntime_int8_edges_fp32")

@@ -41,27 +41,27 @@ import numpy as np
 import torch
 
 from benchmarks.common import add_out_option, add_threads_option, argument_parser, error_line, one_line
-from src.config import load_params
-from src.config.models import WITH_ROUGHNESS, base_network
-from src.config.robot import PolicySettings
+from src.core.config import load_params
+from src.core.config.models import WITH_ROUGHNESS, base_network
+from src.core.config.robot import PolicySettings
+from src.core.outputs import write_output
+from src.core.terrain_classes import NUM_TERRAIN_CLASSES
+from src.deploy.export import export_onnx
 from src.inference.backends import AheadOfTimeBackend, CompiledBackend, OnnxBackend, PyTorchBackend
 from src.inference.pipeline import Pipeline
 from src.inference.read_ahead import read_ahead
 from src.inference.sources import open_video
 from src.inference.timing import device_name, randomise_batchnorm, summarise_times
 from src.models import build_model
-from src.models.export import export_onnx
 from src.models.fold import fold_batchnorm
-from src.outputs import BENCHMARK_SCHEMAS, write_output
+from src.report.hand_run_files import BENCHMARK_SCHEMAS
 from src.sizes import parse_size
-from src.terrain_classes import NUM_TERRAIN_CLASSES
 
 PATHS = ("eager", "folded", "compiled", "aot", "onnx")
 READINGS = ("ahead", "inline")
 STAGES = ("read", "wait", "network", "policy")
 CAMERA_FPS = 30.0            # Kinect v1 on CENTAURO (Sec. V-B)
 CAMERA_PERIOD_MS = 1e3 / CAMERA_FPS
-THRESHOLD = 0.4
 
 
 def write_video(path: Path, count: int, frame: tuple[int, int], seed: int = 0) -> Path:
@@ -79,7 +79,7 @@ def write_video(path: Path, count: int, frame: tuple[int, int], seed: int = 0) -
 def backend_for(model: torch.nn.Module, network: str, path: str, size: tuple[int, int], threads: int,
                 scratch: Path):
     metadata = {"network": base_network(network), "num_classes": NUM_TERRAIN_CLASSES,
-                "confidence_threshold": THRESHOLD}
+                "confidence_threshold": load_params().inference.confidence_threshold}
     if path in ("eager", "folded"):
         return PyTorchBackend(model, metadata, fold=path == "folded")
     if path == "compiled":

@@ -20,8 +20,9 @@ import numpy as np
 import open3d as o3d
 
 from benchmarks.common import add_out_option, argument_parser
+from src.core.outputs import write_output
 from src.data.roughness import _knn_indices, _plane_distances, back_project, roughness_map
-from src.outputs import BENCHMARK_SCHEMAS, write_output
+from src.report.hand_run_files import BENCHMARK_SCHEMAS
 
 TARGET_S = 30.0
 TARGET_PATCHES = 2255

@@ -33,10 +33,10 @@ import numpy as np
 import torch
 
 from benchmarks.common import REPOSITORY, add_out_option, argument_parser, machine, shown
-from src import paths
-from src.atomic import write_json
-from src.config import load_params
-from src.data.torch_datasets import RoughnessDataset
+from src.core import paths
+from src.core.atomic import write_json
+from src.core.config import load_params
+from src.data.datasets import RoughnessDataset
 from src.evaluation.metrics import range_ratio, rmse
 from src.models.layers import BranchTap
 from src.models.terrain_model import TerrainModel

@@ -16,8 +16,8 @@ import cv2
 import numpy as np
 
 from benchmarks.common import REPOSITORY, add_out_option, argument_parser
-from src import paths
-from src.atomic import write_json
+from src.core import paths
+from src.core.atomic import write_json
 
 
 def image_statistics(image: np.ndarray) -> np.ndarray:

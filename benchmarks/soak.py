@@ -29,13 +29,14 @@ import torch
 
 from benchmarks.common import REPOSITORY, add_out_option, add_threads_option, argument_parser, machine, one_line
 from benchmarks.realtime import write_video
-from src.config import load_params
-from src.config.models import TRAINED_NETWORKS
-from src.errors import DataError
+from src.core.config import load_params
+from src.core.config.models import TRAINED_NETWORKS
+from src.core.errors import DataError
+from src.core.outputs import write_output
+from src.deploy.deployed import build_deployed, deployed_metadata, save_deployed
 from src.inference.backends import BACKENDS
 from src.inference.timing import randomise_batchnorm
-from src.models.deployed import build_deployed, deployed_metadata, save_deployed
-from src.outputs import BENCHMARK_SCHEMAS, write_output
+from src.report.hand_run_files import BENCHMARK_SCHEMAS
 from src.sizes import parse_size
 
 TARGET_GROWTH_MB = 5.0

@@ -16,13 +16,13 @@ import time
 from pathlib import Path
 
 from benchmarks.common import REPOSITORY, argument_parser, result_file
-from src.atomic import write_json
+from src.core.atomic import write_json
 from src.params import compose_params
 
 STAGES = ("synthesize", "build_terrain", "build_roughness")
 # What `python -m stages.<stage>` runs, but with the working folder's params.yaml (run_stage's default
 # is the repository's): one process per stage, as dvc repro runs them.
-STAGE_COMMAND = ("from pathlib import Path; from src.stage import run_stage; from stages.{0} import {0}; "
+STAGE_COMMAND = ("from pathlib import Path; from src.core.stage import run_stage; from stages.{0} import {0}; "
                  "run_stage('{0}', {0}, Path('params.yaml'))")
 
 

@@ -6,7 +6,7 @@
 
 Each training the pipeline runs is built by the training's own code (src/train/segmentation.py's
 segmentation_run, src/train/roughness.py's roughness_run) from the profile's composed params
-(src.params, checked as src.config.Params; overrides such as device=cuda are applied on top):
+(src.params, checked as src.core.config.Params; overrides such as device=cuda are applied on top):
 segnet and enet as in train_segmentation, and roughness as train_roughness runs the selected branch
 (`optimizer`-`loss` on `roughness_training.network`, on the weights models/seg/<network>/model.pt).
 So the DataLoader (src/train/loop.py's epoch_loader: sampler, batch size, workers), model, loss and
@@ -41,13 +41,14 @@ import yaml
 from torch import nn
 
 from benchmarks.common import REPOSITORY, add_out_option, argument_parser, one_line
-from src import paths
-from src.config import Params, as_params
-from src.config.models import TRAINED_NETWORKS
+from src.core import paths
+from src.core.config import Params, as_params
+from src.core.config.models import TRAINED_NETWORKS
+from src.core.outputs import write_output
 from src.inference.timing import device_name, synchronise, torch_threads
 from src.models.trained import require_file, segmentation_weights
-from src.outputs import BENCHMARK_SCHEMAS, write_output
 from src.params import compose_params
+from src.report.hand_run_files import BENCHMARK_SCHEMAS
 from src.train import distributed
 from src.train.loop import Run, epoch_loader
 from src.train.roughness import roughness_run

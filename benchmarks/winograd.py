@@ -30,9 +30,11 @@ from torch.nn import functional
 
 import src.models.segnet as segnet_module
 from benchmarks.common import add_out_option, add_threads_option, argument_parser, machine, one_line, parse_sizes
-from src import paths
-from src.config import PARAMS_FILE, Params, load_params
-from src.data.torch_datasets import TerrainSegmentationDataset
+from src.core import paths
+from src.core.config import PARAMS_FILE, Params, load_params
+from src.core.outputs import write_output
+from src.core.terrain_classes import NUM_TERRAIN_CLASSES
+from src.data.datasets import TerrainSegmentationDataset
 from src.evaluation.predictions import MODES, add_confusions, empty_confusions
 from src.evaluation.segmentation import scores
 from src.inference.compiled import CompiledNetwork
@@ -53,8 +55,7 @@ from src.inference.winograd import (
 from src.models import build_model
 from src.models.fold import fold_batchnorm
 from src.models.trained import load_segmentation, require_file, segmentation_weights
-from src.outputs import BENCHMARK_SCHEMAS, write_output
-from src.terrain_classes import NUM_TERRAIN_CLASSES
+from src.report.hand_run_files import BENCHMARK_SCHEMAS
 
 NETWORK = "segnet"
 TOLERANCE = 1e-4            # fp32 paths must give eager's outputs within this

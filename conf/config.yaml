@@ -1,5 +1,5 @@
 # TSRE configuration: the single source of truth (docs/study.md maps each study setting to its key;
-# src/config/ holds each section's schema: types and range rules).
+# src/core/config/ holds each section's schema: types and range rules).
 # params.yaml, which `dvc repro` reads, is composed from this tree:
 #   python -m src.params            (rewrite params.yaml after editing conf/)
 #   dvc exp run -S profile=smoke    (DVC's Hydra composition does the same)
@@ -44,7 +44,7 @@ segmentation_training:
   epochs: 50
   batch_size: 10
   learning_rate: 1.0e-3           # constant (Fig. B.4: 1e-2 peaks lower); the loss is normalised as Caffe's,
-  momentum: 0.9                   #   so the study's settings apply as they are (src/train/caffe_solver.py)
+  momentum: 0.9                   #   so the study's settings apply as they are (src/core/config/caffe_solver.py)
   weight_decay: 5.0e-4            # the paper's value; App. B.1.3 says 5e-3
   freeze_first_convs: 1           # App. C.1, Fig. C.3: 0, 1 or 2
   pretrained:                     # each network's weights file; null = from scratch (docs/training.md, "Initial weights")
@@ -91,7 +91,7 @@ roughness_training:
 
 # The optimizers of the roughness branch (Table B.4): the study's Caffe settings (lr 1e-7, momentum 0.9,
 # weight decay 5e-4 for all three, Sec. III-B) converted to this project's losses by
-# src/train/caffe_solver.py (docs/training.md, "From Caffe's settings"); a test holds these to it.
+# src/core/config/caffe_solver.py (docs/training.md, "From Caffe's settings"); a test holds these to it.
 optimizers:
   sgd: {learning_rate: 5.0e-4, momentum: 0.9, weight_decay: 1.0e-7}
   adam: {learning_rate: 1.0e-7, betas: [0.9, 0.999], eps: 2.0e-12, weight_decay: 1.0e-7}

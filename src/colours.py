@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from src.terrain_classes import TERRAIN_LABELS
+from src.core.terrain_classes import TERRAIN_LABELS
 
 CLASS_COLOURS = {"sand": (237, 201, 120), "wood": (139, 90, 43), "stone": (150, 150, 150), "metal": (70, 130, 180),
                  "road_sidewalk": (128, 64, 128), "grass": (60, 170, 60), "unlabelled": (0, 0, 0)}

@@ -2,7 +2,7 @@
 
 `python -m src.params [override ...]` rewrites params.yaml exactly as DVC's Hydra composition
 (`dvc exp run -S ...`) does: compose, resolve interpolations, dump with OmegaConf; then checks the
-result against the schema (src/config), so a wrong type, unknown key or value out of range is
+result against the schema (src/core/config), so a wrong type, unknown key or value out of range is
 refused before params.yaml changes."""
 
 from __future__ import annotations
@@ -13,10 +13,10 @@ from pathlib import Path
 from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from src import paths
-from src.atomic import write_text
-from src.config import as_params
-from src.errors import one_line_errors
+from src.core import paths
+from src.core.atomic import write_text
+from src.core.config import as_params
+from src.core.errors import one_line_errors
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 CONFIG_DIR = REPOSITORY / "conf"

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from src import paths
-from src.atomic import atomic_directory, write_json
-from src.config import Params
-from src.data.roughness_dataset import build_roughness_dataset
-from src.stage import run_stage
+from src.core import paths
+from src.core.atomic import atomic_directory, write_json
+from src.core.config import Params
+from src.core.stage import run_stage
+from src.data.build_roughness import build_roughness_dataset
 
 
 def build_roughness(params: Params) -> None:

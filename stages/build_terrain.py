@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from src import paths
-from src.atomic import atomic_directory
-from src.config import Params
-from src.data.terrain_dataset import build_terrain_dataset
-from src.outputs import TerrainStats, write_output
-from src.stage import run_stage
+from src.core import paths
+from src.core.atomic import atomic_directory
+from src.core.config import Params
+from src.core.outputs import TerrainStats, write_output
+from src.core.stage import run_stage
+from src.data.build_terrain import build_terrain_dataset
 
 
 def build_terrain(params: Params) -> None:

@@ -1,12 +1,12 @@
 """Stage evaluate (App. D.3): models/seg/{segnet,enet} on data/terrain/val and models/rough/<optimizer>-<loss>
 on data/roughness/val -> metrics/segmentation.json (Fig. 2, Table B.3), metrics/roughness.json (Table B.4)
-and evaluation/ (confusion matrices and sample predictions for the report). Their shapes: src/outputs.py."""
+and evaluation/ (confusion matrices and sample predictions for the report). Their shapes: src/core/outputs.py."""
 
 from __future__ import annotations
 
-from src.config import Params
+from src.core.config import Params
+from src.core.stage import run_stage
 from src.evaluation.run import Paths, evaluate, write_outputs
-from src.stage import run_stage
 
 
 def stage(params: Params | dict, paths: Paths | None = None) -> None:

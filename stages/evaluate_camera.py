@@ -1,13 +1,13 @@
 """Stage evaluate_camera: models/seg/{segnet,enet} on the held-out camera split (data.camera_root) ->
-metrics/camera.json (src/evaluation/camera.py; its shape: src/outputs.py CameraMetrics)."""
+metrics/camera.json (src/evaluation/camera.py; its shape: src/core/outputs.py CameraMetrics)."""
 
 from __future__ import annotations
 
-from src import outputs, paths
-from src.config import Params
+from src.core import outputs, paths
+from src.core.config import Params
+from src.core.stage import run_stage
 from src.evaluation.camera import camera_split, evaluate_camera
 from src.evaluation.files import rounded
-from src.stage import run_stage
 
 
 def stage(params: Params) -> None:

@@ -8,9 +8,9 @@ import argparse
 
 from omegaconf import OmegaConf
 
-from src import paths
-from src.config import PARAMS_FILE, Params
-from src.stage import run_stage
+from src.core import paths
+from src.core.config import PARAMS_FILE, Params
+from src.core.stage import run_stage
 from src.train.experiment import experiment_names, run_experiment
 
 

@@ -10,16 +10,16 @@ from __future__ import annotations
 
 import torch
 
-from src import paths
-from src.atomic import atomic_directory, write_json
-from src.config import Params
-from src.data.torch_datasets import RoughnessDataset
+from src.core import paths
+from src.core.atomic import atomic_directory, write_json
+from src.core.config import Params
+from src.core.stage import run_stage
+from src.data.datasets import RoughnessDataset
+from src.deploy.deployed import assemble, save_deployed
+from src.deploy.export import export_onnx, onnx_max_abs_diff
 from src.evaluation.predictions import roughness_predictions
 from src.models import fold_batchnorm
-from src.models.deployed import assemble, save_deployed
-from src.models.export import export_onnx, onnx_max_abs_diff
 from src.robot import threshold
-from src.stage import run_stage
 
 OUTPUT = paths.DEPLOYED
 

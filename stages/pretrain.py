@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import argparse
 
-from src import paths
-from src.config import Params
-from src.config.models import TRAINED_NETWORKS
+from src.core import paths
+from src.core.config import Params
+from src.core.config.models import TRAINED_NETWORKS
+from src.core.stage import run_stage
 from src.data.source_tasks import SOURCE_TASKS
-from src.stage import run_stage
 from src.train.pretraining import pretrain
 
 

@@ -6,11 +6,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from src import paths
-from src.atomic import write_text
-from src.config import PARAMS_FILE, Params
+from src.core import paths
+from src.core.atomic import write_text
+from src.core.config import PARAMS_FILE, Params
+from src.core.stage import run_stage
 from src.report import build_report
-from src.stage import run_stage
 
 
 def stage(params: Params) -> None:

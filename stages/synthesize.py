@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from src import paths
-from src.atomic import atomic_directory
-from src.config import Params
+from src.core import paths
+from src.core.atomic import atomic_directory
+from src.core.config import Params
+from src.core.stage import run_stage
 from src.data.synthetic.ade20k_writer import write_ade20k
 from src.data.synthetic.geomat_writer import write_geomat
 from src.data.synthetic.opensurfaces_writer import write_opensurfaces
-from src.stage import run_stage
 
 
 def synthesize(params: Params) -> None:

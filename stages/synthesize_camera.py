@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from src import paths
-from src.atomic import atomic_directory
-from src.config import Params
+from src.core import paths
+from src.core.atomic import atomic_directory
+from src.core.config import Params
+from src.core.stage import run_stage
 from src.data.synthetic.camera_writer import write_camera_split
-from src.stage import run_stage
 
 
 def synthesize_camera(params: Params) -> None:

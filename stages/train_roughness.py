@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import argparse
 
-from src import paths
-from src.config import Params
-from src.config.training import LOSSES, OPTIMIZERS
-from src.stage import run_stage
+from src.core import paths
+from src.core.config import Params
+from src.core.config.training import LOSSES, OPTIMIZERS
+from src.core.stage import run_stage
 from src.train import distributed
 from src.train.jobs import roughness_job
 

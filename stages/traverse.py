@@ -11,11 +11,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from src import paths
-from src.atomic import atomic_directory
-from src.config import Params, as_params
-from src.models.deployed import load_deployed
-from src.outputs import write_lines, write_output
+from src.core import paths
+from src.core.atomic import atomic_directory
+from src.core.config import Params, as_params
+from src.core.outputs import write_lines, write_output
+from src.deploy.deployed import load_deployed
 from src.robot.drive import build_drive, run_and_score
 from src.robot.policy import CoMPolicy, roi_box, with_threshold
 from src.robot.records import FrameRecord, TraverseMetrics, course_decisions
@@ -62,6 +62,6 @@ def traverse(params: Params | dict, model_path: Path = MODEL, output: Path = pat
 
 
 if __name__ == "__main__":
-    from src.stage import run_stage
+    from src.core.stage import run_stage
 
     run_stage("traverse", traverse)

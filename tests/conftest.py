@@ -28,6 +28,20 @@ from src.data.synthetic.opensurfaces_writer import write_opensurfaces
 from src.params import compose_params
 
 
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Two workers (pytest-xdist, `make test` runs `-n 2 --dist loadgroup`): each test file runs on one
+    worker, so that its module fixtures are built once; every test on the smoke pipeline build runs on the
+    same worker, which builds it once. That group, the longest, goes first, so the other worker runs the
+    rest meanwhile."""
+    on_build = [item for item in items if "smoke_build" in item.fixturenames]
+    others = [item for item in items if "smoke_build" not in item.fixturenames]
+    items[:] = on_build + others
+    for item in on_build:
+        item.add_marker(pytest.mark.xdist_group("smoke-build"))
+    for item in others:
+        item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
+
+
 @pytest.fixture(scope="session")
 def smoke_params() -> dict:
     return yaml.safe_load(compose_params(["profile=smoke"]))
@@ -48,10 +62,10 @@ def raw_root(tmp_path_factory, smoke_params) -> Path:
 def smoke_data(tmp_path_factory, raw_root, smoke_params) -> Path:
     """terrain/, roughness/ and camera/ (build_terrain's, build_roughness's and synthesize_camera's
     outputs) of the smoke profile, built once per session from raw_root; tests must not modify them."""
-    from src.atomic import write_json
-    from src.data.roughness_dataset import build_roughness_dataset
+    from src.core.atomic import write_json
+    from src.data.build_roughness import build_roughness_dataset
+    from src.data.build_terrain import build_terrain_dataset
     from src.data.synthetic.camera_writer import write_camera_split
-    from src.data.terrain_dataset import build_terrain_dataset
 
     root = tmp_path_factory.mktemp("smoke-data")
     (root / "terrain").mkdir()
@@ -78,7 +92,7 @@ def raw_copy(tmp_path, raw_root) -> Path:
 @pytest.fixture
 def build_terrain(smoke_params):
     """build_terrain_dataset on a raw root, with the smoke params and `terrain` overrides."""
-    from src.data.terrain_dataset import build_terrain_dataset
+    from src.data.build_terrain import build_terrain_dataset
 
     def build(raw: Path, out: Path, seed: int = 0, layout: str = "sceneparsing", ade_root: Path | None = None,
               **overrides) -> dict:
@@ -100,7 +114,7 @@ def tiny_segmentation_workspace(tmp_path_factory, smoke_params) -> Path:
     import numpy as np
     import torch
 
-    from src.config import as_params
+    from src.core.config import as_params
     from src.data.images import write_png
     from src.models.trained import build_segmentation_network
     from src.train.checkpoint import save_weights

@@ -60,7 +60,7 @@ def copy_workspace(source: Path, target: Path) -> Path:
 
 
 def example(schema: object, values: object = None) -> object:
-    """A value of `schema` (a TypedDict of src/outputs.py, or a type inside one): the given `values`
+    """A value of `schema` (a TypedDict of src/core/outputs.py, or a type inside one): the given `values`
     where they are given, the type's plainest value (0, "", False, [], {}, the first Literal, None)
     where not; optional keys only when given. Fixtures write their files from it, so a file a fixture
     writes has every key its schema asks for."""

@@ -1,4 +1,4 @@
-"""src/atomic.py: the next write of a target removes what a killed write of that same
+"""src/core/atomic.py: the next write of a target removes what a killed write of that same
 target left beside it (`.{name}.tmp-*`, `.{name}.old-*`), and nothing else."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from src.atomic import atomic_directory, write_bytes, write_json
+from src.core.atomic import atomic_directory, write_bytes, write_json
 
 
 def _leftovers_of_a_killed_write(parent: Path, name: str) -> list[Path]:

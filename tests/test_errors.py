@@ -1,4 +1,4 @@
-"""src/errors.py: at every entry point, any failure is one escaped line and exit 1; warnings raised on the
+"""src/core/errors.py: at every entry point, any failure is one escaped line and exit 1; warnings raised on the
 way never stand before it; --debug / TSRE_DEBUG=1 adds the traceback."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ import warnings
 
 import pytest
 
-from src.errors import ArgumentParser, DataError, add_debug_flag, one_line_errors
+from src.core.errors import ArgumentParser, DataError, add_debug_flag, one_line_errors
 
 
 def failing(error: BaseException, capsys) -> tuple[int, str]:

@@ -1,4 +1,4 @@
-"""src/owned_folder.py: a command replaces only the folders, and the files, its manifest says it wrote."""
+"""src/core/owned_folder.py: a command replaces only the folders, and the files, its manifest says it wrote."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import os
 
 import pytest
 
-from src.errors import DataError
-from src.owned_folder import MANIFEST, owned_folder
+from src.core.errors import DataError
+from src.core.owned_folder import MANIFEST, owned_folder
 
 
 def write(folder, command="demo", force=False, names=("a.txt",)):

@@ -1,4 +1,4 @@
-"""params.yaml is what conf/ composes to, every profile composes, and the schema (src/config) refuses
+"""params.yaml is what conf/ composes to, every profile composes, and the schema (src/core/config) refuses
 a value it cannot use with one line naming the key."""
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ import pytest
 import yaml
 from omegaconf import OmegaConf
 
-from src.config import PARAMS_FILE, Params, as_params, load_params
-from src.errors import ConfigError
+from src.core.config import PARAMS_FILE, Params, as_params, load_params
+from src.core.errors import ConfigError
 from src.params import compose_params
 
 REPOSITORY = Path(__file__).resolve().parents[1]

@@ -1,7 +1,7 @@
 # @package _global_
 # The deployed trainings' seed spread: SegNet and ENet as `dvc repro` trains them (the profile's sizes, not
-# experiments.segmentation's), over experiments.seeds seeds. Not a stage of dvc.yaml: ten full trainings
-# take about 20 min on 2 cores. The report's "Convergence targets" reads its summary from the sweeps folder.
+# experiments.segmentation's), over experiments.seeds seeds. Not a stage of dvc.yaml: it trains each network
+# once per seed at full length (docs/training.md has the measured cost). The report's "Convergence targets" reads its summary from the sweeps folder.
 sweep:
   name: deployed_seeds
   figure: seed spread of the deployed trainings

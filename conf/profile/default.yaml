@@ -8,8 +8,8 @@ synthesize:
 terrain:
   height: 96
   width: 192
-  # ~380 candidates (280 ADE20K + ~100 OpenSurfaces above 10 % terrain); 300 (~80 %) leaves the greedy
-  # balance room to choose, as the study's 1380 of the real releases did (docs/data.md, "Dataset selection").
+  # Fewer than the candidates, so that the greedy balance has room to choose, as the study's 1380 of the
+  # real releases did (docs/data.md, "Dataset selection").
   selection: {images: 300}
 models:
   segnet: {width: 0.125}          # the experiments' width too, so one set of pretrained weights serves both
@@ -32,16 +32,14 @@ roughness_training:
   lr_schedule: cosine
   # Ours, not the study's, both measured (docs/training.md, "The branch on the embedded data"): at the study's
   # c = 0.2 x the step's largest error nearly every pixel is in berHu's L1 part, and the branch fits the
-  # median roughness (0.04 cm) instead of the mean (0.09); at c = 0.005 it fits the level. SGD then needs a
-  # larger step than the study's converted 5e-4 to move within 16 epochs; the gradient clipping keeps the
-  # ReLU head alive at that rate.
+  # median roughness instead of the mean; a small c fits the level. SGD then needs a larger step than the
+  # study's converted one to move within the epochs; the gradient clipping keeps the ReLU head alive at it.
   berhu_fraction: 0.005
 optimizers:
   sgd: {learning_rate: 2.0e-2}
-# The experiments' points at a fraction of the pipeline's training, so that 5 seeds of every experiment
-# stay within minutes on 2 cores (docs/training.md "Experiments" has the measured cost): 3 epochs from the
-# pretrain stage's weights (from scratch, 3 epochs left SegNet at 0.12 val mIoU); 3 branch epochs barely
-# leave the mean baseline. `experiments.segmentation=[]` trains every point as the pipeline does.
+# The experiments' points at a fraction of the pipeline's training, so that every experiment's seeds stay
+# within minutes on 2 cores (docs/training.md, "Experiments", has the measured cost and scores), from the
+# pretrain stage's weights. `experiments.segmentation=[]` trains every point as the pipeline does.
 experiments:
   segmentation: [segmentation_training.epochs=3]
   roughness: [roughness_training.epochs=3]

@@ -24,4 +24,4 @@ segmentation_training:
     segnet: ${init_comparison.weights.cityscapes}
     enet: weights/enet_cityscapes.pt
 # The settings of the study's solvers as conf/config.yaml holds them (converted from Caffe,
-# src/train/caffe_solver.py): this profile overrides none of them.
+# src/core/config/caffe_solver.py): this profile overrides none of them.

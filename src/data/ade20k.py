@@ -11,12 +11,12 @@ from pathlib import Path
 
 import numpy as np
 
+from src.core.errors import DataError
+from src.core.files import check_regular_file
 from src.data.class_lists import ade20k_150_names
 from src.data.images import read_label_png
 from src.data.inventory import AnnotatedImage, read_text, require_directory
 from src.data.mat_files import load_struct_field
-from src.errors import DataError
-from src.files import check_regular_file
 
 SCENEPARSING_SPLITS = ("training", "validation")
 NUM_SCENEPARSING_CLASSES = 150

@@ -14,8 +14,8 @@ from collections.abc import Mapping
 import cv2
 import numpy as np
 
-from src.config import as_settings
-from src.config.data import AugmentationSettings
+from src.core.config import as_settings
+from src.core.config.data import AugmentationSettings
 
 __all__ = ["AugmentationSettings", "adjust", "augment", "draw", "flip"]
 

@@ -25,10 +25,10 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from src.core.errors import DataError
+from src.core.terrain_classes import UNLABELLED
 from src.data.images import read_color_image, read_label_png
 from src.data.inventory import require_directory
-from src.errors import DataError
-from src.terrain_classes import UNLABELLED
 
 PHOTO_SUFFIXES = (".jpg", ".jpeg", ".png")
 

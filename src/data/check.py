@@ -15,15 +15,15 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from src.atomic import write_json
-from src.config import load_params
-from src.config.data import ADE20K_LAYOUTS, RoughnessSettings, TerrainSettings
+from src.core.atomic import write_json
+from src.core.config import load_params
+from src.core.config.data import ADE20K_LAYOUTS, RoughnessSettings, TerrainSettings
+from src.core.errors import ArgumentParser, DataError, add_debug_flag, one_line_errors
+from src.core.paths import PARAMS
+from src.core.terrain_classes import TERRAIN_LABELS
+from src.data.build_roughness import geometry_stats, ground_truth
+from src.data.build_terrain import Source, ade20k_source, opensurfaces_source, read_sample, too_little_terrain
 from src.data.geomat import CLASSES, list_patches
-from src.data.roughness_dataset import geometry_stats, ground_truth
-from src.data.terrain_dataset import Source, ade20k_source, opensurfaces_source, read_sample, too_little_terrain
-from src.errors import ArgumentParser, DataError, add_debug_flag, one_line_errors
-from src.paths import PARAMS
-from src.terrain_classes import TERRAIN_LABELS
 
 DATASETS = ("ade20k", "opensurfaces", "geomat")
 EXAMPLES = 3                 # files shown per skip reason

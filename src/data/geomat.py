@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
+from src.core.errors import DataError
 from src.data.inventory import require_directory
 from src.data.mat_files import load_mat
-from src.errors import DataError
 
 CLASSES = (
     "Asphalt", "Brick", "Cement - Granular", "Cement - Smooth", "Concrete - Cast-in-Place",

@@ -33,9 +33,9 @@ import numpy as np
 import simplejpeg
 from PIL import Image
 
-from src.atomic import write_bytes
-from src.errors import DataError
-from src.files import read_regular_file
+from src.core.atomic import write_bytes
+from src.core.errors import DataError
+from src.core.files import read_regular_file
 
 MAX_PIXELS = 100_000_000             # 100 megapixels: a 300 MB RGB array; the study's images are < 1 MP
 MAX_FILE_BYTES = 1 << 30             # an image file larger than 1 GiB is not read

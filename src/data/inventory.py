@@ -7,8 +7,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from src.errors import DataError
-from src.files import check_regular_file
+from src.core.errors import DataError
+from src.core.files import check_regular_file
 
 TEXT_MAX_BYTES = 1 << 20     # a class list: objectInfo150.txt is ~5 KB, label-substance-colors.csv under 1 KB
 

@@ -12,11 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
-from src.config import as_settings, read_settings
-from src.config.data import PATH_CLASSES, LabelMapping
+from src.core.config import as_settings, read_settings
+from src.core.config.data import PATH_CLASSES, LabelMapping
+from src.core.errors import ConfigError
+from src.core.terrain_classes import NUM_TERRAIN_CLASSES, TERRAIN_LABELS, UNLABELLED
 from src.data.class_lists import ade20k_150_names, opensurfaces_substances
-from src.errors import ConfigError
-from src.terrain_classes import NUM_TERRAIN_CLASSES, TERRAIN_LABELS, UNLABELLED
 
 __all__ = ["NUM_TERRAIN_CLASSES", "PATH_CLASSES", "TERRAIN_LABELS", "UNLABELLED", "ade150_table", "apply_table",
            "load_mapping", "lookup_table", "map_ade150", "map_opensurfaces", "with_path_class"]

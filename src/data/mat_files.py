@@ -30,8 +30,8 @@ from typing import BinaryIO, NamedTuple
 import numpy as np
 import scipy.io
 
-from src.errors import DataError
-from src.files import check_regular_file
+from src.core.errors import DataError
+from src.core.files import check_regular_file
 
 MI_INT8, MI_MATRIX, MI_COMPRESSED = 1, 14, 15
 CELL, STRUCT, OBJECT, CHAR, SPARSE = 1, 2, 3, 4, 5

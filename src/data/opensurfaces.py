@@ -16,9 +16,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from src.core.errors import DataError
 from src.data.images import read_label_png
 from src.data.inventory import AnnotatedImage, read_text, require_directory
-from src.errors import DataError
 
 SUBSTANCE_CSV = "label-substance-colors.csv"
 ASPECT_TOLERANCE = 0.02   # label and photo aspect ratios may differ by rounding of the label width

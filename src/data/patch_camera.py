@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from src.config.data import RoughnessSettings
-from src.errors import DataError
+from src.core.config.data import RoughnessSettings
+from src.core.errors import DataError
 
 UNKNOWN_CAMERA = "camera not known"             # the reasons a patch is skipped for, in stats.json
 IMPLAUSIBLE_FOOTPRINT = "implausible footprint"

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from src.config.data import SelectionSettings
-from src.terrain_classes import NUM_TERRAIN_CLASSES, TERRAIN_CLASSES, TERRAIN_LABELS, UNLABELLED
+from src.core.config.data import SelectionSettings
+from src.core.terrain_classes import NUM_TERRAIN_CLASSES, TERRAIN_CLASSES, TERRAIN_LABELS, UNLABELLED
 
 SELECTION_STREAM = 1380            # the seed stream of the candidates' order (apart from the 65/35 split's)
 

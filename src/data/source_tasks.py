@@ -22,11 +22,11 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from src.config.data import DataSettings
+from src.core.config.data import DataSettings
+from src.core.errors import DataError
 from src.data import ade20k, opensurfaces
 from src.data.images import read_color_image
 from src.data.inventory import AnnotatedImage, read_text
-from src.errors import DataError
 
 SOURCE_TASKS = ("scenes", "materials")
 

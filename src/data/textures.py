@@ -33,8 +33,8 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
+from src.core.terrain_classes import TERRAIN_MATERIALS
 from src.data import portable_math as pm
-from src.terrain_classes import TERRAIN_MATERIALS
 
 __all__ = [
     "MATERIALS",

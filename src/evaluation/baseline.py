@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from src.data.torch_datasets import RoughnessDataset
+from src.data.datasets import RoughnessDataset
 from src.evaluation.metrics import rmse, rmsle
 
 

@@ -8,15 +8,15 @@ from pathlib import Path
 
 from torch import nn
 
-from src.config import Params, as_params
-from src.config.models import TRAINED_NETWORKS
+from src.core.config import Params, as_params
+from src.core.config.models import TRAINED_NETWORKS
 from src.data.camera_split import CameraSplitDataset
 from src.evaluation import segmentation
 from src.evaluation.metrics import class_average_accuracy, mean_iou
 from src.evaluation.predictions import MODES, segmentation_confusions
 from src.models.trained import load_segmentation, require_file, segmentation_weights
 
-# The sweep tables' camera columns (src/outputs.py SweepMetrics), as the val ones: without the threshold.
+# The sweep tables' camera columns (src/core/outputs.py SweepMetrics), as the val ones: without the threshold.
 CAMERA_SCORES = ("camera_mean_iou", "camera_class_average_accuracy")
 
 

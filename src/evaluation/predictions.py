@@ -8,9 +8,9 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset
 
+from src.core.terrain_classes import NUM_TERRAIN_CLASSES, UNLABELLED
+from src.evaluation.confidence import labels_from_logits
 from src.evaluation.metrics import confusion_matrix
-from src.models.terrain_model import labels_from_logits
-from src.terrain_classes import NUM_TERRAIN_CLASSES, UNLABELLED
 
 MODES = ("with_threshold", "without_threshold")
 

@@ -1,5 +1,5 @@
 """The evaluate stage's work (App. D.3): load every trained model, score it on the whole val split,
-and write metrics/segmentation.json, metrics/roughness.json and evaluation/ (shapes: src/outputs.py)."""
+and write metrics/segmentation.json, metrics/roughness.json and evaluation/ (shapes: src/core/outputs.py)."""
 
 from __future__ import annotations
 
@@ -10,14 +10,15 @@ import numpy as np
 import torch
 from torch import nn
 
-from src import outputs
-from src import paths as pipeline
-from src.atomic import atomic_directory, write_bytes
-from src.config import Params, as_params
-from src.config.models import TRAINED_NETWORKS
-from src.config.training import LOSSES, OPTIMIZERS
-from src.data.torch_datasets import RoughnessDataset, TerrainSegmentationDataset
-from src.errors import DataError
+from src.core import outputs
+from src.core import paths as pipeline
+from src.core.atomic import atomic_directory, write_bytes
+from src.core.config import Params, as_params
+from src.core.config.models import TRAINED_NETWORKS
+from src.core.config.training import LOSSES, OPTIMIZERS
+from src.core.errors import DataError
+from src.core.outputs import write_output
+from src.data.datasets import RoughnessDataset, TerrainSegmentationDataset
 from src.evaluation import roughness, segmentation
 from src.evaluation.baseline import mean_baseline
 from src.evaluation.files import npz_bytes, rounded
@@ -30,7 +31,6 @@ from src.models.trained import (
     roughness_weights,
     segmentation_weights,
 )
-from src.outputs import write_output
 
 ROUGHNESS_GRID = tuple((optimizer, loss) for optimizer in OPTIMIZERS for loss in LOSSES)   # dvc.yaml's matrix
 

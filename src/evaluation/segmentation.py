@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from src.core.terrain_classes import TERRAIN_CLASSES, TERRAIN_LABELS, UNLABELLED
 from src.evaluation.metrics import class_accuracy, class_average_accuracy, iou_per_class, mean_iou
-from src.terrain_classes import TERRAIN_CLASSES, TERRAIN_LABELS, UNLABELLED
 
 CLASSES = TERRAIN_CLASSES                                    # rows of the confusion matrix
 COLUMNS = (*CLASSES, TERRAIN_LABELS[UNLABELLED])             # + predictions made unlabelled

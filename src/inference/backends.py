@@ -3,7 +3,7 @@ batch of RGB images (N, 3, H, W) float32 in [0, 1], labels (N, H, W) 0..6 after 
 confidence rule (Sec. III-A: max softmax probability below the threshold -> 6 unlabelled) and
 roughness (N, H, W) in cm. Any H x W: the networks are fully convolutional.
 
-- `PyTorchBackend`: models/deployed/model.pt (src.models.deployed.load_deployed), BN folded into the
+- `PyTorchBackend`: models/deployed/model.pt (src.deploy.deployed.load_deployed), BN folded into the
   convolutions as on the robot (App. A), with the confidence rule in the network's forward
   (src.models.terrain_model.WithConfidenceRule: the compiled backends fuse it into their kernels).
 - `CompiledBackend`: the same, the folded network compiled by torch.compile (src.inference.compiled:
@@ -33,15 +33,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from src.errors import DataError
-from src.files import check_regular_file
+from src.core.errors import DataError
+from src.core.files import check_regular_file
+from src.core.terrain_classes import NUM_TERRAIN_CLASSES
+from src.deploy.deployed import load_deployed
+from src.deploy.export import INPUT_NAME
+from src.evaluation.confidence import WithConfidenceRule, labels_from_logits
 from src.inference.compiled import AheadOfTimeNetwork, CompiledNetwork
-from src.models.deployed import load_deployed
-from src.models.export import INPUT_NAME
 from src.models.fold import fold_batchnorm
-from src.models.terrain_model import WithConfidenceRule, labels_from_logits
 from src.models.weights import read_checkpoint
-from src.terrain_classes import NUM_TERRAIN_CLASSES
 
 BACKENDS = ("auto", "pytorch", "compiled", "aot", "onnx")
 OUTPUT_NAMES = ("logits", "roughness")

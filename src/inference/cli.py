@@ -18,7 +18,7 @@ NNNNNN_labels.png (class overlay on the ROI, the report's colours) and NNNNNN_ro
 magma, fixed scale 0..1 cm), frames.jsonl (one JSON line per frame), run.json (what ran on what, and
 every frame dropped, with why) and .tsre-manifest.json (the names written). A folder --out that holds
 anything this command did not write is refused unless --force, which replaces only this command's own
-files there (src.owned_folder). Stdout: one summary line; with --jsonl-stdout each frame's JSON line
+files there (src.core.owned_folder). Stdout: one summary line; with --jsonl-stdout each frame's JSON line
 as it is produced instead (the summary then goes to stderr). A progress bar goes to stderr when it is
 a terminal.
 
@@ -40,10 +40,10 @@ from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
 
-from src.config import read_settings
-from src.config.robot import PolicySettings
+from src.core.config import read_settings
+from src.core.config.robot import PolicySettings
+from src.core.errors import ArgumentParser, DataError, add_debug_flag, one_line_errors, printable
 from src.data.images import MAX_PIXELS
-from src.errors import ArgumentParser, DataError, add_debug_flag, one_line_errors, printable
 from src.params import REPOSITORY_PARAMS
 from src.sizes import network_size
 
@@ -120,14 +120,14 @@ def run(args: argparse.Namespace) -> dict:
     """Everything but the argument parsing and the error lines; returns run.json's content."""
     from tqdm import tqdm
 
-    from src.atomic import write_json
+    from src.core.atomic import write_json
+    from src.core.owned_folder import check_replaceable, owned_folder
     from src.data.images import write_png
     from src.inference.backends import open_backend
     from src.inference.overlays import ROUGHNESS_SCALE_MAX_CM, label_overlay, roughness_heatmap
     from src.inference.pipeline import Pipeline
     from src.inference.read_ahead import read_ahead
     from src.inference.sources import open_source, quiet_native_logs
-    from src.owned_folder import check_replaceable, owned_folder
     from src.robot.policy import with_threshold
 
     quiet_native_logs()

@@ -19,7 +19,7 @@ from typing import Protocol
 import cv2
 import numpy as np
 
-from src.errors import DataError
+from src.core.errors import DataError
 from src.inference.sources import Frame
 from src.robot.policy import CoMPolicy, PolicySettings, observe, roi_box
 

@@ -26,9 +26,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from src.core.errors import DataError
+from src.core.files import file_kind
 from src.data.images import MAX_PIXELS, read_color_image
-from src.errors import DataError
-from src.files import file_kind
 from src.sizes import MIN_NETWORK_SIDE
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")

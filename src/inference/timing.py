@@ -21,8 +21,8 @@ import torch
 from torch import nn
 from torch.utils.flop_counter import FlopCounterMode
 
-from src.config.evaluation import TIMED_PATHS
-from src.config.models import DEVICES
+from src.core.config.evaluation import TIMED_PATHS
+from src.core.config.models import DEVICES
 from src.models.fold import fold_batchnorm
 
 

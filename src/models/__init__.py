@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from torch import nn
 
-from src.config.models import MODEL_NAMES, NAMED_BRANCHES, SEGMENTATION_NETWORKS, WITH_ROUGHNESS, base_network
+from src.core.config.models import MODEL_NAMES, NAMED_BRANCHES, SEGMENTATION_NETWORKS, WITH_ROUGHNESS, base_network
 from src.models.enet import ENet
 from src.models.fcn8s import FCN8s
 from src.models.fold import fold_batchnorm
@@ -16,7 +16,7 @@ from src.models.terrain_model import TerrainModel
 def build_model(name: str, num_classes: int, **kw) -> nn.Module:
     """`segnet`, `enet`, `fcn8s`, or `segnet_roughness` / `enet_roughness` (the network with the
     roughness branch: a TerrainModel) / `enet_roughness_realtime` (ENet with the lighter branch,
-    src.config.models.REALTIME_BRANCH). Keywords: `width` (segnet, fcn8s), `layout` (enet: whose
+    src.core.config.models.REALTIME_BRANCH). Keywords: `width` (segnet, fcn8s), `layout` (enet: whose
     published structure, src/models/enet.py), `preprocessing`, and the branch's `main_kernel`, `skip`,
     `block`, `resolution` and `tap` (its ablations, its up-projections' form, how far it upsamples,
     where it attaches)."""

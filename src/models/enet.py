@@ -53,7 +53,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from src.config.models import ENET_LAYOUT_NAMES
+from src.core.config.models import ENET_LAYOUT_NAMES
 from src.models.layers import BranchTap, StandaloneBatchNorm2d, tap_depth, unpool
 from src.models.preprocessing import InputConvention
 
@@ -112,7 +112,7 @@ ENET_LAYOUTS = {
                                asymmetric_norm=True, expansion_activation=True, internal_of="in",
                                upsampling_kernel=2, classifier_kernel=3),
 }
-assert tuple(ENET_LAYOUTS) == ENET_LAYOUT_NAMES, "src/config/models.py names the layouts"   # noqa: S101
+assert tuple(ENET_LAYOUTS) == ENET_LAYOUT_NAMES, "src/core/config/models.py names the layouts"   # noqa: S101
 TORCH_LAYOUT = ENET_LAYOUTS["torch"]
 
 

@@ -30,7 +30,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from src.errors import DataError
+from src.core.errors import DataError
 from src.models.enet import STAGE_2_3_LAYOUT, ENet
 from src.models.weights import read_checkpoint
 

@@ -14,7 +14,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from src.config.models import BRANCH_TAPS as TAPS
+from src.core.config.models import BRANCH_TAPS as TAPS
 
 # the pooling layer each tap (roughness_branch.tap, "pool<n>") attaches to: the roughness branch then needs
 # one up-projection per pooling layer under it (src/models/roughness_branch.py)

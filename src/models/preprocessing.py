@@ -18,7 +18,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from src.config.models import PREPROCESSINGS
+from src.core.config.models import PREPROCESSINGS
 
 IMAGENET_MEAN, IMAGENET_STD = (0.485, 0.456, 0.406), (0.229, 0.224, 0.225)   # RGB, of pixel / 255
 ILSVRC_MEAN_BGR = (103.939, 116.779, 123.68)                                 # BGR, of pixels 0-255
@@ -31,7 +31,7 @@ CONVENTIONS = {
     "caffe_bgr": ((2, 1, 0), (255.0, 255.0, 255.0), (0.0, 0.0, 0.0)),
     "caffe_bgr_mean": ((2, 1, 0), (255.0, 255.0, 255.0), tuple(-m for m in ILSVRC_MEAN_BGR)),
 }
-assert tuple(CONVENTIONS) == PREPROCESSINGS, "src/config/models.py names the conventions"   # noqa: S101
+assert tuple(CONVENTIONS) == PREPROCESSINGS, "src/core/config/models.py names the conventions"   # noqa: S101
 
 
 class InputConvention(nn.Module):

@@ -8,7 +8,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from src.errors import DataError
+from src.core.errors import DataError
 from src.models.layers import TAP_POOLINGS, BranchTap, conv_bn_relu, max_pool_with_indices, tap_depth, unpool
 from src.models.preprocessing import InputConvention
 from src.models.weights import read_checkpoint

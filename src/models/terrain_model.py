@@ -1,5 +1,4 @@
-"""The combined network of Fig. 1: segmentation and roughness from one forward pass, and the
-study's inference rule (Sec. III-A): softmax, then a confidence below 0.4 -> unlabelled."""
+"""The combined network of Fig. 1: segmentation and roughness from one forward pass."""
 
 from __future__ import annotations
 
@@ -8,7 +7,6 @@ from torch import nn
 
 from src.models.layers import BranchTap
 from src.models.roughness_branch import RoughnessBranch
-from src.terrain_classes import UNLABELLED
 
 
 class TerrainModel(nn.Module):
@@ -72,35 +70,3 @@ class RoughnessPath(nn.Module):
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         return self.model.roughness(self.model.branch_tap(images))
-
-
-def labels_from_logits(logits: torch.Tensor, threshold: float = 0.4) -> torch.Tensor:
-    """Arg-max labels, with pixels whose top softmax probability is below `threshold` set to
-    unlabelled (6): the study's confidence rule."""
-    if not 0.0 <= threshold <= 1.0:
-        raise ValueError(f"threshold must be within 0..1, got {threshold}")
-    confidence, labels = torch.softmax(logits, dim=1).max(dim=1)
-    return torch.where(confidence < threshold, torch.full_like(labels, UNLABELLED), labels)
-
-
-class WithConfidenceRule(nn.Module):
-    """`model` (a TerrainModel, or one with its outputs) with the confidence rule in its forward: images ->
-    (labels 0..6, roughness). One module, so a compiler fuses the softmax, max and threshold into the
-    network's own kernels instead of running them after it (the robot's compiled paths do)."""
-
-    def __init__(self, model: nn.Module, threshold: float = 0.4):
-        super().__init__()
-        if not 0.0 <= threshold <= 1.0:
-            raise ValueError(f"threshold must be within 0..1, got {threshold}")
-        self.model, self.threshold = model, float(threshold)
-
-    def forward(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        logits, roughness = self.model(images)
-        return labels_from_logits(logits, self.threshold), roughness
-
-
-@torch.inference_mode()
-def predict(model: TerrainModel, images: torch.Tensor, threshold: float = 0.4) -> tuple[torch.Tensor, torch.Tensor]:
-    """Inference with the combined network (Sec. III, V-B): per-pixel labels 0..6 after the
-    confidence rule, and roughness (N, H, W) in cm, already non-negative (the head's ReLU)."""
-    return WithConfidenceRule(model.eval(), threshold)(images)

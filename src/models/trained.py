@@ -12,17 +12,17 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from src.config import as_settings
-from src.config.models import BranchSettings, ModelsSettings
-from src.errors import ConfigError, DataError
+from src.core.config import as_settings
+from src.core.config.models import BranchSettings, ModelsSettings
+from src.core.errors import ConfigError, DataError
+from src.core.paths import roughness_model, segmentation_model
+from src.core.terrain_classes import NUM_TERRAIN_CLASSES
 from src.models import build_model
 from src.models.enet import ENet
 from src.models.enet_weights import load_enet_pretrained
 from src.models.segnet import SegNet, load_pretrained
 from src.models.terrain_model import TerrainModel
 from src.models.weights import load_weights
-from src.paths import roughness_model, segmentation_model
-from src.terrain_classes import NUM_TERRAIN_CLASSES
 
 
 def build_segmentation_network(network: str, models: ModelsSettings | Mapping, pretrained: str | None = None

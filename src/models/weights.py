@@ -19,8 +19,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from src.atomic import write_bytes
-from src.errors import DataError
+from src.core.atomic import write_bytes
+from src.core.errors import DataError
 
 
 def _numpy_scalar_globals() -> list:

@@ -4,7 +4,7 @@ Sec. IV-A.1, IV-B.1), and over the seeds of experiment `networks`."""
 
 from __future__ import annotations
 
-from src import paths
+from src.core import paths
 from src.report import thesis
 from src.report.cells import Table, derived, label, ours
 from src.report.experiments import over_seeds, seeds_note

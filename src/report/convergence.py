@@ -4,7 +4,7 @@ reproducibility targets", has the targets and the commands that measure them."""
 
 from __future__ import annotations
 
-from src.config.models import TRAINED_NETWORKS
+from src.core.config.models import TRAINED_NETWORKS
 from src.report.cells import Cell, Table, derived, label, ours
 from src.report.experiments import experiment_sweeps, is_reference, matching_row, number, origin, setting_keys
 from src.report.formatting import format_number

@@ -7,8 +7,8 @@ best_val, highest val mean IoU), lr_schedule: cosine"."""
 
 from __future__ import annotations
 
+from src.core.config.training import RANKING
 from src.report.inputs import INIT_MODELS, ROUGHNESS_MODELS, SEGMENTATION_MODELS, ReportInputs, Sweep
-from src.train.checkpoint_rule import RANKING
 
 METRIC_TITLES = {"val_mean_iou": "val mean IoU", "val_rmse": "val RMSE"}
 # the metrics a sweep table holds, by the training that measured them

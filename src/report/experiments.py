@@ -15,8 +15,19 @@ from src.report.cells import Cell, Table, label, not_measured, thesis_cell
 from src.report.epochs import sweep_epochs
 from src.report.formatting import NOT_COMPARABLE, format_number
 from src.report.inputs import INIT_COMPARISON, ReportInputs, Sweep
-from src.statistics import ALPHA, CONFIDENCE, POWER, Comparison, compare, holm, verdict
-from src.train.sweep_summary import SEED, mean_and_std, same_value, seed_values
+from src.statistics import (
+    ALPHA,
+    CONFIDENCE,
+    POWER,
+    SEED,
+    Comparison,
+    compare,
+    holm,
+    mean_and_std,
+    same_value,
+    seed_values,
+    verdict,
+)
 
 SHOWN_METRICS = (("val_mean_iou", "mean IoU"), ("val_class_average_accuracy", "class-average accuracy"),
                  ("val_rmse", "RMSE (cm)"), ("val_rmsle", "RMSLE"),

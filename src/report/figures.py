@@ -19,7 +19,8 @@ from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator
 
 from src.colours import CLASS_COLOURS, HEATMAP, overlay
-from src.config.robot import STATES
+from src.core.config.robot import STATES
+from src.core.terrain_classes import TERRAIN_LABELS
 from src.report import thesis
 from src.report.epochs import rule_phrase
 from src.report.inputs import (
@@ -35,7 +36,6 @@ from src.report.inputs import (
     course_decisions,
     ordered,
 )
-from src.terrain_classes import TERRAIN_LABELS
 
 DPI = 100
 STYLE = {"font.family": "DejaVu Sans", "font.size": 9, "svg.hashsalt": "tsre-report", "path.simplify": True,

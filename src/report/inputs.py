@@ -1,5 +1,5 @@
 """What the report reads: the files the pipeline's stages wrote (never a model), each checked against
-its schema in src/outputs.py, plus the few rules that tie files together. Any problem is one
+its schema in src/core/outputs.py, plus the few rules that tie files together. Any problem is one
 DataError naming the file and the key."""
 
 from __future__ import annotations
@@ -12,25 +12,23 @@ from pathlib import Path
 
 import numpy as np
 
-from src import outputs, paths
-from src.config import Params, as_params
-from src.config.models import TRAINED_NETWORKS
-from src.config.training import LOSSES, OPTIMIZERS, PIPELINE_EXPERIMENTS
-from src.errors import DataError
-from src.outputs import (
-    BENCHMARK_SCHEMAS,
-    QUANTIZED_VARIANTS,
+from src.core import outputs, paths
+from src.core.config import Params, as_params
+from src.core.config.models import TRAINED_NETWORKS
+from src.core.config.training import LOSSES, OPTIMIZERS, PIPELINE_EXPERIMENTS
+from src.core.errors import DataError
+from src.core.outputs import (
     ROUGHNESS_CURVE_COLUMNS,
     ROUGHNESS_SAMPLE_ARRAYS,
     SEGMENTATION_CURVE_COLUMNS,
     SEGMENTATION_SAMPLE_ARRAYS,
-    TRAINING_STEP_PARTS,
-    WINOGRAD_TRAINED_PATHS,
     check_arrays,
     missing_file,
     read_lines,
     read_output,
 )
+from src.report import hand_run_files
+from src.report.hand_run_files import BENCHMARK_SCHEMAS, QUANTIZED_VARIANTS, TRAINING_STEP_PARTS, WINOGRAD_TRAINED_PATHS
 from src.robot import records as traverse_files
 
 TERRAIN_STATS = paths.TERRAIN_STATS.as_posix()
@@ -158,7 +156,7 @@ def load_reference(root: Path) -> tuple[dict | None, dict[str, str | None]]:
     tree digest of each data folder (None for a folder not there)."""
     if not (root / REFERENCE).is_file():
         return None, {}
-    reference = read_output(root, REFERENCE, outputs.RunReference)
+    reference = read_output(root, REFERENCE, hand_run_files.RunReference)
     return reference, {folder: tree_digest(root / folder) for folder in DATA_FOLDERS}
 
 
@@ -211,7 +209,7 @@ class Sweep:
     html: Path | None             # results.html (absolute), None when absent
     frame: object                 # pandas.DataFrame, one row per job
     swept: tuple[str, ...]
-    summary: object = None        # summary.csv over the seeds (DataFrame), None for an older table
+    summary: object = None        # summary.csv over the seeds (DataFrame), None where the experiment wrote none
     info: dict = field(default_factory=dict)   # sweep.json: name, figure, reference, overrides
     summary_csv: str | None = None
 

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import yaml
 
-from src import paths
-from src.errors import DataError
+from src.core import paths
+from src.core.errors import DataError
 
 LOCK = "dvc.lock"
 PARAMS_FILE = paths.PARAMS.as_posix()

@@ -8,7 +8,7 @@ import subprocess
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from src.config import Params
+from src.core.config import Params
 
 RERUN = ("make repro", "dvc repro report")
 UNKNOWN = "unknown"

@@ -1,6 +1,6 @@
 """This run against the committed one.
 
-reports/reference.json (RunReference in src/outputs.py) is a snapshot of the run whose results are
+reports/reference.json (RunReference in src/core/outputs.py) is a snapshot of the run whose results are
 committed in the repository: the tree digest of each data stage's output folder (data/raw,
 data/terrain, data/roughness), the headline metrics (both networks' val mean IoU and class-average
 accuracy, every roughness branch's RMSE and RMSLE and the mean baseline's RMSE, the drive's counts),
@@ -30,9 +30,10 @@ from datetime import datetime, timezone
 from importlib import metadata
 from pathlib import Path
 
-from src import outputs
-from src.config import PARAMS_FILE, Params, load_params
-from src.errors import ArgumentParser, DataError, add_debug_flag, one_line_errors
+from src.core import outputs
+from src.core.config import PARAMS_FILE, Params, load_params
+from src.core.errors import ArgumentParser, DataError, add_debug_flag, one_line_errors
+from src.report import hand_run_files
 from src.report.cells import Cell, Table, at, label, ours
 from src.report.experiments import experiment_sweeps, matching_row, number
 from src.report.formatting import NOT_COMPARABLE, format_number
@@ -132,7 +133,7 @@ def headline(segmentation: dict, roughness: dict, traverse: dict) -> dict:
             "roughness": {"models": {name: {key: scores[key] for key, _ in ROUGHNESS_KEYS}
                                      for name, scores in roughness["models"].items()},
                           "baseline_rmse": roughness["baseline"]["rmse"]},
-            "traverse": {key: drive[key] for key in outputs.ReferenceTraverse.__annotations__}}
+            "traverse": {key: drive[key] for key in hand_run_files.ReferenceTraverse.__annotations__}}
 
 
 def data_digests(root: Path) -> dict[str, str]:
@@ -154,7 +155,7 @@ def snapshot(root: Path, params: Params, params_file: Path) -> dict:
                        read(root, TRAVERSE_METRICS, traverse_files.TraverseMetrics))
     payload = {"machine": cpu_info(), "source": source(root, params, Path(params_file)), "data": data_digests(root),
                **metrics}
-    outputs.check(outputs.RunReference, payload, REFERENCE)
+    outputs.check(hand_run_files.RunReference, payload, REFERENCE)
     return payload
 
 
@@ -193,7 +194,7 @@ def main(argv: list[str] | None = None) -> None:
         if arguments.check:
             if not output.is_file():
                 raise DataError(output, f"missing: `{COMMAND}` writes it")
-            committed = outputs.read_output(output.parent, output.name, outputs.RunReference)
+            committed = outputs.read_output(output.parent, output.name, hand_run_files.RunReference)
             changed = differences(compared_part(committed), compared_part(now))
             if changed:
                 shown = ", ".join(changed[:5]) + (f" and {len(changed) - 5} more" if len(changed) > 5 else "")
@@ -201,7 +202,7 @@ def main(argv: list[str] | None = None) -> None:
                 raise SystemExit(1)
             print(f"reference: {output} holds this workspace's data and metrics")
             return
-        outputs.write_output(output, outputs.RunReference, now)
+        outputs.write_output(output, hand_run_files.RunReference, now)
         print(f"reference: wrote {output} ({now['machine']['cpu']}, {now['machine']['isa']}; commit "
               f"{now['source']['commit'][:12]}{', dirty tree' if now['source']['dirty'] else ''})")
 

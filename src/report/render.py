@@ -8,8 +8,8 @@ from pathlib import Path
 
 from jinja2 import Environment, FileSystemLoader, StrictUndefined
 
-from src import paths
-from src.config import Params, as_params
+from src.core import paths
+from src.core.config import Params, as_params
 from src.report.convergence import convergence_table
 from src.report.experiments import all_experiment_tables
 from src.report.figures import all_figures

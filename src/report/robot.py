@@ -4,7 +4,7 @@ and predicted roughness. All from metrics/traverse.json (stage traverse)."""
 
 from __future__ import annotations
 
-from src.config.robot import STATES, TERRAINS
+from src.core.config.robot import STATES, TERRAINS
 from src.report import thesis
 from src.report.cells import Cell, Table, label, ours, thesis_cell
 from src.report.formatting import format_number

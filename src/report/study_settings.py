@@ -1,16 +1,16 @@
 """The study's solver settings in the report: each as the study ran it in Caffe, converted to this
-project's losses (src/train/caffe_solver.py), and the value params.yaml trained with. A value that
+project's losses (src/core/config/caffe_solver.py), and the value params.yaml trained with. A value that
 departs from the converted one is marked "ours, not the study's", beside an experiment's result for
 both values where one compares them (a departure is a choice measured over the seeds)."""
 
 from __future__ import annotations
 
+from src.core.config.caffe_solver import study_settings
 from src.report.cells import Cell, Table, label
 from src.report.experiments import experiment_sweeps, matching_row, mean_std_cell
 from src.report.formatting import NOT_COMPARABLE
 from src.report.inputs import ReportInputs, Sweep
-from src.train.caffe_solver import study_settings
-from src.train.sweep_summary import same_value
+from src.statistics import same_value
 
 MIN_SEEDS = 5          # a departure from the study's value is a choice measured over at least this many seeds
 TRAININGS = ("segmentation_training", "roughness_training")
@@ -100,6 +100,6 @@ def study_settings_table(inputs: ReportInputs) -> Table:
              "last; the study does not say (docs/training.md, \"Which epoch is kept\")."]
     return Table("study-settings", "The study's solver settings, converted, and the ones trained here",
                  "Sec. III-A, Sec. III-B, App. B.1.3, App. B.2.3",
-                 f"params.yaml (profile {params.profile}) and src/train/caffe_solver.py",
+                 f"params.yaml (profile {params.profile}) and src/core/config/caffe_solver.py",
                  ("key", "the study's (Caffe)", "converted", "params.yaml", "whose", "ours: result",
                   "the converted value: result", "measured in"), rows, notes)

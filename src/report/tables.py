@@ -10,6 +10,7 @@ import os
 from dataclasses import replace
 from pathlib import Path
 
+from src.core.terrain_classes import TERRAIN_CLASSES, TERRAIN_LABELS
 from src.report import thesis
 from src.report.camera import camera_split
 from src.report.cells import (
@@ -44,7 +45,6 @@ from src.report.inputs import (
 from src.report.robot import robot_tables
 from src.report.thesis import ThesisValue
 from src.statistics import compare
-from src.terrain_classes import TERRAIN_CLASSES, TERRAIN_LABELS
 
 # ------------------------------------------------------------------------------------ segmentation
 
@@ -486,7 +486,7 @@ def table_a1(inputs: ReportInputs) -> Table:
     quoted = thesis.BATCHNORM_MERGE
     if after is not None and "speedup_vs_eager" in timing["records"][after]:
         our_ratio = ours(timing, TIMING, f"records.{after}.speedup_vs_eager", digits=3)
-    else:   # an older timing.json: the ratio of the medians
+    else:   # no speed-up recorded: the ratio of the medians
         our_ratio = derived(before_cell.value / after_cell.value if before_cell.value is not None and after_cell.value
                             else None, 3, "our before ÷ after")
     rows = [[label("before merge (eager)"), thesis_cell(quoted["before"]), before_cell],

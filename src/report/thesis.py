@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from src.terrain_classes import TERRAIN_CLASSES
+from src.core.terrain_classes import TERRAIN_CLASSES
 
 
 @dataclass(frozen=True)
@@ -132,7 +132,7 @@ class Claim:
     experiment: str
     statement: str
     reference: str
-    metric: str                       # a metric of the sweep tables (src/outputs.py SweepMetrics)
+    metric: str                       # a metric of the sweep tables (src/core/outputs.py SweepMetrics)
     higher_is_better: bool
     better: dict[str, str]            # swept key -> value of the setting the thesis prefers
     than: dict[str, str]

@@ -21,10 +21,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from src.config import as_settings
-from src.config.robot import Course, DriveSettings, Segment
+from src.core.config import as_settings
+from src.core.config.robot import Course, DriveSettings, Segment
+from src.core.errors import ConfigError
 from src.data.textures import render_material, shade_height_field
-from src.errors import ConfigError
 from src.robot.policy import CoMPolicy, PolicySettings, observe, policy_settings, roi_box
 from src.robot.scoring import frame_causes, reference_states, rounded, score_course
 
@@ -125,7 +125,7 @@ def run_drive(drive: Drive, model, policy: CoMPolicy, confidence_threshold: floa
     record per frame (frame, segment, truth, observation, decision, expected state)."""
     import torch
 
-    from src.models.terrain_model import predict
+    from src.evaluation.confidence import predict
 
     top, left, height, width = drive.roi
     truths = [drive.truth(index) for index in range(len(drive))]

@@ -24,10 +24,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from src.config import as_settings
-from src.config.robot import STATES, TERRAINS, PolicySettings
-from src.errors import ConfigError, DataError
-from src.terrain_classes import TERRAIN_LABELS, UNLABELLED
+from src.core.config import as_settings
+from src.core.config.robot import STATES, TERRAINS, PolicySettings
+from src.core.errors import ConfigError, DataError
+from src.core.terrain_classes import TERRAIN_LABELS, UNLABELLED
 
 __all__ = ["STATES", "TERRAINS", "CoMPolicy", "Decision", "Observation", "PolicySettings", "classify",
            "com_decision", "observe", "policy_settings", "roi_box", "with_threshold"]

@@ -1,7 +1,7 @@
 """The traverse stage's files (Sec. V-C, Figs. 9 and 10): metrics/traverse.json and one
 traverse/<course>.jsonl per course.
 
-Checked as src/outputs.py checks every file (pydantic, strict); kept here, beside the robot code, so
+Checked as src/core/outputs.py checks every file (pydantic, strict); kept here, beside the robot code, so
 that editing them leaves the trainings' code hash (src/train/checkpoint.py) alone."""
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ from typing import Literal
 
 from typing_extensions import NotRequired, TypedDict
 
-from src import paths
-from src.outputs import Count, State, Terrain, WrongState, output
+from src.core import paths
+from src.core.outputs import Count, State, Terrain, WrongState, output
 
 # Why a frame is in the wrong state (src/robot/scoring.py, frame_causes).
 CAUSES = ("segmentation", "roughness_threshold", "roughness_branch", "policy_carry")

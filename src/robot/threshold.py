@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from src.errors import DataError
+from src.core.errors import DataError
 
 RULE = "Youden's J on the val split: the predicted value that best separates ground truth above the cut from below"
 DIGITS = 4          # the threshold's significant digits: short, and steady against last-bit changes of the output

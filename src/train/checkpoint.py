@@ -15,34 +15,11 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from src.atomic import write_bytes
+from src.core.atomic import write_bytes
 from src.models.weights import load_weights, read_checkpoint, save_weights
+from src.train.code_hash import source_hash
 
 __all__ = ["fingerprint", "load_weights", "read_checkpoint", "resume", "save_checkpoint", "save_weights"]
-
-_SOURCE = Path(__file__).resolve().parents[1]     # src/
-# What training never runs (a test checks that no training module imports them): editing the report,
-# the robot policy or the inference tools keeps the checkpoints and the kept trainings valid.
-NOT_TRAINING = ("report", "robot", "inference")
-# What training imports but never reads: the robot sections' settings are checked with the rest of
-# params.yaml (src/config/schema.py), and no training looks at them (a test checks the attribute use).
-CHECKED_NOT_READ = ("config/robot.py",)
-
-
-def training_sources() -> list[Path]:
-    """The Python files under src/ that a training may run: all but NOT_TRAINING and CHECKED_NOT_READ."""
-    return [path for path in sorted(_SOURCE.rglob("*.py"))
-            if path.relative_to(_SOURCE).parts[0] not in NOT_TRAINING
-            and path.relative_to(_SOURCE).as_posix() not in CHECKED_NOT_READ]
-
-
-def source_hash() -> str:
-    """A hash of the code training runs: a checkpoint written by other code is not resumed."""
-    digest = hashlib.sha256()
-    for path in training_sources():
-        digest.update(path.relative_to(_SOURCE).as_posix().encode() + path.read_bytes())
-    return digest.hexdigest()
-
 
 def fingerprint(settings: dict) -> str:
     """A short hash of what defines a run: its JSON-serialisable settings (and data), the code, and

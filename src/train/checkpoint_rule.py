@@ -8,10 +8,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from src.config.training import CHECKPOINT_RULES
-
-# Each training's validation score the epochs are ranked by, and whether higher is better.
-RANKING = {"segmentation": ("val_mean_iou", True), "roughness": ("val_rmse", False)}
+from src.core.config.training import CHECKPOINT_RULES, RANKING
 
 
 @dataclass(frozen=True)

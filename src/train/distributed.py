@@ -20,9 +20,9 @@ import torch
 import torch.distributed as dist
 from torch import nn
 
-from src.config.models import DEVICES
-from src.config.rules import choice
-from src.errors import ConfigError
+from src.core.config.models import DEVICES
+from src.core.config.rules import choice
+from src.core.errors import ConfigError
 
 
 def training_device(name: str) -> torch.device:

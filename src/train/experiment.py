@@ -21,8 +21,8 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from src.config import SweepParams, as_settings
-from src.errors import ConfigError
+from src.core.config import SweepParams, as_settings
+from src.core.errors import ConfigError
 from src.train.sweep import execute_job, write_table
 
 EXPERIMENTS_DIR = Path(__file__).resolve().parents[2] / "conf" / "experiment"

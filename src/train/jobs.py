@@ -13,11 +13,18 @@ from pathlib import Path
 
 from torch import nn
 
-from src import paths
-from src.atomic import atomic_directory, write_text
-from src.config import Params, as_params
+from src.core import paths
+from src.core.atomic import atomic_directory, write_text
+from src.core.config import Params, as_params
+from src.core.outputs import (
+    RoughnessEpoch,
+    RoughnessSummary,
+    SegmentationEpoch,
+    SegmentationSummary,
+    check,
+    write_output,
+)
 from src.models.pretrained import pretrained_source
-from src.outputs import RoughnessEpoch, RoughnessSummary, SegmentationEpoch, SegmentationSummary, check, write_output
 from src.train import distributed
 from src.train.checkpoint import save_weights
 from src.train.checkpoint_rule import checkpoint_rule
@@ -30,7 +37,7 @@ from src.train.segmentation import segmentation_fingerprint, train_segmentation
 def write_training_outputs(directory: Path, model: nn.Module, history: list[dict], selected: dict, metadata: dict,
                            schemas: tuple[type, type], summary: dict | None = None) -> None:
     """directory/{model.pt (weights + metadata), history.tsv, summary.json (metadata, the `selected`
-    epoch's record, and `summary`)}; `schemas` are (one epoch, the summary) of src/outputs.py."""
+    epoch's record, and `summary`)}; `schemas` are (one epoch, the summary) of src/core/outputs.py."""
     epoch_schema, summary_schema = schemas
     for record in history:
         check(epoch_schema, record, directory / "history.tsv")

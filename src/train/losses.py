@@ -1,6 +1,6 @@
 """The training losses. Roughness (Sec. III-B, App. B.2.3): berHu (reverse Huber, Laina et al. 2016)
 and Euclidean, both averaged over the valid pixels (Caffe's EuclideanLoss divides by 2N instead: the
-settings are converted for it, src/train/caffe_solver.py). Segmentation (Sec. III-A, App. C.3): the
+settings are converted for it, src/core/config/caffe_solver.py). Segmentation (Sec. III-A, App. C.3): the
 class-weighted cross-entropy normalised as caffe-segnet's SoftmaxWithLoss."""
 
 from __future__ import annotations

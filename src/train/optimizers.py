@@ -8,9 +8,9 @@ from dataclasses import asdict
 
 import torch
 
-from src.config import as_settings
-from src.config.rules import choice
-from src.config.training import OPTIMIZERS, AdamSettings, RMSpropSettings, SGDSettings
+from src.core.config import as_settings
+from src.core.config.rules import choice
+from src.core.config.training import OPTIMIZERS, AdamSettings, RMSpropSettings, SGDSettings
 
 # name -> (its settings, the torch optimizer those settings are the keywords of, learning_rate as lr)
 OPTIMIZER_CLASSES = {"sgd": (SGDSettings, torch.optim.SGD),           # momentum, weight decay: Caffe's update

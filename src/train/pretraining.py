@@ -16,13 +16,13 @@ import torch
 from torch import nn
 from torch.utils.data import DataLoader
 
-from src.atomic import atomic_directory, write_text
-from src.config import Params, as_params
+from src.core.atomic import atomic_directory, write_text
+from src.core.config import Params, as_params
+from src.core.outputs import PretrainingEpoch, PretrainingSummary, check, write_output
+from src.data.datasets import SegmentationArrays
 from src.data.source_tasks import SourceTask, read_source_task
-from src.data.torch_datasets import SegmentationArrays
 from src.evaluation.metrics import confusion_matrix, mean_iou
 from src.models import build_model
-from src.outputs import PretrainingEpoch, PretrainingSummary, check, write_output
 from src.train import distributed
 from src.train.checkpoint import fingerprint, save_weights
 from src.train.checkpoint_rule import checkpoint_rule

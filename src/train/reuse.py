@@ -5,8 +5,8 @@ checkpoints/runs/<fingerprint>/, where the fingerprint covers everything that de
 settings, the data, the initial weights, the seed, the device and the code (src/train/checkpoint.py).
 A later training of the same fingerprint copies that folder instead of training again. Training is
 deterministic (the same seed and settings give the same bytes, tested), so the copy is exactly what
-the training would write; a sweep over the roughness optimizer no longer retrains the same SegNet for
-every job. Delete checkpoints/ to train everything again; TSRE_REUSE=0 neither reuses nor keeps."""
+the training would write, and a sweep over the roughness optimizer trains its SegNet once, not once
+per job. Delete checkpoints/ to train everything again; TSRE_REUSE=0 neither reuses nor keeps."""
 
 from __future__ import annotations
 
@@ -17,8 +17,8 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from src import paths
-from src.atomic import atomic_directory
+from src.core import paths
+from src.core.atomic import atomic_directory
 
 TRAINING_FILES = ("model.pt", "history.tsv", "summary.json")
 SWITCH = "TSRE_REUSE"            # "0": neither reuse a kept training nor keep one

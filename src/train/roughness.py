@@ -14,10 +14,8 @@ from pathlib import Path
 
 import torch
 
-from src.config import Params, as_params
-from src.config.rules import choice
-from src.config.training import LOSSES
-from src.data.torch_datasets import RoughnessDataset
+from src.core.config import Params, as_params
+from src.data.datasets import RoughnessDataset
 from src.evaluation.baseline import mean_baseline
 from src.evaluation.metrics import range_ratio, rmse, rmsle
 from src.evaluation.predictions import roughness_predictions
@@ -66,7 +64,6 @@ def roughness_run(optimizer_name: str, loss_name: str, params: Params, roughness
     else:                                          # Fig. 6: from scratch, without appearance features
         model.train_tap_from_scratch()
         trained = RoughnessPath(model)
-    choice("loss", loss_name, LOSSES)
     optimizer_settings = getattr(params.optimizers, optimizer_name, None)
     optimizer = build_optimizer(optimizer_name, [p for p in model.parameters() if p.requires_grad], optimizer_settings)
     loss_function = LOSS_FUNCTIONS[loss_name]

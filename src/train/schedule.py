@@ -9,7 +9,7 @@ import math
 
 import torch
 
-from src.config.training import LR_SCHEDULES
+from src.core.config.training import LR_SCHEDULES
 
 
 def learning_rate_factor(schedule: str, epoch: int, epochs: int) -> float:

@@ -12,14 +12,14 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from src.config import Params, as_params
-from src.data.torch_datasets import TerrainSegmentationDataset, load_class_weights
+from src.core.config import Params, as_params
+from src.core.terrain_classes import UNLABELLED
+from src.data.datasets import TerrainSegmentationDataset, load_class_weights
 from src.evaluation.metrics import class_average_accuracy, mean_iou
 from src.evaluation.predictions import segmentation_confusions
 from src.models import freeze_first_n_convs
 from src.models.pretrained import pretrained_source
 from src.models.trained import build_segmentation_network
-from src.terrain_classes import UNLABELLED
 from src.train import distributed
 from src.train.checkpoint import fingerprint
 from src.train.checkpoint_rule import checkpoint_rule

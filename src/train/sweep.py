@@ -24,14 +24,14 @@ with `optimizer` x `loss` on that network (`rough/`), with `sweep.roughness_dir`
 `checkpoints/`: a job rerun in the same sweep directory resumes where it stopped. A training that
 `dvc repro` or an earlier job already finished with the same fingerprint (settings, data, initial
 weights, seed, device, code) is copied from `checkpoints/runs/` instead (src/train/reuse.py). `result.json`
-(SweepResult in src/outputs.py) holds the job's overrides, metrics, seconds and error. A job that
+(SweepResult in src/core/outputs.py) holds the job's overrides, metrics, seconds and error. A job that
 raises is recorded with error "<Type>: <message>" and null metrics (the traceback is in the job's
 error.txt) and the other jobs go on; a job that is killed leaves the result.json it writes when it
 starts, with error "JobIncomplete: ...".
 
 Before any job starts, every job's settings are composed and checked (src/train/sweep_check.py): a bad
 value exits 1 with one line naming the key and the job, and nothing is written. So is a table folder
-that holds files this command did not write (by its manifest, src/owned_folder.py), unless
+that holds files this command did not write (by its manifest, src/core/owned_folder.py), unless
 `sweep.overwrite=true`, which replaces only the sweep's own files there. A sweep in which any job
 failed exits 1 after writing its table.
 
@@ -46,7 +46,7 @@ directory. Rebuild a table (e.g. after a cluster launcher stopped on a killed jo
     python -m src.sweep --collect outputs/sweeps/[<name>/]<timestamp>
 
 The `sweep` settings (where the jobs read their data, where the table goes, a roughness-only sweep,
-threads per job) are commented in conf/sweep.yaml; their schema is SweepSettings (src/config/training.py).
+threads per job) are commented in conf/sweep.yaml; their schema is SweepSettings (src/core/config/training.py).
 
 Launchers (the plugins: pip install hydra-joblib-launcher hydra-submitit-launcher):
   * basic (default): the jobs one after the other in this process.
@@ -93,13 +93,13 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from src import paths
-from src.atomic import write_json, write_text
-from src.config import SweepParams, as_settings
-from src.config.training import SweepSettings
-from src.errors import DataError, UsageError, one_line_errors
-from src.outputs import SWEEP_COLUMNS, SWEEP_METRICS, SweepResult, read_output, write_output
-from src.owned_folder import check_replaceable, owned_folder
+from src.core import paths
+from src.core.atomic import write_json, write_text
+from src.core.config import SweepParams, as_settings
+from src.core.config.training import SweepSettings
+from src.core.errors import DataError, UsageError, one_line_errors
+from src.core.outputs import SWEEP_COLUMNS, SWEEP_METRICS, SweepResult, read_output, write_output
+from src.core.owned_folder import check_replaceable, owned_folder
 from src.train.sweep_check import sweep_settings
 from src.train.sweep_summary import summarise
 
@@ -357,7 +357,7 @@ def write_table(rows: list[dict], table_dir: Path, info: dict | None = None) -> 
     """results.csv / results.html (one row per job), summary.csv / summary.html (one row per
     setting, over its seeds: src/train/sweep_summary.py) and the sweep's sweep.json (`info`: its
     name, thesis figure, reference setting, overrides) in `table_dir`, together; a `table_dir` with
-    files this command did not write is refused unless info["overwrite"] (src/owned_folder.py)."""
+    files this command did not write is refused unless info["overwrite"] (src/core/owned_folder.py)."""
     info = info or {}
     frame = results_frame(rows)
     swept = [column for column in frame.columns if column not in ("job", *SWEEP_COLUMNS)]

@@ -12,9 +12,9 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from src.config import SweepParams, as_settings
-from src.config.training import SweepSettings
-from src.errors import ConfigError
+from src.core.config import SweepParams, as_settings
+from src.core.config.training import SweepSettings
+from src.core.errors import ConfigError
 
 BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"
 

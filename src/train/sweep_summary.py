@@ -11,42 +11,8 @@ is not finite) is counted in `failed` and left out of the statistics."""
 
 from __future__ import annotations
 
-import math
-
-from src.outputs import SWEEP_METRICS
-
-SEED = "seed"
-
-
-def same_value(value: object, wanted: object) -> bool:
-    """An override value equal to a reference value, as numbers where both are (1e-3 == 0.001)."""
-    try:
-        return math.isclose(float(value), float(wanted), rel_tol=1e-12)
-    except (TypeError, ValueError):
-        return str(value).lower() == str(wanted).lower()
-
-
-def mean_and_std(values: list[float]) -> tuple[float | None, float | None]:
-    """The mean and the sample standard deviation (n - 1); no std for one value, nothing for none."""
-    if not values:
-        return None, None
-    mean = sum(values) / len(values)
-    if len(values) < 2:
-        return mean, None
-    return mean, math.sqrt(sum((value - mean) ** 2 for value in values) / (len(values) - 1))
-
-
-def seed_values(rows: list, metric: str) -> dict[int, float]:
-    """seed -> the finite value of `metric` in each finished job's row (the row's position where the
-    sweep does not set seeds, so that nothing pairs)."""
-    import pandas as pd
-
-    values = {}
-    for position, row in enumerate(rows):
-        value = row[metric]
-        if pd.notna(value) and math.isfinite(float(value)):
-            values[int(row[SEED]) if SEED in row and pd.notna(row[SEED]) else -1 - position] = float(value)
-    return values
+from src.core.outputs import SWEEP_METRICS
+from src.statistics import SEED, compare, mean_and_std, same_value, seed_values
 
 
 def summarise(frame, swept: list[str], reference: dict[str, str] | None = None):
@@ -55,7 +21,6 @@ def summarise(frame, swept: list[str], reference: dict[str, str] | None = None):
     `<m>_std`, and against the reference setting `<m>_difference` and `<m>_p` (two-sided, unadjusted)."""
     import pandas as pd
 
-    from src.statistics import compare  # scipy: imported when a table is written, not at every job's start
 
     keys = [key for key in swept if key != SEED]
     settings: dict[tuple, list] = {}

@@ -14,7 +14,7 @@ from collections.abc import Callable
 import torch
 from torch.utils.data import Dataset
 
-from src.data.torch_datasets import PHOTOMETRIC, RoughnessDataset
+from src.data.datasets import PHOTOMETRIC, RoughnessDataset
 from src.models.layers import BranchTap
 
 

@@ -10,10 +10,10 @@ from pathlib import Path
 import pytest
 
 from benchmarks import training
-from src.atomic import write_json
-from src.data.roughness_dataset import build_roughness_dataset
-from src.data.terrain_dataset import build_terrain_dataset
-from src.data.torch_datasets import RoughnessDataset, TerrainSegmentationDataset
+from src.core.atomic import write_json
+from src.data.build_roughness import build_roughness_dataset
+from src.data.build_terrain import build_terrain_dataset
+from src.data.datasets import RoughnessDataset, TerrainSegmentationDataset
 from src.models import build_model
 from src.train.checkpoint import save_weights
 

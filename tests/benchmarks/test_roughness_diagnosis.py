@@ -11,9 +11,9 @@ import pytest
 import torch
 
 from benchmarks import roughness_diagnosis
-from src.atomic import write_json
-from src.config import load_params
-from src.data.roughness_dataset import build_roughness_dataset
+from src.core.atomic import write_json
+from src.core.config import load_params
+from src.data.build_roughness import build_roughness_dataset
 from src.models.trained import build_segmentation_network
 from src.train.checkpoint import save_weights
 

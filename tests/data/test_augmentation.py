@@ -10,9 +10,9 @@ import pytest
 from omegaconf import OmegaConf
 from scipy.stats import chisquare
 
-from src.config import as_settings
+from src.core.config import as_settings
+from src.core.errors import ConfigError
 from src.data.augmentation import AugmentationSettings, adjust, augment, draw, flip
-from src.errors import ConfigError
 
 DRAWS = 20_000
 STUDY = AugmentationSettings()

@@ -11,12 +11,12 @@ import pytest
 import torch
 from torch import nn
 
+from src.core.errors import DataError
+from src.core.terrain_classes import NUM_TERRAIN_CLASSES, UNLABELLED
 from src.data.camera_split import CameraSplitDataset, list_camera_split
 from src.data.images import write_jpeg, write_png
 from src.data.synthetic.camera_writer import ground_view, write_camera_split
-from src.errors import DataError
 from src.evaluation.camera import camera_scores
-from src.terrain_classes import NUM_TERRAIN_CLASSES, UNLABELLED
 
 SIZE = (16, 32)
 

@@ -8,7 +8,7 @@ import shutil
 import pytest
 
 from src.data import check
-from src.data.roughness_dataset import build_roughness_dataset
+from src.data.build_roughness import build_roughness_dataset
 
 ROOTS = {"ade20k": "ade20k/ADEChallengeData2016", "opensurfaces": "opensurfaces", "geomat": "geomat"}
 

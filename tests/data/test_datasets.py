@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 import scipy.io
 
-from src.config import as_settings
-from src.config.data import RoughnessSettings
+from src.core.config import as_settings
+from src.core.config.data import RoughnessSettings
+from src.data.build_roughness import build_roughness_dataset, ground_truth
 from src.data.geomat import read_patch
 from src.data.labels import TERRAIN_LABELS, map_ade150
 from src.data.roughness import roughness_map
-from src.data.roughness_dataset import build_roughness_dataset, ground_truth
 from src.data.weights import median_frequency_weights
 from tests.helpers import tree_digest
 

@@ -36,13 +36,13 @@ import cv2
 if os.environ.get("TSRE_TEST_CV2_UNOPTIMIZED"):
     cv2.setUseOptimized(False)
 import numpy as np
-from src.atomic import write_json
-from src.data.roughness_dataset import build_roughness_dataset
+from src.core.atomic import write_json
+from src.data.build_roughness import build_roughness_dataset
 from src.data.synthetic.ade20k_writer import write_ade20k
 from src.data.synthetic.camera_writer import write_camera_split
 from src.data.synthetic.geomat_writer import write_geomat
 from src.data.synthetic.opensurfaces_writer import write_opensurfaces
-from src.data.terrain_dataset import build_terrain_dataset
+from src.data.build_terrain import build_terrain_dataset
 params = json.loads(Path("params.json").read_text())
 config, seed, raw = params["synthesize"], params["seed"], Path("raw")
 ade_root = raw / "ade20k" / "ADEChallengeData2016"

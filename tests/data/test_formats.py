@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 import scipy.io
 
+from src.core.errors import DataError
 from src.data import ade20k, geomat, opensurfaces
+from src.data.build_roughness import ground_truth
 from src.data.images import read_color_image, read_label_png, write_jpeg, write_png
-from src.data.roughness_dataset import ground_truth
 from src.data.synthetic.ade20k_writer import GROUND, OBJECTS, TOP, write_ade20k
 from src.data.synthetic.geomat_writer import write_geomat
 from src.data.synthetic.opensurfaces_writer import labels_without_photo, write_opensurfaces
-from src.errors import DataError
 from tests.helpers import tree_digest
 
 
@@ -139,7 +139,7 @@ def test_the_per_class_archive_layout_reads_like_the_split_first_one(raw_copy, r
     """GeoMat ships per-class archives (<Class>/Train/..., as the synthesizer writes it): the split
     folder is any folder of the path, in any case, the scale may be a folder's name, and two patches
     of one output name are a counted skip, not a stop."""
-    from src.data.roughness_dataset import build_roughness_dataset
+    from src.data.build_roughness import build_roughness_dataset
 
     settings = smoke_params["roughness"]
     per_class = build_roughness_dataset(str(raw_root / "geomat"), settings, tmp_path / "per-class")

@@ -22,8 +22,8 @@ import pytest
 import scipy.io
 import yaml
 
+from src.core.errors import DataError
 from src.data import ade20k, check, geomat, opensurfaces
-from src.errors import DataError
 from tests.data.test_formats import devkit_csv
 
 REPOSITORY = Path(__file__).resolve().parents[2]
@@ -35,7 +35,7 @@ SMALL_MIB = 64                  # a refused bomb raises the peak RSS by far less
 CHILD = """
 import importlib, sys
 from pathlib import Path
-from src.errors import one_line_errors
+from src.core.errors import one_line_errors
 module, function = sys.argv[1].rsplit(".", 1)
 reader = getattr(importlib.import_module(module), function)
 def status(key):

@@ -14,8 +14,8 @@ import cv2
 import numpy as np
 import pytest
 
+from src.core.errors import DataError
 from src.data.images import declared_size, read_color_image, read_label_png
-from src.errors import DataError
 
 
 def smooth_image(seed: int, shape: tuple[int, int]) -> np.ndarray:

@@ -10,6 +10,7 @@ import pytest
 import yaml
 from omegaconf import OmegaConf
 
+from src.core.errors import ConfigError
 from src.data.labels import (
     DEFAULT_MAPPING,
     TERRAIN_LABELS,
@@ -21,7 +22,6 @@ from src.data.labels import (
     map_opensurfaces,
 )
 from src.data.weights import median_frequency_weights
-from src.errors import ConfigError
 
 
 def test_ade150_real_indices_map_to_table_d1():

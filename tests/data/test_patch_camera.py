@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 import scipy.io
 
-from src.config import as_settings
-from src.config.data import RoughnessSettings
+from src.core.config import as_settings
+from src.core.config.data import RoughnessSettings
+from src.core.errors import DataError
+from src.data.build_roughness import build_roughness_dataset, ground_truth
 from src.data.patch_camera import crop_camera, footprint_cm, principal_point_offset
-from src.data.roughness_dataset import build_roughness_dataset, ground_truth
 from src.data.synthetic.geomat_writer import photo_camera, render_patch
-from src.errors import DataError
 
 SCALE, SIZE = 400, 100
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import scipy.io
 
-from src.data.roughness_dataset import ground_truth
+from src.data.build_roughness import ground_truth
 from src.data.synthetic.geomat_writer import render_patch
 
 

@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 import scipy.io
 
+from src.core.errors import DataError
 from src.data import ade20k, opensurfaces
 from src.data.images import exif_orientation_segment, read_color_image, read_label_png, write_jpeg, write_png
 from src.data.synthetic.opensurfaces_writer import labels_without_photo, write_opensurfaces
-from src.errors import DataError
 
 # --- ADE20K full release: a pickle index the restricted unpickler refuses -----------------------
 

@@ -9,12 +9,12 @@ import cv2
 import numpy as np
 import pytest
 
-from src.config import as_settings
-from src.config.data import SelectionSettings
+from src.core.config import as_settings
+from src.core.config.data import SelectionSettings
+from src.core.errors import ConfigError
+from src.core.outputs import TerrainStats, write_output
+from src.core.terrain_classes import TERRAIN_CLASSES, TERRAIN_LABELS, UNLABELLED
 from src.data.selection import Candidate, class_shares, imbalance, restrict_classes, select
-from src.errors import ConfigError
-from src.outputs import TerrainStats, write_output
-from src.terrain_classes import TERRAIN_CLASSES, TERRAIN_LABELS, UNLABELLED
 
 ALL = list(TERRAIN_CLASSES)
 STUDY_SOURCES = {"ade20k": ALL, "opensurfaces": ["wood", "metal"]}

@@ -10,12 +10,12 @@ import cv2
 import numpy as np
 import pytest
 
-from src.config import as_settings
-from src.config.data import DataSettings
+from src.core.config import as_settings
+from src.core.config.data import DataSettings
+from src.core.errors import DataError
 from src.data import ade20k, opensurfaces
 from src.data.images import read_color_image
 from src.data.source_tasks import present_classes, read_source_task, terrain_val_photos
-from src.errors import DataError
 
 
 def _data(smoke_params: dict, raw) -> DataSettings:

@@ -12,9 +12,9 @@ import pytest
 import torch
 from torch.utils.data import DataLoader
 
+from src.core.errors import DataError
 from src.data.augmentation import AugmentationSettings
-from src.data.torch_datasets import RoughnessDataset, TerrainSegmentationDataset, load_class_weights
-from src.errors import DataError
+from src.data.datasets import RoughnessDataset, TerrainSegmentationDataset, load_class_weights
 
 HEIGHT, WIDTH, PATCH = 8, 16, 10
 STRONG = AugmentationSettings(flip_probability=0.5, photometric_probability=0.5)

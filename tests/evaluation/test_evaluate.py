@@ -17,19 +17,19 @@ import pytest
 import torch
 import yaml
 
-from src.config import as_params
-from src.config.models import TRAINED_NETWORKS
-from src.config.training import LOSSES, OPTIMIZERS
+from src.core.config import as_params
+from src.core.config.models import TRAINED_NETWORKS
+from src.core.config.training import LOSSES, OPTIMIZERS
+from src.core.errors import ConfigError, DataError
+from src.core.stage import run_stage
+from src.data.datasets import TerrainSegmentationDataset
 from src.data.images import write_png
-from src.data.torch_datasets import TerrainSegmentationDataset
-from src.errors import ConfigError, DataError
 from src.evaluation import roughness, segmentation
 from src.evaluation.files import npz_bytes, rounded
 from src.evaluation.predictions import segmentation_confusions
 from src.evaluation.run import ROUGHNESS_GRID, Paths, evaluate, write_outputs
 from src.models.terrain_model import TerrainModel
 from src.models.trained import build_segmentation_network, load_segmentation
-from src.stage import run_stage
 from src.train.checkpoint import save_weights
 from stages.evaluate import stage
 
@@ -319,7 +319,7 @@ def test_the_grid_is_dvc_yaml_s(tmp_path):
 def _one_line_error(root: Path, params: dict, monkeypatch, capsys) -> str:
     (root / "params.yaml").write_text(yaml.safe_dump(params))
     monkeypatch.chdir(root)
-    with pytest.raises(SystemExit) as exit_info:       # src.config.PARAMS_FILE is the repository's: name this one
+    with pytest.raises(SystemExit) as exit_info:       # src.core.config.PARAMS_FILE is the repository's: name this one
         run_stage("evaluate", stage, root / "params.yaml")
     assert exit_info.value.code == 1
     error = capsys.readouterr().err

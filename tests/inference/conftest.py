@@ -7,11 +7,11 @@ from pathlib import Path
 import pytest
 import torch
 
-from src.atomic import write_json
-from src.config import as_params
+from src.core.atomic import write_json
+from src.core.config import as_params
+from src.deploy.deployed import build_deployed, deployed_metadata, save_deployed
+from src.deploy.export import export_onnx
 from src.models import fold_batchnorm
-from src.models.deployed import build_deployed, deployed_metadata, save_deployed
-from src.models.export import export_onnx
 
 
 @pytest.fixture(scope="module")

@@ -17,11 +17,11 @@ import numpy as np
 import pytest
 import torch
 
-from src.atomic import write_json
-from src.models.deployed import load_deployed, save_deployed
-from src.models.export import export_onnx
+from src.core.atomic import write_json
+from src.core.owned_folder import MANIFEST
+from src.deploy.deployed import load_deployed, save_deployed
+from src.deploy.export import export_onnx
 from src.models.fold import fold_batchnorm
-from src.owned_folder import MANIFEST
 from tests.data.test_images import png_declaring
 from tests.inference.test_infer import SMALL, frames, image_folder, infer, records, video
 

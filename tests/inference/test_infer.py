@@ -1,4 +1,4 @@
-"""python -m src.inference (alias python -m src.infer): the deployed model on images, folders and videos
+"""python -m src.inference: the deployed model on images, folders and videos
 as the robot runs it on its camera stream (Sec. V-B/V-C): ROI crop, network, CoM policy, one JSON line
 per frame, and one-line errors with nothing written for bad input. Tiny models and inputs built in
 tmp_path."""
@@ -17,8 +17,10 @@ import pytest
 import torch
 
 from benchmarks import realtime
-from src.atomic import write_json
-from src.config import as_params
+from src.core.atomic import write_json
+from src.core.config import as_params
+from src.deploy.deployed import build_deployed, deployed_metadata, save_deployed
+from src.deploy.export import export_onnx
 from src.inference.backends import OnnxBackend, PyTorchBackend, open_backend
 from src.inference.cli import main
 from src.inference.compiled import AheadOfTimeNetwork
@@ -26,8 +28,6 @@ from src.inference.overlays import ROUGHNESS_SCALE_MAX_CM, label_overlay, roughn
 from src.inference.pipeline import FRAME_RECORD_KEYS, Pipeline, crop_roi
 from src.inference.sources import Frame
 from src.models import build_model
-from src.models.deployed import build_deployed, deployed_metadata, save_deployed
-from src.models.export import export_onnx
 from src.models.weights import save_weights
 from src.robot.policy import PolicySettings, policy_settings
 
@@ -418,16 +418,6 @@ def test_the_module_runs_as_a_command(deployed, tmp_path):
     assert not (tmp_path / "out2").exists()
 
 
-def test_the_former_name_src_infer_still_runs(deployed, tmp_path):
-    """python -m src.infer, the alias, takes the same arguments and writes the same records."""
-    cv2.imwrite(str(tmp_path / "shot.png"), frames(1)[0])
-    done = _run_from(tmp_path, _command("src.infer", tmp_path / "shot.png", deployed, tmp_path / "out"))
-    assert done.returncode == 0, done.stderr
-    assert len(done.stdout.strip().splitlines()) == 1 and "1 frame(s)" in done.stdout
-    [record] = records(tmp_path / "out")
-    check_schema(record)
-
-
 def test_the_realtime_benchmark_runs_and_records_every_stage(tmp_path, capsys):
     """`python -m benchmarks.realtime` on a tiny frame: schema and thread records only, never its times."""
     out = tmp_path / "realtime.json"
@@ -483,7 +473,7 @@ def test_a_model_without_a_calibrated_threshold_needs_one_set(deployed, smoke_pa
     """robot.roughness_threshold_cm null takes the model's; a model without one is refused before any frame."""
     import yaml
 
-    from src.models.deployed import load_deployed, save_deployed
+    from src.deploy.deployed import load_deployed, save_deployed
 
     cv2.imwrite(str(tmp_path / "shot.png"), frames(1)[0])
     model, metadata = load_deployed(deployed / "model.pt")

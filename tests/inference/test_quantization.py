@@ -1,4 +1,4 @@
-"""int8 quantisation: src/models/quantize.py really quantises, and `python -m benchmarks.quantization`
+"""int8 quantisation: src/deploy/quantize.py really quantises, and `python -m benchmarks.quantization`
 scores eager, ONNX Runtime fp32 and int8 with the evaluate stage's code and applies the rule that an
 int8 path is kept only where val mIoU drops by <= 1 point. Tiny untrained networks on a tiny terrain
 split in tmp_path; no assertion on times."""
@@ -14,13 +14,13 @@ import pytest
 import torch
 
 from benchmarks import quantization
-from src.config import as_params
-from src.data.torch_datasets import TerrainSegmentationDataset
+from src.core.config import as_params
+from src.data.datasets import TerrainSegmentationDataset
+from src.deploy.export import export_onnx
+from src.deploy.quantize import edge_convolutions, quantize_int8
 from src.evaluation.predictions import segmentation_confusions
 from src.evaluation.segmentation import scores
 from src.models import build_model
-from src.models.export import export_onnx
-from src.models.quantize import edge_convolutions, quantize_int8
 from src.models.trained import build_segmentation_network
 
 

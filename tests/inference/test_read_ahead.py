@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from src.errors import DataError
+from src.core.errors import DataError
 from src.inference.read_ahead import read_ahead
 from src.inference.sources import Frame
 

@@ -15,8 +15,9 @@ import pytest
 import torch
 
 from benchmarks import inference, operators
-from src.config import as_params
-from src.errors import ConfigError
+from src.core.config import as_params
+from src.core.errors import ConfigError
+from src.inference.network_timing import benchmark
 from src.inference.timing import (
     count_gflops,
     max_abs_difference,
@@ -28,7 +29,6 @@ from src.inference.timing import (
     torch_threads,
 )
 from src.models import build_model
-from stages.benchmark import benchmark
 
 REPOSITORY = Path(__file__).resolve().parents[2]
 RECORD_KEYS = {"model", "size", "path", "ms_median", "ms_min", "ms_max", "fps", "gflops", "params"}
@@ -166,8 +166,11 @@ def test_the_script_still_writes_its_records(tmp_path):
     assert records[1]["threads"] == 1
 
 
-def test_a_plain_run_times_every_path():
-    assert inference.parser().parse_args([]).paths.split(",") == list(inference.PATHS)
+def test_every_path_a_plain_run_times_has_one_way_to_build_it():
+    """prepare() builds a path from one of three families; a name in none of them would be 'unknown'."""
+    families = (inference.TIMED_PATHS, inference.COMPILED_PATHS, inference.ONNX_PATHS)
+    assert sorted(inference.PATHS) == sorted(path for family in families for path in family)
+    assert len(set(inference.PATHS)) == len(inference.PATHS)
 
 
 PEER_FILE = """

@@ -15,14 +15,14 @@ import pytest
 import torch
 from torch import nn
 
-from src.config import as_params, as_settings
-from src.config.models import BRANCH_TAPS, BranchSettings
-from src.errors import ConfigError, DataError
+from src.core.config import as_params, as_settings
+from src.core.config.models import BRANCH_TAPS, BranchSettings
+from src.core.errors import ConfigError, DataError
+from src.deploy.deployed import build_deployed, load_deployed
+from src.deploy.export import export_onnx, onnx_max_abs_diff
 from src.inference import timing
 from src.models import build_model
-from src.models.deployed import build_deployed, load_deployed
 from src.models.enet import ENet
-from src.models.export import export_onnx, onnx_max_abs_diff
 from src.models.fold import fold_batchnorm
 from src.models.layers import TAPS, BranchTap
 from src.models.segnet import SegNet

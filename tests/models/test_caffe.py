@@ -1,4 +1,4 @@
-"""Import of Caffe SegNet / VGG16 weights (the package src/models/caffe/), on files
+"""Import of Caffe SegNet / VGG16 weights (the package src/caffe_import/), on files
 built in the published layout by tests/models/caffe_files.py (no Caffe, no published weights here):
 the converted network against a forward pass computed from the blobs with plain torch.nn.functional
 ops (Caffe's BN / BatchNorm / Scale formulas, ceil-mode max-pooling with indices, unpooling to the
@@ -22,8 +22,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from src.errors import DataError
-from src.models.caffe import (
+from src.caffe_import import (
     Identifier,
     load_caffe_segnet,
     load_caffe_vgg16,
@@ -32,9 +31,10 @@ from src.models.caffe import (
     read_caffemodel,
     read_prototxt,
 )
-from src.models.caffe.load import segnet_parameters
-from src.models.caffe.prototxt import MAX_DEPTH, MAX_PROTOTXT_BYTES
-from src.models.caffe.shapes import MAX_PARAMETERS, implied_sizes
+from src.caffe_import.load import segnet_parameters
+from src.caffe_import.prototxt import MAX_DEPTH, MAX_PROTOTXT_BYTES
+from src.caffe_import.shapes import MAX_PARAMETERS, implied_sizes
+from src.core.errors import DataError
 from src.models.segnet import SegNet, load_pretrained
 from src.models.weights import read_checkpoint
 from tests.models.caffe_files import (
@@ -589,7 +589,7 @@ eps: 1e-5 flag: true ratio: .5f low: -inf
 
 def test_onnx_export_of_the_converted_model_matches(bn_files, tmp_path, images):
     pytest.importorskip("onnxruntime")
-    from src.models.export import export_onnx, onnx_differences
+    from src.deploy.export import export_onnx, onnx_differences
 
     model, _, _ = load_caffe_segnet(*bn_files[1:])
     path = export_onnx(model, tmp_path / "segnet.onnx", *SIZE, batch=2)

@@ -9,10 +9,10 @@ import json
 import pytest
 import torch
 
-from src.config import as_params
-from src.errors import ConfigError, DataError
+from src.core.config import as_params
+from src.core.errors import ConfigError, DataError
+from src.deploy.deployed import assemble, load_deployed
 from src.models import build_model
-from src.models.deployed import assemble, load_deployed
 from src.train.checkpoint import save_weights
 from stages.export_model import export_model
 

@@ -11,6 +11,7 @@ import torch.nn.functional as F
 from torch import nn
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
+from src.inference.timing import randomise_batchnorm
 from src.models.enet import (
     DownsamplingBottleneck,
     ENet,
@@ -165,13 +166,8 @@ def _fold(net: nn.Module) -> nn.Module:
 def test_folding_batchnorm_keeps_the_output():
     torch.manual_seed(5)
     net = ENet(num_classes=6)
-    with torch.no_grad():                    # non-trivial statistics, so folding changes the weights
-        for module in net.modules():
-            if isinstance(module, nn.BatchNorm2d):
-                module.running_mean.uniform_(-0.2, 0.2)
-                module.running_var.uniform_(0.5, 2.0)
-                module.weight.uniform_(0.5, 1.5)
-                module.bias.uniform_(-0.2, 0.2)
+    with torch.no_grad():
+        randomise_batchnorm(net, seed=5)     # non-trivial statistics, so folding changes the weights
     net.eval()
     x = torch.randn(1, 3, 37, 53)
     with torch.no_grad():

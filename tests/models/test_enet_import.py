@@ -1,4 +1,4 @@
-"""Import of TimoSaemann/ENet's Caffe model (src/models/caffe/enet.py) on files built in its layout
+"""Import of TimoSaemann/ENet's Caffe model (src/caffe_import/enet.py) on files built in its layout
 by tests/models/enet_files.py (no Caffe, no published weights here): the imported ENet(layout="caffe")
 against a Caffe forward pass computed from the blobs with plain torch.nn.functional ops (caffe-segnet's
 BN, per-channel PReLU, ceil-mode pooling with its mask, the 5x1 / 1x5 with Caffe's pad 1 on both axes,
@@ -15,8 +15,8 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from src.errors import DataError
-from src.models.caffe import load_caffe, load_caffe_enet, main
+from src.caffe_import import load_caffe, load_caffe_enet, main
+from src.core.errors import DataError
 from src.models.trained import build_segmentation_network
 from src.models.weights import read_checkpoint
 from tests.models.caffe_files import Spec

@@ -16,9 +16,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from src.config import as_settings
-from src.config.models import ENET_LAYOUT_NAMES, ModelsSettings
-from src.errors import ConfigError, DataError
+from src.core.config import as_settings
+from src.core.config.models import ENET_LAYOUT_NAMES, ModelsSettings
+from src.core.errors import ConfigError, DataError
+from src.inference.timing import randomise_batchnorm
 from src.models import build_model, fold_batchnorm
 from src.models.enet import ENET_LAYOUTS, ENet
 from src.models.enet_weights import load_enet_pretrained
@@ -76,12 +77,7 @@ def randomised(layout: str, seed: int = 0, preprocessing: str = "unit") -> ENet:
     torch.manual_seed(seed)
     model = ENet(6, layout=layout, preprocessing=preprocessing)
     with torch.no_grad():
-        for module in model.modules():
-            if isinstance(module, nn.BatchNorm2d):
-                module.running_mean.normal_(0.0, 0.2)
-                module.running_var.uniform_(0.5, 2.0)
-                module.weight.uniform_(0.7, 1.3)
-                module.bias.normal_(0.0, 0.1)
+        randomise_batchnorm(model, seed)
     return model.eval()
 
 
@@ -145,7 +141,7 @@ def test_batchnorm_follows_a_convolution_and_folds(layout):
 @pytest.mark.parametrize("layout", ["caffe", "pytorch_enet"])
 def test_onnx_export_of_the_folded_network_matches(layout, tmp_path):
     pytest.importorskip("onnxruntime")
-    from src.models.export import export_onnx, onnx_max_abs_diff
+    from src.deploy.export import export_onnx, onnx_max_abs_diff
 
     model = fold_batchnorm(randomised(layout, seed=4))
     path = export_onnx(model, tmp_path / f"enet_{layout}.onnx", 37, 53, batch=2)

@@ -1,4 +1,4 @@
-"""ONNX export (src/models/export.py): onnxruntime parity for every network, before and after BN
+"""ONNX export (src/deploy/export.py): onnxruntime parity for every network, before and after BN
 folding, on batch 2 (where a wrong pooling-index convention would show), with dynamic shapes, the
 unpool scatter alone on a hand-made input, and the CLI end to end."""
 
@@ -15,8 +15,9 @@ import pytest
 import torch
 from torch import nn
 
+from src.deploy.export import export_onnx, main, onnx_max_abs_diff
+from src.inference.timing import randomise_batchnorm
 from src.models.enet import ENet
-from src.models.export import export_onnx, main, onnx_max_abs_diff
 from src.models.fcn8s import FCN8s
 from src.models.fold import fold_batchnorm
 from src.models.layers import max_pool_with_indices, unpool
@@ -42,12 +43,7 @@ def make_model(name: str, seed: int = 0) -> nn.Module:
     torch.manual_seed(seed)
     model = FACTORIES[name]()
     with torch.no_grad():
-        for module in model.modules():
-            if isinstance(module, nn.BatchNorm2d):
-                module.running_mean.normal_(0.0, 0.2)
-                module.running_var.uniform_(0.5, 2.0)
-                module.weight.uniform_(0.7, 1.3)
-                module.bias.normal_(0.0, 0.1)
+        randomise_batchnorm(model, seed)
     model.eval()
     if isinstance(model, TerrainModel):
         # centre the last convolution on a sample (cloned: the in-place ReLU follows) so that about half
@@ -194,7 +190,7 @@ def test_failed_export_leaves_the_old_file_and_no_temporary(tmp_path):
 
 
 def run_cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "src.models.export", *args], cwd=ROOT, capture_output=True,
+    return subprocess.run([sys.executable, "-m", "src.deploy.export", *args], cwd=ROOT, capture_output=True,
                           text=True, timeout=120, check=False)
 
 

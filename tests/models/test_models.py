@@ -8,7 +8,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from src.config.models import MODEL_NAMES
+from src.core.config.models import MODEL_NAMES
+from src.core.terrain_classes import UNLABELLED
+from src.evaluation.confidence import WithConfidenceRule, labels_from_logits, predict
 from src.inference import timing
 from src.models import build_model
 from src.models.enet import ENet
@@ -18,7 +20,7 @@ from src.models.freeze import freeze_first_n_convs
 from src.models.layers import convolve_top_left_unpooled, max_pool_with_indices, unpool, unpool_top_left
 from src.models.roughness_branch import UpProjection
 from src.models.segnet import SegNet, load_pretrained, load_vgg16_encoder
-from src.models.terrain_model import UNLABELLED, TerrainModel, WithConfidenceRule, labels_from_logits, predict
+from src.models.terrain_model import TerrainModel
 
 SIZES = [(192, 384), (250, 500), (37, 53)]
 
@@ -64,15 +66,15 @@ def test_the_configurable_names_are_what_the_code_builds():
     """The schema's name tuples (what a config may choose) and the code's tables (what it can build)
     are the same names."""
     from src import models
-    from src.config import as_settings
-    from src.config.models import (
+    from src.core.config import as_settings
+    from src.core.config.models import (
         NAMED_BRANCHES,
         SEGMENTATION_NETWORKS,
         TRAINED_NETWORKS,
         WITH_ROUGHNESS,
         ModelsSettings,
     )
-    from src.config.training import LOSSES
+    from src.core.config.training import LOSSES
     from src.train.losses import LOSS_FUNCTIONS
 
     assert tuple(LOSS_FUNCTIONS) == LOSSES

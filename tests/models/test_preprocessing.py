@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import torch
 
-from src.config import as_settings
-from src.config.models import PREPROCESSINGS, ModelsSettings
-from src.errors import ConfigError, DataError
+from src.core.config import as_settings
+from src.core.config.models import PREPROCESSINGS, ModelsSettings
+from src.core.errors import ConfigError, DataError
 from src.models import build_model
 from src.models.preprocessing import ILSVRC_MEAN_BGR, IMAGENET_MEAN, IMAGENET_STD, InputConvention
 from src.models.segnet import SegNet
@@ -81,7 +81,7 @@ def test_an_unknown_convention_is_a_config_error():
 
 def test_the_onnx_graph_holds_the_conversion(tmp_path):
     """The deployed graph takes RGB / 255 like every other path, whatever its weights expect."""
-    from src.models.export import export_onnx, onnx_max_abs_diff
+    from src.deploy.export import export_onnx, onnx_max_abs_diff
 
     torch.manual_seed(0)
     model = SegNet(6, width=0.125, preprocessing="caffe_bgr_mean").eval()

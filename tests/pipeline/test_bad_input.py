@@ -13,11 +13,11 @@ import pytest
 import scipy.io
 import yaml
 
-from src.atomic import atomic_directory
+from src.core.atomic import atomic_directory
+from src.core.errors import ConfigError, DataError
+from src.data.build_roughness import build_roughness_dataset
 from src.data.geomat import read_patch
 from src.data.images import read_color_image, write_png
-from src.data.roughness_dataset import build_roughness_dataset
-from src.errors import ConfigError, DataError
 
 REPOSITORY = Path(__file__).resolve().parents[2]
 

@@ -1,5 +1,5 @@
 """dvc.yaml says what each stage runs and writes: every project module a stage imports is one of its
-deps (else DVC would not rerun it when that code changes), and its outputs are the paths of src/paths.py."""
+deps (else DVC would not rerun it when that code changes), and its outputs are the paths of src/core/paths.py."""
 
 from __future__ import annotations
 
@@ -12,16 +12,16 @@ from pathlib import Path
 import pytest
 import yaml
 
-from src import paths
-from src.config.models import TRAINED_NETWORKS
-from src.config.training import PIPELINE_EXPERIMENTS
+from src.core import paths
+from src.core.config.models import TRAINED_NETWORKS
+from src.core.config.training import PIPELINE_EXPERIMENTS
 from src.evaluation.run import ROUGHNESS_GRID
 from src.train.experiment import experiment_names
 from tests.helpers import REPOSITORY
 
 STAGE_MODULES = ("synthesize", "synthesize_camera", "build_terrain", "build_roughness", "pretrain",
                  "train_segmentation", "compare_init", "train_roughness", "experiment", "export_model", "evaluate",
-                 "evaluate_camera", "benchmark", "traverse", "report")
+                 "evaluate_camera", "benchmark", "traverse", "headline", "report")
 
 # In one fresh interpreter: import each stage module with no project module loaded, and list the
 # project files that the import brought in.
@@ -57,12 +57,38 @@ def imported_files() -> dict[str, list[str]]:
 
 @pytest.mark.parametrize("module", STAGE_MODULES)
 def test_every_project_file_a_stage_imports_is_one_of_its_deps(imported_files, module):
-    entry = stages()[module]
-    deps = (entry.get("do") or entry)["deps"]
-    covered = [dep.rstrip("/") for dep in deps if isinstance(dep, str)]
+    deps = covered(module)
     missing = [file for file in imported_files[module] if not only_a_docstring(file)
-               and not any(file == dep or file.startswith(f"{dep}/") for dep in covered)]
+               and not any(file == dep or file.startswith(f"{dep}/") for dep in deps)]
     assert not missing, f"dvc.yaml stage {module} runs code it does not list in deps: {missing}"
+
+
+TRAINING_STAGES = ("pretrain", "train_segmentation", "train_roughness", "compare_init", "experiment")
+
+
+def covered(stage: str) -> list[str]:
+    entry = stages()[stage]
+    return [dep.rstrip("/") for dep in (entry.get("do") or entry)["deps"] if isinstance(dep, str)]
+
+
+def depends_on(stage: str, path: Path) -> bool:
+    """The stage lists the file, or a folder it is in."""
+    return any(path.as_posix() == dep or path.as_posix().startswith(f"{dep}/") for dep in covered(stage))
+
+
+@pytest.mark.parametrize("stage", TRAINING_STAGES)
+def test_a_training_stage_lists_the_code_the_fingerprint_hashes_and_nothing_training_never_runs(stage):
+    """The code hash (src/train/code_hash.py) and DVC agree: an edit that makes a checkpoint stale reruns
+    the stage, and an edit to the Caffe importer, the deployment, the report or a benchmark leaves it."""
+    from src.train.code_hash import training_sources
+
+    deps = covered(stage)
+    hashed = [path.relative_to(REPOSITORY).as_posix() for path in training_sources()]
+    missing = [file for file in hashed if not only_a_docstring(file)
+               and not any(file == dep or file.startswith(f"{dep}/") for dep in deps)]
+    assert not missing, f"dvc.yaml stage {stage} does not list code its trainings run: {missing}"
+    never_run = ("src/caffe_import", "src/deploy", "src/report", "src/robot", "src/inference", "benchmarks")
+    assert not [dep for dep in deps if dep.startswith(never_run) or dep in ("src", "src/models/caffe")]
 
 
 def outputs(entry: dict) -> set[str]:
@@ -92,6 +118,7 @@ def test_the_outputs_are_the_paths_the_code_writes():
     assert outputs(pipeline["benchmark"]) == {paths.TIMING.as_posix()}
     assert outputs(pipeline["traverse"]) == {paths.TRAVERSE.as_posix(), paths.TRAVERSE_METRICS.as_posix()}
     assert outputs(pipeline["experiment"]) == {paths.experiment_table("${item}").as_posix()}
+    assert outputs(pipeline["headline"]) == {paths.HEADLINE.as_posix()}
     assert outputs(pipeline["report"]) == {paths.REPORT.as_posix()}
 
 
@@ -110,7 +137,7 @@ def test_the_pipeline_runs_the_experiments_the_report_reads():
     pipeline = stages()
     assert tuple(pipeline["experiment"]["foreach"]) == PIPELINE_EXPERIMENTS
     assert set(PIPELINE_EXPERIMENTS) <= set(experiment_names())
-    assert {paths.experiment_table(name).as_posix() for name in PIPELINE_EXPERIMENTS} <= set(pipeline["report"]["deps"])
+    assert all(depends_on("report", paths.experiment_table(name)) for name in PIPELINE_EXPERIMENTS)
 
 
 def test_the_trained_grid_is_the_one_the_code_evaluates():
@@ -118,6 +145,5 @@ def test_the_trained_grid_is_the_one_the_code_evaluates():
     assert tuple(pipeline["train_segmentation"]["foreach"]) == TRAINED_NETWORKS
     matrix = pipeline["train_roughness"]["matrix"]
     assert ROUGHNESS_GRID == tuple((o, loss) for o in matrix["optimizer"] for loss in matrix["loss"])
-    evaluated = set(pipeline["evaluate"]["deps"])
-    assert {(paths.segmentation_model(n) / "model.pt").as_posix() for n in TRAINED_NETWORKS} <= evaluated
-    assert {(paths.roughness_model(o, loss) / "model.pt").as_posix() for o, loss in ROUGHNESS_GRID} <= evaluated
+    assert all(depends_on("evaluate", paths.segmentation_model(n) / "model.pt") for n in TRAINED_NETWORKS)
+    assert all(depends_on("evaluate", paths.roughness_model(o, loss) / "model.pt") for o, loss in ROUGHNESS_GRID)

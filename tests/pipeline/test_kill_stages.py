@@ -11,7 +11,7 @@ changed, `dvc repro <stage>` finishes with the bytes of the uninterrupted build,
 `dvc repro` checks out, without running the stage, outputs that DVC holds in its cache (data/raw and
 data/roughness; metrics/timing.json through the run cache, which skips only stages with uncached
 non-metric outputs such as train_roughness): then the killed run's staging folder stays until the stage
-runs again, and src/atomic.py's sweep on that run removes it; the test runs it (`--force -s`) to check."""
+runs again, and src/core/atomic.py's sweep on that run removes it; the test runs it (`--force -s`) to check."""
 
 from __future__ import annotations
 

@@ -1,5 +1,6 @@
 """End to end: `dvc repro` on a copy of the repository (smoke profile) runs every stage, a second
-`dvc repro` has nothing to do, and `dvc exp run -S optimizer=adam` only re-deploys, re-drives and re-reports.
+`dvc repro` has nothing to do, `dvc metrics show` prints the headline file, an edit to code no training runs
+leaves every training up to date, and `dvc exp run -S optimizer=adam` only re-deploys, re-drives and re-reports.
 The build is the session's one (tests/pipeline/conftest.py: smoke_build); the experiment runs in a copy of it."""
 
 from __future__ import annotations
@@ -9,14 +10,22 @@ import sys
 
 import pytest
 
-from src.config.training import PIPELINE_EXPERIMENTS
+from src.core.config.training import PIPELINE_EXPERIMENTS
 from tests.helpers import copy_workspace, run
 
 STAGES = ("synthesize", "synthesize_camera", "build_terrain", "build_roughness", "train_segmentation@segnet",
           "train_segmentation@enet",
           *(f"train_roughness@{o}-{loss}" for o in ("sgd", "adam", "rmsprop") for loss in ("berhu", "euclidean")),
           *(f"experiment@{name}" for name in PIPELINE_EXPERIMENTS),
-          "export_model", "evaluate", "evaluate_camera", "benchmark", "traverse", "report")
+          "export_model", "evaluate", "evaluate_camera", "benchmark", "traverse", "headline", "report")
+TRAINING_STAGES = ("pretrain", "train_segmentation", "train_roughness", "compare_init", "experiment")
+# code no training runs (src/train/code_hash.py): editing it leaves every training up to date
+NOT_TRAINING_CODE = ("src/caffe_import/load.py", "src/deploy/export.py", "benchmarks/inference.py",
+                     "src/report/tables.py", "src/report/hand_run_files.py")
+
+
+def flat(numbers: dict) -> list:
+    return [leaf for value in numbers.values() for leaf in (flat(value) if isinstance(value, dict) else [value])]
 
 
 @pytest.mark.slow
@@ -35,8 +44,11 @@ def test_dvc_repro_builds_the_data_stages_then_does_nothing(smoke_build):
     assert summary["val_rmse"] > 0 and "mean_baseline" in summary
     deployed = json.loads((repository_copy / "models/deployed/summary.json").read_text())
     assert deployed["source"] == "models/rough/sgd-berhu/model.pt"
-    metrics = run([sys.executable, "-m", "dvc", "metrics", "show"], repository_copy)
-    assert "metrics/segmentation.json" in metrics and "metrics/roughness.json" in metrics
+    metrics = run([sys.executable, "-m", "dvc", "metrics", "show", "--json"], repository_copy)
+    [(_, shown)] = json.loads(metrics).items()           # the workspace: the headline file only
+    headline = shown["data"]["metrics/headline.json"]["data"]
+    assert list(shown["data"]) == ["metrics/headline.json"]
+    assert len(flat(headline)) <= 20 and set(headline) == {"segnet", "enet", "roughness", "robot", "fps"}
     assert "<html" in (repository_copy / "reports/index.html").read_text(encoding="utf-8")
     for name in PIPELINE_EXPERIMENTS:
         table = (repository_copy / "experiments" / name / "summary.csv").read_text(encoding="utf-8")
@@ -62,9 +74,15 @@ def test_dvc_exp_run_selects_another_branch_without_retraining(smoke_build, tmp_
     run(["git", "add", "-A"], repository_copy)
     run(["git", "-c", "user.name=test", "-c", "user.email=test@example.invalid", "commit", "-qm", "smoke"],
         repository_copy)
+    for file in NOT_TRAINING_CODE:
+        with (repository_copy / file).open("a", encoding="utf-8") as code:
+            code.write("# an edit no training runs\n")
+    changed = json.loads(run([sys.executable, "-m", "dvc", "status", "--json"], repository_copy))
+    assert changed and not [stage for stage in changed if stage.split("@")[0] in TRAINING_STAGES], changed
+    run(["git", "checkout", "--", *NOT_TRAINING_CODE], repository_copy)
     output = run([sys.executable, "-m", "dvc", "exp", "run", "-S", "profile=smoke", "-S", "optimizer=adam",
                   "-S", "loss=euclidean"], repository_copy)
     ran = {line.split("'")[1] for line in output.splitlines() if line.startswith("Running stage")}
-    assert ran == {"export_model", "evaluate", "traverse", "report"}, output
+    assert ran == {"export_model", "evaluate", "traverse", "headline", "report"}, output
     deployed = json.loads((repository_copy / "models/deployed/summary.json").read_text())
     assert deployed["source"] == "models/rough/adam-euclidean/model.pt"

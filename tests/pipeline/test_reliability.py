@@ -19,13 +19,13 @@ import torch
 import yaml
 
 from src import params as params_module
-from src.config import as_params
-from src.data.roughness_dataset import build_roughness_dataset
-from src.errors import ConfigError, DataError
+from src.core.config import as_params
+from src.core.errors import ConfigError, DataError
+from src.core.stage import run_stage
+from src.data.build_roughness import build_roughness_dataset
 from src.models.enet import ENet
 from src.models.segnet import SegNet
 from src.models.weights import load_weights, read_checkpoint
-from src.stage import run_stage
 
 REPOSITORY = Path(__file__).resolve().parents[2]
 
@@ -231,7 +231,7 @@ def _raising_fdopen(*args, **kwargs):
 def test_a_failing_write_keeps_the_previous_output_and_is_one_line(fault, raw_root, smoke_params, tmp_path,
                                                                    monkeypatch, capsys):
     """build_roughness as `dvc repro` runs it, in a folder whose data/roughness holds a previous output."""
-    import src.atomic
+    import src.core.atomic
     from stages.build_roughness import build_roughness
 
     monkeypatch.chdir(tmp_path)
@@ -242,11 +242,11 @@ def test_a_failing_write_keeps_the_previous_output_and_is_one_line(fault, raw_ro
     (previous / "stats.json").write_text('{"previous": true}\n')
     (previous / "train" / "a.npz").write_bytes(b"previous patch")
     if fault == "disk full":
-        monkeypatch.setattr(src.atomic.os, "fdopen", lambda fd, mode: _raising_fdopen(fd, mode))
+        monkeypatch.setattr(src.core.atomic.os, "fdopen", lambda fd, mode: _raising_fdopen(fd, mode))
     else:
         def read_only(*args, **kwargs):
             raise OSError(errno.EROFS, "Read-only file system", kwargs.get("dir"))
-        monkeypatch.setattr(src.atomic.tempfile, "mkdtemp", read_only)
+        monkeypatch.setattr(src.core.atomic.tempfile, "mkdtemp", read_only)
     with pytest.raises(SystemExit) as stop:
         run_stage("build_roughness", build_roughness)
     assert stop.value.code == 1
@@ -261,13 +261,13 @@ def test_a_failing_write_keeps_the_previous_output_and_is_one_line(fault, raw_ro
 
 
 def test_write_json_that_fails_leaves_the_old_file_and_no_temporary(tmp_path, monkeypatch):
-    import src.atomic
+    import src.core.atomic
 
     target = tmp_path / "metrics.json"
     target.write_text("old\n")
-    monkeypatch.setattr(src.atomic.os, "fdopen", lambda fd, mode: _raising_fdopen(fd, mode))
+    monkeypatch.setattr(src.core.atomic.os, "fdopen", lambda fd, mode: _raising_fdopen(fd, mode))
     with pytest.raises(OSError, match="No space left") as caught:
-        src.atomic.write_json(target, {"new": 1})
+        src.core.atomic.write_json(target, {"new": 1})
     assert caught.value.filename == str(target)
     assert [p.name for p in tmp_path.iterdir()] == ["metrics.json"] and target.read_text() == "old\n"
 

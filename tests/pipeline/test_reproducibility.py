@@ -21,12 +21,13 @@ from pathlib import Path
 import pytest
 import yaml
 
-from src import paths
+from src.core import paths
 from tests.helpers import copy_workspace, run
 
 # Stages whose outputs legitimately differ between two runs of the same code, params and data.
 EXEMPT = {
     "benchmark": "metrics/timing.json holds measured inference times, which vary from run to run",
+    "headline": "metrics/headline.json holds the best measured frame rates",
     "report": "reports/index.html embeds metrics/timing.json and the date it was built",
 }
 # The experiments' tables hold each job's seconds (results.csv / .html): compared without that column.

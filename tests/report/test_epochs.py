@@ -89,7 +89,7 @@ def test_the_experiments_name_their_points_rule_schedule_and_epochs(html):
 def test_a_rule_the_jobs_set_is_the_one_named():
     from types import SimpleNamespace
 
-    from src.config import as_params
+    from src.core.config import as_params
     from src.report.epochs import sweep_epochs
 
     params = as_params(yaml.safe_load(compose_params(["profile=smoke"])))
@@ -119,7 +119,7 @@ def test_a_training_older_than_params_checkpoint_rule_is_flagged(tmp_path):
 def test_the_study_settings_list_the_schedule_and_the_checkpoint_rule():
     from types import SimpleNamespace
 
-    from src.config import as_params
+    from src.core.config import as_params
     from src.report.study_settings import study_settings_table
 
     params = as_params(yaml.safe_load(compose_params(["profile=smoke", "roughness_training.lr_schedule=cosine",

@@ -12,10 +12,10 @@ from pathlib import Path
 import pytest
 import yaml
 
-from src import outputs
-from src.config import as_params
-from src.errors import DataError
-from src.report import reference
+from src.core import outputs
+from src.core.config import as_params
+from src.core.errors import DataError
+from src.report import hand_run_files, reference
 from src.report.inputs import REFERENCE, load_inputs, tree_digest
 from tests.helpers import tree_digest as helpers_tree_digest
 from tests.report.test_report import parse, render, write_report_inputs
@@ -60,7 +60,7 @@ def edit_reference(root: Path, edit) -> None:
     path = root / REFERENCE
     payload = json.loads(path.read_text(encoding="utf-8"))
     edit(payload)
-    outputs.write_output(path, outputs.RunReference, payload)
+    outputs.write_output(path, hand_run_files.RunReference, payload)
 
 
 # ------------------------------------------------------------------------------------------- verdicts
@@ -209,7 +209,7 @@ def test_a_malformed_reference_is_one_line_naming_it(workspace):
 # --------------------------------------------------------------------------------------------- writer
 
 def test_the_writer_round_trips_the_workspace_run(workspace, capsys):
-    written = outputs.read_output(workspace, REFERENCE, outputs.RunReference)
+    written = outputs.read_output(workspace, REFERENCE, hand_run_files.RunReference)
     payloads = {name: json.loads((workspace / name).read_text()) for name in
                 ("metrics/segmentation.json", "metrics/roughness.json", "metrics/traverse.json")}
     assert written["data"] == {folder: helpers_tree_digest(workspace / folder)
@@ -229,7 +229,7 @@ def test_the_writer_round_trips_the_workspace_run(workspace, capsys):
     assert written["source"]["profile"] == params.profile == "smoke"
     assert written["source"]["commit"] == "unknown" and written["source"]["dirty"] is None
     assert written["machine"]["isa"] and written["machine"]["cpu"].endswith("cores)")
-    # written through src.atomic: stable JSON, nothing left beside it
+    # written through src.core.atomic: stable JSON, nothing left beside it
     assert (workspace / REFERENCE).read_text().endswith("}\n")
     assert sorted(path.name for path in (workspace / "reports").iterdir() if path.name.startswith(".")) == []
     capsys.readouterr()

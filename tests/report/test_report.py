@@ -19,8 +19,8 @@ import pandas as pd
 import pytest
 import yaml
 
-from src import outputs
-from src.errors import DataError
+from src.core import outputs
+from src.core.errors import DataError
 from src.params import compose_params
 from src.report import build_report, thesis
 from src.report.cells import at
@@ -54,7 +54,7 @@ def write_json(path: Path, payload: object) -> None:
 
 
 def write(path: Path, schema: object, payload: object) -> None:
-    """A fixture file through the stages' own writer: checked against its schema in src/outputs.py."""
+    """A fixture file through the stages' own writer: checked against its schema in src/core/outputs.py."""
     path.parent.mkdir(parents=True, exist_ok=True)
     outputs.write_output(path, schema, payload)
 
@@ -853,7 +853,7 @@ def test_unreadable_files_are_one_line_errors(report_root):
 # -------------------------------------------------------------------------------------------- stage
 
 def test_the_stage_writes_the_report_and_prints_its_path(report_root, monkeypatch, capsys):
-    from src.stage import run_stage
+    from src.core.stage import run_stage
     from stages import report as report_stage
 
     monkeypatch.chdir(report_root)
@@ -882,7 +882,7 @@ def test_the_stage_leaves_no_partial_report_when_rendering_fails(report_root, mo
 
 
 def test_a_stage_error_is_one_line_and_exit_1(report_root, monkeypatch, capsys):
-    from src.stage import run_stage
+    from src.core.stage import run_stage
     from stages import report as report_stage
 
     monkeypatch.chdir(report_root)
@@ -903,7 +903,7 @@ def test_a_sweep_table_without_its_columns_is_one_line_naming_it(report_root):
 
 
 def test_a_missing_params_key_is_a_config_error(report_root):
-    from src.errors import ConfigError
+    from src.core.errors import ConfigError
 
     params = yaml.safe_load((report_root / "params.yaml").read_text())
     del params["report"]
@@ -993,7 +993,7 @@ def test_the_study_settings_table_marks_a_departure_beside_the_converted_values_
     the study's", with both values' results from the experiment that swept them."""
     from types import SimpleNamespace
 
-    from src.config import as_params
+    from src.core.config import as_params
     from src.report.inputs import load_sweep
     from src.report.study_settings import study_settings_table
 

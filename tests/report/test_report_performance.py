@@ -12,11 +12,12 @@ import re
 import pytest
 import yaml
 
-from src.atomic import write_json
-from src.errors import DataError
-from src.outputs import BENCHMARK_SCHEMAS, Timing, TimingRecord
+from src.core.atomic import write_json
+from src.core.errors import DataError
+from src.core.outputs import Timing, TimingRecord
 from src.report.cells import at
 from src.report.formatting import format_number
+from src.report.hand_run_files import BENCHMARK_SCHEMAS
 from tests.helpers import example
 from tests.report.test_report import cells_by_source, parse, render, write, write_report_inputs
 
@@ -99,7 +100,7 @@ BENCHMARKS = {"inference": INFERENCE, "quantization": QUANTIZATION, "training": 
 
 
 def write_benchmarks(root) -> dict:
-    """Each benchmark file: the values above, in a complete record of its schema (src/outputs.py)."""
+    """Each benchmark file: the values above, in a complete record of its schema (src/core/outputs.py)."""
     written = {}
     for name, values in BENCHMARKS.items():
         payload = example(BENCHMARK_SCHEMAS[name], values)

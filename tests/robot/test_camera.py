@@ -11,9 +11,9 @@ import pytest
 import torch
 import yaml
 
-from src.config import as_params, as_settings
+from src.core.config import as_params, as_settings
+from src.deploy.deployed import deployed_metadata, save_deployed
 from src.models import build_model
-from src.models.deployed import deployed_metadata, save_deployed
 from src.robot.camera import GroundCamera, PerspectiveDrive
 from src.robot.drive import DriveSettings, build_drive
 from src.robot.policy import policy_settings

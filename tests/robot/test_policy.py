@@ -9,9 +9,9 @@ import pytest
 import yaml
 from omegaconf import OmegaConf
 
-from src.config import PARAMS_FILE, as_settings
+from src.core.config import PARAMS_FILE, as_settings
+from src.core.errors import ConfigError, DataError
 from src.data.labels import TERRAIN_LABELS
-from src.errors import ConfigError, DataError
 from src.robot.policy import CoMPolicy, PolicySettings, com_decision, observe, policy_settings, roi_box, with_threshold
 
 ROAD, GRASS, SAND, UNLABELLED = (TERRAIN_LABELS.index(n) for n in ("road_sidewalk", "grass", "sand", "unlabelled"))

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from src.errors import DataError
+from src.core.errors import DataError
 from src.robot.threshold import calibrate
 
 

@@ -11,11 +11,11 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
-from src.config import as_params, as_settings
-from src.config.robot import Course, Segment
-from src.errors import ConfigError, DataError
+from src.core.config import as_params, as_settings
+from src.core.config.robot import Course, Segment
+from src.core.errors import ConfigError, DataError
+from src.deploy.deployed import deployed_metadata, save_deployed
 from src.models import build_model
-from src.models.deployed import deployed_metadata, save_deployed
 from src.robot.drive import DriveSettings, build_drive
 from src.robot.policy import CoMPolicy, Decision, policy_settings
 from src.robot.scoring import frame_causes, reference_states, score_course, wrong_state

@@ -12,18 +12,18 @@ from pathlib import Path
 import pytest
 import torch
 
-from src.atomic import write_json
-from src.config import as_params
+from src.core.atomic import write_json
+from src.core.config import as_params
 from src.models.trained import build_segmentation_network
 from src.models.weights import read_checkpoint, save_weights
+from src.train.compare_init import compare_init
 from src.train.segmentation import segmentation_run
-from stages.compare_init import compare_init
 
 
 @pytest.fixture(scope="module")
 def workspace(tmp_path_factory, raw_root, smoke_params) -> Path:
     """data/terrain of the smoke profile and two SegNet weights files of different seeds."""
-    from src.data.terrain_dataset import build_terrain_dataset
+    from src.data.build_terrain import build_terrain_dataset
 
     root = tmp_path_factory.mktemp("init-comparison")
     terrain = root / "data" / "terrain"

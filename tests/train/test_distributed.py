@@ -57,7 +57,7 @@ def test_two_process_gradients_equal_one_process_on_the_global_batch(tmp_path):
 
 @pytest.mark.slow
 def test_torchrun_trains_and_rank_zero_writes_once(tmp_path, raw_root, smoke_params, build_terrain):
-    from src.atomic import write_json
+    from src.core.atomic import write_json
 
     stats = build_terrain(raw_root, tmp_path / "data" / "terrain")
     write_json(tmp_path / "data" / "terrain" / "stats.json", stats)
@@ -74,8 +74,8 @@ def test_torchrun_trains_and_rank_zero_writes_once(tmp_path, raw_root, smoke_par
 
 
 def test_training_device_is_the_cpu_or_a_clear_error():
-    from src.config import as_params
-    from src.errors import ConfigError
+    from src.core.config import as_params
+    from src.core.errors import ConfigError
     from src.params import compose_params
     from src.train import distributed
 

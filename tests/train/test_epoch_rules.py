@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from src.data.torch_datasets import RoughnessDataset
+from src.data.datasets import RoughnessDataset
 from src.evaluation.metrics import rmse
 from src.evaluation.predictions import roughness_predictions
 from src.models import build_model

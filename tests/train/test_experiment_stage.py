@@ -15,7 +15,7 @@ from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
 from hydra.core.global_hydra import GlobalHydra
 from omegaconf import OmegaConf
 
-from src.errors import ConfigError
+from src.core.errors import ConfigError
 from src.params import compose_params
 from src.train.experiment import applied, expand, experiment_config, experiment_names, parse_overrides, run_experiment
 from src.train.sweep import CONFIG_DIR

@@ -17,9 +17,10 @@ from hydra import compose, initialize_config_dir
 from hydra.core.global_hydra import GlobalHydra
 from omegaconf import OmegaConf
 
-from src.config import SweepParams, as_settings
+from src.core.config import SweepParams, as_settings
+from src.statistics import same_value
 from src.train.sweep import CONFIG_DIR
-from src.train.sweep_summary import same_value, summarise
+from src.train.sweep_summary import summarise
 from tests.helpers import REPOSITORY
 
 EXPERIMENTS = sorted(path.stem for path in (CONFIG_DIR / "experiment").glob("*.yaml"))

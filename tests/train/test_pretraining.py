@@ -13,7 +13,7 @@ import sys
 import pytest
 import torch
 
-from src.config import as_params
+from src.core.config import as_params
 from src.models.pretrained import file_sha256, pretrained_source
 from src.models.trained import build_segmentation_network
 from src.train.checkpoint import read_checkpoint
@@ -74,7 +74,7 @@ def test_fine_tuning_names_the_pretrained_file_and_the_same_seed_pretrains_the_s
 def test_the_fingerprint_is_the_same_in_another_process_so_a_killed_pretraining_resumes(source_params, smoke_data):
     script = """
 import json, sys
-from src.config import as_params
+from src.core.config import as_params
 from src.data.source_tasks import read_source_task
 from src.train.pretraining import pretraining_fingerprint
 params = as_params(json.loads(sys.argv[1]))

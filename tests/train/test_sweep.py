@@ -23,9 +23,9 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import OmegaConf
 
 import src.train.sweep as sweep_module
-from src.atomic import write_json
-from src.config import SweepParams, as_settings
-from src.errors import ConfigError
+from src.core.atomic import write_json
+from src.core.config import SweepParams, as_settings
+from src.core.errors import ConfigError
 from src.train.sweep import (
     CONFIG_DIR,
     INCOMPLETE,

@@ -7,7 +7,7 @@ import copy
 
 import torch
 
-from src.data.torch_datasets import PHOTOMETRIC, RoughnessDataset
+from src.data.datasets import PHOTOMETRIC, RoughnessDataset
 from src.models import build_model
 from src.models.terrain_model import TerrainModel
 from src.train.checkpoint import save_weights
@@ -80,7 +80,7 @@ def test_training_the_branch_with_the_cache_gives_the_live_losses(smoke_data, sm
     params = copy.deepcopy(smoke_params)
     weights = tmp_path / "segnet.pt"
     save_weights(weights, build_model("segnet", 6, **params["models"]["segnet"]))
-    from src.config import as_params
+    from src.core.config import as_params
     run, batch_loss, _, _ = roughness_run("sgd", "berhu", as_params(params), smoke_data / "roughness", weights,
                                           tmp_path / "last.pt")
     model = run.model

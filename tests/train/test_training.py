@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from src.data.torch_datasets import RoughnessDataset, TerrainSegmentationDataset
+from src.data.datasets import RoughnessDataset, TerrainSegmentationDataset
 from src.models import build_model
 from src.models.segnet import SegNet
 from src.models.terrain_model import TerrainModel
@@ -59,7 +59,7 @@ def test_roughness_training_reads_frozen_segmentation_weights(smoke_data, smoke_
 
 def test_from_scratch_the_layers_under_the_tap_learn_with_the_branch_and_no_weights_are_read(smoke_data, smoke_params,
                                                                                              tmp_path):
-    from src.config import as_params
+    from src.core.config import as_params
     from src.models.trained import build_segmentation_network
 
     params = copy.deepcopy(smoke_params)
@@ -186,36 +186,49 @@ def test_a_checkpoint_of_other_settings_or_code_is_not_resumed(tmp_path, monkeyp
 
 
 def test_the_code_hash_covers_every_module_a_training_imports():
-    """The fingerprint leaves src/report, src/robot and src/inference out: no training may import them."""
-    from src.train import checkpoint as checkpoints
+    """What a training process has loaded once its modules are imported is in the hashed files."""
+    from src.train import code_hash
 
-    script = ("import sys, json; import src.train.jobs, src.train.sweep, src.train.experiment, "
-              "stages.train_segmentation, stages.train_roughness, stages.compare_init, stages.experiment; "
+    script = ("import sys, json; import src.train.jobs, src.train.pretraining; "
               "print(json.dumps([m.__file__ for k, m in sys.modules.items() if k.split('.')[0] == 'src']))")
     loaded = json.loads(subprocess.run([sys.executable, "-c", script], cwd=REPOSITORY, capture_output=True,
                                        text=True, check=True).stdout)
-    hashed = {path.resolve() for path in checkpoints.training_sources()}
-    checked_only = {(REPOSITORY / "src" / name).resolve() for name in checkpoints.CHECKED_NOT_READ}
+    hashed = {path.resolve() for path in code_hash.training_sources()}
+    checked_only = {(REPOSITORY / name).resolve() for name in code_hash.CHECKED_NOT_READ}
     missing = sorted(str(path) for path in map(Path, loaded) if Path(path).resolve() not in hashed | checked_only)
     assert not missing, f"training imports code the fingerprint does not hash: {missing}"
 
 
-def test_no_training_code_reads_the_settings_the_fingerprint_leaves_out():
-    """src/config/robot.py is imported (params.yaml is checked whole) but only for the robot sections:
-    the hashed code names it in two imports and reads `robot` and `traverse` only to check them."""
-    from src.train import checkpoint as checkpoints
+def test_the_code_hash_follows_imports_inside_functions_and_leaves_out_what_training_never_runs(tmp_path):
+    from src.train import code_hash
 
-    use = re.compile(r"""\.(robot|traverse)\b|\[["'](robot|traverse)["']\]|src\.config\.robot""")
+    hashed = {path.relative_to(REPOSITORY).as_posix() for path in code_hash.training_sources()}
+    assert "src/data/source_tasks.py" in hashed          # the pretraining's source task
+    never_run = ("src/caffe_import/", "src/deploy/", "src/report/", "src/robot/", "src/inference/", "src/train/sweep",
+                 "src/core/stage.py", "benchmarks/", "stages/")
+    assert not [path for path in hashed if path.startswith(never_run)]
+    module = tmp_path / "module.py"
+    module.write_text("def f():\n    from src.core import paths\n    import src.models.enet\n")
+    assert code_hash.imported_files(module) == {REPOSITORY / name for name in (
+        "src/__init__.py", "src/core/__init__.py", "src/core/paths.py", "src/models/__init__.py", "src/models/enet.py")}
+
+
+def test_no_training_code_reads_the_settings_the_fingerprint_leaves_out():
+    """src/core/config/robot.py is imported (params.yaml is checked whole) but only for the robot sections:
+    the hashed code names it in two imports and reads `robot` and `traverse` only to check them."""
+    from src.train import code_hash
+
+    use = re.compile(r"""\.(robot|traverse)\b|\[["'](robot|traverse)["']\]|src\.core\.config\.robot""")
     found = {(path.relative_to(REPOSITORY / "src").as_posix(), line.strip())
-             for path in checkpoints.training_sources() for line in path.read_text().splitlines() if use.search(line)}
-    assert found == {("config/schema.py", "from src.config.robot import DriveSettings, PolicySettings"),
-                     ("config/schema.py", "self.traverse.check_against(self.robot)"),
-                     ("outputs.py", "from src.config.robot import STATES, TERRAINS")}
+             for path in code_hash.training_sources() for line in path.read_text().splitlines() if use.search(line)}
+    assert found == {("core/config/schema.py", "from src.core.config.robot import DriveSettings, PolicySettings"),
+                     ("core/config/schema.py", "self.traverse.check_against(self.robot)"),
+                     ("core/outputs.py", "from src.core.config.robot import STATES, TERRAINS")}
 
 
 def test_pretrained_file_that_is_not_a_checkpoint_is_a_one_line_data_error(smoke_params, tmp_path):
-    from src.config import as_params
-    from src.errors import DataError
+    from src.core.config import as_params
+    from src.core.errors import DataError
     from src.models.trained import build_segmentation_network
 
     junk = tmp_path / "cityscapes.caffemodel.pt"
@@ -229,8 +242,8 @@ def test_pretrained_file_that_is_not_a_checkpoint_is_a_one_line_data_error(smoke
 
 @pytest.mark.parametrize(("made_for", "given_to"), [("segnet", "enet"), ("enet", "segnet")])
 def test_a_weights_file_of_the_other_network_is_one_line_naming_the_key(smoke_params, tmp_path, made_for, given_to):
-    from src.config import as_params
-    from src.errors import DataError
+    from src.core.config import as_params
+    from src.core.errors import DataError
     from src.models.trained import build_segmentation_network
     from src.models.weights import save_weights
 
@@ -243,7 +256,7 @@ def test_a_weights_file_of_the_other_network_is_one_line_naming_the_key(smoke_pa
 
 
 def test_each_network_starts_from_its_own_file_and_the_other_stays_from_scratch(smoke_params):
-    from src.config import as_params
+    from src.core.config import as_params
 
     training = {**smoke_params["segmentation_training"], "pretrained": {"enet": "weights/enet.pt"}}
     settings = as_params({**smoke_params, "segmentation_training": training}).segmentation_training
@@ -253,8 +266,8 @@ def test_each_network_starts_from_its_own_file_and_the_other_stays_from_scratch(
 def test_an_optimizer_is_built_from_its_settings_as_a_mapping_or_dataclass():
     from omegaconf import OmegaConf
 
-    from src.config.training import SGDSettings
-    from src.errors import ConfigError
+    from src.core.config.training import SGDSettings
+    from src.core.errors import ConfigError
     from src.train.optimizers import build_optimizer
 
     parameters = [torch.nn.Parameter(torch.zeros(2))]

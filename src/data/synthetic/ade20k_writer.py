@@ -8,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
-from src.atomic import write_text
-from src.config import as_settings
-from src.config.data import SyntheticADE20KSettings
+from src.core.atomic import write_text
+from src.core.config import as_settings
+from src.core.config.data import SyntheticADE20KSettings
 from src.data.class_lists import ade20k_150_names
 from src.data.images import write_jpeg, write_png
 from src.data.synthetic.layout import add_blobs, outdoor_layout, render_regions

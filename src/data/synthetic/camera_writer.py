@@ -18,13 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
-from src.config import as_settings
-from src.config.data import CameraSplitSettings
+from src.core.config import as_settings
+from src.core.config.data import CameraSplitSettings
+from src.core.terrain_classes import NUM_TERRAIN_CLASSES, TERRAIN_MATERIALS, UNLABELLED
 from src.data import portable_math as pm
 from src.data.images import write_jpeg, write_png
 from src.data.synthetic.layout import add_blobs, outdoor_layout, render_regions
 from src.data.textures import apply_lighting, render_material, to_uint8
-from src.terrain_classes import NUM_TERRAIN_CLASSES, TERRAIN_MATERIALS, UNLABELLED
 
 ABOVE_GROUND = ("sky", "foliage", "brick")      # what the top of a scene shows: unlabelled
 CLUTTER = ("fabric", "plaster", "foliage")      # objects on the ground: unlabelled

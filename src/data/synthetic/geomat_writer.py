@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 import scipy.io
 
-from src.atomic import write_bytes, write_json
-from src.config import as_settings
-from src.config.data import SyntheticGeoMatSettings
+from src.core.atomic import write_bytes, write_json
+from src.core.config import as_settings
+from src.core.config.data import SyntheticGeoMatSettings
 from src.data import portable_math as pm
 from src.data.geomat import CLASSES
 from src.data.patch_camera import crop_camera

@@ -18,9 +18,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from src.atomic import write_text
-from src.config import as_settings
-from src.config.data import SyntheticOpenSurfacesSettings
+from src.core.atomic import write_text
+from src.core.config import as_settings
+from src.core.config.data import SyntheticOpenSurfacesSettings
 from src.data import portable_math as pm
 from src.data.class_lists import opensurfaces_substances
 from src.data.images import write_jpeg, write_png

@@ -1,5 +1,5 @@
-"""`python -m src.models.caffe`: the command line of src/models/caffe/cli.py."""
+"""`python -m src.models.caffe`: the Caffe importer's command line (src/caffe_import/cli.py)."""
 
-from src.models.caffe.cli import main
+from src.caffe_import.cli import main
 
 main()
