@@ -412,6 +412,7 @@ stages:
       - src/robot                  # the traverse files' shapes and the targets
       - src/statistics.py          # the claims' t-tests and Holm's correction
       - src/colours.py
+      - src/sizes.py
       - data/raw                   # the data folders' tree digests, beside the committed run's
       - data/camera
       - data/terrain

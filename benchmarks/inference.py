@@ -85,6 +85,7 @@ from src.inference.winograd import NARROW_CHANNELS, WIDE_CHANNELS, WinogradConv2
 from src.models import build_model
 from src.models.fold import fold_batchnorm
 from src.report.hand_run_files import BENCHMARK_SCHEMAS
+from src.sizes import ROBOT_INPUT, size_text
 
 COMPILED_PATHS = ("compiled", "compiled_winograd", "aot_compiled")
 PATHS = (*TIMED_PATHS, *COMPILED_PATHS, "onnxruntime", "onnxruntime_int8")
@@ -102,7 +103,7 @@ class CompileTimeout(Exception):
 def parser() -> argparse.ArgumentParser:
     arguments = argument_parser("inference", __doc__)
     arguments.add_argument("--models", default=",".join(MODEL_NAMES))
-    arguments.add_argument("--sizes", default="256x512,192x384")
+    arguments.add_argument("--sizes", default=f"256x512,{size_text(ROBOT_INPUT)}")
     arguments.add_argument("--paths", default=",".join(PATHS))
     arguments.add_argument("--runs", type=int, default=10)
     arguments.add_argument("--warmup", type=int, default=3)

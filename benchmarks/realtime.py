@@ -55,7 +55,7 @@ from src.inference.timing import device_name, randomise_batchnorm, summarise_tim
 from src.models import build_model
 from src.models.fold import fold_batchnorm
 from src.report.hand_run_files import BENCHMARK_SCHEMAS
-from src.sizes import parse_size
+from src.sizes import ROBOT_INPUT, parse_size, size_text
 
 PATHS = ("eager", "folded", "compiled", "aot", "onnx")
 READINGS = ("ahead", "inline")
@@ -213,7 +213,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser = argument_parser("realtime", __doc__)
     parser.add_argument("--networks", default=",".join(WITH_ROUGHNESS))
     parser.add_argument("--paths", default=",".join(PATHS))
-    parser.add_argument("--size", type=parse_size, default="192x384",
+    parser.add_argument("--size", type=parse_size, default=size_text(ROBOT_INPUT),
                         help="network input HEIGHTxWIDTH (the robot's ROI)")
     parser.add_argument("--frame", type=parse_size, default="256x512", help="camera frame HEIGHTxWIDTH in the video")
     parser.add_argument("--reading", default="ahead",

@@ -37,7 +37,7 @@ from src.deploy.deployed import build_deployed, deployed_metadata, save_deployed
 from src.inference.backends import BACKENDS
 from src.inference.timing import randomise_batchnorm
 from src.report.hand_run_files import BENCHMARK_SCHEMAS
-from src.sizes import parse_size
+from src.sizes import ROBOT_INPUT, parse_size, size_text
 
 TARGET_GROWTH_MB = 5.0
 
@@ -113,7 +113,8 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--warmup-frames", type=int, default=500)
     parser.add_argument("--sample-every", type=int, default=100)
     parser.add_argument("--frame", type=parse_size, default="256x512", help="the video's frame HEIGHTxWIDTH")
-    parser.add_argument("--size", type=parse_size, default="192x384", help="the network's input HEIGHTxWIDTH")
+    parser.add_argument("--size", type=parse_size, default=size_text(ROBOT_INPUT),
+                        help="the network's input HEIGHTxWIDTH")
     add_threads_option(parser)
     add_out_option(parser, "soak")
     args = parser.parse_args(argv)

@@ -8,6 +8,12 @@ import argparse
 
 MIN_NETWORK_SIDE = 32
 MAX_NETWORK_SIDE = 2048
+ROBOT_INPUT = (192, 384)     # the robot's network input, the bottom crop of its camera frame (Sec. V-B)
+
+
+def size_text(size: tuple[int, int]) -> str:
+    """(192, 384) -> "192x384", as parse_size reads it and the timing records name it."""
+    return f"{size[0]}x{size[1]}"
 
 
 def parse_size(text: str, low: int = 1) -> tuple[int, int]:

@@ -22,7 +22,7 @@ ALLOWED = {
     "deploy": {"core", "models", "sizes"},
     "train": {"core", "data", "models", "evaluation", "statistics", "params"},
     "robot": {"core", "data", "models", "evaluation"},
-    "report": {"core", "robot", "statistics", "colours"},   # the report reads what stages wrote, never a model
+    "report": {"core", "robot", "statistics", "colours", "sizes"},   # the report reads what stages wrote, never a model
     "inference": {"core", "data", "models", "evaluation", "deploy", "robot", "sizes", "colours", "params"},
     "params": {"core"},
     "sweep": {"train"},

@@ -45,7 +45,7 @@ from src.core.config.robot import PolicySettings
 from src.core.errors import ArgumentParser, DataError, add_debug_flag, one_line_errors, printable
 from src.data.images import MAX_PIXELS
 from src.params import REPOSITORY_PARAMS
-from src.sizes import network_size
+from src.sizes import ROBOT_INPUT, network_size
 
 COMMAND = "src.inference"
 OUTPUT_ROOT = Path("outputs/infer")
@@ -62,7 +62,7 @@ def parser() -> argparse.ArgumentParser:
     arguments.add_argument("--out", type=Path, default=None, help="output folder (default outputs/infer/<INPUT name>)")
     arguments.add_argument("--force", action="store_true",
                            help="write into an --out that holds other files too (only this command's own are replaced)")
-    arguments.add_argument("--size", type=network_size, default=(192, 384), help="network input HEIGHTxWIDTH")
+    arguments.add_argument("--size", type=network_size, default=ROBOT_INPUT, help="network input HEIGHTxWIDTH")
     arguments.add_argument("--backend", choices=BACKENDS, default="auto", help="auto: by the --model file's suffix")
     arguments.add_argument("--jsonl-stdout", action="store_true",
                            help="stream each frame's JSON line to stdout as it is made (frames.jsonl is "

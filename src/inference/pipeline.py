@@ -22,8 +22,8 @@ import numpy as np
 from src.core.errors import DataError
 from src.inference.sources import Frame
 from src.robot.policy import CoMPolicy, PolicySettings, observe, roi_box
+from src.sizes import ROBOT_INPUT
 
-DEFAULT_SIZE = (192, 384)    # the robot's input (Sec. V-B)
 FRAME_RECORD_KEYS = ("frame", "source", "roi", "class_fractions", "roughness_cm", "decision", "latency_ms")
 
 
@@ -78,7 +78,7 @@ def roughness_summary(roughness_cm: np.ndarray, rough_fraction: float) -> dict:
 class Pipeline:
     """The per-frame path with its state (the CoM policy's hysteresis) over one stream."""
 
-    def __init__(self, backend: Backend, settings: PolicySettings, size: tuple[int, int] = DEFAULT_SIZE):
+    def __init__(self, backend: Backend, settings: PolicySettings, size: tuple[int, int] = ROBOT_INPUT):
         if min(size) < 1:
             raise ValueError(f"the network input size must be positive, got {size}")
         self.backend, self.settings, self.size = backend, settings, tuple(size)

@@ -5,6 +5,7 @@ and a file that is not there is said so."""
 
 from __future__ import annotations
 
+from src.report import thesis
 from src.report.cells import Cell, Table, label, not_measured, ours
 from src.report.formatting import NOT_COMPARABLE
 from src.report.inputs import (
@@ -24,7 +25,7 @@ TRAINED_STAND_IN = {"folded": "folded", "folded_channels_last": "folded", "compi
 INT8_PATH = "onnxruntime_int8"
 CAMERA_FPS = 30.0
 CAMERA_PERIOD_MS = 1e3 / CAMERA_FPS
-ROBOT_SIZE = "192x384"
+ROBOT_SIZE = thesis.ROBOT_CROP_SIZE
 # the robot's network with each branch the targets are judged for: the study's, and the lighter real-time one
 ROBOT_MODELS = {"enet_roughness": "ENet + roughness (the study's branch)",
                 "enet_roughness_realtime": "ENet + roughness (real-time branch: half resolution, 3x3)"}

@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from src.core.terrain_classes import TERRAIN_CLASSES
+from src.sizes import ROBOT_INPUT, size_text
 
 
 @dataclass(frozen=True)
@@ -78,7 +79,7 @@ BATCHNORM_MERGE = {"before": printed("23.4988", "Table A.1"), "after": printed("
 
 # Sec. V-B: the full model (segmentation + roughness) at 256x512; on the robot the input is the
 # bottom 192x384 crop, for which the thesis gives no time.
-ROBOT_CROP_SIZE = "192x384"
+ROBOT_CROP_SIZE = size_text(ROBOT_INPUT)
 FULL_MODEL = {INFERENCE_SIZE: printed("30.59", "Sec. V-B"),
               ROBOT_CROP_SIZE: ThesisValue(None, "Sec. V-B (the robot's input; no time given)")}
 
