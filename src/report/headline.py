@@ -1,6 +1,6 @@
 """The study's headline numbers in one small file, metrics/headline.json, the one file dvc.yaml declares as
-metrics (so that `dvc metrics show` and `dvc metrics diff` read at a glance): each network's val mean IoU and
-class-average accuracy (App. D.3, with the 0.4 confidence rule) and its mean IoU on the held-out camera
+metrics (so that `dvc metrics show` and `dvc metrics diff` read at a glance): each network's val mean IoU
+and class-average accuracy (App. D.3, with the confidence rule) and its mean IoU on the held-out camera
 split, the deployed roughness branch's val RMSE against the mean baseline (Table B.4), each course's share
 of frames in the wrong state and the missed switches (Sec. V-C), and each network with its branch at its
 best frame rate at the robot's crop (Sec. V-B). Everything else stays in the detailed files the report reads."""
@@ -43,7 +43,8 @@ class Headline(TypedDict):
     enet: NetworkHeadline
     roughness: RoughnessHeadline
     robot: RobotHeadline
-    fps: dict[str, float]                      # segnet_roughness / enet_roughness -> best fps at the robot's crop
+    fps: dict[str, float | None]               # each timed network with its branch -> best fps at the robot's crop
+                                               # (None: not timed at that size)
 
 
 def headline(root: Path, params: Params) -> dict:
@@ -60,10 +61,11 @@ def headline(root: Path, params: Params) -> dict:
                 for network, scores in segmentation["models"].items()}
     branch, baseline = roughness["models"][roughness["selected"]]["rmse"], roughness["baseline"]["rmse"]
     crop = f"{params.robot.roi.height}x{params.robot.roi.width}"
-    fps: dict[str, float] = {}
+    fps: dict[str, float | None] = {}
     for record in timing["records"]:
-        if record["size"] == crop and record["model"].endswith("_roughness"):
-            fps[record["model"]] = max(fps.get(record["model"], 0.0), record["fps"])
+        if record["model"].endswith("_roughness"):
+            at_crop = record["fps"] if record["size"] == crop else None
+            fps[record["model"]] = max((v for v in (fps.get(record["model"]), at_crop) if v is not None), default=None)
     courses = traverse["courses"]
     robot = {"wrong_state_share": {name: courses[name]["wrong_state_share"] for name in traverse["course_order"]},
              "missed_switches": sum(course["missed_switches"] for course in courses.values())}

@@ -46,9 +46,11 @@ def test_dvc_repro_builds_the_data_stages_then_does_nothing(smoke_build):
     assert deployed["source"] == "models/rough/sgd-berhu/model.pt"
     metrics = run([sys.executable, "-m", "dvc", "metrics", "show", "--json"], repository_copy)
     [(_, shown)] = json.loads(metrics).items()           # the workspace: the headline file only
-    headline = shown["data"]["metrics/headline.json"]["data"]
     assert list(shown["data"]) == ["metrics/headline.json"]
-    assert len(flat(headline)) <= 20 and set(headline) == {"segnet", "enet", "roughness", "robot", "fps"}
+    assert len(flat(shown["data"]["metrics/headline.json"]["data"])) <= 20
+    headline = json.loads((repository_copy / "metrics/headline.json").read_text())
+    assert set(headline) == {"segnet", "enet", "roughness", "robot", "fps"}
+    assert headline["fps"] == {"segnet_roughness": None}     # the smoke profile times no network at the robot's crop
     assert "<html" in (repository_copy / "reports/index.html").read_text(encoding="utf-8")
     for name in PIPELINE_EXPERIMENTS:
         table = (repository_copy / "experiments" / name / "summary.csv").read_text(encoding="utf-8")
