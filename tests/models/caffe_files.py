@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import torch
 
 STAGES = (2, 2, 3, 3, 3)                              # VGG16's convolutions per stage
 WIDTH_CHANNELS = (8, 16, 32, 64, 64)                   # SegNet(width=0.125)
@@ -24,6 +25,11 @@ V1_NAMES = {"Convolution": "CONVOLUTION", "ReLU": "RELU", "Pooling": "POOLING", 
 
 
 # ------------------------------------------------------------------------------ protobuf wire format
+
+
+def input_images(size: tuple[int, int], count: int = 2, seed: int = 1) -> torch.Tensor:
+    """`count` random RGB images in [0, 1) of `size`: the input the imported and the reference nets both see."""
+    return torch.rand(count, 3, *size, generator=torch.Generator().manual_seed(seed))
 
 
 def varint(value: int) -> bytes:

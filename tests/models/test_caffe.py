@@ -42,6 +42,7 @@ from tests.models.caffe_files import (
     blob,
     caffemodel,
     delimited,
+    input_images,
     prototxt,
     segnet_specs,
     string,
@@ -99,7 +100,7 @@ def assert_close(got: torch.Tensor, expected: torch.Tensor) -> None:
 
 @pytest.fixture(scope="module")
 def images() -> torch.Tensor:
-    return torch.rand(2, 3, *SIZE, generator=torch.Generator().manual_seed(1))
+    return input_images(SIZE)
 
 
 @pytest.fixture(scope="module")

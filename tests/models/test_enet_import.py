@@ -19,7 +19,7 @@ from src.caffe_import import load_caffe, load_caffe_enet, main
 from src.core.errors import DataError
 from src.models.trained import build_segmentation_network
 from src.models.weights import read_checkpoint
-from tests.models.caffe_files import Spec
+from tests.models.caffe_files import Spec, input_images
 from tests.models.enet_files import enet_specs, write_enet
 
 SIZE = (48, 64)                                       # Caffe runs ENet at multiples of 8: 48x64 -> ... -> 6x8
@@ -78,7 +78,7 @@ def assert_close(got: torch.Tensor, expected: torch.Tensor) -> None:
 
 @pytest.fixture(scope="module")
 def images() -> torch.Tensor:
-    return torch.rand(2, 3, *SIZE, generator=torch.Generator().manual_seed(1))
+    return input_images(SIZE)
 
 
 @pytest.fixture(scope="module", params=[False, True], ids=["deploy", "final"])
