@@ -9,16 +9,7 @@ stages:
     deps:
       - stages/synthesize.py
       - src/core
-      - src/data/synthetic
-      - src/data/textures.py
-      - src/data/portable_math.py
-      - src/data/images.py
-      - src/data/resources
-      - src/data/class_lists.py
-      - src/data/geomat.py
-      - src/data/patch_camera.py
-      - src/data/inventory.py
-      - src/data/mat_files.py
+      - src/data
     params:
       - seed
       - synthesize
@@ -31,10 +22,7 @@ stages:
     deps:
       - stages/synthesize_camera.py
       - src/core
-      - src/data/synthetic
-      - src/data/textures.py
-      - src/data/portable_math.py
-      - src/data/images.py
+      - src/data
     params:
       - seed
       - camera_split
@@ -46,16 +34,7 @@ stages:
     deps:
       - stages/build_terrain.py
       - src/core
-      - src/data/build_terrain.py
-      - src/data/selection.py
-      - src/data/ade20k.py
-      - src/data/opensurfaces.py
-      - src/data/labels.py
-      - src/data/weights.py
-      - src/data/images.py
-      - src/data/inventory.py
-      - src/data/mat_files.py
-      - src/data/class_lists.py
+      - src/data
       - ${data.ade20k_root}
       - ${data.opensurfaces_root}
     params:
@@ -72,12 +51,7 @@ stages:
     deps:
       - stages/build_roughness.py
       - src/core
-      - src/data/build_roughness.py
-      - src/data/roughness.py
-      - src/data/geomat.py
-      - src/data/patch_camera.py
-      - src/data/inventory.py
-      - src/data/mat_files.py
+      - src/data
       - ${data.geomat_root}
     params:
       - roughness
@@ -255,11 +229,7 @@ stages:
       - src/models
       - src/deploy
       - src/sizes.py
-      - src/data/datasets.py
-      - src/data/augmentation.py
-      - src/data/labels.py
-      - src/data/class_lists.py
-      - src/data/images.py
+      - src/data
       - src/evaluation
       - src/robot/threshold.py
       - data/roughness
@@ -289,11 +259,7 @@ stages:
       - src/core
       - src/evaluation
       - src/models
-      - src/data/datasets.py
-      - src/data/augmentation.py
-      - src/data/labels.py
-      - src/data/class_lists.py
-      - src/data/images.py
+      - src/data
       - data/terrain
       - data/roughness
       - models/seg                 # both networks
@@ -323,9 +289,7 @@ stages:
       - src/core
       - src/evaluation
       - src/models
-      - src/data/camera_split.py
-      - src/data/images.py
-      - src/data/inventory.py
+      - src/data
       - ${data.camera_root}
       - models/seg/segnet/model.pt
       - models/seg/enet/model.pt
@@ -368,8 +332,7 @@ stages:
       - src/robot
       - src/models
       - src/deploy
-      - src/data/textures.py
-      - src/data/portable_math.py
+      - src/data
       - models/deployed/model.pt
     params:
       - robot
