@@ -352,6 +352,7 @@ stages:
       - src/core
       - src/report/__init__.py
       - src/report/headline.py
+      - src/sizes.py
       - src/robot/records.py
       - metrics/segmentation.json
       - metrics/roughness.json

@@ -13,7 +13,6 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import optimize, stats
 
 ALPHA = 0.05
 POWER = 0.8
@@ -75,6 +74,7 @@ class Comparison:
 def compare(preferred: Mapping[int, float], other: Mapping[int, float], alpha: float = ALPHA,
             power: float = POWER) -> Comparison:
     """The t-test of `preferred` against `other` (seed -> value), paired when both have the same seeds."""
+    from scipy import stats  # 0.6 s to load: when a comparison is made, not when a sweep job starts
     if not 0 < alpha < power < 1:
         raise ValueError(f"need 0 < alpha < power < 1, got alpha={alpha}, power={power}")
     first, second = _finite(preferred), _finite(other)
@@ -127,6 +127,7 @@ def verdict(comparison: Comparison, adjusted_p: float | None, higher_is_better: 
 def _detectable(error: float, df: float, alpha: float, power: float) -> float:
     """The true difference at which a two-sided t-test at `alpha` with this standard error and df rejects with
     probability `power`: t = estimate / error follows the noncentral t with noncentrality difference / error."""
+    from scipy import optimize, stats
     critical = float(stats.t.ppf(1 - alpha / 2, df))
 
     def shortfall(shift: float) -> float:

@@ -15,6 +15,7 @@ from src.core import outputs, paths
 from src.core.config import Params
 from src.core.config.models import TRAINED_NETWORKS
 from src.robot.records import TraverseMetrics
+from src.sizes import size_text
 
 
 @outputs.output
@@ -60,12 +61,12 @@ def headline(root: Path, params: Params) -> dict:
                           "camera_mean_iou": camera["models"][network]["with_threshold"]["mean_iou"]}
                 for network, scores in segmentation["models"].items()}
     branch, baseline = roughness["models"][roughness["selected"]]["rmse"], roughness["baseline"]["rmse"]
-    crop = f"{params.robot.roi.height}x{params.robot.roi.width}"
+    crop = size_text((params.robot.roi.height, params.robot.roi.width))
     fps: dict[str, float | None] = {}
-    for record in timing["records"]:
-        if record["model"].endswith("_roughness"):
-            at_crop = record["fps"] if record["size"] == crop else None
-            fps[record["model"]] = max((v for v in (fps.get(record["model"]), at_crop) if v is not None), default=None)
+    for record in (record for record in timing["records"] if record["model"].endswith("_roughness")):
+        fps.setdefault(record["model"], None)
+        if record["size"] == crop:
+            fps[record["model"]] = max(fps[record["model"]] or 0.0, record["fps"])
     courses = traverse["courses"]
     robot = {"wrong_state_share": {name: courses[name]["wrong_state_share"] for name in traverse["course_order"]},
              "missed_switches": sum(course["missed_switches"] for course in courses.values())}

@@ -12,13 +12,13 @@ import pytest
 
 from src.core.config.training import PIPELINE_EXPERIMENTS
 from tests.helpers import copy_workspace, run
+from tests.pipeline.test_dvc_yaml import TRAINING_STAGES
 
 STAGES = ("synthesize", "synthesize_camera", "build_terrain", "build_roughness", "train_segmentation@segnet",
           "train_segmentation@enet",
           *(f"train_roughness@{o}-{loss}" for o in ("sgd", "adam", "rmsprop") for loss in ("berhu", "euclidean")),
           *(f"experiment@{name}" for name in PIPELINE_EXPERIMENTS),
           "export_model", "evaluate", "evaluate_camera", "benchmark", "traverse", "headline", "report")
-TRAINING_STAGES = ("pretrain", "train_segmentation", "train_roughness", "compare_init", "experiment")
 # code no training runs (src/train/code_hash.py): editing it leaves every training up to date
 NOT_TRAINING_CODE = ("src/caffe_import/load.py", "src/deploy/export.py", "benchmarks/inference.py",
                      "src/report/tables.py", "src/report/hand_run_files.py")
