@@ -25,6 +25,7 @@ import yaml
 from src.data.synthetic.ade20k_writer import write_ade20k
 from src.data.synthetic.geomat_writer import write_geomat
 from src.data.synthetic.opensurfaces_writer import write_opensurfaces
+from src.core.config import Params, as_params
 from src.params import compose_params
 
 
@@ -45,6 +46,13 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
 @pytest.fixture(scope="session")
 def smoke_params() -> dict:
     return yaml.safe_load(compose_params(["profile=smoke"]))
+
+
+@pytest.fixture(scope="session")
+def smoke_settings(smoke_params) -> Params:
+    """The smoke profile as the typed settings the code below an entry point takes (change a copy:
+    dataclasses.replace)."""
+    return as_params(smoke_params)
 
 
 @pytest.fixture(scope="session")
