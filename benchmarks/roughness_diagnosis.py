@@ -166,7 +166,7 @@ def train_branch(variant: Variant, build_model, train: Split, val: Split, params
     optimizer_settings = getattr(params.optimizers, variant.optimizer)
     if variant.optimizer == "adam":
         optimizer_settings = replace(optimizer_settings, learning_rate=1e-3, eps=1e-8)
-    optimizer = build_optimizer(variant.optimizer, branch.parameters(), optimizer_settings)
+    optimizer = build_optimizer(branch.parameters(), optimizer_settings)
     loss = LOSS_FUNCTIONS[variant.loss]
     fraction = settings.berhu_fraction if variant.berhu_fraction is None else variant.berhu_fraction
     epochs = settings.epochs * variant.epoch_factor

@@ -5,7 +5,7 @@
         [--out reports/benchmarks/training.json] [override ...]
 
 Each training the pipeline runs is built by the training's own code (src/train/segmentation.py's
-segmentation_run, src/train/roughness.py's roughness_run) from the profile's composed params
+SegmentationTask, src/train/roughness.py's RoughnessTask) from the profile's composed params
 (src.params, checked as src.core.config.Params; overrides such as device=cuda are applied on top):
 segnet and enet as in train_segmentation, and roughness as train_roughness runs the selected branch
 (`optimizer`-`loss` on `roughness_training.network`, on the weights models/seg/<network>/model.pt).
@@ -33,7 +33,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import torch
@@ -50,9 +50,9 @@ from src.models.trained import require_file, segmentation_weights
 from src.params import compose_params
 from src.report.hand_run_files import BENCHMARK_SCHEMAS
 from src.train import distributed
-from src.train.loop import Run, epoch_loader
-from src.train.roughness import roughness_run
-from src.train.segmentation import segmentation_run
+from src.train.loop import Run, Task, epoch_loader
+from src.train.roughness import RoughnessTask
+from src.train.segmentation import SegmentationTask
 
 TRAININGS = (*TRAINED_NETWORKS, "roughness")
 PARTS = ("data", "to_device", "forward_loss", "backward", "optimizer")
@@ -92,23 +92,22 @@ def main(argv: list[str] | None = None) -> dict:
     return report
 
 
-def build(name: str, params: Params, args: argparse.Namespace) -> tuple[Run, Callable, dict]:
-    """The run and batch loss of training `name`, as its stage builds them, and what identifies it.
+def build(name: str, params: Params, args: argparse.Namespace) -> tuple[Task, dict]:
+    """The task of training `name`, as its stage builds it, and what identifies it.
     Checkpoint paths are the stages'; nothing is written to them here."""
     if name in TRAINED_NETWORKS:
         terrain = args.data / paths.TERRAIN.name
         require_file(terrain / "stats.json", "build_terrain")
         checkpoint = paths.training_checkpoint(paths.segmentation_model(name))
-        run, batch_loss, _ = segmentation_run(name, params, terrain, checkpoint)
-        return run, batch_loss, {"stage": f"train_segmentation@{name}"}
+        return SegmentationTask(name, params, terrain, checkpoint), {"stage": f"train_segmentation@{name}"}
     roughness, network = args.data / paths.ROUGHNESS.name, params.roughness_training.network
     optimizer, loss = params.optimizer, params.loss
     weights = segmentation_weights(args.models, network)
     require_file(roughness / "stats.json", "build_roughness")
     require_file(weights, f"train_segmentation@{network}")
     checkpoint = paths.training_checkpoint(paths.roughness_model(optimizer, loss))
-    run, batch_loss, _, _ = roughness_run(optimizer, loss, params, roughness, weights, checkpoint)
-    return run, batch_loss, {"stage": f"train_roughness@{optimizer}-{loss}", "network": network}
+    return (RoughnessTask(optimizer, loss, params, roughness, weights, checkpoint),
+            {"stage": f"train_roughness@{optimizer}-{loss}", "network": network})
 
 
 def batches(run: Run) -> Iterator[list[torch.Tensor]]:
@@ -132,15 +131,16 @@ class Laps:
         self.last = now
 
 
-def step(run: Run, trained: nn.Module, batch_loss: Callable, source: Iterator, laps: Laps) -> int:
+def step(task: Task, trained: nn.Module, source: Iterator, laps: Laps) -> int:
     """One optimizer step of train_epochs, part by part; returns the batch's sample count."""
+    run = task.run
     batch = next(source)
     laps.lap("data")
     run.optimizer.zero_grad(set_to_none=True)
     laps.lap("optimizer")
     batch = [tensor.to(run.device, non_blocking=True) for tensor in batch]
     laps.lap("to_device")
-    loss = batch_loss(trained, batch)
+    loss = task.batch_loss(trained, batch)
     laps.lap("forward_loss")
     loss.backward()
     laps.lap("backward")
@@ -153,16 +153,17 @@ def step(run: Run, trained: nn.Module, batch_loss: Callable, source: Iterator, l
 
 
 def measure(name: str, params: Params, args: argparse.Namespace) -> dict:
-    run, batch_loss, identity = build(name, params, args)
+    task, identity = build(name, params, args)
+    run = task.run
     run.model.to(run.device)
     run.model.train()
     trained = distributed.wrap(run.trained, run.device)
     source = batches(run)
     warmup = max(args.warmup, len(epoch_loader(run, 0))) if name == "roughness" else args.warmup
     for _ in range(warmup):
-        step(run, trained, batch_loss, source, Laps(run.device))
+        step(task, trained, source, Laps(run.device))
     laps = Laps(run.device)
-    samples = sum(step(run, trained, batch_loss, source, laps) for _ in range(args.steps))
+    samples = sum(step(task, trained, source, laps) for _ in range(args.steps))
     total = sum(laps.seconds.values())
     loader = epoch_loader(run, 0)
     height, width = run.train_set[0][0].shape[1:]

@@ -84,3 +84,26 @@ def example(schema: object, values: object = None) -> object:
     if origin in (typing.Union, types.UnionType):
         return None if type(None) in arguments else example(arguments[0])
     return {list: [], dict: {}}.get(origin, {float: 0.0, int: 0, str: "", bool: False}.get(schema))
+
+
+def train_segmentation(network: str, params: dict, terrain_dir: Path, checkpoint: Path) -> tuple:
+    """(model, history): `network` trained on terrain_dir as segmentation_job trains it, from the
+    plain mapping `params`, without progress lines."""
+    from src.core.config import as_params
+    from src.train.loop import train_epochs
+    from src.train.segmentation import SegmentationTask
+
+    task = SegmentationTask(network, as_params(params), terrain_dir, checkpoint)
+    return task.model, train_epochs(task, progress=False)
+
+
+def train_roughness(optimizer: str, loss: str, params: dict, roughness_dir: Path, segmentation_weights: Path,
+                    checkpoint: Path) -> tuple:
+    """(model, history, mean baseline): the branch trained as roughness_job trains it, from the plain
+    mapping `params`, without progress lines."""
+    from src.core.config import as_params
+    from src.train.loop import train_epochs
+    from src.train.roughness import RoughnessTask
+
+    task = RoughnessTask(optimizer, loss, as_params(params), roughness_dir, segmentation_weights, checkpoint)
+    return task.model, train_epochs(task, progress=False), task.baseline

@@ -71,8 +71,8 @@ def caffe_steps(model: nn.Module, loss_of, optimizer: str, solver: CaffeSolver, 
                     weight.sub_(solver.base_lr * gradient / (first.sqrt() + solver.delta))
 
 
-def our_steps(model: nn.Module, loss_of, optimizer: str, settings, steps: int = STEPS) -> None:
-    step = build_optimizer(optimizer, model.parameters(), settings)
+def our_steps(model: nn.Module, loss_of, settings, steps: int = STEPS) -> None:
+    step = build_optimizer(model.parameters(), settings)
     for _ in range(steps):
         step.zero_grad()
         loss_of(model).backward()
@@ -105,7 +105,7 @@ def test_the_converted_roughness_settings_take_caffes_steps(optimizer, solver):
     caffe, ours = copy.deepcopy(start), copy.deepcopy(start)
     caffe_steps(caffe, lambda model: caffe_euclidean(model(images), target), optimizer, solver)
     settings = converted(optimizer, solver, roughness_loss_scale(PATCH))
-    our_steps(ours, lambda model: LOSS_FUNCTIONS["euclidean"](model(images), target, valid), optimizer, settings)
+    our_steps(ours, lambda model: LOSS_FUNCTIONS["euclidean"](model(images), target, valid), settings)
     # torch's Adam adds eps after its bias correction, Caffe's before: a difference of delta / sqrt(v)
     assert_same_steps(start, caffe, ours, rtol=1e-5 if optimizer == "adam" else 1e-9)
 
@@ -119,7 +119,7 @@ def test_the_unconverted_settings_do_not_take_caffes_steps():
     solver = SOLVERS["visible"]
     caffe_steps(caffe, lambda model: caffe_euclidean(model(images), target), "sgd", solver)
     unconverted = converted("sgd", solver, 1.0)
-    our_steps(ours, lambda model: LOSS_FUNCTIONS["euclidean"](model(images), target, valid), "sgd", unconverted)
+    our_steps(ours, lambda model: LOSS_FUNCTIONS["euclidean"](model(images), target, valid), unconverted)
     with pytest.raises(AssertionError):
         assert_same_steps(start, caffe, ours, rtol=1e-3)
 
@@ -169,12 +169,12 @@ def test_the_study_segmentation_settings_take_caffe_segnets_steps():
     caffe_steps(caffe, lambda model: caffe_segnet_softmax_loss(model(images), labels, weights), "sgd",
                 STUDY_SEGMENTATION, steps=2)
     settings = converted("sgd", STUDY_SEGMENTATION, SEGMENTATION_LOSS_SCALE)
-    our_steps(ours, lambda model: weighted_cross_entropy(model(images), labels, weights, IGNORED), "sgd", settings,
+    our_steps(ours, lambda model: weighted_cross_entropy(model(images), labels, weights, IGNORED), settings,
               steps=2)
     assert_same_steps(start, caffe, ours, rtol=1e-9)
     # torch's own weighted mean divides by the weights' sum: not Caffe's step
     our_steps(torch_mean, lambda model: functional.cross_entropy(model(images), labels, weight=weights,
-                                                                 ignore_index=IGNORED), "sgd", settings, steps=2)
+                                                                 ignore_index=IGNORED), settings, steps=2)
     with pytest.raises(AssertionError):
         assert_same_steps(start, caffe, torch_mean, rtol=1e-3)
 

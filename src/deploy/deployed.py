@@ -12,7 +12,7 @@ from pathlib import Path
 
 import torch
 
-from src.core.config import Params, as_params
+from src.core.config import Params
 from src.core.errors import ConfigError, DataError
 from src.core.terrain_classes import NUM_TERRAIN_CLASSES
 from src.models import build_model
@@ -22,9 +22,8 @@ from src.models.weights import load_weights, read_checkpoint, save_weights
 REBUILD_KEYS = ("network", "model_settings", "branch", "num_classes")
 
 
-def deployed_metadata(params: Params | dict) -> dict:
+def deployed_metadata(params: Params) -> dict:
     """What rebuilds the selected model and how it is used (all plain values)."""
-    params = as_params(params)
     network = params.roughness_training.network
     if network != params.model:
         raise ConfigError("roughness_training.network", f"is '{network}' but model is "
@@ -40,9 +39,8 @@ def build_deployed(metadata: dict) -> TerrainModel:
                        **metadata["model_settings"], **metadata["branch"])
 
 
-def assemble(params: Params | dict, roughness_weights: Path) -> tuple[TerrainModel, dict]:
+def assemble(params: Params, roughness_weights: Path) -> tuple[TerrainModel, dict]:
     """The combined network of `model` + the `optimizer`-`loss` branch, with its metadata."""
-    params = as_params(params)
     metadata = deployed_metadata(params)
     if not roughness_weights.is_file():
         raise DataError(roughness_weights, f"missing: train the {params.optimizer}-{params.loss} branch first "

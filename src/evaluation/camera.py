@@ -8,7 +8,7 @@ from pathlib import Path
 
 from torch import nn
 
-from src.core.config import Params, as_params
+from src.core.config import Params
 from src.core.config.models import TRAINED_NETWORKS
 from src.data.camera_split import CameraSplitDataset
 from src.evaluation import segmentation
@@ -20,9 +20,8 @@ from src.models.trained import load_segmentation, require_file, segmentation_wei
 CAMERA_SCORES = ("camera_mean_iou", "camera_class_average_accuracy")
 
 
-def camera_split(params: Params | dict, root: str | Path | None = None) -> CameraSplitDataset:
+def camera_split(params: Params, root: str | Path | None = None) -> CameraSplitDataset:
     """The camera split at `root` (default data.camera_root) at the size the networks take (terrain's)."""
-    params = as_params(params)
     return CameraSplitDataset(params.data.camera_root if root is None else root,
                               (params.terrain.height, params.terrain.width))
 
@@ -34,9 +33,8 @@ def camera_scores(model: nn.Module, split: CameraSplitDataset) -> dict[str, floa
     return dict(zip(CAMERA_SCORES, (mean_iou(plain), class_average_accuracy(plain)), strict=True))
 
 
-def evaluate_camera(params: Params | dict, models_dir: Path, split: CameraSplitDataset) -> dict:
+def evaluate_camera(params: Params, models_dir: Path, split: CameraSplitDataset) -> dict:
     """metrics/camera.json: both trained networks on the split, with and without the threshold."""
-    params = as_params(params)
     threshold = params.inference.confidence_threshold
     paths = {network: segmentation_weights(models_dir, network) for network in TRAINED_NETWORKS}
     for path in paths.values():

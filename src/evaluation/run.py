@@ -13,7 +13,7 @@ from torch import nn
 from src.core import outputs
 from src.core import paths as pipeline
 from src.core.atomic import atomic_directory, write_bytes
-from src.core.config import Params, as_params
+from src.core.config import Params
 from src.core.config.models import TRAINED_NETWORKS
 from src.core.config.training import LOSSES, OPTIMIZERS
 from src.core.errors import DataError
@@ -57,10 +57,9 @@ class Results:
     roughness_samples: dict = field(default_factory=dict)
 
 
-def load_models(params: Params | dict, models_dir: Path
+def load_models(params: Params, models_dir: Path
                 ) -> tuple[dict[str, nn.Module], dict[tuple[str, str], TerrainModel]]:
     """Every trained model the stage scores, all checked (present, of the right network) before any work."""
-    params = as_params(params)
     seg = [(network, segmentation_weights(models_dir, network)) for network in TRAINED_NETWORKS]
     rough = [((optimizer, loss), roughness_weights(models_dir, optimizer, loss)) for optimizer, loss in ROUGHNESS_GRID]
     for _, path in seg:
@@ -83,10 +82,9 @@ def _first(dataset: torch.utils.data.Dataset, count: int) -> list[torch.Tensor]:
     return [torch.stack(column)[:count] for column in zip(*items, strict=True)]
 
 
-def evaluate_segmentation(params: Params | dict, terrain_dir: Path, networks: dict[str, nn.Module],
+def evaluate_segmentation(params: Params, terrain_dir: Path, networks: dict[str, nn.Module],
                           results: Results) -> None:
     """One confusion matrix per network over data/terrain/val, with and without the threshold (Fig. 2)."""
-    params = as_params(params)
     threshold = params.inference.confidence_threshold
     val = TerrainSegmentationDataset(terrain_dir, "val")
     count = min(params.evaluate.samples, len(val))
@@ -109,11 +107,10 @@ def evaluate_segmentation(params: Params | dict, terrain_dir: Path, networks: di
                                               for mode in MODES} for network in matrices}}
 
 
-def evaluate_roughness(params: Params | dict, roughness_dir: Path, grid: dict[tuple[str, str], TerrainModel],
+def evaluate_roughness(params: Params, roughness_dir: Path, grid: dict[tuple[str, str], TerrainModel],
                        results: Results) -> None:
     """RMSE / RMSLE of every model of the optimizer x loss grid over data/roughness/val (Table B.4),
     beside the predict-the-training-mean baseline."""
-    params = as_params(params)
     val = RoughnessDataset(roughness_dir, "val")
     count = min(params.evaluate.samples, len(val))
     first = _first(val, count)
@@ -138,9 +135,8 @@ def evaluate_roughness(params: Params | dict, roughness_dir: Path, grid: dict[tu
         "truth": truth[:count].astype(np.float32), "valid": valid[:count].astype(bool), **arrays}
 
 
-def evaluate(params: Params | dict, paths: Paths = Paths()) -> Results:
+def evaluate(params: Params, paths: Paths = Paths()) -> Results:
     """Score every model; nothing is written (see write_outputs)."""
-    params = as_params(params)
     networks, grid = load_models(params, paths.models)
     results = Results()
     evaluate_segmentation(params, paths.terrain, networks, results)

@@ -18,7 +18,7 @@ from pathlib import Path
 import torch
 
 from src.core import paths
-from src.core.config import Params, as_params
+from src.core.config import Params
 from src.core.config.evaluation import BenchmarkSettings
 from src.core.errors import ConfigError
 from src.core.outputs import Timing, write_output
@@ -73,9 +73,8 @@ def format_table(records: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def benchmark(params: Params | dict, output: Path = paths.TIMING) -> dict:
+def benchmark(params: Params, output: Path = paths.TIMING) -> dict:
     """Time every configured network and write `output` (metrics/timing.json); returns what it wrote."""
-    params = as_params(params)
     settings = params.benchmark
     try:
         device = select_device(settings.device)

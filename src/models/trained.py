@@ -5,14 +5,12 @@ branch (Table B.4). Training, evaluation and the benchmarks read them through he
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import asdict
 from pathlib import Path
 
 import torch
 from torch import nn
 
-from src.core.config import as_settings
 from src.core.config.models import BranchSettings, ModelsSettings
 from src.core.errors import ConfigError, DataError
 from src.core.paths import roughness_model, segmentation_model
@@ -25,14 +23,12 @@ from src.models.terrain_model import TerrainModel
 from src.models.weights import load_weights
 
 
-def build_segmentation_network(network: str, models: ModelsSettings | Mapping, pretrained: str | None = None
-                               ) -> nn.Module:
+def build_segmentation_network(network: str, models: ModelsSettings, pretrained: str | None = None) -> nn.Module:
     """The network of `models.<network>` for the six terrain classes, initialised from the weights
     file `pretrained` (segmentation_training.pretrained.<network>) if given: SegNet by
     segnet.load_pretrained, ENet by enet_weights.load_enet_pretrained (PyTorch-ENet's checkpoints,
     ours, and the Caffe import's); FCN-8s takes none. A file that does not fit the network (one made
     for the other network, another width or layout) is a DataError naming the file and the key."""
-    models = as_settings(ModelsSettings, models, "models")
     model = build_model(network, NUM_TERRAIN_CLASSES, **models.of(network))
     if not pretrained:
         return model
@@ -72,7 +68,7 @@ def check_metadata(path: Path, metadata: dict, expected: dict) -> None:
             raise DataError(path, f"holds weights with {key} '{metadata[key]}', expected '{value}'")
 
 
-def load_segmentation(network: str, models: ModelsSettings | Mapping, path: Path, seed: int = 0) -> nn.Module:
+def load_segmentation(network: str, models: ModelsSettings, path: Path, seed: int = 0) -> nn.Module:
     """The `network` of `models.<network>` with the weights at `path`, in eval mode."""
     torch.manual_seed(seed)                                   # any weight the file does not set is reproducible
     model = build_segmentation_network(network, models)
@@ -80,10 +76,9 @@ def load_segmentation(network: str, models: ModelsSettings | Mapping, path: Path
     return model.eval()
 
 
-def load_terrain_model(network: str, optimizer: str, loss: str, models: ModelsSettings | Mapping,
-                       branch: BranchSettings | Mapping, path: Path, seed: int = 0) -> TerrainModel:
+def load_terrain_model(network: str, optimizer: str, loss: str, models: ModelsSettings, branch: BranchSettings,
+                       path: Path, seed: int = 0) -> TerrainModel:
     """The combined model (`network` + the roughness branch of `branch`) at `path`, in eval mode."""
-    branch = as_settings(BranchSettings, branch, "roughness_branch")
     torch.manual_seed(seed)
     model = TerrainModel(build_segmentation_network(network, models), **asdict(branch))
     metadata = load_weights(path, model, f"{network} + roughness branch model")

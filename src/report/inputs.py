@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from src.core import outputs, paths
-from src.core.config import Params, as_params
+from src.core.config import Params
 from src.core.config.models import TRAINED_NETWORKS
 from src.core.config.training import LOSSES, OPTIMIZERS, PIPELINE_EXPERIMENTS
 from src.core.errors import DataError
@@ -328,9 +328,9 @@ def load_pretraining(root: Path, summaries: list[dict]) -> dict[str, dict]:
             for folder in sorted(started) if folder.startswith(f"{PRETRAINED_MODELS}/")}
 
 
-def load_inputs(root: Path, params: Params | dict, params_file: Path) -> ReportInputs:
+def load_inputs(root: Path, params: Params, params_file: Path) -> ReportInputs:
     """Read and check everything the report shows; DataError on the first problem."""
-    root, params = Path(root), as_params(params)
+    root = Path(root)
     roughness = read_output(root, ROUGHNESS_METRICS, outputs.RoughnessMetrics)
     check_selected(roughness)
     inputs = ReportInputs(

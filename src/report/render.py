@@ -9,7 +9,7 @@ from pathlib import Path
 from jinja2 import Environment, FileSystemLoader, StrictUndefined
 
 from src.core import paths
-from src.core.config import Params, as_params
+from src.core.config import Params
 from src.report.convergence import convergence_table
 from src.report.experiments import all_experiment_tables
 from src.report.figures import all_figures
@@ -36,11 +36,11 @@ def generation_time() -> str:
     return datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")   # noqa: UP017 (py3.10)
 
 
-def build_report(root: Path, params: Params | dict, params_file: Path, report: str = REPORT,
+def build_report(root: Path, params: Params, params_file: Path, report: str = REPORT,
                  generated_at: str | None = None) -> str:
     """The HTML text of the report of the pipeline's outputs under `root`. `generated_at` is the one
     date in the page (now, by default): with it fixed, equal inputs give equal bytes."""
-    root, params = Path(root), as_params(params)
+    root = Path(root)
     inputs = load_inputs(root, params, Path(params_file))
     report_dir = (root / report).parent
     skipped = inputs.terrain_stats["skipped"]

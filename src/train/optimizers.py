@@ -3,27 +3,23 @@ from their settings (`optimizers.<name>`, or segmentation_training's SGD)."""
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable
 from dataclasses import asdict
 
 import torch
 
-from src.core.config import as_settings
-from src.core.config.rules import choice
-from src.core.config.training import OPTIMIZERS, AdamSettings, RMSpropSettings, SGDSettings
+from src.core.config.training import AdamSettings, RMSpropSettings, SGDSettings
 
-# name -> (its settings, the torch optimizer those settings are the keywords of, learning_rate as lr)
-OPTIMIZER_CLASSES = {"sgd": (SGDSettings, torch.optim.SGD),           # momentum, weight decay: Caffe's update
-                     "adam": (AdamSettings, torch.optim.Adam),
-                     "rmsprop": (RMSpropSettings, torch.optim.RMSprop)}
+# The settings of an optimizer -> the torch optimizer they are the keywords of (learning_rate as lr).
+TORCH_OPTIMIZERS = {SGDSettings: torch.optim.SGD,           # momentum, weight decay: Caffe's update
+                    AdamSettings: torch.optim.Adam,
+                    RMSpropSettings: torch.optim.RMSprop}
 
-__all__ = ["OPTIMIZERS", "OPTIMIZER_CLASSES", "build_optimizer"]
+__all__ = ["TORCH_OPTIMIZERS", "build_optimizer"]
 
 
-def build_optimizer(name: str, parameters: Iterable[torch.nn.Parameter],
-                    settings: SGDSettings | AdamSettings | RMSpropSettings | Mapping) -> torch.optim.Optimizer:
-    """The optimizer `name` (sgd, adam, rmsprop) over `parameters` with `settings` (a mapping or its dataclass)."""
-    choice("optimizer", name, OPTIMIZERS)
-    schema, optimizer = OPTIMIZER_CLASSES[name]
-    keywords = asdict(as_settings(schema, settings, f"optimizers.{name}"))
-    return optimizer(parameters, lr=keywords.pop("learning_rate"), **keywords)
+def build_optimizer(parameters: Iterable[torch.nn.Parameter],
+                    settings: SGDSettings | AdamSettings | RMSpropSettings) -> torch.optim.Optimizer:
+    """The optimizer of `settings` (optimizers.<name>, or segmentation_training.optimizer) over `parameters`."""
+    keywords = asdict(settings)
+    return TORCH_OPTIMIZERS[type(settings)](parameters, lr=keywords.pop("learning_rate"), **keywords)

@@ -17,7 +17,7 @@ from torch import nn
 from torch.utils.data import DataLoader
 
 from src.core.atomic import atomic_directory, write_text
-from src.core.config import Params, as_params
+from src.core.config import Params
 from src.core.outputs import PretrainingEpoch, PretrainingSummary, check, write_output
 from src.data.datasets import SegmentationArrays
 from src.data.source_tasks import SourceTask, read_source_task
@@ -27,7 +27,7 @@ from src.train import distributed
 from src.train.checkpoint import fingerprint, save_weights
 from src.train.checkpoint_rule import checkpoint_rule
 from src.train.history import history_tsv
-from src.train.loop import Run, train_epochs
+from src.train.loop import Run, Task, train_epochs
 from src.train.losses import weighted_cross_entropy
 from src.train.optimizers import build_optimizer
 
@@ -75,42 +75,58 @@ def score(model: nn.Module, val_set: SegmentationArrays, num_classes: int) -> di
             "val_pixel_accuracy": float(np.trace(total[:, :num_classes]) / labelled) if labelled else float("nan")}
 
 
-def pretrain(network: str, task_name: str, params: Params | dict, terrain_val_index: Path, output: Path,
+class PretrainingTask(Task):
+    """Training `network` on `task` (a source task): the network for the task's classes, SGD, the
+    augmented train photos and the checkpoint; unweighted cross-entropy per batch, and the val mIoU
+    and pixel accuracy per epoch."""
+
+    def __init__(self, network: str, task: SourceTask, params: Params, train: Part, val: Part, output: Path,
+                 checkpoint: Path):
+        device = distributed.training_device(params.device)
+        distributed.start(device)
+        settings, seed = params.pretraining, params.seed
+        torch.manual_seed(seed)
+        self.classes = len(task.classes)
+        self.model = build_model(network, self.classes, **params.models.of(network))
+        optimizer = build_optimizer(list(self.model.parameters()), settings.optimizer)
+        train_set = SegmentationArrays(output, *train, settings.augmentation, seed)
+        self.val_set = SegmentationArrays(output, *val)
+        self.uniform = torch.ones(self.classes, device=device)
+        self.run = Run(f"pretrain {task.name} {network}", self.model, self.model, optimizer, train_set,
+                       settings.epochs, settings.batch_size, seed, checkpoint,
+                       pretraining_fingerprint(network, task, params),
+                       checkpoint_rule("segmentation", settings.checkpoint_rule),
+                       lr_schedule=settings.lr_schedule, device=device)
+
+    def batch_loss(self, trained: nn.Module, batch: list[torch.Tensor]) -> torch.Tensor:
+        images, labels = batch
+        return weighted_cross_entropy(trained(images), labels, self.uniform, self.classes)
+
+    def validate(self) -> dict:
+        return score(self.model, self.val_set, self.classes)
+
+    def describe(self, record: dict) -> str:
+        return f"val mIoU {record['val_mean_iou']:.4f}, pixel accuracy {record['val_pixel_accuracy']:.4f}"
+
+
+def pretrain(network: str, task_name: str, params: Params, terrain_val_index: Path, output: Path,
              checkpoint: Path, progress: bool = True) -> dict:
     """Train `network` on source task `task_name` on params.device into `output` (model.pt, history.tsv,
     summary.json, in one atomic step); returns the summary."""
-    params = as_params(params)
-    device = distributed.training_device(params.device)
-    distributed.start(device)
-    settings, seed = params.pretraining, params.seed
+    settings = params.pretraining
     task = read_source_task(task_name, params.data, terrain_val_index, (params.terrain.width, params.terrain.height))
-    (train_names, train_images, train_labels), (val_names, val_images, val_labels), counts = split_source(
-        task, settings.val_fraction, seed)
-    torch.manual_seed(seed)
-    classes = len(task.classes)
-    model = build_model(network, classes, **params.models.of(network))
-    optimizer = build_optimizer("sgd", list(model.parameters()), settings.optimizer)
-    train_set = SegmentationArrays(output, train_names, train_images, train_labels, settings.augmentation, seed)
-    val_set = SegmentationArrays(output, val_names, val_images, val_labels)
-    rule = checkpoint_rule("segmentation", settings.checkpoint_rule)
-    run = Run(f"pretrain {task_name} {network}", model, model, optimizer, train_set, settings.epochs,
-              settings.batch_size, seed, checkpoint, pretraining_fingerprint(network, task, params), rule,
-              lr_schedule=settings.lr_schedule, device=device)
-    uniform = torch.ones(classes, device=device)
-    history = train_epochs(
-        run, batch_loss=lambda trained, batch: weighted_cross_entropy(trained(batch[0]), batch[1], uniform, classes),
-        validate=lambda: score(model, val_set, classes),
-        describe=lambda r: f"val mIoU {r['val_mean_iou']:.4f}, pixel accuracy {r['val_pixel_accuracy']:.4f}",
-        progress=progress)
+    train, val, counts = split_source(task, settings.val_fraction, params.seed)
+    training = PretrainingTask(network, task, params, train, val, output, checkpoint)
+    history = train_epochs(training, progress)
     for record in history:
         check(PretrainingEpoch, record, output / "history.tsv")
-    metadata = {"network": network, "task": task_name, "num_classes": classes, "classes": task.classes,
+    metadata = {"network": network, "task": task_name, "num_classes": training.classes, "classes": task.classes,
                 "images": counts, "model_settings": params.models.of(network),
                 "checkpoint_rule": settings.checkpoint_rule, "lr_schedule": settings.lr_schedule}
-    summary = {**metadata, **history[rule.selected(history)]}
+    summary = {**metadata, **history[training.run.checkpoint_rule.selected(history)]}
     with atomic_directory(output) as staging:
-        save_weights(staging / "model.pt", model, **{key: metadata[key] for key in
-                                                      ("network", "task", "num_classes", "model_settings")})
+        save_weights(staging / "model.pt", training.model, **{key: metadata[key] for key in
+                                                               ("network", "task", "num_classes", "model_settings")})
         write_text(staging / "history.tsv", history_tsv(history))
         write_output(staging / "summary.json", PretrainingSummary, summary)
     return summary

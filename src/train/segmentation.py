@@ -5,14 +5,13 @@ class-average accuracy after every epoch, and a checkpoint after every epoch fro
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
 
 import torch
 from torch import nn
 
-from src.core.config import Params, as_params
+from src.core.config import Params
 from src.core.terrain_classes import UNLABELLED
 from src.data.datasets import TerrainSegmentationDataset, load_class_weights
 from src.evaluation.metrics import class_average_accuracy, mean_iou
@@ -23,7 +22,7 @@ from src.models.trained import build_segmentation_network
 from src.train import distributed
 from src.train.checkpoint import fingerprint
 from src.train.checkpoint_rule import checkpoint_rule
-from src.train.loop import Run, train_epochs
+from src.train.loop import Run, Task
 from src.train.losses import weighted_cross_entropy
 from src.train.optimizers import build_optimizer
 
@@ -38,41 +37,37 @@ def segmentation_fingerprint(name: str, params: Params, terrain_dir: Path) -> st
                         "device": params.device, "data": (terrain_dir / "stats.json").read_text(encoding="utf-8")})
 
 
-def segmentation_run(name: str, params: Params, terrain_dir: Path, checkpoint_path: Path
-                     ) -> tuple[Run, Callable[[nn.Module, tuple], torch.Tensor], Callable[[], dict]]:
-    """What training `name` (segnet, enet) on terrain_dir/{train,val} steps through: the run (network,
-    optimizer, augmented train split, checkpoint), the batch loss and the validation pass."""
-    settings, seed = params.segmentation_training, params.seed
-    device = distributed.training_device(params.device)
-    distributed.start(device)
-    torch.manual_seed(seed)
-    model = build_segmentation_network(name, params.models, settings.pretrained_for(name))
-    freeze_first_n_convs(model, settings.freeze_first_convs)
-    optimizer = build_optimizer("sgd", [p for p in model.parameters() if p.requires_grad], settings.optimizer)
-    weights = load_class_weights(terrain_dir / "stats.json").to(device)
-    train_set = TerrainSegmentationDataset(terrain_dir, "train", settings.augmentation, seed=seed)
-    val_set = TerrainSegmentationDataset(terrain_dir, "val")
-    run = segmentation_fingerprint(name, params, terrain_dir)
-    threshold = params.inference.confidence_threshold
+class SegmentationTask(Task):
+    """Training `name` (segnet, enet) on terrain_dir/{train,val}: the network from its initial weights,
+    the first convolutions frozen, SGD, the augmented train split and the checkpoint; the weighted
+    cross-entropy per batch, and the val mIoU with and without the confidence rule per epoch."""
 
-    def validate() -> dict:
-        confusion, _ = segmentation_confusions(model, val_set, threshold)      # one pass, both matrices
+    def __init__(self, name: str, params: Params, terrain_dir: Path, checkpoint_path: Path):
+        settings, seed = params.segmentation_training, params.seed
+        device = distributed.training_device(params.device)
+        distributed.start(device)
+        torch.manual_seed(seed)
+        self.model = build_segmentation_network(name, params.models, settings.pretrained_for(name))
+        freeze_first_n_convs(self.model, settings.freeze_first_convs)
+        optimizer = build_optimizer([p for p in self.model.parameters() if p.requires_grad], settings.optimizer)
+        self.class_weights = load_class_weights(terrain_dir / "stats.json").to(device)
+        train_set = TerrainSegmentationDataset(terrain_dir, "train", settings.augmentation, seed=seed)
+        self.val_set = TerrainSegmentationDataset(terrain_dir, "val")
+        self.threshold = params.inference.confidence_threshold
+        self.run = Run(name, self.model, self.model, optimizer, train_set, settings.epochs, settings.batch_size, seed,
+                       checkpoint_path, segmentation_fingerprint(name, params, terrain_dir),
+                       checkpoint_rule("segmentation", settings.checkpoint_rule), device=device,
+                       lr_schedule=settings.lr_schedule)
+
+    def batch_loss(self, trained: nn.Module, batch: list[torch.Tensor]) -> torch.Tensor:
+        images, labels = batch
+        return weighted_cross_entropy(trained(images), labels, self.class_weights, UNLABELLED)
+
+    def validate(self) -> dict:
+        confusion, _ = segmentation_confusions(self.model, self.val_set, self.threshold)   # one pass, both matrices
         plain = confusion["without_threshold"]
         return {"val_mean_iou": mean_iou(plain), "val_class_average_accuracy": class_average_accuracy(plain),
                 "val_mean_iou_thresholded": mean_iou(confusion["with_threshold"])}
 
-    return (Run(name, model, model, optimizer, train_set, settings.epochs, settings.batch_size, seed,
-                checkpoint_path, run, checkpoint_rule("segmentation", settings.checkpoint_rule), device=device,
-                lr_schedule=settings.lr_schedule),
-            lambda trained, batch: weighted_cross_entropy(trained(batch[0]), batch[1], weights, UNLABELLED), validate)
-
-
-def train_segmentation(name: str, params: Params | dict, terrain_dir: Path, checkpoint_path: Path,
-                       progress: bool = True) -> tuple[nn.Module, list[dict]]:
-    """Train `name` (segnet, enet) on terrain_dir/{train,val}; returns the model and the per-epoch history."""
-    run, batch_loss, validate = segmentation_run(name, as_params(params), terrain_dir, checkpoint_path)
-    history = train_epochs(
-        run, batch_loss=batch_loss, validate=validate,
-        describe=lambda r: f"val mIoU {r['val_mean_iou']:.4f}, class accuracy {r['val_class_average_accuracy']:.4f}",
-        progress=progress)
-    return run.model, history
+    def describe(self, record: dict) -> str:
+        return f"val mIoU {record['val_mean_iou']:.4f}, class accuracy {record['val_class_average_accuracy']:.4f}"

@@ -297,11 +297,13 @@ def test_the_tap_travels_with_the_deployed_model_and_its_absence_means_pool2(smo
     with torch.inference_mode():
         for ours, theirs in zip(model(image), trained(image), strict=True):
             assert torch.equal(ours, theirs)
-    rebuilt = load_terrain_model(network, "adam", "euclidean", params["models"], params["roughness_branch"], weights)
+    typed = as_params(params)
+    rebuilt = load_terrain_model(network, "adam", "euclidean", typed.models, typed.roughness_branch, weights)
     assert rebuilt.tap == "pool3"
     old = {key: value for key, value in params["roughness_branch"].items() if key != "tap"}
     with pytest.raises(DataError, match="not weights of this"):     # a pool2 model cannot take pool3 weights
-        load_terrain_model(network, "adam", "euclidean", params["models"], old, weights)
+        load_terrain_model(network, "adam", "euclidean", typed.models,
+                           as_settings(BranchSettings, old, "roughness_branch"), weights)
     assert build_deployed({**metadata, "branch": old}).tap == "pool2"
 
 
@@ -315,7 +317,7 @@ def test_a_branch_tap_is_what_the_model_reads():
 @pytest.mark.parametrize("features", ["segmentation", "scratch"])
 def test_a_pool3_branch_trains_frozen_and_from_scratch_with_the_layers_under_its_tap(smoke_data, smoke_params,
                                                                                      tmp_path, features):
-    from src.train.roughness import train_roughness
+    from tests.helpers import train_roughness
 
     params = copy.deepcopy(smoke_params)
     params["roughness_training"].update(epochs=1, features=features)
@@ -324,7 +326,7 @@ def test_a_pool3_branch_trains_frozen_and_from_scratch_with_the_layers_under_its
     segmentation = build_model("segnet", 6, **params["models"]["segnet"])
     save_weights(tmp_path / "segnet.pt", segmentation)
     model, history, _ = train_roughness("sgd", "berhu", params, smoke_data / "roughness", tmp_path / "segnet.pt",
-                                        tmp_path / "last.pt", progress=False)
+                                        tmp_path / "last.pt")
     assert model.tap == "pool3" and model.roughness.up_third is not None
     assert history[0]["val_rmse"] > 0
     after, before = model.segmentation.state_dict(), segmentation.state_dict()

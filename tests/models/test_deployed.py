@@ -69,7 +69,7 @@ def test_export_needs_the_selected_branch_and_its_network(params, tmp_path, monk
     other = copy.deepcopy(params)
     other["roughness_training"]["network"] = "enet" if params["model"] == "segnet" else "segnet"
     with pytest.raises(ConfigError, match="roughness_training.network"):
-        assemble(other, tmp_path / "unused.pt")
+        assemble(as_params(other), tmp_path / "unused.pt")
 
 
 def test_load_deployed_refuses_weights_that_do_not_describe_a_model(tmp_path):

@@ -16,6 +16,8 @@ import torch
 import torch.nn.functional as F
 
 from src.caffe_import import load_caffe, load_caffe_enet, main
+from src.core.config import as_settings
+from src.core.config.models import ModelsSettings
 from src.core.errors import DataError
 from src.models.trained import build_segmentation_network
 from src.models.weights import read_checkpoint
@@ -130,7 +132,8 @@ def test_cli_classes_6_and_build_segmentation_network(tmp_path, capsys):
     assert source["prototxt_sha256"] == hashlib.sha256(prototxt.read_bytes()).hexdigest()
 
     imported = load_caffe_enet(prototxt, caffemodel)[0].state_dict()           # the file's 19 classes
-    models = {"segnet": {}, "enet": {"layout": "caffe", "preprocessing": "caffe_bgr"}, "fcn8s": {}}
+    models = as_settings(ModelsSettings, {"segnet": {}, "enet": {"layout": "caffe", "preprocessing": "caffe_bgr"},
+                                          "fcn8s": {}})
     network = build_segmentation_network("enet", models, pretrained=str(out))
     for key, tensor in network.state_dict().items():
         if key.startswith("classifier."):
@@ -138,8 +141,9 @@ def test_cli_classes_6_and_build_segmentation_network(tmp_path, capsys):
             assert torch.equal(tensor, checkpoint["model"][key])
         else:
             assert torch.equal(tensor, imported[key]), key
+    default_layout = as_settings(ModelsSettings, {"segnet": {}, "enet": {}, "fcn8s": {}})
     with pytest.raises(DataError) as raised:
-        build_segmentation_network("enet", {"segnet": {}, "enet": {}, "fcn8s": {}}, pretrained=str(out))
+        build_segmentation_network("enet", default_layout, pretrained=str(out))
     message = str(raised.value)
     assert message.startswith(f"{out}: ") and "\n" not in message
     assert message.endswith("set models.enet.layout=caffe models.enet.preprocessing=caffe_bgr")

@@ -30,6 +30,11 @@ from src.models.weights import read_checkpoint, save_weights
 
 MODELS = {"segnet": {}, "fcn8s": {}}
 
+
+def enet_models(enet: dict) -> ModelsSettings:
+    """The `models` settings with `enet` as models.enet."""
+    return as_settings(ModelsSettings, {**MODELS, "enet": enet}, "models")
+
 # ------------------------------------------------------------------ (a) the default layout, pinned
 
 
@@ -338,7 +343,7 @@ def test_pytorch_enet_as_pretrained_for_the_six_terrain_classes(camvid):
     reference = ENet(6, layout="pytorch_enet").state_dict()
     report = load_enet_pretrained(model := ENet(6, layout="pytorch_enet"), path)
     assert report["classifier_reinitialised"] and report["file_classes"] == 12
-    network = build_segmentation_network("enet", {**MODELS, "enet": {"layout": "pytorch_enet"}}, pretrained=str(path))
+    network = build_segmentation_network("enet", enet_models({"layout": "pytorch_enet"}), pretrained=str(path))
     loaded = network.state_dict()
     assert torch.equal(loaded["initial.activation.weight"], state["initial_block.out_activation.weight"].expand(16))
     assert torch.equal(loaded["initial.pool_norm.running_var"], state["initial_block.batch_norm.running_var"][13:])
@@ -353,7 +358,7 @@ def test_pytorch_enet_as_pretrained_for_the_six_terrain_classes(camvid):
 def _error(path, models: dict | None = None) -> str:
     enet = {"layout": "pytorch_enet"} if models is None else models
     with pytest.raises(DataError) as raised:
-        build_segmentation_network("enet", {**MODELS, "enet": enet}, pretrained=str(path))
+        build_segmentation_network("enet", enet_models(enet), pretrained=str(path))
     message = str(raised.value)
     key = "segmentation_training.pretrained.enet: "                # the key that named the file
     assert message.startswith(f"{path}: {key}") and "\n" not in message
@@ -391,7 +396,7 @@ def test_our_enet_checkpoints_load_with_their_layout_and_convention(tmp_path):
     path = tmp_path / "model.pt"
     save_weights(path, source, network="enet", num_classes=6,
                  model_settings={"preprocessing": "caffe_bgr", "layout": "caffe"})
-    network = build_segmentation_network("enet", {**MODELS, "enet": {"layout": "caffe", "preprocessing": "caffe_bgr"}},
+    network = build_segmentation_network("enet", enet_models({"layout": "caffe", "preprocessing": "caffe_bgr"}),
                                          pretrained=str(path))
     expected = source.state_dict()
     assert all(torch.equal(value, expected[key]) for key, value in network.state_dict().items())
@@ -410,5 +415,5 @@ def test_our_enet_checkpoints_load_with_their_layout_and_convention(tmp_path):
 def test_fcn8s_still_takes_no_weights(tmp_path):
     with pytest.raises(ConfigError, match=r"segmentation_training\.pretrained\.fcn8s: weights load into segnet "
                                           r"and enet only, not fcn8s"):
-        build_segmentation_network("fcn8s", {**MODELS, "enet": {}, "fcn8s": {"width": 0.125}},
-                                   pretrained=str(tmp_path / "any.pt"))
+        models = as_settings(ModelsSettings, {**MODELS, "enet": {}, "fcn8s": {"width": 0.125}}, "models")
+        build_segmentation_network("fcn8s", models, pretrained=str(tmp_path / "any.pt"))

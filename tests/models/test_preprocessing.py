@@ -51,7 +51,7 @@ def test_a_network_sees_its_convention_and_unit_changes_nothing(network):
 def test_a_pretrained_file_of_another_convention_is_refused_naming_the_key(tmp_path):
     path = tmp_path / "caffe.pt"
     save_weights(path, SegNet(11, width=0.125, preprocessing="caffe_bgr"), network="segnet", preprocessing="caffe_bgr")
-    models = {"segnet": {"width": 0.125}, "enet": {}, "fcn8s": {"width": 0.125}}
+    models = as_settings(ModelsSettings, {"segnet": {"width": 0.125}, "enet": {}, "fcn8s": {"width": 0.125}})
     with pytest.raises(DataError, match=r"caffe.pt: segmentation_training\.pretrained\.segnet: its weights expect "
                                         r"'caffe_bgr' input, the network is built for "
                                         r"'unit': set models.segnet.preprocessing=caffe_bgr"):
@@ -69,8 +69,9 @@ def test_a_torchvision_vgg16_state_dict_needs_imagenet_input(tmp_path):
         state[f"features.{2 * number}.weight"], state[f"features.{2 * number}.bias"] = conv.weight, conv.bias
     path = tmp_path / "vgg16.pt"
     torch.save(state, path)
+    models = as_settings(ModelsSettings, {"segnet": {"width": 0.125}, "enet": {}, "fcn8s": {}})
     with pytest.raises(DataError, match="expect 'imagenet' input"):
-        build_segmentation_network("segnet", {"segnet": {"width": 0.125}, "enet": {}, "fcn8s": {}}, str(path))
+        build_segmentation_network("segnet", models, str(path))
 
 
 def test_an_unknown_convention_is_a_config_error():

@@ -17,7 +17,7 @@ from src.core.config import as_params
 from src.models.trained import build_segmentation_network
 from src.models.weights import read_checkpoint, save_weights
 from src.train.compare_init import compare_init
-from src.train.segmentation import segmentation_run
+from src.train.segmentation import segmentation_fingerprint
 
 
 @pytest.fixture(scope="module")
@@ -88,7 +88,7 @@ def test_a_changed_weights_file_at_the_same_path_is_a_new_run(workspace, smoke_p
     params = copy.deepcopy(smoke_params)
     params["segmentation_training"]["pretrained"] = {"segnet": str(path)}
     terrain = workspace / "data" / "terrain"
-    before = segmentation_run("segnet", as_params(params), terrain, tmp_path / "last.pt")[0].fingerprint
+    before = segmentation_fingerprint("segnet", as_params(params), terrain)
     path.write_bytes((workspace / "second.pt").read_bytes())
-    after = segmentation_run("segnet", as_params(params), terrain, tmp_path / "last.pt")[0].fingerprint
+    after = segmentation_fingerprint("segnet", as_params(params), terrain)
     assert before != after

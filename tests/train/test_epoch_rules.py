@@ -16,8 +16,8 @@ from src.evaluation.predictions import roughness_predictions
 from src.models import build_model
 from src.train.checkpoint import read_checkpoint, save_weights
 from src.train.checkpoint_rule import CheckpointRule, checkpoint_rule
-from src.train.roughness import train_roughness
 from src.train.schedule import learning_rate_factor, set_epoch_learning_rate
+from tests.helpers import train_roughness
 
 
 def test_the_cosine_schedule_falls_from_the_set_rate_along_half_a_cosine():
@@ -59,7 +59,7 @@ def test_a_training_ends_with_the_weights_of_the_selected_epoch(smoke_data, smok
     weights = tmp_path / "segnet.pt"
     save_weights(weights, build_model("segnet", 6, **params["models"]["segnet"]))
     model, history, _ = train_roughness("sgd", "berhu", params, smoke_data / "roughness", weights,
-                                        tmp_path / "last.pt", progress=False)
+                                        tmp_path / "last.pt")
     chosen = checkpoint_rule("roughness", rule).selected(history)
     predicted, truth, valid = roughness_predictions(model, RoughnessDataset(smoke_data / "roughness", "val"))
     assert rmse(predicted, truth, valid) == pytest.approx(history[chosen]["val_rmse"], rel=1e-6)

@@ -32,7 +32,7 @@ def source_params(smoke_params, raw_root) -> dict:
 
 
 def _pretrained(network, params, smoke_data, folder):
-    return pretrain(network, "scenes", params, smoke_data / "terrain" / "val" / "index.csv", folder,
+    return pretrain(network, "scenes", as_params(params), smoke_data / "terrain" / "val" / "index.csv", folder,
                     folder.parent / f"{folder.name}.ckpt", progress=False)
 
 
@@ -65,7 +65,7 @@ def test_fine_tuning_names_the_pretrained_file_and_the_same_seed_pretrains_the_s
     assert file_sha256(weights) == file_sha256(tmp_path / "second" / "model.pt")
     params = copy.deepcopy(source_params)
     params["segmentation_training"].update(epochs=1, pretrained={"segnet": str(weights)})
-    segmentation_job("segnet", params, smoke_data / "terrain", tmp_path / "seg", tmp_path / "seg.ckpt",
+    segmentation_job("segnet", as_params(params), smoke_data / "terrain", tmp_path / "seg", tmp_path / "seg.ckpt",
                      progress=False, cache=tmp_path / "runs")
     summary = json.loads((tmp_path / "seg" / "summary.json").read_text())
     assert summary["pretrained"]["sha256"] == file_sha256(weights)

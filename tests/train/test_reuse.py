@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from src.core.config import as_params
 from src.train import jobs
 from src.train.reuse import TRAINING_FILES
 
@@ -31,8 +32,8 @@ def no_training(*_args, **_kwargs):
 
 
 def segmentation(params: dict, smoke_data: Path, out: Path, cache: Path) -> dict:
-    return jobs.segmentation_job("segnet", params, smoke_data / "terrain", out, out.parent / f"{out.name}.pt",
-                                 progress=False, cache=cache)
+    return jobs.segmentation_job("segnet", as_params(params), smoke_data / "terrain", out,
+                                 out.parent / f"{out.name}.pt", progress=False, cache=cache)
 
 
 def test_a_segmentation_training_of_the_same_fingerprint_is_a_copy_of_the_kept_one(smoke_data, params, tmp_path,
@@ -40,9 +41,9 @@ def test_a_segmentation_training_of_the_same_fingerprint_is_a_copy_of_the_kept_o
     first = segmentation(params, smoke_data, tmp_path / "first", tmp_path / "cache")
     fresh = segmentation(params, smoke_data, tmp_path / "fresh", tmp_path / "other-cache")     # trained again
     assert digests(tmp_path / "fresh") == digests(tmp_path / "first")                    # deterministic
-    monkeypatch.setattr(jobs, "train_segmentation", no_training)
-    reused = jobs.segmentation_job("segnet", params, smoke_data / "terrain", tmp_path / "reused", tmp_path / "r.pt",
-                                   progress=True, cache=tmp_path / "cache")
+    monkeypatch.setattr(jobs, "SegmentationTask", no_training)
+    reused = jobs.segmentation_job("segnet", as_params(params), smoke_data / "terrain", tmp_path / "reused",
+                                   tmp_path / "r.pt", progress=True, cache=tmp_path / "cache")
     assert digests(tmp_path / "reused") == digests(tmp_path / "first")
     assert reused["val_mean_iou"] == first["val_mean_iou"] == fresh["val_mean_iou"]
     assert "segnet: reused the finished training" in capsys.readouterr().out
@@ -55,7 +56,7 @@ def test_a_segmentation_training_of_the_same_fingerprint_is_a_copy_of_the_kept_o
 ])
 def test_another_setting_trains_again(smoke_data, params, tmp_path, monkeypatch, change):
     segmentation(params, smoke_data, tmp_path / "first", tmp_path / "cache")
-    monkeypatch.setattr(jobs, "train_segmentation", no_training)
+    monkeypatch.setattr(jobs, "SegmentationTask", no_training)
     change(params)
     with pytest.raises(AssertionError, match="trained although"):
         segmentation(params, smoke_data, tmp_path / "second", tmp_path / "cache")
@@ -66,7 +67,7 @@ def test_reuse_switched_off_neither_reuses_nor_keeps(smoke_data, params, tmp_pat
     monkeypatch.setenv("TSRE_REUSE", "0")
     segmentation(params, smoke_data, tmp_path / "off", tmp_path / "off-cache")
     assert not (tmp_path / "off-cache").exists()
-    monkeypatch.setattr(jobs, "train_segmentation", no_training)
+    monkeypatch.setattr(jobs, "SegmentationTask", no_training)
     with pytest.raises(AssertionError, match="trained although"):
         segmentation(params, smoke_data, tmp_path / "second", tmp_path / "cache")
 
@@ -80,11 +81,11 @@ def test_a_roughness_training_is_reused_only_on_the_same_segmentation_weights(sm
     segmentation(other, smoke_data, tmp_path / "other-seg", cache)
 
     def roughness(weights: Path, out: str) -> tuple[dict, dict]:
-        return jobs.roughness_job("sgd", "berhu", params, smoke_data / "roughness", weights, tmp_path / out,
+        return jobs.roughness_job("sgd", "berhu", as_params(params), smoke_data / "roughness", weights, tmp_path / out,
                                   tmp_path / f"{out}.pt", progress=False, cache=cache)
 
     first, baseline = roughness(tmp_path / "seg" / "model.pt", "rough")
-    monkeypatch.setattr(jobs, "train_roughness", no_training)
+    monkeypatch.setattr(jobs, "RoughnessTask", no_training)
     again, again_baseline = roughness(tmp_path / "seg" / "model.pt", "rough-again")
     assert digests(tmp_path / "rough-again") == digests(tmp_path / "rough")
     assert again["val_rmse"] == first["val_rmse"] and again_baseline == baseline

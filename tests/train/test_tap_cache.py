@@ -11,7 +11,7 @@ from src.data.datasets import PHOTOMETRIC, RoughnessDataset
 from src.models import build_model
 from src.models.terrain_model import TerrainModel
 from src.train.checkpoint import save_weights
-from src.train.roughness import roughness_run
+from src.train.roughness import RoughnessTask
 from src.train.tap_cache import SamplesWithVariant, TapCache
 
 
@@ -81,9 +81,8 @@ def test_training_the_branch_with_the_cache_gives_the_live_losses(smoke_data, sm
     weights = tmp_path / "segnet.pt"
     save_weights(weights, build_model("segnet", 6, **params["models"]["segnet"]))
     from src.core.config import as_params
-    run, batch_loss, _, _ = roughness_run("sgd", "berhu", as_params(params), smoke_data / "roughness", weights,
-                                          tmp_path / "last.pt")
-    model = run.model
+    task = RoughnessTask("sgd", "berhu", as_params(params), smoke_data / "roughness", weights, tmp_path / "last.pt")
+    run, batch_loss, model = task.run, task.batch_loss, task.model
     run.train_set.set_epoch(0)
     items = [run.train_set[i] for i in range(len(run.train_set))]
     batch = [torch.stack(column) for column in zip(*items, strict=True)]

@@ -22,8 +22,7 @@ from src.models.segnet import SegNet
 from src.models.terrain_model import TerrainModel
 from src.train.checkpoint import read_checkpoint, save_weights
 from src.train.losses import euclidean
-from src.train.roughness import train_roughness
-from src.train.segmentation import train_segmentation
+from tests.helpers import train_roughness, train_segmentation
 
 REPOSITORY = Path(__file__).resolve().parents[2]
 
@@ -41,7 +40,7 @@ def _equal_states(a: dict, b: dict) -> bool:
 @pytest.mark.parametrize("network", ["segnet", "enet"])
 def test_one_epoch_smoke_train(smoke_data, smoke_params, tmp_path, network):
     model, history = train_segmentation(network, _params(smoke_params, epochs=1), smoke_data / "terrain",
-                                        tmp_path / "last.pt", progress=False)
+                                        tmp_path / "last.pt")
     assert len(history) == 1 and 0.0 <= history[0]["val_mean_iou"] <= 1.0
     assert history[0]["train_loss"] > 0 and read_checkpoint(tmp_path / "last.pt")["epoch"] == 1
 
@@ -52,7 +51,7 @@ def test_roughness_training_reads_frozen_segmentation_weights(smoke_data, smoke_
     segmentation = build_model("segnet", 6, **params["models"]["segnet"])
     save_weights(tmp_path / "segnet.pt", segmentation)
     model, history, baseline = train_roughness("sgd", "berhu", params, smoke_data / "roughness", tmp_path / "segnet.pt",
-                                               tmp_path / "last.pt", progress=False)
+                                               tmp_path / "last.pt")
     assert _equal_states(model.segmentation.state_dict(), segmentation.state_dict())   # frozen: unchanged
     assert history[0]["val_rmse"] > 0 and baseline["val_rmse"] > 0
 
@@ -69,7 +68,7 @@ def test_from_scratch_the_layers_under_the_tap_learn_with_the_branch_and_no_weig
     weights = tmp_path / "segnet.pt"
     save_weights(weights, build_model("segnet", 6, **params["models"]["segnet"]))   # must not be loaded
     model, history, _ = train_roughness("sgd", "berhu", params, smoke_data / "roughness", weights,
-                                        tmp_path / "last.pt", progress=False)
+                                        tmp_path / "last.pt")
     after, before = model.segmentation.state_dict(), untrained.state_dict()
     tap = {name for name in after if name.startswith(("encoder.0.", "encoder.1."))}
     convolutions = [name for name in tap if after[name].ndim == 4]     # a BN scale's step can round away at 1.0
@@ -118,22 +117,22 @@ def test_roughness_branch_loss_decreases_on_a_fixed_batch(smoke_data):
 
 def test_same_seed_same_params_give_bitwise_identical_weights_and_metrics(smoke_data, smoke_params, tmp_path):
     params = _params(smoke_params, epochs=2)
-    runs = [train_segmentation("enet", params, smoke_data / "terrain", tmp_path / f"{i}.pt", progress=False)
+    runs = [train_segmentation("enet", params, smoke_data / "terrain", tmp_path / f"{i}.pt")
             for i in (0, 1)]
     assert _equal_states(runs[0][0].state_dict(), runs[1][0].state_dict())
     assert runs[0][1] == runs[1][1]              # the history holds no wall-clock time
     other = _params(smoke_params, epochs=2)
     other["seed"] = 1
-    third, _ = train_segmentation("enet", other, smoke_data / "terrain", tmp_path / "seed1.pt", progress=False)
+    third, _ = train_segmentation("enet", other, smoke_data / "terrain", tmp_path / "seed1.pt")
     assert not _equal_states(third.state_dict(), runs[0][0].state_dict())
 
 
 RUNNER = """
 import sys, yaml, torch
 from pathlib import Path
-from src.train.segmentation import train_segmentation
+from tests.helpers import train_segmentation
 params = yaml.safe_load(Path(sys.argv[1]).read_text())
-model, history = train_segmentation("segnet", params, Path(sys.argv[2]), Path(sys.argv[3]), progress=False)
+model, history = train_segmentation("segnet", params, Path(sys.argv[2]), Path(sys.argv[3]))
 torch.save(model.state_dict(), sys.argv[4])
 """
 
@@ -263,22 +262,23 @@ def test_each_network_starts_from_its_own_file_and_the_other_stays_from_scratch(
     assert settings.pretrained_for("enet") == "weights/enet.pt" and settings.pretrained_for("segnet") is None
 
 
-def test_an_optimizer_is_built_from_its_settings_as_a_mapping_or_dataclass():
-    from omegaconf import OmegaConf
-
-    from src.core.config.training import SGDSettings
+def test_an_optimizer_is_built_from_its_checked_settings(smoke_params):
+    from src.core.config import as_params, as_settings
+    from src.core.config.training import AdamSettings, RMSpropSettings, SGDSettings
     from src.core.errors import ConfigError
     from src.train.optimizers import build_optimizer
 
     parameters = [torch.nn.Parameter(torch.zeros(2))]
-    sgd = build_optimizer("sgd", parameters, SGDSettings(0.01, momentum=0.9, weight_decay=5e-4))
+    sgd = build_optimizer(parameters, SGDSettings(0.01, momentum=0.9, weight_decay=5e-4))
     assert isinstance(sgd, torch.optim.SGD)
     assert (sgd.defaults["lr"], sgd.defaults["momentum"], sgd.defaults["weight_decay"]) == (0.01, 0.9, 5e-4)
-    adam = build_optimizer("adam", parameters, OmegaConf.create({"learning_rate": 1e-3}))
+    adam = build_optimizer(parameters, as_settings(AdamSettings, {"learning_rate": 1e-3}, "optimizers.adam"))
     assert isinstance(adam, torch.optim.Adam) and adam.defaults["lr"] == 1e-3
+    rmsprop = build_optimizer(parameters, RMSpropSettings(1e-3, alpha=0.9))
+    assert isinstance(rmsprop, torch.optim.RMSprop) and rmsprop.defaults["alpha"] == 0.9
     with pytest.raises(ConfigError, match="config key optimizers.rmsprop.learning_rate: is not set"):
-        build_optimizer("rmsprop", parameters, {"momentum": 0.5})
+        as_settings(RMSpropSettings, {"momentum": 0.5}, "optimizers.rmsprop")
     with pytest.raises(ConfigError, match="config key optimizers.adam.momentum: unknown key"):
-        build_optimizer("adam", parameters, {"learning_rate": 1e-3, "momentum": 0.5})
+        as_settings(AdamSettings, {"learning_rate": 1e-3, "momentum": 0.5}, "optimizers.adam")
     with pytest.raises(ConfigError, match="config key optimizer: 'lbfgs' must be one of sgd, adam, rmsprop"):
-        build_optimizer("lbfgs", parameters, {"learning_rate": 1.0})
+        as_params({**smoke_params, "optimizer": "lbfgs"})
