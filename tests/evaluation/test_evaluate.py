@@ -102,7 +102,7 @@ def _paths(inputs: Path, out: Path, models: Path | None = None) -> Paths:
 @pytest.fixture(scope="module")
 def outputs(tmp_path_factory, inputs, params) -> Path:
     out = tmp_path_factory.mktemp("outputs")
-    stage(params, _paths(inputs, out))
+    stage(as_params(params), _paths(inputs, out))
     return out
 
 
@@ -298,7 +298,7 @@ def test_sample_files(outputs, inputs):
 
 
 def test_two_runs_give_byte_identical_outputs(outputs, inputs, params, tmp_path):
-    write_outputs(evaluate(params, _paths(inputs, tmp_path)), _paths(inputs, tmp_path))
+    write_outputs(evaluate(as_params(params), _paths(inputs, tmp_path)), _paths(inputs, tmp_path))
     files = sorted(p.relative_to(outputs) for p in outputs.rglob("*") if p.is_file())
     assert files == sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*") if p.is_file())
     assert len(files) == 5
@@ -352,14 +352,14 @@ def test_weights_of_another_grid_entry_are_a_data_error(inputs, params, tmp_path
     models = _models_copy(inputs, tmp_path)
     shutil.copy(models / "rough/sgd-berhu/model.pt", models / "rough/adam-berhu/model.pt")
     with pytest.raises(DataError, match="adam-berhu/model.pt: holds weights with optimizer 'sgd', expected 'adam'"):
-        evaluate(params, _paths(inputs, tmp_path, models))
+        evaluate(as_params(params), _paths(inputs, tmp_path, models))
 
 
 def test_weights_of_another_width_are_a_data_error(inputs, params, tmp_path):
     wider = copy.deepcopy(params)
     wider["models"]["segnet"]["width"] = 0.25
     with pytest.raises(DataError, match="seg/segnet/model.pt: not weights of this segnet network: .* is "):
-        evaluate(wider, _paths(inputs, tmp_path))
+        evaluate(as_params(wider), _paths(inputs, tmp_path))
 
 
 @pytest.mark.parametrize(("key", "value", "named"), [("samples", -1, "evaluate.samples"),
@@ -374,5 +374,5 @@ def test_bad_settings_are_config_errors(inputs, params, tmp_path, key, value, na
     else:
         bad["optimizer"] = value
     with pytest.raises(ConfigError, match=rf"^config key {re.escape(named)}: "):
-        evaluate(bad, _paths(inputs, tmp_path))
+        evaluate(as_params(bad), _paths(inputs, tmp_path))
     assert not (tmp_path / "metrics").exists()

@@ -47,7 +47,7 @@ def workspace(tmp_path) -> Path:
 
 def inputs_of(root: Path):
     params = yaml.safe_load((root / "params.yaml").read_text(encoding="utf-8"))
-    return load_inputs(root, params, root / "params.yaml")
+    return load_inputs(root, as_params(params), root / "params.yaml")
 
 
 def section(root: Path) -> dict[str, list[str]]:

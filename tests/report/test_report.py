@@ -20,6 +20,7 @@ import pytest
 import yaml
 
 from src.core import outputs
+from src.core.config import as_params
 from src.core.errors import DataError
 from src.params import compose_params
 from src.report import build_report, thesis
@@ -360,8 +361,8 @@ def traverse_outputs() -> tuple[dict, dict[str, list[dict]]]:
 
 def render(root: Path, **kwargs) -> str:
     params = yaml.safe_load((root / "params.yaml").read_text(encoding="utf-8"))
-    return build_report(root, params, root / "params.yaml", generated_at=kwargs.pop("generated_at", GENERATED_AT),
-                        **kwargs)
+    return build_report(root, as_params(params), root / "params.yaml",
+                        generated_at=kwargs.pop("generated_at", GENERATED_AT), **kwargs)
 
 
 # ---------------------------------------------------------------------------------- reading the HTML
@@ -445,7 +446,7 @@ def fixture_figures(rendered) -> dict:
     from src.report.inputs import load_inputs
 
     root, payloads, _ = rendered
-    return all_figures(load_inputs(root, payloads["params"], root / "params.yaml"))
+    return all_figures(load_inputs(root, as_params(payloads["params"]), root / "params.yaml"))
 
 
 @pytest.fixture
@@ -745,8 +746,9 @@ def test_a_table_written_before_the_camera_columns_existed_gives_not_measured(tm
         frame = pd.read_csv(path)
         frame.drop(columns=[column for column in frame if column.startswith("camera_")]).to_csv(path, index=False)
     params = yaml.safe_load((tmp_path / "params.yaml").read_text(encoding="utf-8"))
+    inputs = load_inputs(tmp_path, as_params(params), tmp_path / "params.yaml")
     found = {claim.statement: decision(claim, arms, comparison, None)
-             for claim, arms, comparison in claim_comparisons(load_inputs(tmp_path, params, tmp_path / "params.yaml"))
+             for claim, arms, comparison in claim_comparisons(inputs)
              if claim.experiment == "freeze"}
     assert found["fine-tuning every layer overfits: a frozen first layer generalises better to another camera "
                  "(mean IoU on the held-out camera split)"].startswith("not measured: no camera_mean_iou")
@@ -876,7 +878,7 @@ def test_the_stage_leaves_no_partial_report_when_rendering_fails(report_root, mo
 
     monkeypatch.setattr(render_module, "all_figures", broken)
     with pytest.raises(RuntimeError):
-        report_stage.stage(yaml.safe_load((report_root / "params.yaml").read_text()))
+        report_stage.stage(as_params(yaml.safe_load((report_root / "params.yaml").read_text())))
     assert target.read_text() == "the previous report\n"
     assert sorted(path.name for path in target.parent.iterdir()) == ["index.html", "sweeps"]
 
@@ -908,13 +910,13 @@ def test_a_missing_params_key_is_a_config_error(report_root):
     params = yaml.safe_load((report_root / "params.yaml").read_text())
     del params["report"]
     with pytest.raises(ConfigError, match=r"config key report: is not set"):
-        build_report(report_root, params, report_root / "params.yaml", generated_at=GENERATED_AT)
+        build_report(report_root, as_params(params), report_root / "params.yaml", generated_at=GENERATED_AT)
 
 
 def test_metrics_of_another_confidence_threshold_are_flagged(report_root, figures_drawn_once):
     params = yaml.safe_load((report_root / "params.yaml").read_text())
     params["inference"]["confidence_threshold"] = 0.5
-    html = build_report(report_root, params, report_root / "params.yaml", generated_at=GENERATED_AT)
+    html = build_report(report_root, as_params(params), report_root / "params.yaml", generated_at=GENERATED_AT)
     assert "Stale metrics: params.yaml sets inference.confidence_threshold = 0.5" in html
     assert "Stale metrics" not in render(report_root)
 
@@ -926,7 +928,7 @@ def test_sweeps_outside_the_repository_are_found_and_linked(report_root, tmp_pat
     shutil.move(report_root / "reports/sweeps", outside)
     params = yaml.safe_load((report_root / "params.yaml").read_text())
     params["report"]["sweeps_dir"] = str(outside)
-    parsed = parse(build_report(report_root, params, report_root / "params.yaml", generated_at=GENERATED_AT))
+    parsed = parse(build_report(report_root, as_params(params), report_root / "params.yaml", generated_at=GENERATED_AT))
     assert "optimizer=sgd,adam" in {row[0]["value_text"] for row in parsed.tables["sweeps"]}
     assert "../../elsewhere/optimizer=sgd,adam/results.html" in parsed.urls
     assert parsed.tables["experiment-freeze"]                 # the summaries are found there too

@@ -22,6 +22,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from src.core.config import as_params
 from src.report import build_report
 from tests.report.test_report import GENERATED_AT, write_report_inputs
 
@@ -195,7 +196,8 @@ def test_the_report_opens_cleanly_in_chromium(browser, tmp_path):
     write_report_inputs(root)
     params = yaml.safe_load((root / "params.yaml").read_text(encoding="utf-8"))
     report = root / "reports/index.html"
-    report.write_text(build_report(root, params, root / "params.yaml", generated_at=GENERATED_AT), encoding="utf-8")
+    html = build_report(root, as_params(params), root / "params.yaml", generated_at=GENERATED_AT)
+    report.write_text(html, encoding="utf-8")
 
     session = browser.open_page(report.as_uri())
     errors, external = browser.problems(session)
