@@ -22,10 +22,10 @@ from pathlib import Path  # noqa: E402
 import pytest
 import yaml
 
+from src.core.config import Params, as_params
 from src.data.synthetic.ade20k_writer import write_ade20k
 from src.data.synthetic.geomat_writer import write_geomat
 from src.data.synthetic.opensurfaces_writer import write_opensurfaces
-from src.core.config import Params, as_params
 from src.params import compose_params
 
 

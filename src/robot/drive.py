@@ -15,17 +15,16 @@ the segmentation trained at."""
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
-from src.core.config import as_settings
 from src.core.config.robot import Course, DriveSettings, Segment
 from src.core.errors import ConfigError
 from src.data.textures import render_material, shade_height_field
-from src.robot.policy import CoMPolicy, PolicySettings, observe, policy_settings, roi_box
+from src.robot.policy import CoMPolicy, PolicySettings, observe, roi_box
 from src.robot.scoring import frame_causes, reference_states, rounded, score_course
 
 # Feature sizes (px) and weights of the height-field octaves: those of a 100 px GeoMat patch
@@ -99,9 +98,8 @@ def render_segment(rng: np.random.Generator, segment: Segment, rows: int, cols: 
     return shade_height_field(relief, albedo, np.asarray(light), pixel_size=settings.mm_per_pixel / 1000.0)
 
 
-def build_drive(settings: DriveSettings | Mapping, course: Course, robot: PolicySettings | Mapping) -> Drive:
+def build_drive(settings: DriveSettings, course: Course, robot: PolicySettings) -> Drive:
     """Render `course`'s strip and place one frame per 1/frame_rate_hz s at speed_m_s (robot settings)."""
-    settings, robot = as_settings(DriveSettings, settings, "traverse"), policy_settings(robot)
     height, width = settings.frame_size
     lengths = [max(1, round(s.length_m * 1000.0 / settings.mm_per_pixel)) for s in course.segments]
     parts = []

@@ -30,20 +30,13 @@ from src.core.errors import ConfigError, DataError
 from src.core.terrain_classes import TERRAIN_LABELS, UNLABELLED
 
 __all__ = ["STATES", "TERRAINS", "CoMPolicy", "Decision", "Observation", "PolicySettings", "classify",
-           "com_decision", "observe", "policy_settings", "roi_box", "with_threshold"]
+           "com_decision", "observe", "roi_box", "with_threshold"]
 
 
-def policy_settings(robot: PolicySettings | Mapping) -> PolicySettings:
-    """The `robot` settings, from a plain mapping, an OmegaConf DictConfig or PolicySettings."""
-    return as_settings(PolicySettings, robot, "robot")
-
-
-def with_threshold(settings: PolicySettings | Mapping, model_metadata: Mapping,
-                   model: str) -> tuple[PolicySettings, dict]:
+def with_threshold(settings: PolicySettings, model_metadata: Mapping, model: str) -> tuple[PolicySettings, dict]:
     """The settings with their roughness threshold decided, and where it came from:
     robot.roughness_threshold_cm when set, else the calibration that stage export_model stored in the
     deployed model `model` (src/robot/threshold.py)."""
-    settings = policy_settings(settings)
     if settings.roughness_threshold_cm is not None:
         return settings, {"cm": settings.roughness_threshold_cm, "source": "robot.roughness_threshold_cm"}
     calibration = model_metadata.get("roughness_threshold")
@@ -56,9 +49,9 @@ def with_threshold(settings: PolicySettings | Mapping, model_metadata: Mapping,
     return replace(settings, roughness_threshold_cm=float(value)), threshold
 
 
-def roi_box(frame_shape: tuple[int, int], settings: PolicySettings | Mapping) -> tuple[int, int, int, int]:
+def roi_box(frame_shape: tuple[int, int], settings: PolicySettings) -> tuple[int, int, int, int]:
     """(top, left, height, width) of the ROI in a frame of `frame_shape`: the reference ROI scaled (Sec. V-B)."""
-    return policy_settings(settings).roi_in(frame_shape)
+    return settings.roi_in(frame_shape)
 
 
 @dataclass(frozen=True)
@@ -71,9 +64,8 @@ class Observation:
     class_fractions: dict[str, float]     # terrain class name (and "unlabelled") -> share of ROI pixels
 
 
-def observe(roughness_cm: np.ndarray, labels: np.ndarray, settings: PolicySettings | Mapping) -> Observation:
+def observe(roughness_cm: np.ndarray, labels: np.ndarray, settings: PolicySettings) -> Observation:
     """Summarise one ROI crop: roughness (H, W) in cm (NaN = invalid) and labels (H, W) 0..6."""
-    settings = policy_settings(settings)
     roughness_cm = np.asarray(roughness_cm)
     if not np.issubdtype(roughness_cm.dtype, np.floating):
         roughness_cm = roughness_cm.astype(np.float64)
@@ -95,9 +87,8 @@ def observe(roughness_cm: np.ndarray, labels: np.ndarray, settings: PolicySettin
                        class_fractions=fractions)
 
 
-def classify(observation: Observation, settings: PolicySettings | Mapping) -> str:
+def classify(observation: Observation, settings: PolicySettings) -> str:
     """"deformable" (the class decides, checked first), "rough" (majority above threshold) or "flat"."""
-    settings = policy_settings(settings)
     if observation.deformable_fraction > settings.deformable_fraction:
         return "deformable"
     if observation.rough_fraction > settings.majority_fraction:
@@ -119,8 +110,8 @@ class Decision:
 class CoMPolicy:
     """Stateful stretched/bent controller with hysteresis and hold time (Sec. V-C)."""
 
-    def __init__(self, settings: PolicySettings | Mapping):
-        self.settings = policy_settings(settings)
+    def __init__(self, settings: PolicySettings):
+        self.settings = settings
         self.reset()
 
     def reset(self) -> None:
@@ -161,8 +152,9 @@ class CoMPolicy:
 
 def com_decision(roughness_cm: np.ndarray, labels: np.ndarray, robot: PolicySettings | Mapping) -> dict:
     """One frame's stateless decision: the state a fresh policy with confirm_frames=1 takes. `robot`
-    is the `robot` section as a plain mapping, an OmegaConf DictConfig or PolicySettings."""
-    settings = policy_settings(robot)
+    is the `robot` section as a plain mapping, an OmegaConf DictConfig or PolicySettings, converted
+    here, at this public boundary, once."""
+    settings = as_settings(PolicySettings, robot, "robot")
     observation = observe(roughness_cm, labels, settings)
     terrain = classify(observation, settings)
     state = "stretched" if terrain == "flat" else "bent"

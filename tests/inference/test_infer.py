@@ -9,6 +9,7 @@ import json
 import os
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -29,7 +30,7 @@ from src.inference.pipeline import FRAME_RECORD_KEYS, Pipeline, crop_roi
 from src.inference.sources import Frame
 from src.models import build_model
 from src.models.weights import save_weights
-from src.robot.policy import PolicySettings, policy_settings
+from src.robot.policy import PolicySettings
 
 REPOSITORY = Path(__file__).resolve().parents[2]
 FRAME_SHAPE = (256, 512)         # the robot's reference frame (Sec. V-B)
@@ -37,9 +38,9 @@ SMALL = "48x96"                  # a quick network size for tests that are not a
 
 
 @pytest.fixture(scope="module")
-def settings(smoke_params) -> PolicySettings:
+def settings(smoke_settings) -> PolicySettings:
     """The policy of a pipeline built by hand: the threshold set (the CLI takes the model's)."""
-    return policy_settings({**smoke_params["robot"], "roughness_threshold_cm": 0.3})
+    return replace(smoke_settings.robot, roughness_threshold_cm=0.3)
 
 
 def frames(count: int, seed: int = 0, shape: tuple[int, int] = FRAME_SHAPE) -> list[np.ndarray]:

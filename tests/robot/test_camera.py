@@ -16,7 +16,7 @@ from src.deploy.deployed import deployed_metadata, save_deployed
 from src.models import build_model
 from src.robot.camera import GroundCamera, PerspectiveDrive
 from src.robot.drive import DriveSettings, build_drive
-from src.robot.policy import policy_settings
+from src.robot.policy import PolicySettings
 
 SEGMENTS = [
     {"name": "approach", "terrain": "flat", "material": "asphalt", "length_m": 0.6, "height_std_cm": 0.05},
@@ -37,7 +37,7 @@ def params(smoke_params) -> dict:
 @pytest.fixture
 def top_down(params):
     settings = as_settings(DriveSettings, params["traverse"], "traverse")
-    return build_drive(settings, settings.courses[0], policy_settings(params["robot"]))
+    return build_drive(settings, settings.courses[0], as_settings(PolicySettings, params["robot"], "robot"))
 
 
 def test_a_camera_looking_straight_down_over_one_frame_is_the_top_down_drive(top_down):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ from omegaconf import OmegaConf
 from src.core.config import PARAMS_FILE, as_settings
 from src.core.errors import ConfigError, DataError
 from src.data.labels import TERRAIN_LABELS
-from src.robot.policy import CoMPolicy, PolicySettings, com_decision, observe, policy_settings, roi_box, with_threshold
+from src.robot.policy import CoMPolicy, PolicySettings, com_decision, observe, roi_box, with_threshold
 
 ROAD, GRASS, SAND, UNLABELLED = (TERRAIN_LABELS.index(n) for n in ("road_sidewalk", "grass", "sand", "unlabelled"))
 
@@ -24,8 +25,9 @@ def robot(smoke_params) -> dict:
 
 
 @pytest.fixture
-def settings(robot) -> PolicySettings:
-    return policy_settings(robot)
+def settings(smoke_settings) -> PolicySettings:
+    """The same policy, typed."""
+    return replace(smoke_settings.robot, roughness_threshold_cm=0.3)
 
 
 def frame(rough_share: float, settings: PolicySettings, label: int = ROAD, size: int = 20):
@@ -80,9 +82,8 @@ def test_a_single_noisy_frame_does_not_toggle(settings):
     assert set(states(policy, sequence)) == {"stretched"}
 
 
-def test_hold_keeps_bent_for_distance_over_speed_frames(robot):
-    robot.update(hold_distance_m=0.2, speed_m_s=0.5, frame_rate_hz=30, confirm_frames=2)
-    settings = policy_settings(robot)
+def test_hold_keeps_bent_for_distance_over_speed_frames(settings):
+    settings = replace(settings, hold_distance_m=0.2, speed_m_s=0.5, frame_rate_hz=30.0, confirm_frames=2)
     assert settings.hold_frames == 12                          # 0.2 m / 0.5 m/s = 0.4 s = 12 frames at 30 Hz
     policy = CoMPolicy(settings)
     assert states(policy, [frame(1.0, settings)] * 4)[-1] == "bent"
@@ -90,18 +91,16 @@ def test_hold_keeps_bent_for_distance_over_speed_frames(robot):
     assert after == ["bent"] * 12 + ["stretched"] * 8
 
 
-def test_rough_again_during_the_hold_restarts_it(robot):
-    robot.update(hold_distance_m=0.1, speed_m_s=0.5, frame_rate_hz=30, confirm_frames=1)   # 6 frames
-    settings = policy_settings(robot)
+def test_rough_again_during_the_hold_restarts_it(settings):
+    settings = replace(settings, hold_distance_m=0.1, speed_m_s=0.5, frame_rate_hz=30.0, confirm_frames=1)  # 6 frames
     policy = CoMPolicy(settings)
     flat, rough = frame(0.0, settings), frame(1.0, settings)
     got = states(policy, [rough, flat, flat, flat, rough] + [flat] * 8)
     assert got == ["bent"] * 11 + ["stretched"] * 2
 
 
-def test_zero_hold_stretches_on_the_first_flat_frame(robot):
-    robot.update(hold_distance_m=0.0, confirm_frames=1)
-    settings = policy_settings(robot)
+def test_zero_hold_stretches_on_the_first_flat_frame(settings):
+    settings = replace(settings, hold_distance_m=0.0, confirm_frames=1)
     assert states(CoMPolicy(settings), [frame(1.0, settings), frame(0.0, settings)]) == ["bent", "stretched"]
 
 
@@ -164,7 +163,7 @@ def test_roi_box_is_the_reference_scaled(settings):
 def test_bad_settings_name_the_key(robot, key, value, form):
     robot[key] = value
     with pytest.raises(ConfigError, match=rf"^config key robot\.{key}\b") as raised:
-        policy_settings(form(robot))
+        as_settings(PolicySettings, form(robot), "robot")
     assert "\n" not in str(raised.value)
 
 
@@ -172,11 +171,11 @@ def test_bad_settings_name_the_key(robot, key, value, form):
 def test_missing_key_and_inverted_states_are_config_errors(robot, form):
     broken = {k: v for k, v in robot.items() if k != "speed_m_s"}
     with pytest.raises(ConfigError, match=r"^config key robot\.speed_m_s: (missing|is not set)"):
-        policy_settings(form(broken))
+        as_settings(PolicySettings, form(broken), "robot")
     robot["states"] = {"stretched": {"com_height_m": 0.7, "support_polygon_m2": 0.36},
                        "bent": {"com_height_m": 0.75, "support_polygon_m2": 0.63}}
     with pytest.raises(ConfigError, match=r"^config key robot\.states\.bent"):
-        policy_settings(form(robot))
+        as_settings(PolicySettings, form(robot), "robot")
 
 
 @pytest.mark.parametrize(("change", "key", "problem"), [
@@ -192,11 +191,11 @@ def test_missing_key_and_inverted_states_are_config_errors(robot, form):
 def test_unknown_keys_and_wrong_types_are_one_error_naming_the_full_path(robot, change, key, problem, form):
     change(robot)
     with pytest.raises(ConfigError) as raised:
-        policy_settings(form(robot))
+        as_settings(PolicySettings, form(robot), "robot")
     assert raised.value.key == key and str(raised.value).startswith(f"config key {key}: ")
     assert problem in raised.value.problem and "\n" not in str(raised.value)
-    with pytest.raises(ConfigError) as again:                    # as_settings is the same check
-        as_settings(PolicySettings, form(robot), "robot")
+    with pytest.raises(ConfigError) as again:                    # the public com_decision makes the same check
+        com_decision(np.zeros((4, 4)), np.zeros((4, 4), np.uint8), form(robot))
     assert str(again.value) == str(raised.value)
 
 
@@ -206,9 +205,9 @@ def test_com_decision_takes_a_dict_config_a_dict_or_the_settings():
     config = OmegaConf.load(PARAMS_FILE).robot
     plain = yaml.safe_load(PARAMS_FILE.read_text(encoding="utf-8"))["robot"]
     config.roughness_threshold_cm = plain["roughness_threshold_cm"] = 0.3
-    typed = policy_settings(plain)
-    assert isinstance(typed, PolicySettings) and policy_settings(typed) is typed
-    assert policy_settings(config) == typed and as_settings(PolicySettings, config, "robot") == typed
+    typed = as_settings(PolicySettings, plain, "robot")
+    assert isinstance(typed, PolicySettings) and as_settings(PolicySettings, typed, "robot") is typed
+    assert as_settings(PolicySettings, config, "robot") == typed
     rng, seen = np.random.default_rng(3), set()
     for _ in range(5):                             # near the majority rule, so that both states come out
         roughness = rng.uniform(0.0, 2.0 * typed.roughness_threshold_cm, (48, 96)).astype(np.float32)
@@ -221,24 +220,24 @@ def test_com_decision_takes_a_dict_config_a_dict_or_the_settings():
     assert OmegaConf.to_container(config) == plain                # nothing was changed in place
 
 
-def test_a_null_threshold_takes_the_models_calibrated_one(robot):
-    robot["roughness_threshold_cm"] = None
+def test_a_null_threshold_takes_the_models_calibrated_one(settings):
+    unset = replace(settings, roughness_threshold_cm=None)
     calibration = {"threshold_cm": 0.0815, "cut_cm": 0.3, "rule": "Youden"}
-    settings, threshold = with_threshold(robot, {"roughness_threshold": calibration}, "models/deployed/model.pt")
+    settings, threshold = with_threshold(unset, {"roughness_threshold": calibration}, "models/deployed/model.pt")
     assert settings.roughness_threshold_cm == 0.0815
     assert threshold == {"cm": 0.0815, "source": "calibrated on the val split (models/deployed/model.pt)",
                          "calibration": calibration}
-    by_hand, threshold = with_threshold({**robot, "roughness_threshold_cm": 0.2}, {"roughness_threshold": calibration},
-                                        "model.pt")
+    by_hand, threshold = with_threshold(replace(unset, roughness_threshold_cm=0.2),
+                                        {"roughness_threshold": calibration}, "model.pt")
     assert by_hand.roughness_threshold_cm == 0.2 and threshold == {"cm": 0.2, "source": "robot.roughness_threshold_cm"}
 
 
 @pytest.mark.parametrize("metadata", [{}, {"roughness_threshold": {"threshold_cm": "high"}},
                                       {"roughness_threshold": {"threshold_cm": float("nan")}}])
-def test_a_null_threshold_without_a_calibrated_model_is_one_line_naming_the_model(robot, metadata):
+def test_a_null_threshold_without_a_calibrated_model_is_one_line_naming_the_model(robot, settings, metadata):
     robot["roughness_threshold_cm"] = None
     with pytest.raises(DataError, match=r"^old/model.pt: holds no calibrated roughness threshold .* set "
                                         r"robot.roughness_threshold_cm$"):
-        with_threshold(robot, metadata, "old/model.pt")
+        with_threshold(replace(settings, roughness_threshold_cm=None), metadata, "old/model.pt")
     with pytest.raises(ConfigError, match="^config key robot.roughness_threshold_cm: is null"):
         com_decision(np.zeros((4, 4)), np.zeros((4, 4), np.uint8), robot)

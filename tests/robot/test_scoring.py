@@ -3,22 +3,20 @@ out by hand: which frames are in the wrong state, why, and the course's switches
 
 from __future__ import annotations
 
-import copy
+from dataclasses import replace
 
 import pytest
 
-from src.robot.policy import policy_settings
 from src.robot.scoring import frame_causes, reference_states, score_course
 
 TRUTHS = ["flat"] * 4 + ["rough"] * 5 + ["flat"] * 6 + ["deformable"] * 4 + ["flat"] * 6
 
 
 @pytest.fixture
-def settings(smoke_params):
+def settings(smoke_settings):
     """Confirm 2 frames, hold 3 (0.05 m at 0.5 m/s and 30 Hz)."""
-    robot = {**copy.deepcopy(smoke_params["robot"]), "roughness_threshold_cm": 0.1, "confirm_frames": 2,
-             "hold_distance_m": 0.05, "speed_m_s": 0.5, "frame_rate_hz": 30}
-    return policy_settings(robot)
+    return replace(smoke_settings.robot, roughness_threshold_cm=0.1, confirm_frames=2, hold_distance_m=0.05,
+                   speed_m_s=0.5, frame_rate_hz=30.0)
 
 
 def drive(settings, seen: dict[int, str], medians: dict[int, float]) -> list[dict]:

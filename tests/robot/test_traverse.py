@@ -17,7 +17,7 @@ from src.core.errors import ConfigError, DataError
 from src.deploy.deployed import deployed_metadata, save_deployed
 from src.models import build_model
 from src.robot.drive import DriveSettings, build_drive
-from src.robot.policy import CoMPolicy, Decision, policy_settings
+from src.robot.policy import CoMPolicy, Decision, PolicySettings
 from src.robot.scoring import frame_causes, reference_states, score_course, wrong_state
 from stages.traverse import traverse
 
@@ -48,7 +48,7 @@ def params(smoke_params) -> dict:
 
 def drive_of(params, index: int = 0):
     settings = as_settings(DriveSettings, params["traverse"], "traverse")
-    return build_drive(settings, settings.courses[index], policy_settings(params["robot"]))
+    return build_drive(settings, settings.courses[index], as_settings(PolicySettings, params["robot"], "robot"))
 
 
 def save_model(params, path, **extra):
@@ -73,7 +73,7 @@ def run(params, deployed, root, policy=CoMPolicy, course_name="short") -> tuple[
 
 
 def test_drive_frames_follow_the_segments_with_their_ground_truth(params):
-    robot = policy_settings(params["robot"])
+    robot = as_settings(PolicySettings, params["robot"], "robot")
     settings = as_settings(DriveSettings, params["traverse"], "traverse")
     drive = drive_of(params)
     height, width = settings.frame_size
@@ -140,7 +140,7 @@ def test_a_drive_shorter_than_a_frame_is_a_config_error(params):
     settings = as_settings(DriveSettings, params["traverse"], "traverse")
     short = Course(**{**course([]), "segments": [Segment(**{**SEGMENTS[0], "length_m": 0.1})]})
     with pytest.raises(ConfigError, match="traverse.courses.short.segments: the drive .* is shorter than one frame"):
-        build_drive(settings, short, policy_settings(params["robot"]))
+        build_drive(settings, short, as_settings(PolicySettings, params["robot"], "robot"))
 
 
 def test_stage_writes_one_line_per_frame_and_the_metrics(params, deployed, tmp_path):
@@ -190,7 +190,8 @@ def test_a_policy_that_never_switches_gets_wrong_state_frames(params, deployed, 
 
 
 def test_scores_of_hand_made_runs(params):
-    settings = policy_settings({**params["robot"], "confirm_frames": 2, "hold_distance_m": 0.1})  # hold 6
+    settings = as_settings(PolicySettings, {**params["robot"], "confirm_frames": 2, "hold_distance_m": 0.1},
+                           "robot")  # hold 6
     truths = ["flat"] * 5 + ["rough"] * 5 + ["flat"] * 10
     expected = reference_states(truths, settings)
     assert expected == ["stretched"] * 6 + ["bent"] * 10 + ["stretched"] * 4
