@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import sys
+from dataclasses import replace
 
 if "torch" in sys.modules:        # libgomp reads the setting when torch loads it: before any test imports torch
     import warnings
@@ -22,10 +23,10 @@ from pathlib import Path  # noqa: E402
 import pytest
 import yaml
 
+from src.core.config import Params, as_params
 from src.data.synthetic.ade20k_writer import write_ade20k
 from src.data.synthetic.geomat_writer import write_geomat
 from src.data.synthetic.opensurfaces_writer import write_opensurfaces
-from src.core.config import Params, as_params
 from src.params import compose_params
 
 
@@ -56,18 +57,18 @@ def smoke_settings(smoke_params) -> Params:
 
 
 @pytest.fixture(scope="session")
-def raw_root(tmp_path_factory, smoke_params) -> Path:
+def raw_root(tmp_path_factory, smoke_settings) -> Path:
     """data/raw of the smoke profile, synthesized once; tests must not modify it (copy first)."""
     root = tmp_path_factory.mktemp("raw")
-    config, seed = smoke_params["synthesize"], smoke_params["seed"]
-    write_ade20k(root / "ade20k" / "ADEChallengeData2016", config["ade20k"], seed)
-    write_opensurfaces(root / "opensurfaces", config["opensurfaces"], seed)
-    write_geomat(root / "geomat", config["geomat"], seed)
+    config, seed = smoke_settings.synthesize, smoke_settings.seed
+    write_ade20k(root / "ade20k" / "ADEChallengeData2016", config.ade20k, seed)
+    write_opensurfaces(root / "opensurfaces", config.opensurfaces, seed)
+    write_geomat(root / "geomat", config.geomat, seed)
     return root
 
 
 @pytest.fixture(scope="session")
-def smoke_data(tmp_path_factory, raw_root, smoke_params) -> Path:
+def smoke_data(tmp_path_factory, raw_root, smoke_settings) -> Path:
     """terrain/, roughness/ and camera/ (build_terrain's, build_roughness's and synthesize_camera's
     outputs) of the smoke profile, built once per session from raw_root; tests must not modify them."""
     from src.core.atomic import write_json
@@ -77,13 +78,13 @@ def smoke_data(tmp_path_factory, raw_root, smoke_params) -> Path:
 
     root = tmp_path_factory.mktemp("smoke-data")
     (root / "terrain").mkdir()
-    stats = build_terrain_dataset(
-        {**smoke_params["data"], "ade20k_root": str(raw_root / "ade20k" / "ADEChallengeData2016"),
-         "opensurfaces_root": str(raw_root / "opensurfaces")}, smoke_params["terrain"], 0, root / "terrain")
+    data = replace(smoke_settings.data, ade20k_root=str(raw_root / "ade20k" / "ADEChallengeData2016"),
+                   opensurfaces_root=str(raw_root / "opensurfaces"))
+    stats = build_terrain_dataset(data, smoke_settings.terrain, 0, root / "terrain")
     write_json(root / "terrain" / "stats.json", stats)
     write_json(root / "roughness" / "stats.json",
-               build_roughness_dataset(str(raw_root / "geomat"), smoke_params["roughness"], root / "roughness"))
-    write_camera_split(root / "camera", smoke_params["camera_split"], 0)
+               build_roughness_dataset(str(raw_root / "geomat"), smoke_settings.roughness, root / "roughness"))
+    write_camera_split(root / "camera", smoke_settings.camera_split, 0)
     return root
 
 
@@ -98,16 +99,17 @@ def raw_copy(tmp_path, raw_root) -> Path:
 
 
 @pytest.fixture
-def build_terrain(smoke_params):
-    """build_terrain_dataset on a raw root, with the smoke params and `terrain` overrides."""
+def build_terrain(smoke_settings):
+    """build_terrain_dataset on a raw root, with the smoke settings and `terrain` overrides (typed values:
+    a nested section as its dataclass, e.g. selection=replace(smoke_settings.terrain.selection, ...))."""
     from src.data.build_terrain import build_terrain_dataset
 
     def build(raw: Path, out: Path, seed: int = 0, layout: str = "sceneparsing", ade_root: Path | None = None,
               **overrides) -> dict:
-        data = {**smoke_params["data"], "ade20k_root": str(ade_root or raw / "ade20k" / "ADEChallengeData2016"),
-                "ade20k_layout": layout, "opensurfaces_root": str(raw / "opensurfaces")}
+        data = replace(smoke_settings.data, ade20k_root=str(ade_root or raw / "ade20k" / "ADEChallengeData2016"),
+                       ade20k_layout=layout, opensurfaces_root=str(raw / "opensurfaces"))
         out.mkdir(parents=True)
-        return build_terrain_dataset(data, {**smoke_params["terrain"], **overrides}, seed, out)
+        return build_terrain_dataset(data, replace(smoke_settings.terrain, **overrides), seed, out)
 
     return build
 

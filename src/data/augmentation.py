@@ -9,12 +9,9 @@ a sample's augmentation is fixed by the generator's state."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-
 import cv2
 import numpy as np
 
-from src.core.config import as_settings
 from src.core.config.data import AugmentationSettings
 
 __all__ = ["AugmentationSettings", "adjust", "augment", "draw", "flip"]
@@ -23,11 +20,10 @@ __all__ = ["AugmentationSettings", "adjust", "augment", "draw", "flip"]
 _CV_DTYPES = {np.dtype(t) for t in (np.uint8, np.int8, np.uint16, np.int16, np.int32, np.float32, np.float64)}
 
 
-def draw(rng: np.random.Generator, settings: AugmentationSettings | Mapping) -> dict:
+def draw(rng: np.random.Generator, settings: AugmentationSettings) -> dict:
     """One sample's random choices: {hflip, vflip, photometric, a, b} (a, b are None without photometric).
 
     Five values are taken from `rng` every time, whatever comes out, so draws stay aligned."""
-    settings = as_settings(AugmentationSettings, settings, "augmentation")
     u_h, u_v, u_p = rng.random(3)
     i_a = int(rng.integers(len(settings.contrast_values)))
     i_b = int(rng.integers(len(settings.brightness_values)))
@@ -61,7 +57,7 @@ def adjust(image: np.ndarray, a: float, b: float) -> np.ndarray:
 
 
 def augment(image: np.ndarray, targets: list[np.ndarray], rng: np.random.Generator,
-            settings: AugmentationSettings | Mapping) -> tuple[np.ndarray, list[np.ndarray]]:
+            settings: AugmentationSettings) -> tuple[np.ndarray, list[np.ndarray]]:
     """Augment one sample (App. C.2): image HxWx3 uint8, targets any HxW(xC) per-pixel maps.
 
     The same flips go to the image and every target; a*I+b goes to the image only. Returns
@@ -71,7 +67,6 @@ def augment(image: np.ndarray, targets: list[np.ndarray], rng: np.random.Generat
     for target in targets:
         if target.shape[:2] != image.shape[:2]:
             raise ValueError(f"target of shape {target.shape} does not match the image's {image.shape[:2]}")
-    settings = as_settings(AugmentationSettings, settings, "augmentation")
     if not settings.enabled:
         return np.ascontiguousarray(image), [np.ascontiguousarray(t) for t in targets]
     choice = draw(rng, settings)

@@ -4,7 +4,6 @@ resized to 100x100, with per-pixel ground-truth roughness in cm and a validity m
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -12,7 +11,6 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from src.core.config import as_settings
 from src.core.config.data import RoughnessSettings
 from src.core.errors import DataError
 from src.data.geomat import CLASSES, list_patches, patch_scale, read_patch, split_folder_index
@@ -31,9 +29,8 @@ class GroundTruth:
     scale: int | None           # the crop's size in photo pixels (its file name's)
 
 
-def ground_truth(path: Path, settings: RoughnessSettings | Mapping) -> GroundTruth:
+def ground_truth(path: Path, settings: RoughnessSettings) -> GroundTruth:
     """One patch -> its roughness ground truth (App. D.2), back-projected with the patch's own camera."""
-    settings = as_settings(RoughnessSettings, settings, "roughness")
     patch = read_patch(path, settings.depth_sign, settings.crop_field)
     scale = patch_scale(path)
     depth, image = patch.depth, patch.image
@@ -67,11 +64,10 @@ def output_name(relative: Path, split_folders: dict[str, str]) -> str:
     return "_".join(parts).replace(" ", "")
 
 
-def build_roughness_dataset(geomat_root: str, roughness: RoughnessSettings | Mapping, out_dir: Path) -> dict:
+def build_roughness_dataset(geomat_root: str, roughness: RoughnessSettings, out_dir: Path) -> dict:
     """Write `out_dir/{train,val}/<patch>.npz` and return the statistics."""
-    settings = as_settings(RoughnessSettings, roughness, "roughness")
-    folders = asdict(settings.split_folders)
-    files, left_out = list_patches(geomat_root, settings.scales, folders)
+    folders = asdict(roughness.split_folders)
+    files, left_out = list_patches(geomat_root, roughness.scales, folders)
     skipped: list[dict] = []
     values: dict[str, list[np.ndarray]] = {"train": [], "val": []}
     classes: dict[str, Counter] = {"train": Counter(), "val": Counter()}
@@ -85,9 +81,9 @@ def build_roughness_dataset(geomat_root: str, roughness: RoughnessSettings | Map
                                 "detail": f"another patch already gave the output name {target.name}"})
                 continue
             try:
-                truth = ground_truth(path, settings)
+                truth = ground_truth(path, roughness)
             except DataError as error:
-                if settings.on_bad_file == "error":
+                if roughness.on_bad_file == "error":
                     raise
                 skipped.append({"file": error.path, "reason": error.reason, "detail": error.problem})
                 continue
@@ -100,7 +96,7 @@ def build_roughness_dataset(geomat_root: str, roughness: RoughnessSettings | Map
             geometry.append((class_name, truth))
     if not values["train"] or not values["val"]:
         raise DataError(root, f"no usable patches in train or val ({len(skipped)} skipped)")
-    edges = np.linspace(0.0, settings.histogram_max_cm, settings.histogram_bins + 1)
+    edges = np.linspace(0.0, roughness.histogram_max_cm, roughness.histogram_bins + 1)
     summary = {}
     for split, chunks in values.items():
         all_values = np.concatenate(chunks)
@@ -111,11 +107,11 @@ def build_roughness_dataset(geomat_root: str, roughness: RoughnessSettings | Map
             "mean_cm": float(all_values.mean()),
             "percentiles_cm": {str(q): float(np.percentile(all_values, q)) for q in (1, 50, 99)},
             "histogram": {"edges_cm": edges.round(6).tolist(), "counts": histogram.tolist(),
-                          "above_max": int((all_values > settings.histogram_max_cm).sum())},
+                          "above_max": int((all_values > roughness.histogram_max_cm).sum())},
             "patches_by_class": dict(sorted(classes[split].items())),
         }
-    return {"splits": summary, "scales": settings.scales, "neighbours": settings.neighbours,
-            "patch_size": settings.patch_size, "unit": "cm",
+    return {"splits": summary, "scales": roughness.scales, "neighbours": roughness.neighbours,
+            "patch_size": roughness.patch_size, "unit": "cm",
             **geometry_stats(geometry),
             "left_out": left_out,
             "skipped": {"total": len(skipped), "files": skipped,

@@ -10,7 +10,7 @@ import io
 import os
 import shutil
 from collections import Counter
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -18,7 +18,6 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from src.core.config import as_settings
 from src.core.config.data import DataSettings, SelectionSettings, TerrainSettings
 from src.core.errors import DataError
 from src.core.terrain_classes import NUM_TERRAIN_CLASSES, TERRAIN_CLASSES, TERRAIN_LABELS
@@ -205,25 +204,23 @@ def distribute(collected: Collected, pending: Path, out_dir: Path, train: set[st
     return {split: len(rows[split]) for split in SPLITS}, counts
 
 
-def build_terrain_dataset(data: DataSettings | Mapping, terrain: TerrainSettings | Mapping, seed: int,
-                          out_dir: Path) -> dict:
+def build_terrain_dataset(data: DataSettings, terrain: TerrainSettings, seed: int, out_dir: Path) -> dict:
     """Write `out_dir/{train,val}/{images,labels}/<source>_<id>.png` and return the statistics."""
-    data, settings = as_settings(DataSettings, data, "data"), as_settings(TerrainSettings, terrain, "terrain")
-    sources = [ade20k_source(data.ade20k_root, data.ade20k_layout, settings),
-               opensurfaces_source(data.opensurfaces_root, settings)]
+    sources = [ade20k_source(data.ade20k_root, data.ade20k_layout, terrain),
+               opensurfaces_source(data.opensurfaces_root, terrain)]
     pending = out_dir / "pending"
-    collected = collect(sources, settings, pending)
+    collected = collect(sources, terrain, pending)
     if not collected.origin:
         reasons = dict(Counter(item["reason"] for item in collected.skipped))
         roots = f"{data.ade20k_root}, {data.opensurfaces_root}"     # the inputs, not the staging folder
         raise DataError(roots, f"no usable images: {len(collected.skipped)} left out ({reasons})")
-    selection = keep_selected(collected, settings.selection, seed, pending)
-    train = set().union(*(train_subset(names, settings.train_fraction, seed) for names in collected.kept.values()))
+    selection = keep_selected(collected, terrain.selection, seed, pending)
+    train = set().union(*(train_subset(names, terrain.train_fraction, seed) for names in collected.kept.values()))
     images, counts = distribute(collected, pending, out_dir, train)
     shutil.rmtree(pending)
     weights = median_frequency_weights(counts["train"][:NUM_TERRAIN_CLASSES])
     return {
-        "size": {"height": settings.height, "width": settings.width},
+        "size": {"height": terrain.height, "width": terrain.width},
         "labels": list(TERRAIN_LABELS),
         "images": images,
         "images_by_source": {source.name: {"found": len(source.samples), "kept": len(collected.kept[source.name])}
@@ -231,8 +228,8 @@ def build_terrain_dataset(data: DataSettings | Mapping, terrain: TerrainSettings
         "pixel_counts": {split: dict(zip(TERRAIN_LABELS, map(int, c), strict=True)) for split, c in counts.items()},
         "class_weights": dict(zip(TERRAIN_CLASSES, map(float, weights), strict=True)),
         "skipped": skipped_stats(collected),
-        "path_class": settings.path_class,
-        "min_terrain_fraction": settings.min_terrain_fraction,
+        "path_class": terrain.path_class,
+        "min_terrain_fraction": terrain.min_terrain_fraction,
         "selection": selection,
         "mapped_names_at_several_values": {source.name: source.names_at_several_values for source in sources},
     }

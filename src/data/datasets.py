@@ -14,14 +14,12 @@ from __future__ import annotations
 
 import json
 import zipfile
-from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from src.core.config import as_settings
 from src.core.errors import DataError
 from src.data.augmentation import AugmentationSettings, augment, draw
 from src.data.images import read_color_image, read_label_png
@@ -38,14 +36,12 @@ def _image_tensor(image: np.ndarray) -> torch.Tensor:
 class _AugmentedSplit(Dataset):
     """Shared part: the split's folder, the sample names and the per-sample random generator."""
 
-    def __init__(self, folder: Path, names: list[str], augmentation: AugmentationSettings | Mapping | None,
-                 seed: int):
+    def __init__(self, folder: Path, names: list[str], augmentation: AugmentationSettings | None, seed: int):
         if seed < 0:
             raise ValueError(f"seed must be >= 0, got {seed}")
         self.folder = folder
         self._names = names
-        self.augmentation = None if augmentation is None else as_settings(AugmentationSettings, augmentation,
-                                                                           "augmentation")
+        self.augmentation = augmentation
         self.seed = int(seed)
         self.epoch = 0
 
@@ -92,7 +88,7 @@ class SegmentationArrays(_AugmentedSplit):
     Item i: (image float32 3xHxW in [0, 1], labels int64 HxW)."""
 
     def __init__(self, folder: Path, names: list[str], images: np.ndarray, labels: np.ndarray,
-                 augmentation: AugmentationSettings | Mapping | None = None, seed: int = 0):
+                 augmentation: AugmentationSettings | None = None, seed: int = 0):
         super().__init__(folder, names, augmentation, seed)
         self._images, self._labels = images, labels
 
@@ -106,8 +102,7 @@ class TerrainSegmentationDataset(SegmentationArrays):
     """`root/<split>/images/<name>.png` (RGB) with `root/<split>/labels/<name>.png` (uint8 0..6,
     6 = unlabelled), as build_terrain writes them (Sec. IV-A.1)."""
 
-    def __init__(self, root: str | Path, split: str, augmentation: AugmentationSettings | Mapping | None = None,
-                 seed: int = 0):
+    def __init__(self, root: str | Path, split: str, augmentation: AugmentationSettings | None = None, seed: int = 0):
         folder = Path(root) / split
         image_dir, label_dir = folder / "images", folder / "labels"
         images = {p.stem: p for p in image_dir.glob("*.png")} if image_dir.is_dir() else {}
@@ -145,8 +140,7 @@ class RoughnessDataset(_AugmentedSplit):
     Item i: (image float32 3xHxW in [0, 1], roughness float32 HxW in cm, valid bool HxW). Flips
     move image, roughness and valid together; brightness/contrast changes the image only."""
 
-    def __init__(self, root: str | Path, split: str, augmentation: AugmentationSettings | Mapping | None = None,
-                 seed: int = 0):
+    def __init__(self, root: str | Path, split: str, augmentation: AugmentationSettings | None = None, seed: int = 0):
         folder = Path(root) / split
         paths = sorted(folder.glob("*.npz")) if folder.is_dir() else []
         if not paths:

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from src.core.config import as_settings, read_settings
+from src.core.config import read_settings
 from src.core.config.data import PATH_CLASSES, LabelMapping
 from src.core.errors import ConfigError
 from src.core.terrain_classes import NUM_TERRAIN_CLASSES, TERRAIN_LABELS, UNLABELLED
@@ -26,11 +26,9 @@ DEFAULT_MAPPING = Path(__file__).resolve().parents[2] / "conf" / "mapping" / "te
 MAPPING_KEY = "terrain.mapping"
 
 
-def load_mapping(source: str | Path | object) -> LabelMapping:
-    """A label mapping: a conf/mapping/*.yaml file, or the `terrain.mapping` settings themselves."""
-    if isinstance(source, str | Path):
-        return read_settings(LabelMapping, source, MAPPING_KEY)
-    return as_settings(LabelMapping, source, MAPPING_KEY)
+def load_mapping(path: str | Path) -> LabelMapping:
+    """A label mapping read from a conf/mapping/*.yaml file (the stages take theirs from `terrain.mapping`)."""
+    return read_settings(LabelMapping, path, MAPPING_KEY)
 
 
 def values_of(class_names: dict[int, str]) -> dict[str, list[int]]:
@@ -71,7 +69,7 @@ def with_path_class(entries: dict[str, str], path_class: str) -> dict[str, str]:
 
 def ade150_table(object_info: dict[int, str], mapping: LabelMapping, path_class: str = "unlabelled") -> np.ndarray:
     """Lookup table for SceneParsing annotations (0..150), with ADE "path" -> `path_class`."""
-    entries = with_path_class(load_mapping(mapping).ade20k, path_class)
+    entries = with_path_class(mapping.ade20k, path_class)
     return lookup_table({0: "other objects", **object_info}, entries, "ade20k")
 
 

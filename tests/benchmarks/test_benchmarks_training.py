@@ -5,6 +5,7 @@ stays under 10 % of a training step. Schema and sums only, never times."""
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -21,15 +22,15 @@ PARTS = {"data", "to_device", "forward_loss", "backward", "optimizer"}
 
 
 @pytest.fixture(scope="module")
-def built(tmp_path_factory, raw_root, smoke_params) -> Path:
+def built(tmp_path_factory, raw_root, smoke_params, smoke_settings) -> Path:
     """data/{terrain,roughness} of the smoke profile and untrained models/seg/segnet/model.pt."""
     root = tmp_path_factory.mktemp("built")
-    data = {**smoke_params["data"], "ade20k_root": str(raw_root / "ade20k" / "ADEChallengeData2016"),
-            "ade20k_layout": "sceneparsing", "opensurfaces_root": str(raw_root / "opensurfaces")}
+    data = replace(smoke_settings.data, ade20k_root=str(raw_root / "ade20k" / "ADEChallengeData2016"),
+                   ade20k_layout="sceneparsing", opensurfaces_root=str(raw_root / "opensurfaces"))
     (root / "data" / "terrain").mkdir(parents=True)
     write_json(root / "data/terrain/stats.json",
-               build_terrain_dataset(data, smoke_params["terrain"], 0, root / "data/terrain"))
-    stats = build_roughness_dataset(str(raw_root / "geomat"), smoke_params["roughness"], root / "data/roughness")
+               build_terrain_dataset(data, smoke_settings.terrain, 0, root / "data/terrain"))
+    stats = build_roughness_dataset(str(raw_root / "geomat"), smoke_settings.roughness, root / "data/roughness")
     write_json(root / "data/roughness/stats.json", stats)
     save_weights(root / "models/seg/segnet/model.pt", build_model("segnet", 6, **smoke_params["models"]["segnet"]))
     return root

@@ -46,9 +46,9 @@ def test_patches_are_grouped_by_their_mean_roughness_in_rising_order():
     assert [group["roughness_cm"] for group in groups] == expected
 
 
-def test_one_run_on_the_smoke_patches_measures_every_variant(tmp_path, raw_root, smoke_params, capsys):
+def test_one_run_on_the_smoke_patches_measures_every_variant(tmp_path, raw_root, smoke_settings, capsys):
     data = tmp_path / "roughness"
-    write_json(data / "stats.json", build_roughness_dataset(str(raw_root / "geomat"), smoke_params["roughness"], data))
+    write_json(data / "stats.json", build_roughness_dataset(str(raw_root / "geomat"), smoke_settings.roughness, data))
     params = load_params(roughness_diagnosis.REPOSITORY / "params.yaml")
     weights = tmp_path / "segnet.pt"
     torch.manual_seed(0)

@@ -115,16 +115,16 @@ def test_the_ground_view_is_a_projective_map_with_the_edges_it_is_given():
     assert steps[0] / steps[-1] == pytest.approx((1 / near) ** 2, rel=1e-2)     # dt/dv ~ 1 / w(v)^2, w(1) = 1 / near
 
 
-def test_the_synthesized_split_reads_back_and_is_the_same_bytes_twice(tmp_path, smoke_params):
-    settings = smoke_params["camera_split"]
+def test_the_synthesized_split_reads_back_and_is_the_same_bytes_twice(tmp_path, smoke_settings):
+    settings = smoke_settings.camera_split
     digests = []
     for run in ("one", "two"):
         written = write_camera_split(tmp_path / run, settings, seed=3)
         digests.append({path.relative_to(tmp_path / run).as_posix(): hashlib.sha256(path.read_bytes()).hexdigest()
                         for path in sorted((tmp_path / run).rglob("*")) if path.is_file()})
-    assert digests[0] == digests[1] and len(digests[0]) == 2 * settings["images"]
+    assert digests[0] == digests[1] and len(digests[0]) == 2 * settings.images
     split = CameraSplitDataset(tmp_path / "one", SIZE)
-    assert len(split) == settings["images"] == written["images"] and not split.left_out
+    assert len(split) == settings.images == written["images"] and not split.left_out
     labels = torch.stack([split[i][1] for i in range(len(split))])
     assert labels.max() <= UNLABELLED and (labels < NUM_TERRAIN_CLASSES).any()
     other_seed = write_camera_split(tmp_path / "seed4", settings, seed=4)

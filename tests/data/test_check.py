@@ -24,7 +24,7 @@ def smoke_params_file(tmp_path, smoke_params):
 
 @pytest.mark.parametrize("dataset", sorted(ROOTS))
 def test_the_check_finds_what_the_stage_builds_and_writes_it_as_json(dataset, raw_root, smoke_params_file,
-                                                                      tmp_path, build_terrain, smoke_params, capsys):
+                                                                      tmp_path, build_terrain, smoke_settings, capsys):
     out = tmp_path / "check.json"
     check.main([dataset, str(raw_root / ROOTS[dataset]), "--params", str(smoke_params_file), "--json", str(out)])
     found = json.loads(out.read_text())
@@ -32,7 +32,7 @@ def test_the_check_finds_what_the_stage_builds_and_writes_it_as_json(dataset, ra
     assert set(found["examples"]) == set(found["skipped"])
     assert f"{found['usable']} usable" in capsys.readouterr().out
     if dataset == "geomat":
-        built = build_roughness_dataset(str(raw_root / "geomat"), smoke_params["roughness"], tmp_path / "built")
+        built = build_roughness_dataset(str(raw_root / "geomat"), smoke_settings.roughness, tmp_path / "built")
         assert found["usable"] == sum(split["patches"] for split in built["splits"].values())
         assert found["cameras"] == built["cameras"] and found["footprint_cm"] == built["footprint_cm"]
         assert found["left_out"] == built["left_out"]

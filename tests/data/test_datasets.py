@@ -12,8 +12,6 @@ import numpy as np
 import pytest
 import scipy.io
 
-from src.core.config import as_settings
-from src.core.config.data import RoughnessSettings
 from src.data.build_roughness import build_roughness_dataset, ground_truth
 from src.data.geomat import read_patch
 from src.data.labels import TERRAIN_LABELS, map_ade150
@@ -110,12 +108,12 @@ def test_paths_with_spaces_and_non_ascii_characters(raw_root, build_terrain, tmp
 
 
 @pytest.fixture(scope="module")
-def roughness(raw_root, smoke_params, tmp_path_factory):
+def roughness(raw_root, smoke_settings, tmp_path_factory):
     out = tmp_path_factory.mktemp("roughness") / "roughness"
-    return out, build_roughness_dataset(str(raw_root / "geomat"), smoke_params["roughness"], out)
+    return out, build_roughness_dataset(str(raw_root / "geomat"), smoke_settings.roughness, out)
 
 
-def test_roughness_samples_are_cm_maps_with_a_validity_mask(roughness, raw_root, smoke_params):
+def test_roughness_samples_are_cm_maps_with_a_validity_mask(roughness, raw_root, smoke_settings):
     out, stats = roughness
     for split in ("train", "val"):
         files = sorted((out / split).glob("*.npz"))
@@ -129,7 +127,7 @@ def test_roughness_samples_are_cm_maps_with_a_validity_mask(roughness, raw_root,
     patch_file = next(path for path in sorted((raw_root / "geomat").rglob("Train/*_800x800_*.mat"))
                       if path.relative_to(raw_root / "geomat").as_posix() not in photo_cameras)
     patch = read_patch(patch_file, depth_sign=-1.0)
-    sample = ground_truth(patch_file, as_settings(RoughnessSettings, smoke_params["roughness"], "roughness")).arrays
+    sample = ground_truth(patch_file, smoke_settings.roughness).arrays
     expected = roughness_map(patch.depth, patch.intrinsics) * 100.0
     np.testing.assert_allclose(sample["roughness"][sample["valid"]], expected[np.isfinite(expected)], rtol=1e-6)
 
@@ -144,7 +142,7 @@ def test_roughness_stats_histogram_counts_every_valid_pixel(roughness):
     assert stats["left_out"] == {"scale 100 not kept": 19 * 2, "scale 200 not kept": 19 * 2}  # 19 classes x 2 splits
 
 
-def test_larger_patch_is_resized_with_its_intrinsics(tmp_path, smoke_params):
+def test_larger_patch_is_resized_with_its_intrinsics(tmp_path, smoke_settings):
     """A 200x200 crop of a plane is resized to 100x100; the plane stays a plane (roughness 0)."""
     size, focal = 200, 400.0
     v, u = np.mgrid[0:size, 0:size].astype(float)
@@ -156,6 +154,6 @@ def test_larger_patch_is_resized_with_its_intrinsics(tmp_path, smoke_params):
                               "Extrinsics": np.zeros((3, 4))})
     path = tmp_path / "Asphalt_001_400x400_000.mat"
     path.write_bytes(buffer.getvalue())
-    sample = ground_truth(path, as_settings(RoughnessSettings, smoke_params["roughness"], "roughness")).arrays
+    sample = ground_truth(path, smoke_settings.roughness).arrays
     assert sample["roughness"].shape == (100, 100) and sample["valid"].all()
     assert sample["roughness"].max() < 1e-6

@@ -31,29 +31,31 @@ from tests.helpers import REPOSITORY
 # NumPy and OpenCV say they run.
 CHILD = r"""
 import hashlib, json, os, sys
+from dataclasses import replace
 from pathlib import Path
 import cv2
 if os.environ.get("TSRE_TEST_CV2_UNOPTIMIZED"):
     cv2.setUseOptimized(False)
 import numpy as np
 from src.core.atomic import write_json
+from src.core.config import as_params
 from src.data.build_roughness import build_roughness_dataset
 from src.data.synthetic.ade20k_writer import write_ade20k
 from src.data.synthetic.camera_writer import write_camera_split
 from src.data.synthetic.geomat_writer import write_geomat
 from src.data.synthetic.opensurfaces_writer import write_opensurfaces
 from src.data.build_terrain import build_terrain_dataset
-params = json.loads(Path("params.json").read_text())
-config, seed, raw = params["synthesize"], params["seed"], Path("raw")
+params = as_params(json.loads(Path("params.json").read_text()))
+config, seed, raw = params.synthesize, params.seed, Path("raw")
 ade_root = raw / "ade20k" / "ADEChallengeData2016"
-write_ade20k(ade_root, config["ade20k"], seed)
-write_opensurfaces(raw / "opensurfaces", config["opensurfaces"], seed)
-write_geomat(raw / "geomat", config["geomat"], seed)
-write_camera_split(Path("camera"), params["camera_split"], seed)
+write_ade20k(ade_root, config.ade20k, seed)
+write_opensurfaces(raw / "opensurfaces", config.opensurfaces, seed)
+write_geomat(raw / "geomat", config.geomat, seed)
+write_camera_split(Path("camera"), params.camera_split, seed)
 Path("terrain").mkdir()
-data = {**params["data"], "ade20k_root": str(ade_root), "opensurfaces_root": str(raw / "opensurfaces")}
-write_json(Path("terrain/stats.json"), build_terrain_dataset(data, params["terrain"], 0, Path("terrain")))
-write_json(Path("roughness/stats.json"), build_roughness_dataset(str(raw / "geomat"), params["roughness"],
+data = replace(params.data, ade20k_root=str(ade_root), opensurfaces_root=str(raw / "opensurfaces"))
+write_json(Path("terrain/stats.json"), build_terrain_dataset(data, params.terrain, 0, Path("terrain")))
+write_json(Path("roughness/stats.json"), build_roughness_dataset(str(raw / "geomat"), params.roughness,
                                                                  Path("roughness")))
 files = {path.as_posix(): hashlib.sha256(path.read_bytes()).hexdigest()
          for path in sorted(Path(".").rglob("*")) if path.is_file() and path.name != "params.json"}

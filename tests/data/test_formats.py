@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import pickle
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -135,13 +136,13 @@ def test_geomat_listing_keeps_the_study_scales_by_folder(raw_root):
 SPLITS = ("train", "val")
 
 
-def test_the_per_class_archive_layout_reads_like_the_split_first_one(raw_copy, raw_root, smoke_params, tmp_path):
+def test_the_per_class_archive_layout_reads_like_the_split_first_one(raw_copy, raw_root, smoke_settings, tmp_path):
     """GeoMat ships per-class archives (<Class>/Train/..., as the synthesizer writes it): the split
     folder is any folder of the path, in any case, the scale may be a folder's name, and two patches
     of one output name are a counted skip, not a stop."""
     from src.data.build_roughness import build_roughness_dataset
 
-    settings = smoke_params["roughness"]
+    settings = smoke_settings.roughness
     per_class = build_roughness_dataset(str(raw_root / "geomat"), settings, tmp_path / "per-class")
     root = raw_copy / "geomat"
     for path in sorted(root.glob("*/*/*.mat")):            # <Class>/<Split>/ -> <split>/<Class>/
@@ -176,11 +177,11 @@ def test_patch_scale_from_file_name():
 
 @pytest.mark.parametrize("writer, section", [(write_ade20k, "ade20k"), (write_opensurfaces, "opensurfaces"),
                                              (write_geomat, "geomat")])
-def test_synthesis_is_deterministic(tmp_path, smoke_params, monkeypatch, writer, section):
+def test_synthesis_is_deterministic(tmp_path, smoke_settings, monkeypatch, writer, section):
     """Same seed, same bytes, whatever the clock says (MAT headers carry a date); another seed differs."""
-    config = smoke_params["synthesize"][section]
+    config = getattr(smoke_settings.synthesize, section)
     if section == "geomat":
-        config = {**config, "scales": [400]}
+        config = replace(config, scales=[400])
     writer(tmp_path / "a", config, 3)
     monkeypatch.setattr(time, "asctime", lambda *args: "Thu Jan  1 00:00:00 1970")
     writer(tmp_path / "b", config, 3)
@@ -188,13 +189,13 @@ def test_synthesis_is_deterministic(tmp_path, smoke_params, monkeypatch, writer,
     assert tree_digest(tmp_path / "a") == tree_digest(tmp_path / "b") != tree_digest(tmp_path / "c")
 
 
-def mean_ground_truth(path, smoke_params) -> float:
+def mean_ground_truth(path, smoke_settings) -> float:
     """A patch's mean ground-truth roughness (cm), with the camera its file describes."""
-    arrays = ground_truth(path, smoke_params["roughness"]).arrays
+    arrays = ground_truth(path, smoke_settings.roughness).arrays
     return float(arrays["roughness"][arrays["valid"]].mean())
 
 
-def test_synthetic_roughness_follows_the_height_field(raw_root, smoke_params):
+def test_synthetic_roughness_follows_the_height_field(raw_root, smoke_settings):
     """The ground truth of build_roughness must rise with the rendered height-field amplitude."""
     import json
 
@@ -202,13 +203,13 @@ def test_synthetic_roughness_follows_the_height_field(raw_root, smoke_params):
     pairs = []
     for relative, amplitude in amplitudes.items():
         if "_400x400_" in relative:
-            pairs.append((amplitude, mean_ground_truth(raw_root / "geomat" / relative, smoke_params)))
+            pairs.append((amplitude, mean_ground_truth(raw_root / "geomat" / relative, smoke_settings)))
     amplitude, roughness = np.array(pairs).T
     rank = lambda values: np.argsort(np.argsort(values))  # noqa: E731
     assert np.corrcoef(rank(amplitude), rank(roughness))[0, 1] > 0.8
 
 
-def test_synthetic_roughness_shows_in_the_image(raw_root, smoke_params):
+def test_synthetic_roughness_shows_in_the_image(raw_root, smoke_settings):
     """The roughness branch can only learn what the image shows: across patches, the image's fine
     detail (mean |Laplacian| of the grey image) must rise with the mean ground-truth roughness."""
     import json
@@ -220,7 +221,7 @@ def test_synthetic_roughness_shows_in_the_image(raw_root, smoke_params):
             patch = geomat.read_patch(raw_root / "geomat" / relative)
             grey = cv2.cvtColor(patch.image, cv2.COLOR_RGB2GRAY).astype(np.float32)
             detail = np.abs(cv2.Laplacian(grey, cv2.CV_32F)).mean()
-            pairs.append((detail, mean_ground_truth(raw_root / "geomat" / relative, smoke_params)))
+            pairs.append((detail, mean_ground_truth(raw_root / "geomat" / relative, smoke_settings)))
     detail, roughness = np.log(np.array(pairs)).T
     assert np.corrcoef(detail, roughness)[0, 1] > 0.75
 

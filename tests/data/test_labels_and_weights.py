@@ -10,9 +10,12 @@ import pytest
 import yaml
 from omegaconf import OmegaConf
 
+from src.core.config import as_settings
+from src.core.config.data import LabelMapping
 from src.core.errors import ConfigError
 from src.data.labels import (
     DEFAULT_MAPPING,
+    MAPPING_KEY,
     TERRAIN_LABELS,
     UNLABELLED,
     ade150_table,
@@ -42,19 +45,17 @@ def test_opensurfaces_substances_map_from_the_red_channel():
     np.testing.assert_array_equal(map_opensurfaces(label), [[3, 2, 1, 1, 6]])
 
 
-@pytest.mark.parametrize("form", ["LabelMapping", "dict", "DictConfig"])
 @pytest.mark.parametrize("path_class, label", [("unlabelled", 6), ("sand", 0), ("road_sidewalk", 4)])
-def test_ade_path_class_is_a_config_choice(path_class, label, form):
+def test_ade_path_class_is_a_config_choice(path_class, label):
     names = {53: "path", 47: "sand"}
     mapping = dataclasses.replace(load_mapping(DEFAULT_MAPPING), ade20k={"sand": "sand"})
-    given = {"LabelMapping": mapping, "dict": asdict(mapping), "DictConfig": OmegaConf.structured(mapping)}[form]
-    table = ade150_table(names, given, path_class)
+    table = ade150_table(names, mapping, path_class)
     assert table[53] == label and table[47] == 0
 
 
 def test_the_default_mapping_is_the_composed_terrain_mapping(smoke_params):
     assert asdict(load_mapping(DEFAULT_MAPPING)) == smoke_params["terrain"]["mapping"]
-    assert load_mapping(smoke_params["terrain"]["mapping"]) == load_mapping(DEFAULT_MAPPING)
+    assert as_settings(LabelMapping, smoke_params["terrain"]["mapping"], MAPPING_KEY) == load_mapping(DEFAULT_MAPPING)
 
 
 def test_unknown_class_in_the_mapping_names_the_key(tmp_path):
@@ -72,7 +73,7 @@ def test_unknown_terrain_label_in_the_mapping(tmp_path, form):
     given = {"file": mapping, "dict": values, "DictConfig": OmegaConf.create(values)}[form]
     with pytest.raises(ConfigError, match=r"^config key terrain\.mapping\.ade20k\.sand: maps to unknown label "
                                           r"'beach'") as raised:
-        load_mapping(given)
+        load_mapping(given) if form == "file" else as_settings(LabelMapping, given, MAPPING_KEY)
     assert "\n" not in str(raised.value)
 
 

@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import io
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
 import scipy.io
 
-from src.core.config import as_settings
 from src.core.config.data import RoughnessSettings
 from src.core.errors import DataError
 from src.data.build_roughness import build_roughness_dataset, ground_truth
@@ -27,8 +27,8 @@ def write_patch(path, fields):
     return path
 
 
-def settings(smoke_params, **changes) -> RoughnessSettings:
-    return as_settings(RoughnessSettings, {**smoke_params["roughness"], **changes}, "roughness")
+def settings(smoke_settings, **changes) -> RoughnessSettings:
+    return replace(smoke_settings.roughness, **changes)
 
 
 def test_the_crop_camera_back_projects_each_pixel_where_the_photo_camera_does():
@@ -45,58 +45,58 @@ def test_the_crop_camera_back_projects_each_pixel_where_the_photo_camera_does():
     assert principal_point_offset(photo, (SIZE, SIZE)) > 1     # far from a 100x100 patch's centre
 
 
-def test_a_patch_with_its_photo_camera_gets_the_roughness_of_the_same_patch_with_its_own(tmp_path, smoke_params):
+def test_a_patch_with_its_photo_camera_gets_the_roughness_of_the_same_patch_with_its_own(tmp_path, smoke_settings):
     origin = (3100, 2400)
     fields = render_patch(np.random.default_rng(5), "Gravel", SCALE, SIZE, 2.0, 0.4, origin)
     photo_file = write_patch(tmp_path / f"Gravel_001_{SCALE}x{SCALE}_000.mat", fields)
     own = {**fields, "Intrinsics": crop_camera(fields["Intrinsics"], origin, (SCALE, SCALE), (SIZE, SIZE))}
     del own["Location"]
     own_file = write_patch(tmp_path / f"Gravel_002_{SCALE}x{SCALE}_000.mat", own)
-    from_photo = ground_truth(photo_file, smoke_params["roughness"])
-    from_own = ground_truth(own_file, settings(smoke_params, camera="patch"))   # off-axis: auto cannot tell
+    from_photo = ground_truth(photo_file, smoke_settings.roughness)
+    from_own = ground_truth(own_file, settings(smoke_settings, camera="patch"))   # off-axis: auto cannot tell
     assert (from_photo.camera, from_own.camera) == ("photo", "patch")
     np.testing.assert_array_equal(from_photo.arrays["valid"], from_own.arrays["valid"])
     np.testing.assert_allclose(from_photo.arrays["roughness"], from_own.arrays["roughness"], rtol=1e-5, atol=1e-7)
     assert from_photo.footprint_cm == pytest.approx(from_own.footprint_cm)
     # The photo's camera taken for the patch's (camera=patch) gives another ground truth, much too narrow a patch.
-    forced = ground_truth(photo_file, settings(smoke_params, camera="patch", mm_per_photo_pixel=[1e-6, 1e6]))
+    forced = ground_truth(photo_file, settings(smoke_settings, camera="patch", mm_per_photo_pixel=[1e-6, 1e6]))
     assert forced.footprint_cm < from_own.footprint_cm / 3
     assert not np.allclose(forced.arrays["roughness"], from_own.arrays["roughness"], rtol=0.1)
 
 
-def test_a_photo_camera_without_the_crop_position_is_a_counted_skip_naming_the_keys(tmp_path, smoke_params):
+def test_a_photo_camera_without_the_crop_position_is_a_counted_skip_naming_the_keys(tmp_path, smoke_settings):
     fields = render_patch(np.random.default_rng(6), "Asphalt", SCALE, SIZE, 1.0, 0.4, (10, 20))
     del fields["Location"]
     path = write_patch(tmp_path / f"Asphalt_001_{SCALE}x{SCALE}_000.mat", fields)
     message = r"fit neither a patch camera .* set roughness.camera / roughness.crop_field"
     with pytest.raises(DataError, match=message) as error:
-        ground_truth(path, smoke_params["roughness"])
+        ground_truth(path, smoke_settings.roughness)
     assert error.value.reason == "camera not known"
     with pytest.raises(DataError, match=r"field 'Location' .* is absent"):
-        ground_truth(path, settings(smoke_params, camera="photo"))
+        ground_truth(path, settings(smoke_settings, camera="photo"))
 
 
-def test_the_crop_field_may_give_the_crop_size_too(tmp_path, smoke_params):
+def test_the_crop_field_may_give_the_crop_size_too(tmp_path, smoke_settings):
     origin = (500, 600)
     fields = render_patch(np.random.default_rng(7), "Brick", SCALE, SIZE, 1.0, 0.4, origin)
     named = write_patch(tmp_path / f"Brick_001_{SCALE}x{SCALE}_000.mat", fields)
     location = np.array([[*origin, SCALE, SCALE]], float)            # [x, y, width, height]
     sized = write_patch(tmp_path / "Brick_001_000.mat", {**fields, "Location": location})
-    np.testing.assert_allclose(ground_truth(sized, smoke_params["roughness"]).arrays["roughness"],
-                               ground_truth(named, smoke_params["roughness"]).arrays["roughness"])
+    np.testing.assert_allclose(ground_truth(sized, smoke_settings.roughness).arrays["roughness"],
+                               ground_truth(named, smoke_settings.roughness).arrays["roughness"])
 
 
-def test_a_wrong_depth_unit_shows_as_an_implausible_footprint(tmp_path, smoke_params):
+def test_a_wrong_depth_unit_shows_as_an_implausible_footprint(tmp_path, smoke_settings):
     """Depth in millimetres read as metres: every patch 1000x too large on the ground, a counted skip."""
     fields = render_patch(np.random.default_rng(8), "Paving", SCALE, SIZE, 1.0, 0.4)
     path = write_patch(tmp_path / f"Paving_001_{SCALE}x{SCALE}_000.mat", {**fields, "Depth": fields["Depth"] * 1000})
     with pytest.raises(DataError, match=r"implausible footprint: .* mm per photo pixel, outside "
                                         r"roughness.mm_per_photo_pixel \[0.05, 20\]: check depth_to_cm") as error:
-        ground_truth(path, smoke_params["roughness"])
+        ground_truth(path, smoke_settings.roughness)
     assert error.value.reason == "implausible footprint"
-    assert ground_truth(path, settings(smoke_params, depth_to_cm=0.1)).footprint_cm == pytest.approx(
+    assert ground_truth(path, settings(smoke_settings, depth_to_cm=0.1)).footprint_cm == pytest.approx(
         ground_truth(write_patch(tmp_path / f"Paving_002_{SCALE}x{SCALE}_000.mat", fields),
-                     smoke_params["roughness"]).footprint_cm)
+                     smoke_settings.roughness).footprint_cm)
 
 
 def test_footprint_of_a_fronto_parallel_plane_is_its_width():
@@ -106,8 +106,8 @@ def test_footprint_of_a_fronto_parallel_plane_is_its_width():
     assert footprint_cm(depth, camera, 100.0) == pytest.approx(19.8)
 
 
-def test_stats_count_each_camera_and_the_footprint_grows_with_the_scale(raw_root, smoke_params, tmp_path):
-    stats = build_roughness_dataset(str(raw_root / "geomat"), smoke_params["roughness"], tmp_path / "out")
+def test_stats_count_each_camera_and_the_footprint_grows_with_the_scale(raw_root, smoke_settings, tmp_path):
+    stats = build_roughness_dataset(str(raw_root / "geomat"), smoke_settings.roughness, tmp_path / "out")
     photo_cameras = json.loads((raw_root / "geomat" / "synthesis.json").read_text())["photo_cameras"]
     kept = [name for name in photo_cameras if "_400x400_" in name or "_800x800_" in name]
     assert stats["cameras"]["photo"] == len(kept) > 0

@@ -13,6 +13,8 @@ import numpy as np
 import pytest
 import scipy.io
 
+from src.core.config import as_settings
+from src.core.config.data import SyntheticOpenSurfacesSettings
 from src.core.errors import DataError
 from src.data import ade20k, opensurfaces
 from src.data.images import exif_orientation_segment, read_color_image, read_label_png, write_jpeg, write_png
@@ -136,7 +138,8 @@ def test_labels_without_photo_are_one_in_25_and_one_from_4_photos_up(photos, mis
 
 
 def test_write_opensurfaces_summary_counts_its_files(tmp_path):
-    config = {"photos": 4, "height": [16, 16], "width": [16, 24], "label_height": 16}
+    config = as_settings(SyntheticOpenSurfacesSettings, {"photos": 4, "height": [16, 16], "width": [16, 24],
+                                                         "label_height": 16}, "synthesize.opensurfaces")
     summary = write_opensurfaces(tmp_path, config, seed=0)
     assert summary == {"photos": 4, "labels_without_photo": 1, "exif_oriented_photos": 1}
     assert len(list((tmp_path / "photos").glob("*.jpg"))) == 4

@@ -4,6 +4,7 @@ imbalance than the candidates', each source labelling only its classes, and stat
 from __future__ import annotations
 
 import csv
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -130,12 +131,12 @@ def test_bad_selection_settings_name_their_key(values, key):
 # --------------------------------------------------------------------------- in build_terrain
 
 @pytest.fixture
-def selected(raw_root, build_terrain, tmp_path, smoke_params):
+def selected(raw_root, build_terrain, tmp_path, smoke_settings):
     """The smoke build with its selection (17 of its 20 candidates) and the same build keeping all."""
     out = tmp_path / "selected"
     stats = build_terrain(raw_root, out)
-    everything = build_terrain(raw_root, tmp_path / "all", selection={**smoke_params["terrain"]["selection"],
-                                                                      "images": None})
+    everything = build_terrain(raw_root, tmp_path / "all",
+                               selection=replace(smoke_settings.terrain.selection, images=None))
     return out, stats, everything
 
 

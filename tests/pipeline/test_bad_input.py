@@ -14,6 +14,8 @@ import scipy.io
 import yaml
 
 from src.core.atomic import atomic_directory
+from src.core.config import as_settings
+from src.core.config.data import LabelMapping, TerrainSettings
 from src.core.errors import ConfigError, DataError
 from src.data.build_roughness import build_roughness_dataset
 from src.data.geomat import read_patch
@@ -100,12 +102,13 @@ def test_unpaired_files_are_counted_in_every_mode(raw_copy, tmp_path, build_terr
 def test_unknown_class_in_the_mapping_file(raw_copy, tmp_path, build_terrain, section, line):
     text = (REPOSITORY / "conf/mapping/terrain.yaml").read_text().replace(line, "  Lava: grass\n", 1)
     with pytest.raises(ConfigError, match=rf"config key terrain.mapping.{section}: unknown class 'Lava'"):
-        build_terrain(raw_copy, tmp_path / "terrain", mapping=yaml.safe_load(text))
+        build_terrain(raw_copy, tmp_path / "terrain",
+                      mapping=as_settings(LabelMapping, yaml.safe_load(text), "terrain.mapping"))
 
 
-def test_path_class_out_of_range_names_the_key(raw_root, tmp_path, build_terrain):
+def test_path_class_out_of_range_names_the_key(smoke_params):
     with pytest.raises(ConfigError, match="terrain.path_class"):
-        build_terrain(raw_root, tmp_path / "terrain", path_class="beach")
+        as_settings(TerrainSettings, {**smoke_params["terrain"], "path_class": "beach"}, "terrain")
 
 
 def _write_mat(path: Path, **fields) -> None:
@@ -138,11 +141,11 @@ def test_mat_field_of_the_wrong_kind(raw_copy, field, value):
         read_patch(path)
 
 
-def test_depth_all_invalid_is_a_counted_skip(raw_copy, smoke_params, tmp_path):
+def test_depth_all_invalid_is_a_counted_skip(raw_copy, smoke_settings, tmp_path):
     path = _first_patch(raw_copy)
     fields = _patch_fields(path)
     _write_mat(path, **{**fields, "Depth": np.zeros_like(fields["Depth"])})
-    stats = build_roughness_dataset(str(raw_copy / "geomat"), smoke_params["roughness"], tmp_path / "out")
+    stats = build_roughness_dataset(str(raw_copy / "geomat"), smoke_settings.roughness, tmp_path / "out")
     assert stats["skipped"]["total"] == 1
     assert "0 valid pixels" in stats["skipped"]["files"][0]["detail"]
     assert path.name == Path(stats["skipped"]["files"][0]["file"]).name

@@ -20,7 +20,7 @@ import yaml
 
 from src import params as params_module
 from src.core.config import as_params
-from src.core.errors import ConfigError, DataError
+from src.core.errors import DataError
 from src.core.stage import run_stage
 from src.data.build_roughness import build_roughness_dataset
 from src.models.enet import ENet
@@ -118,9 +118,19 @@ def test_the_committed_profiles_pass_the_schema():
         as_params(yaml.safe_load(params_module.compose_params([f"profile={profile}"])))
 
 
-def test_roughness_neighbours_below_three_in_the_dataset_builder(raw_root, smoke_params, tmp_path):
-    with pytest.raises(ConfigError, match="roughness.neighbours"):
-        build_roughness_dataset(str(raw_root / "geomat"), {**smoke_params["roughness"], "neighbours": 2}, tmp_path)
+def test_roughness_neighbours_below_three_in_the_dataset_builder(raw_root, smoke_params, tmp_path, monkeypatch,
+                                                                 capsys):
+    """The stage build_roughness refuses it before building anything."""
+    from stages.build_roughness import build_roughness
+
+    monkeypatch.chdir(tmp_path)
+    params = {**smoke_params, "data": {**smoke_params["data"], "geomat_root": str(raw_root / "geomat")},
+              "roughness": {**smoke_params["roughness"], "neighbours": 2}}
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
+    with pytest.raises(SystemExit) as stop:
+        run_stage("build_roughness", build_roughness, tmp_path / "params.yaml")
+    assert stop.value.code == 1 and "config key roughness.neighbours: " in _one_line(capsys.readouterr().err)
+    assert not (tmp_path / "data").exists()
 
 
 # --- checkpoints -------------------------------------------------------------------------------
@@ -191,20 +201,20 @@ def test_terrain_roots_with_zero_usable_files_name_the_roots(raw_copy, tmp_path,
     assert ".tmp-" not in str(caught.value) and "\n" not in str(caught.value)
 
 
-def test_geomat_root_with_zero_usable_files_names_the_root(raw_copy, smoke_params, tmp_path):
+def test_geomat_root_with_zero_usable_files_names_the_root(raw_copy, smoke_settings, tmp_path):
     for patch in (raw_copy / "geomat").rglob("*.mat"):
         patch.write_bytes(b"\x00" * 10)
     with pytest.raises(DataError, match=rf"{re.escape(str(raw_copy / 'geomat'))}: no usable patches"):
-        build_roughness_dataset(str(raw_copy / "geomat"), smoke_params["roughness"], tmp_path / "out")
+        build_roughness_dataset(str(raw_copy / "geomat"), smoke_settings.roughness, tmp_path / "out")
 
 
-def test_roughness_dataset_under_a_path_with_spaces_and_non_ascii_characters(raw_root, smoke_params, tmp_path):
+def test_roughness_dataset_under_a_path_with_spaces_and_non_ascii_characters(raw_root, smoke_settings, tmp_path):
     """(build_terrain on such a path: test_datasets.test_paths_with_spaces_and_non_ascii_characters.)"""
     root = tmp_path / "dätä mit leer" / "gëomat ü"
     shutil.copytree(raw_root / "geomat", root)
     out = tmp_path / "äusgabe mit leer" / "roughness"
-    stats = build_roughness_dataset(str(root), smoke_params["roughness"], out)
-    plain = build_roughness_dataset(str(raw_root / "geomat"), smoke_params["roughness"], tmp_path / "plain")
+    stats = build_roughness_dataset(str(root), smoke_settings.roughness, out)
+    plain = build_roughness_dataset(str(raw_root / "geomat"), smoke_settings.roughness, tmp_path / "plain")
     assert stats["skipped"]["total"] == 0 and stats["splits"] == plain["splits"]
     assert sorted(p.name for p in out.rglob("*.npz")) == sorted(p.name for p in (tmp_path / "plain").rglob("*.npz"))
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -21,16 +22,16 @@ from src.train.segmentation import segmentation_run
 
 
 @pytest.fixture(scope="module")
-def workspace(tmp_path_factory, raw_root, smoke_params) -> Path:
+def workspace(tmp_path_factory, raw_root, smoke_params, smoke_settings) -> Path:
     """data/terrain of the smoke profile and two SegNet weights files of different seeds."""
     from src.data.build_terrain import build_terrain_dataset
 
     root = tmp_path_factory.mktemp("init-comparison")
     terrain = root / "data" / "terrain"
     terrain.mkdir(parents=True)
-    stats = build_terrain_dataset(
-        {**smoke_params["data"], "ade20k_root": str(raw_root / "ade20k" / "ADEChallengeData2016"),
-         "opensurfaces_root": str(raw_root / "opensurfaces")}, smoke_params["terrain"], 0, terrain)
+    data = replace(smoke_settings.data, ade20k_root=str(raw_root / "ade20k" / "ADEChallengeData2016"),
+                   opensurfaces_root=str(raw_root / "opensurfaces"))
+    stats = build_terrain_dataset(data, smoke_settings.terrain, 0, terrain)
     write_json(terrain / "stats.json", stats)
     for seed, name in enumerate(("first.pt", "second.pt")):
         torch.manual_seed(seed + 10)

@@ -7,6 +7,8 @@ import copy
 
 import torch
 
+from src.core.config import as_settings
+from src.core.config.data import AugmentationSettings
 from src.data.datasets import PHOTOMETRIC, RoughnessDataset
 from src.models import build_model
 from src.models.terrain_model import TerrainModel
@@ -56,7 +58,8 @@ def test_a_photometric_draw_is_never_kept(smoke_data):
 
 
 def test_the_variant_names_the_draw_the_item_was_augmented_with(smoke_data):
-    settings = {"enabled": True, "flip_probability": 0.5, "photometric_probability": 0.3}
+    settings = as_settings(AugmentationSettings, {"enabled": True, "flip_probability": 0.5,
+                                                  "photometric_probability": 0.3}, "augmentation")
     split = SamplesWithVariant(RoughnessDataset(smoke_data / "roughness", "train", settings, seed=3))
     plain = RoughnessDataset(smoke_data / "roughness", "train")
     seen = set()

@@ -3,13 +3,11 @@ uint8 annotation PNGs with the real 150-class indices, and objectInfo150.txt."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
 from src.core.atomic import write_text
-from src.core.config import as_settings
 from src.core.config.data import SyntheticADE20KSettings
 from src.data.class_lists import ade20k_150_names
 from src.data.images import write_jpeg, write_png
@@ -58,20 +56,19 @@ def _object_info(names: tuple[str, ...], pixel_counts: np.ndarray, train_images:
     return "\n".join(lines) + "\n"
 
 
-def write_ade20k(root: Path, settings: SyntheticADE20KSettings | Mapping, seed: int) -> dict:
+def write_ade20k(root: Path, settings: SyntheticADE20KSettings, seed: int) -> dict:
     """Write the SceneParsing layout under `root`; returns counts for the stage summary."""
-    config = as_settings(SyntheticADE20KSettings, settings, "synthesize.ade20k")
     names = ade20k_150_names()
     pixel_counts = np.zeros(len(names) + 1, np.int64)
     present = {"training": np.zeros(len(names) + 1, np.int64),
                "validation": np.zeros(len(names) + 1, np.int64)}
-    counts = {"training": config.train_images, "validation": config.val_images}
+    counts = {"training": settings.train_images, "validation": settings.val_images}
     for split, number in counts.items():
         prefix = "train" if split == "training" else "val"
         for index in range(1, number + 1):
             rng = np.random.default_rng([seed, 20, index, split == "validation"])
-            height = int(rng.integers(config.height[0], config.height[1] + 1))
-            width = int(rng.integers(config.width[0], config.width[1] + 1))
+            height = int(rng.integers(settings.height[0], settings.height[1] + 1))
+            width = int(rng.integers(settings.width[0], settings.width[1] + 1))
             image, annotation = render_scene(rng, height, width)
             stem = f"ADE_{prefix}_{index:08d}"
             write_jpeg(root / "images" / split / f"{stem}.jpg", image)

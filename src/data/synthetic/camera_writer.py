@@ -13,12 +13,10 @@ files have the same bytes on every CPU."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
-from src.core.config import as_settings
 from src.core.config.data import CameraSplitSettings
 from src.core.terrain_classes import NUM_TERRAIN_CLASSES, TERRAIN_MATERIALS, UNLABELLED
 from src.data import portable_math as pm
@@ -87,16 +85,15 @@ def through_camera(image: np.ndarray, labels: np.ndarray, rng: np.random.Generat
     return to_uint8(photo), seen, quality
 
 
-def write_camera_split(root: Path, settings: CameraSplitSettings | Mapping, seed: int) -> dict:
+def write_camera_split(root: Path, settings: CameraSplitSettings, seed: int) -> dict:
     """images/camera_<n>.jpg and labels/camera_<n>.png under `root`; returns counts for the stage summary."""
-    config = as_settings(CameraSplitSettings, settings, "camera_split")
-    height, width = config.size
+    height, width = settings.size
     labelled = 0
-    for index in range(1, config.images + 1):
+    for index in range(1, settings.images + 1):
         rng = np.random.default_rng([seed, 50, index])     # stream 50: no other writer draws from it
         scene, labels = render_terrain_scene(rng, height, width)
-        photo, seen, quality = through_camera(scene, labels, rng, config)
+        photo, seen, quality = through_camera(scene, labels, rng, settings)
         write_jpeg(root / "images" / f"camera_{index:05d}.jpg", photo, quality=quality)
         write_png(root / "labels" / f"camera_{index:05d}.png", seen)
         labelled += int((seen != UNLABELLED).sum())
-    return {"images": config.images, "labelled_pixels": labelled}
+    return {"images": settings.images, "labelled_pixels": labelled}

@@ -13,14 +13,12 @@ follows it."""
 from __future__ import annotations
 
 import io
-from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 import scipy.io
 
 from src.core.atomic import write_bytes, write_json
-from src.core.config import as_settings
 from src.core.config.data import SyntheticGeoMatSettings
 from src.data import portable_math as pm
 from src.data.geomat import CLASSES
@@ -109,23 +107,22 @@ def crop_origin(rng: np.random.Generator, scale: int) -> tuple[int, int]:
     return int(rng.integers(0, width - scale + 1)), int(rng.integers(0, height - scale + 1))
 
 
-def write_geomat(root: Path, settings: SyntheticGeoMatSettings | Mapping, seed: int) -> dict:
+def write_geomat(root: Path, settings: SyntheticGeoMatSettings, seed: int) -> dict:
     """Write `<Class>/Train/` and `<Class>/Test/` patches under `root`; returns counts for the stage summary."""
-    config = as_settings(SyntheticGeoMatSettings, settings, "synthesize.geomat")
-    per_split = {"train": config.train_per_class_and_scale, "test": config.test_per_class_and_scale}
-    low, high = pm.log(config.height_std_cm)
+    per_split = {"train": settings.train_per_class_and_scale, "test": settings.test_per_class_and_scale}
+    low, high = pm.log(settings.height_std_cm)
     amplitudes: dict[str, float] = {}
     photo_cameras: list[str] = []
     for split, number in per_split.items():
         for class_number, class_name in enumerate(CLASSES, start=1):
             _, relative = APPEARANCE[class_name]
-            for scale in config.scales:
+            for scale in settings.scales:
                 for index in range(number):
                     rng = np.random.default_rng([seed, 40, split == "test", class_number, scale, index])
                     amplitude = float(pm.exp(rng.uniform(low, high)) * relative)   # log-uniform
-                    origin = crop_origin(rng, scale) if rng.random() < config.photo_camera_share else None
-                    fields = render_patch(rng, class_name, scale, config.patch_size, amplitude,
-                                          config.albedo_contrast, origin)
+                    origin = crop_origin(rng, scale) if rng.random() < settings.photo_camera_share else None
+                    fields = render_patch(rng, class_name, scale, settings.patch_size, amplitude,
+                                          settings.albedo_contrast, origin)
                     image_id = int(rng.integers(1, 1000))
                     relative_path = (f"{class_name}/{SPLIT_FOLDERS[split]}/"
                                      f"{class_name}_{image_id:03d}_{scale}x{scale}_{index:03d}.mat")

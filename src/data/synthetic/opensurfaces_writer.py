@@ -12,14 +12,12 @@ Two quirks of the release are written too, so that the default run reads them:
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from src.core.atomic import write_text
-from src.core.config import as_settings
 from src.core.config.data import SyntheticOpenSurfacesSettings
 from src.data import portable_math as pm
 from src.data.class_lists import opensurfaces_substances
@@ -96,25 +94,24 @@ def exif_orientation(rng: np.random.Generator, index: int) -> int | None:
     return int(rng.choice(EXIF_ORIENTATIONS)) if index % EXIF_EVERY == 3 else None
 
 
-def write_opensurfaces(root: Path, settings: SyntheticOpenSurfacesSettings | Mapping, seed: int) -> dict:
+def write_opensurfaces(root: Path, settings: SyntheticOpenSurfacesSettings, seed: int) -> dict:
     """Write the release layout under `root`; returns counts for the stage summary: the photos (with
     their labels), the labels without a photo and the photos with an EXIF orientation tag."""
-    config = as_settings(SyntheticOpenSurfacesSettings, settings, "synthesize.opensurfaces")
     names = opensurfaces_substances()
     rows = ["substance_id,substance_name,red_color"]
     rows += [f"{index},{name},{index}" for index, name in enumerate(names, start=1)]
     write_text(root / "label-substance-colors.csv", "\n".join(rows) + "\n")
-    missing, oriented = labels_without_photo(config.photos), 0
-    for index in range(1, config.photos + missing + 1):
+    missing, oriented = labels_without_photo(settings.photos), 0
+    for index in range(1, settings.photos + missing + 1):
         rng = np.random.default_rng([seed, 30, index])
-        height = int(rng.integers(config.height[0], config.height[1] + 1))
-        width = int(rng.integers(config.width[0], config.width[1] + 1))
-        photo, label = render_photo(rng, height, width, config.label_height)
+        height = int(rng.integers(settings.height[0], settings.height[1] + 1))
+        width = int(rng.integers(settings.width[0], settings.width[1] + 1))
+        photo, label = render_photo(rng, height, width, settings.label_height)
         photo_id = 100000 + index
         write_png(root / "photos-labels" / f"{photo_id}.png", label)
-        if index > config.photos:
+        if index > settings.photos:
             continue                     # a failed download: the label is there, its photo is not
         orientation = exif_orientation(rng, index)
         write_jpeg(root / "photos" / f"{photo_id}.jpg", photo, orientation=orientation)
         oriented += orientation is not None
-    return {"photos": config.photos, "labels_without_photo": missing, "exif_oriented_photos": oriented}
+    return {"photos": settings.photos, "labels_without_photo": missing, "exif_oriented_photos": oriented}
