@@ -51,13 +51,13 @@ def test_a_network_sees_its_convention_and_unit_changes_nothing(network):
 def test_a_pretrained_file_of_another_convention_is_refused_naming_the_key(tmp_path):
     path = tmp_path / "caffe.pt"
     save_weights(path, SegNet(11, width=0.125, preprocessing="caffe_bgr"), network="segnet", preprocessing="caffe_bgr")
-    models = as_settings(ModelsSettings, {"segnet": {"width": 0.125}, "enet": {}, "fcn8s": {"width": 0.125}})
+    models = {"segnet": {"width": 0.125}, "enet": {}, "fcn8s": {"width": 0.125}}
     with pytest.raises(DataError, match=r"caffe.pt: segmentation_training\.pretrained\.segnet: its weights expect "
                                         r"'caffe_bgr' input, the network is built for "
                                         r"'unit': set models.segnet.preprocessing=caffe_bgr"):
-        build_segmentation_network("segnet", models, str(path))
+        build_segmentation_network("segnet", as_settings(ModelsSettings, models), str(path))
     models["segnet"]["preprocessing"] = "caffe_bgr"
-    model = build_segmentation_network("segnet", models, str(path))
+    model = build_segmentation_network("segnet", as_settings(ModelsSettings, models), str(path))
     assert model.input_convention.name == "caffe_bgr"
 
 
