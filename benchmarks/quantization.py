@@ -36,8 +36,8 @@ from src.core.outputs import write_output
 from src.data.datasets import TerrainSegmentationDataset
 from src.deploy.export import INPUT_NAME, export_onnx
 from src.deploy.quantize import METHOD, quantize_int8
+from src.evaluation.metrics import segmentation_scores
 from src.evaluation.predictions import MODES, segmentation_confusions
-from src.evaluation.segmentation import scores
 from src.inference.timing import (
     onnxruntime_session,
     speedup,
@@ -77,7 +77,7 @@ def calibration_batches(train: TerrainSegmentationDataset, count: int) -> list[n
 def score(network: nn.Module, val: TerrainSegmentationDataset, threshold: float) -> dict:
     """{mode: mean IoU, class-average and pixel accuracy} over the whole val split (Fig. 2's scores)."""
     matrices, _ = segmentation_confusions(network, val, threshold)
-    return {mode: {key: round(scores(matrices[mode])[key], 6)
+    return {mode: {key: round(segmentation_scores(matrices[mode])[key], 6)
                    for key in ("mean_iou", "class_average_accuracy", "pixel_accuracy")} for mode in MODES}
 
 

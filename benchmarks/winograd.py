@@ -35,8 +35,8 @@ from src.core.config import PARAMS_FILE, Params, load_params
 from src.core.outputs import write_output
 from src.core.terrain_classes import NUM_TERRAIN_CLASSES
 from src.data.datasets import TerrainSegmentationDataset
+from src.evaluation.metrics import segmentation_scores
 from src.evaluation.predictions import MODES, add_confusions, empty_confusions
-from src.evaluation.segmentation import scores
 from src.inference.compiled import CompiledNetwork
 from src.inference.timing import (
     max_abs_difference,
@@ -154,7 +154,7 @@ def measure_trained(params: Params, args: argparse.Namespace) -> dict:
                 if all(torch.equal(ours, theirs) for ours, theirs in zip(indices, reference_indices, strict=True)):
                     pooling_agrees[name] += 1
                     largest_where_pooling_agrees[name] = max(largest_where_pooling_agrees[name], image_largest)
-    val_scores = {name: {mode: round(scores(matrices[mode])["mean_iou"], 6) for mode in MODES}
+    val_scores = {name: {mode: round(segmentation_scores(matrices[mode])["mean_iou"], 6) for mode in MODES}
                   for name, matrices in confusions.items()}
     torch._dynamo.reset()
     return {"model": NETWORK, "weights": weights.as_posix(), "settings": params.models.of(NETWORK),

@@ -11,8 +11,7 @@ from torch import nn
 from src.core.config import Params
 from src.core.config.models import TRAINED_NETWORKS
 from src.data.camera_split import CameraSplitDataset
-from src.evaluation import segmentation
-from src.evaluation.metrics import class_average_accuracy, mean_iou
+from src.evaluation.metrics import absent_classes, absent_note, class_average_accuracy, mean_iou, segmentation_scores
 from src.evaluation.predictions import MODES, segmentation_confusions
 from src.models.trained import load_segmentation, require_file, segmentation_weights
 
@@ -43,9 +42,9 @@ def evaluate_camera(params: Params, models_dir: Path, split: CameraSplitDataset)
     for network, path in paths.items():
         model = load_segmentation(network, params.models, path, params.seed)
         confusions, _ = segmentation_confusions(model, split, threshold)
-        models[network] = {mode: segmentation.scores(confusions[mode]) for mode in MODES}
+        models[network] = {mode: segmentation_scores(confusions[mode]) for mode in MODES}
         matrix = confusions["without_threshold"]
     return {"root": split.root.as_posix(), "photos": len(split), "left_out_files": len(split.left_out),
             "threshold": threshold, "labelled_pixels": int(matrix.sum()), "models": models,
-            "absent_classes": segmentation.absent_note(segmentation.absent_classes(matrix),
+            "absent_classes": absent_note(absent_classes(matrix),
                                                        "the camera split's ground truth")}

@@ -1,10 +1,16 @@
 """Evaluation metrics (App. D.3): the confusion matrix and the segmentation scores built on it
-(per-class IoU, mean IoU, class-average accuracy; D.3.1), RMSE / RMSLE of roughness (D.3.2) and how
-much its predicted range shrinks (Sec. IV-B.2). Metrics know nothing of networks: they take arrays."""
+(per-class IoU, mean IoU, class-average accuracy, pixel accuracy; D.3.1, Fig. 2, Table B.3, with and
+without the confidence rule of Sec. III-A), RMSE / RMSLE of roughness (D.3.2, Table B.4) and how much
+its predicted range shrinks (Sec. IV-B.2). Metrics know nothing of networks: they take arrays."""
 
 from __future__ import annotations
 
 import numpy as np
+
+from src.core.terrain_classes import TERRAIN_CLASSES, TERRAIN_LABELS, UNLABELLED
+
+CONFUSION_ROWS = TERRAIN_CLASSES                                      # the true classes
+CONFUSION_COLUMNS = (*TERRAIN_CLASSES, TERRAIN_LABELS[UNLABELLED])    # + predictions made unlabelled
 
 
 def confusion_matrix(pred: np.ndarray, target: np.ndarray, num_classes: int, ignore_index: int) -> np.ndarray:
@@ -58,6 +64,37 @@ def class_average_accuracy(cm: np.ndarray) -> float:
     return float(np.nanmean(values)) if np.isfinite(values).any() else float("nan")
 
 
+def pixel_accuracy(cm: np.ndarray) -> float:
+    """Correct pixels / labelled pixels (a pixel made unlabelled is wrong); NaN without labelled pixels."""
+    cm = np.asarray(cm, dtype=np.float64)
+    total = cm.sum()
+    return float(np.trace(cm[:, :cm.shape[0]]) / total) if total > 0 else float("nan")
+
+
+def absent_classes(cm: np.ndarray) -> list[str]:
+    """The classes with no pixel in the ground truth (their IoU is undefined)."""
+    return [name for name, count in zip(CONFUSION_ROWS, np.asarray(cm).sum(axis=1), strict=True) if count == 0]
+
+
+def segmentation_scores(cm: np.ndarray) -> dict:
+    """The D.3.1 scores of one 6 x 7 confusion matrix; undefined values are NaN (null in JSON)."""
+    cm = np.asarray(cm)
+    if cm.shape != (len(CONFUSION_ROWS), len(CONFUSION_COLUMNS)):
+        raise ValueError(f"confusion matrix must be {len(CONFUSION_ROWS)}x{len(CONFUSION_COLUMNS)}, found {cm.shape}")
+    return {"mean_iou": mean_iou(cm), "class_average_accuracy": class_average_accuracy(cm),
+            "pixel_accuracy": pixel_accuracy(cm),
+            "iou": dict(zip(CONFUSION_ROWS, map(float, iou_per_class(cm)), strict=True)),
+            "class_accuracy": dict(zip(CONFUSION_ROWS, map(float, class_accuracy(cm)), strict=True))}
+
+
+def absent_note(absent: list[str], ground_truth: str = "the val ground truth") -> dict:
+    """The metrics file's record of classes absent from `ground_truth` (val's, or the camera split's)."""
+    if not absent:
+        return {"count": 0, "names": "", "note": f"every class occurs in {ground_truth}"}
+    return {"count": len(absent), "names": ", ".join(absent),
+            "note": f"absent from {ground_truth}: IoU and accuracy undefined (null), left out of the means"}
+
+
 def _valid_pairs(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
     pred, gt = np.asarray(pred, dtype=np.float64), np.asarray(gt, dtype=np.float64)
     if pred.shape != gt.shape:
@@ -89,3 +126,17 @@ def range_ratio(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray | None = None
     if top <= 0:
         raise ValueError(f"the ground truth's {quantile:.0%} quantile is {top}: no range to compare with")
     return float(np.quantile(pred, quantile)) / top
+
+
+def value_range(values: np.ndarray, valid: np.ndarray) -> dict[str, float]:
+    """{"min", "max"} over the valid pixels."""
+    selected = np.asarray(values)[np.asarray(valid, dtype=bool)]
+    if selected.size == 0:
+        raise ValueError("no valid pixel to evaluate")
+    return {"min": float(selected.min()), "max": float(selected.max())}
+
+
+def roughness_scores(predicted: np.ndarray, truth: np.ndarray, valid: np.ndarray) -> dict:
+    """RMSE, RMSLE (cm) and the predicted range of one model over the valid pixels."""
+    return {"rmse": rmse(predicted, truth, valid), "rmsle": rmsle(predicted, truth, valid),
+            "predicted_range_cm": value_range(predicted, valid)}

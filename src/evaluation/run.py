@@ -19,9 +19,17 @@ from src.core.config.training import LOSSES, OPTIMIZERS
 from src.core.errors import DataError
 from src.core.outputs import write_output
 from src.data.datasets import RoughnessDataset, TerrainSegmentationDataset
-from src.evaluation import roughness, segmentation
 from src.evaluation.baseline import mean_baseline
 from src.evaluation.files import npz_bytes, rounded
+from src.evaluation.metrics import (
+    CONFUSION_COLUMNS,
+    CONFUSION_ROWS,
+    absent_classes,
+    absent_note,
+    roughness_scores,
+    segmentation_scores,
+    value_range,
+)
 from src.evaluation.predictions import MODES, roughness_predictions, segmentation_confusions
 from src.models.terrain_model import TerrainModel
 from src.models.trained import (
@@ -94,15 +102,15 @@ def evaluate_segmentation(params: Params, terrain_dir: Path, networks: dict[str,
     models, matrices = {}, {}
     for network, model in networks.items():
         matrices[network], predicted = segmentation_confusions(model, val, threshold, count)
-        models[network] = {mode: segmentation.scores(matrices[network][mode]) for mode in MODES}
+        models[network] = {mode: segmentation_scores(matrices[network][mode]) for mode in MODES}
         results.segmentation_samples[f"predicted_{network}"] = predicted
     ground_truth = next(iter(matrices.values()))["without_threshold"]     # its row sums: the same for all
-    labelled, absent = int(ground_truth.sum()), segmentation.absent_classes(ground_truth)
+    labelled, absent = int(ground_truth.sum()), absent_classes(ground_truth)
     if labelled == 0:
         raise DataError(Path(terrain_dir) / "val", "no labelled pixel (every label is 6, unlabelled)")
     results.segmentation = {"threshold": threshold, "val_images": len(val), "labelled_pixels": labelled,
-                            "models": models, "absent_classes": segmentation.absent_note(absent)}
-    results.confusion = {"classes": list(segmentation.CLASSES), "columns": list(segmentation.COLUMNS),
+                            "models": models, "absent_classes": absent_note(absent)}
+    results.confusion = {"classes": list(CONFUSION_ROWS), "columns": list(CONFUSION_COLUMNS),
                          "models": {network: {mode: matrices[network][mode].astype(int).tolist()
                                               for mode in MODES} for network in matrices}}
 
@@ -121,11 +129,11 @@ def evaluate_roughness(params: Params, roughness_dir: Path, grid: dict[tuple[str
         predicted, truth, valid = roughness_predictions(model, val)
         if not valid.any():
             raise DataError(Path(roughness_dir) / "val", "no valid roughness pixel to evaluate")
-        models[name] = {"optimizer": optimizer, "loss": loss, **roughness.summary(predicted, truth, valid)}
+        models[name] = {"optimizer": optimizer, "loss": loss, **roughness_scores(predicted, truth, valid)}
         arrays[f"predicted_{name}"] = predicted[:count].astype(np.float32)
     baseline = mean_baseline(RoughnessDataset(roughness_dir, "train"), val)
     results.roughness = {"val_patches": len(val), "valid_pixels": int(valid.sum()),
-                         "ground_truth_range_cm": roughness.value_range(truth, valid),
+                         "ground_truth_range_cm": value_range(truth, valid),
                          "baseline": {"mean_cm": baseline["mean_cm"], "rmse": baseline["val_rmse"],
                                       "rmsle": baseline["val_rmsle"]},
                          "selected": f"{params.optimizer}-{params.loss}", "models": models}

@@ -24,8 +24,15 @@ from src.core.errors import ConfigError, DataError
 from src.core.stage import run_stage
 from src.data.datasets import TerrainSegmentationDataset
 from src.data.images import write_png
-from src.evaluation import roughness, segmentation
 from src.evaluation.files import npz_bytes, rounded
+from src.evaluation.metrics import (
+    CONFUSION_ROWS,
+    absent_classes,
+    absent_note,
+    roughness_scores,
+    segmentation_scores,
+    value_range,
+)
 from src.evaluation.predictions import segmentation_confusions
 from src.evaluation.run import ROUGHNESS_GRID, Paths, evaluate, write_outputs
 from src.models.terrain_model import TerrainModel
@@ -124,7 +131,7 @@ def test_scores_by_hand_with_a_class_absent_from_the_ground_truth():
     # ground truth but predicted once for a stone pixel; stone: 1 right; road, grass: 4 right each
     cm = _cm({0: [3, 1, 0, 0, 0, 0, 1], 1: [2, 2, 0, 0, 0, 0, 0], 2: [0, 0, 1, 1, 0, 0, 0],
               4: [0, 0, 0, 0, 4, 0, 0], 5: [0, 0, 0, 0, 0, 4, 0]})
-    result = segmentation.scores(cm)
+    result = segmentation_scores(cm)
     expected_iou = {"sand": 3 / (5 + 5 - 3), "wood": 2 / (4 + 3 - 2), "stone": 1 / 2, "metal": None,
                     "road_sidewalk": 1.0, "grass": 1.0}
     defined = [v for v in expected_iou.values() if v is not None]
@@ -135,10 +142,10 @@ def test_scores_by_hand_with_a_class_absent_from_the_ground_truth():
     assert result["mean_iou"] == pytest.approx(sum(defined) / 5)      # metal left out of the mean
     assert result["class_average_accuracy"] == pytest.approx((3 / 5 + 2 / 4 + 1 / 2 + 1 + 1) / 5)
     assert result["pixel_accuracy"] == pytest.approx(14 / 19)
-    assert segmentation.absent_classes(cm) == ["metal"]
-    note = segmentation.absent_note(["metal"])
+    assert absent_classes(cm) == ["metal"]
+    note = absent_note(["metal"])
     assert note["names"] == "metal" and note["count"] == 1 and "null" in note["note"]
-    assert segmentation.absent_note([])["names"] == ""
+    assert absent_note([])["names"] == ""
 
 
 class _FixedLogits(torch.nn.Module):
@@ -168,7 +175,7 @@ def test_the_threshold_turns_a_low_confidence_pixel_into_a_miss_of_its_true_clas
                                                                    1: [1, 1, 0, 0, 0, 0, 0],
                                                                    2: [0, 0, 1, 0, 0, 0, 0]}))
     np.testing.assert_array_equal(predicted, [[[0, 6, 0], [1, 2, 5]]])
-    without, with_ = (segmentation.scores(matrices[mode]) for mode in ("without_threshold", "with_threshold"))
+    without, with_ = (segmentation_scores(matrices[mode]) for mode in ("without_threshold", "with_threshold"))
     assert without["mean_iou"] == pytest.approx((2 / 3 + 1 / 2 + 1) / 3)
     assert with_["mean_iou"] == pytest.approx((1 / 3 + 1 / 2 + 1) / 3)
     assert (without["pixel_accuracy"], with_["pixel_accuracy"]) == (pytest.approx(4 / 5), pytest.approx(3 / 5))
@@ -189,11 +196,11 @@ def test_roughness_summary_on_known_arrays():
     truth = np.array([[0.0, 1.0], [3.0, 99.0]])
     predicted = np.array([[1.0, 1.0], [1.0, 50.0]])
     valid = np.array([[True, True], [True, False]])
-    result = roughness.summary(predicted, truth, valid)
+    result = roughness_scores(predicted, truth, valid)
     assert result["rmse"] == pytest.approx(math.sqrt((1 + 0 + 4) / 3))
     assert result["rmsle"] == pytest.approx(math.sqrt((math.log(2) ** 2 + (math.log(2) - math.log(4)) ** 2) / 3))
     assert result["predicted_range_cm"] == {"min": 1.0, "max": 1.0}              # the invalid 50 is left out
-    assert roughness.value_range(truth, valid) == {"min": 0.0, "max": 3.0}
+    assert value_range(truth, valid) == {"min": 0.0, "max": 3.0}
 
 
 def test_rounded_and_npz_bytes_are_stable():
@@ -228,7 +235,7 @@ def test_segmentation_metrics_file(outputs, capsys):
         assert set(modes) == {"with_threshold", "without_threshold"}
         for result in modes.values():
             assert set(result) == {"mean_iou", "class_average_accuracy", "pixel_accuracy", "iou", "class_accuracy"}
-            assert list(result["iou"]) == sorted(segmentation.CLASSES) and result["iou"]["metal"] is None
+            assert list(result["iou"]) == sorted(CONFUSION_ROWS) and result["iou"]["metal"] is None
             defined = [v for v in result["iou"].values() if v is not None]
             assert result["mean_iou"] == pytest.approx(sum(defined) / len(defined), abs=1e-5)
 
@@ -244,7 +251,7 @@ def test_confusion_matrices_agree_with_the_metrics_and_the_labels(outputs, input
         for mode, rows in modes.items():
             cm = np.array(rows)
             assert cm.shape == (6, 7) and list(cm.sum(axis=1)) == truth_counts
-            assert rounded(segmentation.scores(cm)) == metrics["models"][network][mode]
+            assert rounded(segmentation_scores(cm)) == metrics["models"][network][mode]
         assert np.array(modes["without_threshold"])[:, 6].sum() == 0          # no threshold: no unlabelled
 
 

@@ -18,8 +18,8 @@ from src.core.config import as_params
 from src.data.datasets import TerrainSegmentationDataset
 from src.deploy.export import export_onnx
 from src.deploy.quantize import edge_convolutions, quantize_int8
+from src.evaluation.metrics import segmentation_scores
 from src.evaluation.predictions import segmentation_confusions
-from src.evaluation.segmentation import scores
 from src.models import build_model
 from src.models.trained import build_segmentation_network
 
@@ -90,7 +90,7 @@ def test_the_script_scores_four_variants_and_applies_the_one_point_rule(tiny_seg
         matrices, _ = segmentation_confusions(model, val, threshold)
         eager = record["scores"]["eager"]
         for mode in ("with_threshold", "without_threshold"):
-            assert eager[mode]["mean_iou"] == pytest.approx(scores(matrices[mode])["mean_iou"], abs=1e-6)
+            assert eager[mode]["mean_iou"] == pytest.approx(segmentation_scores(matrices[mode])["mean_iou"], abs=1e-6)
         fp32, int8, edges = (record["scores"][v]["without_threshold"]["mean_iou"]
                              for v in ("onnxruntime", "onnxruntime_int8", "onnxruntime_int8_edges_fp32"))
         assert fp32 == pytest.approx(eager["without_threshold"]["mean_iou"], abs=1e-3)
