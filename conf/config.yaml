@@ -3,7 +3,9 @@
 # params.yaml, which `dvc repro` reads, is composed from this tree:
 #   python -m src.params            (rewrite params.yaml after editing conf/)
 #   dvc exp run -S profile=smoke    (DVC's Hydra composition does the same)
-# Values here are the study's; profile/ scales sizes and counts for the machine at hand.
+# Values here are the study's. A profile (conf/profile/) overrides some of them for its machine: sizes
+# and counts, and where the embedded data needs other settings, each with its reason. `make repro` runs
+# profile=default; params.yaml holds the composed values that run.
 defaults:
   - _self_
   - mapping@terrain.mapping: terrain     # conf/mapping/: source classes -> terrain labels (Table D.1)

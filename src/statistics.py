@@ -74,7 +74,7 @@ class Comparison:
 def compare(preferred: Mapping[int, float], other: Mapping[int, float], alpha: float = ALPHA,
             power: float = POWER) -> Comparison:
     """The t-test of `preferred` against `other` (seed -> value), paired when both have the same seeds."""
-    from scipy import stats  # 0.6 s to load: when a comparison is made, not when a sweep job starts
+    from scipy import stats  # loaded when a comparison is made, not when a sweep job starts (it is slow to load)
     if not 0 < alpha < power < 1:
         raise ValueError(f"need 0 < alpha < power < 1, got alpha={alpha}, power={power}")
     first, second = _finite(preferred), _finite(other)

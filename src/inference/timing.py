@@ -79,7 +79,7 @@ def prepare_path(model: nn.Module, path: str) -> tuple[nn.Module, torch.memory_f
 
     eager: the network as trained; folded: every BN merged into its convolution (App. A, Table A.1);
     folded_channels_last: folded, with NHWC tensors (often faster for convolutions on a CPU)."""
-    if path == "eager":   # a copy too: weights allocated alongside the other paths' (measured: else up to 1.17x slower)
+    if path == "eager":   # a copy too: weights allocated alongside the other paths' (else it measures slower)
         return copy.deepcopy(model), torch.contiguous_format
     if path == "folded":
         return fold_batchnorm(model), torch.contiguous_format
