@@ -24,6 +24,7 @@ from src.core.terrain_classes import TERRAIN_LABELS
 from src.report import thesis
 from src.report.epochs import rule_phrase
 from src.report.inputs import (
+    BENCHMARK_FILES,
     CONFUSION_MATRICES,
     INIT_MODELS,
     ROUGHNESS_MODELS,
@@ -407,11 +408,40 @@ def traverse_timeline(inputs: ReportInputs, course: str, key: str) -> FigureImag
                        uri, "timeline of predicted roughness, rough share and CoM height per frame")
 
 
+# ----------------------------------------------------------------------------- benchmarks/scaling.py
+
+def scaling_figure(inputs: ReportInputs) -> FigureImage:
+    """Each stage's seconds over the release size, log-log, beside a line of slope 1."""
+    scaling = inputs.benchmarks["scaling"]
+    with matplotlib.rc_context(STYLE):
+        figure = new_figure(7.5, 3.6)
+        axes = figure.add_subplot()
+        for row in scaling["summary"]:
+            axes.plot(row["factors"], row["seconds"], marker="o", label=row["stage"])
+        factors = sorted({factor for row in scaling["summary"] for factor in row["factors"]})
+        if len(factors) > 1:
+            start = min(row["seconds"][0] for row in scaling["summary"])
+            axes.plot(factors, [start * factor / factors[0] for factor in factors], color="black", linestyle=":",
+                      label="linear (slope 1)")
+        axes.set_xscale("log")
+        axes.set_yscale("log")
+        axes.set_xticks(factors, [f"{factor}x" for factor in factors])
+        axes.set_xlabel("release size (times the profile's image and patch counts)")
+        axes.set_ylabel("seconds")
+        figure.legend(loc="outside right upper", fontsize=7)
+        uri = png_data_uri(figure)
+    return FigureImage("scaling", "Stage time over the release size", "docs/performance.md",
+                       f"python -m benchmarks.scaling → {BENCHMARK_FILES['scaling']} (run by hand)",
+                       "Each stage's wall time at each release size, on log-log axes: a stage parallel to the dotted "
+                       "line grows linearly, a steeper one faster.", uri, "log-log plot of stage seconds over size")
+
+
 def all_figures(inputs: ReportInputs) -> dict[str, FigureImage]:
     figures = [class_pixel_counts(inputs), segmentation_examples(inputs),
                *(confusion_figure(inputs, network) for network in inputs.networks), segmentation_curves(inputs),
                roughness_examples(inputs), roughness_curves(inputs),
                *(traverse_timeline(inputs, course, "figure-9" if index == 0 else f"figure-9-{course}")
                  for index, course in enumerate(inputs.traverse["course_order"])),
-               *([init_curves(inputs)] if inputs.init_curves else [])]
+               *([init_curves(inputs)] if inputs.init_curves else []),
+               *([scaling_figure(inputs)] if "scaling" in inputs.benchmarks else [])]
     return {figure.key: figure for figure in figures}

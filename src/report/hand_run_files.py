@@ -279,6 +279,45 @@ class SoakBenchmark(TypedDict):
 
 
 @output
+class ScalingRecord(TypedDict):
+    """One stage of one run of benchmarks.scaling: its wall time and peak memory at one release size."""
+
+    run: str                                  # scaled | study (the study's image sizes, at factor 1)
+    factor: Count                             # the releases' image and patch counts over the profile's
+    stage: str
+    seconds: float
+    peak_rss_mib: float                       # the stage process's ru_maxrss
+    summary: str                              # the stage's "wrote ..." line
+
+
+@output
+class ScalingSummary(TypedDict):
+    """One stage over the scaled runs: how its time grows (log-log slope, 1 = linear) and its memory."""
+
+    stage: str
+    factors: list[int]
+    seconds: list[float]
+    time_slope: float | None                  # None with one factor
+    peak_rss_mib: list[float]
+    memory_spread: float                      # largest over smallest peak memory (1 = flat)
+
+
+@output
+class ScalingBenchmark(TypedDict):
+    """reports/benchmarks/scaling.json (python -m benchmarks.scaling): each stage's cost at several sizes."""
+
+    command: str
+    profile: str
+    device: str
+    threads: int
+    torch: str
+    cpus: int
+    wall_s: float
+    records: list[ScalingRecord]
+    summary: list[ScalingSummary]
+
+
+@output
 class WinogradLayer(TypedDict):
     size: str
     in_channels: int
@@ -341,7 +380,7 @@ TRAINING_STEP_PARTS = tuple(StepParts.__annotations__)
 WINOGRAD_TRAINED_PATHS = tuple(WinogradPaths.__annotations__)
 BENCHMARK_SCHEMAS = {"inference": list[InferenceRecord], "quantization": list[QuantizationRecord],
                      "training": TrainingBenchmark, "roughness": RoughnessBenchmark, "realtime": RealtimeBenchmark,
-                     "winograd": WinogradBenchmark, "soak": SoakBenchmark}
+                     "winograd": WinogradBenchmark, "soak": SoakBenchmark, "scaling": ScalingBenchmark}
 
 
 # ------------------------------------------------- reports/reference.json (python -m src.report.reference, by hand)

@@ -36,6 +36,7 @@ SEGNET_SIZE = "256x512"
 SEGNET_FP32_SPEEDUP, SEGNET_INT8_SPEEDUP, INT8_MAX_LOSS_POINTS = 1.3, 3.0, 1.0
 FP32_TOLERANCE = 1e-4
 DATA_LOADING_SHARE = 0.10
+LINEAR_SLOPE, FLAT_MEMORY = 1.2, 1.2    # a stage's time grows linearly within 20 %, its peak memory stays flat
 
 
 def source(name: str, data: object) -> str:
@@ -383,6 +384,31 @@ def soak_table(inputs: ReportInputs) -> Table:
                   "pools)."])
 
 
+def scaling_table(inputs: ReportInputs) -> Table:
+    """benchmarks/scaling.py: each stage's time and peak memory at several release sizes."""
+    columns = ("stage", "factors", "seconds", "time slope", "peak MiB", "memory spread", "linear and flat")
+    scaling = inputs.benchmarks.get("scaling")
+    title = "How each stage's cost grows with the data"
+    if scaling is None:
+        return not_run("scaling", title, "scaling", columns)
+    file = BENCHMARK_FILES["scaling"]
+    rows = []
+    for index, row in enumerate(scaling["summary"]):
+        slope = row["time_slope"]
+        rows.append([label(row["stage"]), label(", ".join(f"{factor}x" for factor in row["factors"])),
+                     label(", ".join(f"{seconds:.1f}" for seconds in row["seconds"])),
+                     ours(scaling, file, f"summary.{index}.time_slope", 2) if slope is not None else not_measured(),
+                     label(", ".join(f"{mib:.0f}" for mib in row["peak_rss_mib"])),
+                     ours(scaling, file, f"summary.{index}.memory_spread", 2),
+                     yes_no(slope is not None and slope <= LINEAR_SLOPE and row["memory_spread"] <= FLAT_MEMORY)])
+    return Table("scaling", title, PERFORMANCE_DOC, source("scaling", scaling), columns, rows,
+                 [f"`{scaling['command']}`: the synthesizer's releases at each factor times the {scaling['profile']} "
+                  "profile's image and patch counts, each stage in its own process as dvc repro runs it (the "
+                  "trainings: one epoch). Time slope: the log-log slope of the seconds over the factor (1 = linear); "
+                  f"memory spread: the largest peak resident memory over the smallest (1 = flat). Linear and flat: "
+                  f"slope ≤ {LINEAR_SLOPE} and spread ≤ {FLAT_MEMORY}."])
+
+
 def winograd_tables(inputs: ReportInputs) -> list[Table]:
     """benchmarks/winograd.py: per SegNet layer shape, direct vs Winograd; and the trained network's agreement."""
     layer_columns = ("in channels", "out channels", "size", "layers", "direct ms", "Winograd ms", "speed-up",
@@ -432,5 +458,5 @@ def winograd_tables(inputs: ReportInputs) -> list[Table]:
 
 def performance_tables(inputs: ReportInputs) -> dict[str, Table]:
     tables = [targets_table(inputs), inference_table(inputs), quantization_table(inputs), *winograd_tables(inputs),
-              training_table(inputs), realtime_table(inputs), soak_table(inputs)]
+              training_table(inputs), realtime_table(inputs), soak_table(inputs), scaling_table(inputs)]
     return {table.key: table for table in tables}

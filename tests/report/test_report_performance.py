@@ -95,8 +95,13 @@ WINOGRAD = {"size": "256x512", "wide_channels": 256, "device": "test CPU", "laye
                           for path, diff, within, agree, there in (
                               ("folded", 0.4, 0.99998, 119, 1.1e-5), ("compiled", 0.5, 0.99997, 120, 2e-5),
                               ("compiled_winograd_everywhere", 0.3, 0.99996, 121, 9e-6))}}}
+SCALING = {"command": "python -m benchmarks.scaling", "profile": "default", "device": "test CPU", "summary": [
+    {"stage": stage, "factors": [1, 4, 16], "seconds": seconds, "time_slope": slope, "peak_rss_mib": memory,
+     "memory_spread": round(max(memory) / min(memory), 3)}
+    for stage, seconds, slope, memory in (("build_terrain", [10.0, 41.0, 170.0], 1.02, [300.0, 310.0, 330.0]),
+                                          ("synthesize", [5.0, 40.0, 300.0], 1.48, [200.0, 420.0, 900.0]))]}
 BENCHMARKS = {"inference": INFERENCE, "quantization": QUANTIZATION, "training": TRAINING, "roughness": ROUGHNESS,
-              "realtime": REALTIME, "winograd": WINOGRAD, "soak": SOAK}
+              "realtime": REALTIME, "winograd": WINOGRAD, "soak": SOAK, "scaling": SCALING}
 
 
 def write_benchmarks(root) -> dict:
@@ -298,6 +303,13 @@ def test_no_dvc_lock_is_said_so_and_a_broken_one_is_one_line(tmp_path):
     (tmp_path / "dvc.lock").write_text("stages: [unclosed")
     with pytest.raises(DataError, match=r"^dvc.lock: not a readable dvc.lock"):
         render(tmp_path)
+
+
+def test_the_scaling_table_judges_each_stage_by_its_slope_and_memory_and_the_figure_is_drawn(with_benchmarks):
+    _, _, html = with_benchmarks
+    rows = _rows(parse(html), "scaling")
+    assert [(row[0], row[3], row[-1]) for row in rows] == [("build_terrain", "1.02", "yes"), ("synthesize", "1.48", "no")]
+    assert "Stage time over the release size" in html
 
 
 def test_the_benchmark_files_are_listed_among_the_inputs(with_benchmarks):
