@@ -1,20 +1,6 @@
-"""The CoM-height / support-polygon policy of CENTAURO (Sec. V-C, Figs. 9 and 10).
-
-Per frame, the ROI in front of the front wheels (Sec. V-B: the bottom 192x384 crop of a 256x512
-frame) is summarised (`observe`) and classified: "rough" when the majority of its pixels exceed the
-roughness threshold on the model's output (the study's 0.3 cm, Sec. V-C; ours calibrated per model
-as its footnote 2 allows, src/robot/threshold.py); "deformable" when
-most of it is sand or grass, where roughness means little and the class decides (Sec. V intro:
-"roughness is not very much applicable to non-rigid terrain ... the implicit knowledge associated
-with a terrain class enables better decision making"); else "flat".
-
-The robot goes bent (low CoM, large support polygon) on rough AND on deformable terrain: Sec. V-C
-shows that the large support polygon is the stable configuration (fewer contact losses) and costs
-only energy, so on terrain whose unevenness the model cannot measure (wheels sink, the support
-shifts) bent is the conservative choice. `CoMPolicy` adds the hysteresis: flat -> bent only after
-`confirm_frames` non-flat frames in a row (single noisy frames do not toggle), and after non-flat ->
-flat it keeps rolling bent for hold_distance_m / speed_m_s seconds ("the robot is allowed to roll
-for a certain duration after the transition from rough to flat is detected", Sec. V-C)."""
+"""The CoM-height / support-polygon policy of CENTAURO (Sec. V-C, Figs. 9 and 10): each frame's ROI
+is observed, classified flat, rough or deformable, and the stateful CoMPolicy bends or stretches with
+hysteresis (robot.confirm_frames, robot.hold_distance_m). docs/robot.md gives the rule and its reasons."""
 
 from __future__ import annotations
 

@@ -1,75 +1,11 @@
-"""Sweeps: many trainings from one command line, one results table at the end.
+"""Sweeps: many trainings from one command line, one results table at the end (Table B.4, Fig. 2, B.4, ...).
 
-    python -m src.sweep optimizer=sgd,adam,rmsprop loss=berhu,euclidean       # Table B.4
-    python -m src.sweep model=segnet,enet                                     # Fig. 2
-    python -m src.sweep segmentation_training.learning_rate=1e-2,1e-3         # Fig. B.4
-    python -m src.sweep roughness_branch.main_kernel=5,3 roughness_branch.skip=true,false
-    python -m src.sweep profile=smoke segmentation_training.epochs=1 roughness_training.epochs=1 loss=berhu,euclidean
-    python -m src.sweep +experiment=freeze                                     # Fig. C.3, over 3 seeds
-
-The study's experiments are configs in conf/experiment/ (docs/training.md, "Experiments"): the
-settings a thesis figure compares and the seeds, with the study's setting as the reference.
-
-Any key of conf/ can be swept with Hydra's syntax (`a=1,2`, `range(...)`, `glob(...)`). The primary
-config is conf/sweep.yaml: params.yaml's tree (conf/config.yaml), the `sweep` table below, and the
-Hydra settings of every sweep: multirun mode (no `-m` needed; `hydra.mode=RUN` runs one job for
-debugging, without a table), paths relative to where you started (hydra.job.chdir: false), the jobs
-under outputs/sweeps/[<sweep.name>/]<YYYY-MM-DD_HH-MM-SS>/ (set hydra.sweep.dir to choose) and the callback that
-writes the results table (src.train.sweep.ResultsTable). Each can be overridden on the command line.
-
-A job (one combination of values) writes into its own directory `<hydra.sweep.dir>/<job number>/`:
-it trains segmentation network `model` on `sweep.terrain_dir` into `seg/` (model.pt, history.tsv,
-summary.json) and takes the validation metrics of its kept epoch (checkpoint_rule), then trains the roughness branch
-with `optimizer` x `loss` on that network (`rough/`), with `sweep.roughness_dir`. Checkpoints go to
-`checkpoints/`: a job rerun in the same sweep directory resumes where it stopped. A training that
-`dvc repro` or an earlier job already finished with the same fingerprint (settings, data, initial
-weights, seed, device, code) is copied from `checkpoints/runs/` instead (src/train/reuse.py). `result.json`
-(SweepResult in src/core/outputs.py) holds the job's overrides, metrics, seconds and error. A job that
-raises is recorded with error "<Type>: <message>" and null metrics (the traceback is in the job's
-error.txt) and the other jobs go on; a job that is killed leaves the result.json it writes when it
-starts, with error "JobIncomplete: ...".
-
-Before any job starts, every job's settings are composed and checked (src/train/sweep_check.py): a bad
-value exits 1 with one line naming the key and the job, and nothing is written. So is a table folder
-that holds files this command did not write (by its manifest, src/core/owned_folder.py), unless
-`sweep.overwrite=true`, which replaces only the sweep's own files there. A sweep in which any job
-failed exits 1 after writing its table.
-
-At the end the table `<sweep.reports_dir>/<name>/results.csv` and `results.html` (an HTML fragment:
-one escaped <table>) get one row per job (and summary.csv / summary.html one row per setting over
-its seeds, src/train/sweep_summary.py): the job number, one column per swept key, the metrics,
-seconds, error and the job's overrides. `<name>` is `sweep.name`, or made from the overrides
-(e.g. `optimizer=sgd,adam__loss=berhu,euclidean`; keys under `sweep.` and `hydra.` left out). Only
-jobs of this sweep are listed (a sweep id in `<sweep dir>/sweep.json`), not older jobs of a reused
-directory. Rebuild a table (e.g. after a cluster launcher stopped on a killed job) with
-
+    python -m src.sweep optimizer=sgd,adam,rmsprop loss=berhu,euclidean
+    python -m src.sweep +experiment=freeze                     # a study's experiment, over its seeds
     python -m src.sweep --collect outputs/sweeps/[<name>/]<timestamp>
 
-The `sweep` settings (where the jobs read their data, where the table goes, a roughness-only sweep,
-threads per job) are commented in conf/sweep.yaml; their schema is SweepSettings (src/core/config/training.py).
-
-Launchers (the plugins: pip install hydra-joblib-launcher hydra-submitit-launcher):
-  * basic (default): the jobs one after the other in this process.
-  * joblib, parallel processes on this machine:
-        python -m src.sweep hydra/launcher=joblib hydra.launcher.n_jobs=4 optimizer=sgd,adam loss=berhu,euclidean
-    Set n_jobs to the number of jobs you want at once: joblib gives each worker cpu_count // n_jobs
-    threads, so the default n_jobs=-1 (one worker per core) leaves one thread per job.
-  * submitit_slurm, one SLURM job per sweep job (submitted from a login node; this command waits
-    for the jobs and writes the table when they are done, so run it inside tmux/screen or use --collect):
-        python -m src.sweep hydra/launcher=submitit_slurm \\
-            hydra.launcher.partition=gpu hydra.launcher.timeout_min=720 \\
-            hydra.launcher.cpus_per_task=8 hydra.launcher.gpus_per_node=1 hydra.launcher.mem_gb=32 \\
-            hydra.launcher.max_num_timeout=3 hydra.launcher.array_parallelism=8 \\
-            'hydra.launcher.setup=["source .venv/bin/activate"]' \\
-            optimizer=sgd,adam,rmsprop loss=berhu,euclidean
-    partition / account / qos / constraint are your cluster's; timeout_min is per job in minutes;
-    max_num_timeout > 0 lets submitit requeue a job that ran out of time, and since a job resumes from
-    its checkpoints in the (shared) sweep directory the requeued job goes on from its last epoch. The
-    sweep directory must be on a file system the nodes share (outputs/ in the repository usually is);
-    the submission logs are in <sweep dir>/.submitit/. Start it from the repository root, which
-    the nodes must see too: jobs import src.train.sweep from there.
-  * submitit_local: the same launcher on this machine (jobs in parallel subprocesses); the tests use it.
-"""
+docs/training.md ("Sweeps") says what each job writes, the checks before the first job, the `sweep`
+settings (conf/sweep.yaml) and the launchers."""
 
 from __future__ import annotations
 
