@@ -5,7 +5,7 @@ roughness (N, H, W) in cm. Any H x W: the networks are fully convolutional.
 
 - `PyTorchBackend`: models/deployed/model.pt (src.deploy.deployed.load_deployed), BN folded into the
   convolutions as on the robot (App. A), with the confidence rule in the network's forward
-  (src.models.terrain_model.WithConfidenceRule: the compiled backends fuse it into their kernels).
+  (src.evaluation.confidence.WithConfidenceRule: the compiled backends fuse it into their kernels).
 - `CompiledBackend`: the same, the folded network compiled by torch.compile (src.inference.compiled:
   inductor with freezing, channels_last, Winograd for the wide convolutions); the first frame
   of each size compiles.

@@ -119,7 +119,7 @@ def build_drive(settings: DriveSettings, course: Course, robot: PolicySettings) 
 
 def run_drive(drive: Drive, model, policy: CoMPolicy, confidence_threshold: float,
               batch_size: int) -> list[dict]:
-    """Every frame's ROI through the model (src.models.terrain_model.predict) and the policy: one
+    """Every frame's ROI through the model (src.evaluation.confidence.predict) and the policy: one
     record per frame (frame, segment, truth, observation, decision, expected state)."""
     import torch
 
