@@ -308,7 +308,8 @@ def test_no_dvc_lock_is_said_so_and_a_broken_one_is_one_line(tmp_path):
 def test_the_scaling_table_judges_each_stage_by_its_slope_and_memory_and_the_figure_is_drawn(with_benchmarks):
     _, _, html = with_benchmarks
     rows = _rows(parse(html), "scaling")
-    assert [(row[0], row[3], row[-1]) for row in rows] == [("build_terrain", "1.02", "yes"), ("synthesize", "1.48", "no")]
+    assert [(row[0], row[3], row[-1]) for row in rows] == [("build_terrain", "1.02", "yes"),
+                                                          ("synthesize", "1.48", "no")]
     assert "Stage time over the release size" in html
 
 
