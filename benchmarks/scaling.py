@@ -20,6 +20,7 @@ table and writes JSON."""
 
 from __future__ import annotations
 
+import contextlib
 import io
 import math
 import os
@@ -27,6 +28,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import torch
@@ -98,7 +100,7 @@ def run_stage_process(stage: str, params: dict, work: Path) -> dict:
                             capture_output=True, text=True, check=False)
     seconds = time.perf_counter() - started
     if result.returncode != 0:
-        raise SystemExit(f"scaling: {stage} failed in {work}:\n{result.stdout[-2000:]}\n{result.stderr[-4000:]}")
+        raise SystemExit(f"{stage} failed in {work}:\n{result.stdout[-2000:]}\n{result.stderr[-4000:]}")
     peak = next(line for line in result.stderr.splitlines() if line.startswith("peak_rss_kib="))
     name = stage.partition("@")[0]
     summary = next((line for line in result.stdout.splitlines() if line.startswith(f"{name}: wrote")), "")
@@ -120,15 +122,22 @@ def fill_roughness_grid(work: Path, params: dict) -> None:
                 write_bytes(target, buffer.getvalue())
 
 
-def measure(label: str, overrides: list[str], factor: int, stages: tuple[str, ...]) -> list[dict]:
-    """Every stage of `stages` on releases composed from `overrides`, in a temporary folder."""
-    records = []
-    with tempfile.TemporaryDirectory(prefix="tsre-scaling-") as folder:
+@contextlib.contextmanager
+def stage_workspace(overrides: list[str]) -> Iterator[tuple[Path, dict]]:
+    """A temporary folder to run stages in, with params.yaml composed from `overrides` (the
+    repository's data/ is left alone); yields the folder and those params."""
+    with tempfile.TemporaryDirectory(prefix="tsre-stages-") as folder:
         work = Path(folder)
         text = compose_params(overrides)
         (work / "params.yaml").write_text(text, encoding="utf-8")
         (work / "conf").symlink_to(REPOSITORY / "conf")
-        params = yaml.safe_load(text)
+        yield work, yaml.safe_load(text)
+
+
+def measure(label: str, overrides: list[str], factor: int, stages: tuple[str, ...]) -> list[dict]:
+    """Every stage of `stages` on releases composed from `overrides`, in a temporary folder."""
+    records = []
+    with stage_workspace(overrides) as (work, params):
         for stage in stages:
             if stage == "evaluate":
                 fill_roughness_grid(work, params)
@@ -156,11 +165,10 @@ def summarise(records: list[dict]) -> list[dict]:
     rows = []
     for stage in dict.fromkeys(record["stage"] for record in scaled):
         mine = sorted((record for record in scaled if record["stage"] == stage), key=lambda r: r["factor"])
+        factors, seconds = [record["factor"] for record in mine], [record["seconds"] for record in mine]
         memory = [record["peak_rss_mib"] for record in mine]
-        rows.append({"stage": stage, "factors": [record["factor"] for record in mine],
-                     "seconds": [record["seconds"] for record in mine],
-                     "time_slope": log_log_slope([record["factor"] for record in mine],
-                                                 [record["seconds"] for record in mine]),
+        rows.append({"stage": stage, "factors": factors, "seconds": seconds,
+                     "time_slope": log_log_slope(factors, seconds),
                      "peak_rss_mib": memory, "memory_spread": round(max(memory) / min(memory), 3)})
     return rows
 
