@@ -13,7 +13,9 @@ network of the grid (the branch trained here stands in for the other five: evalu
 not depend on the weights). `--study-sizes` adds one run at factor 1 with the study's terrain size
 (Sec. IV-A.1: 256x512) and photos to match.
 
-Each record holds the stage's wall seconds and its peak resident memory (the process's ru_maxrss);
+The data stages run on $TSRE_WORKERS processes (default: every core; TSRE_WORKERS=1 gives the
+serial times). Each record holds the stage's wall seconds and its peak resident memory (ru_maxrss of
+the stage's process, and of its largest worker);
 the summary gives each stage's log-log slope of time over the factors (1 = linear) and its peak
 memory's spread (largest / smallest), the figures docs/performance.md projects from. Prints a
 table and writes JSON."""
@@ -38,6 +40,7 @@ from benchmarks.common import REPOSITORY, add_out_option, argument_parser, machi
 from src.core.atomic import write_bytes
 from src.core.config.training import LOSSES, OPTIMIZERS
 from src.core.outputs import write_output
+from src.data.parallel import worker_count
 from src.models.weights import read_checkpoint
 from src.params import compose_params
 from src.report.hand_run_files import BENCHMARK_SCHEMAS
@@ -45,16 +48,19 @@ from src.report.hand_run_files import BENCHMARK_SCHEMAS
 STAGES = ("synthesize", "build_terrain", "build_roughness", "train_segmentation@segnet", "train_segmentation@enet",
           "train_roughness", "evaluate")
 # The stage in-process with the working folder's params.yaml, as `python -m stages.<name>` runs it, then
-# the process's peak resident memory on stderr (ru_maxrss: KiB on Linux).
+# the peak resident memory (ru_maxrss: KiB on Linux) of the process and of its largest worker on stderr.
 STAGE_COMMAND = """
 import resource, sys
 from pathlib import Path
 from src.core.stage import run_stage
+from src.data.parallel import stop_workers
 from stages.{module} import {factory}
 try:
     run_stage({label!r}, {call}, Path("params.yaml"))
 finally:
+    stop_workers()
     print(f"peak_rss_kib={{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss}}", file=sys.stderr)
+    print(f"worker_peak_rss_kib={{resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss}}", file=sys.stderr)
 """
 STUDY_SIZES = ["terrain.height=256", "terrain.width=512", "synthesize.ade20k.height=[384,512]",
                "synthesize.ade20k.width=[512,768]", "synthesize.opensurfaces.height=[384,512]",
@@ -93,7 +99,8 @@ def stage_command(stage: str, params: dict) -> str:
 
 
 def run_stage_process(stage: str, params: dict, work: Path) -> dict:
-    """One stage in its own process in `work`: wall seconds, peak resident MiB and its summary line."""
+    """One stage in its own process in `work`: wall seconds, peak resident MiB (of the process, and of
+    its largest worker: src/data/parallel.py) and its summary line."""
     environment = {**os.environ, "PYTHONPATH": str(REPOSITORY)}
     started = time.perf_counter()
     result = subprocess.run([sys.executable, "-c", stage_command(stage, params)], cwd=work, env=environment,
@@ -101,11 +108,11 @@ def run_stage_process(stage: str, params: dict, work: Path) -> dict:
     seconds = time.perf_counter() - started
     if result.returncode != 0:
         raise SystemExit(f"{stage} failed in {work}:\n{result.stdout[-2000:]}\n{result.stderr[-4000:]}")
-    peak = next(line for line in result.stderr.splitlines() if line.startswith("peak_rss_kib="))
+    peaks = dict(line.split("=") for line in result.stderr.splitlines() if "peak_rss_kib=" in line)
     name = stage.partition("@")[0]
     summary = next((line for line in result.stdout.splitlines() if line.startswith(f"{name}: wrote")), "")
-    return {"stage": stage, "seconds": round(seconds, 2), "peak_rss_mib": round(int(peak.split("=")[1]) / 1024, 1),
-            "summary": summary}
+    return {"stage": stage, "seconds": round(seconds, 2), "peak_rss_mib": round(int(peaks["peak_rss_kib"]) / 1024, 1),
+            "worker_peak_rss_mib": round(int(peaks["worker_peak_rss_kib"]) / 1024, 1), "summary": summary}
 
 
 def fill_roughness_grid(work: Path, params: dict) -> None:
@@ -167,9 +174,11 @@ def summarise(records: list[dict]) -> list[dict]:
         mine = sorted((record for record in scaled if record["stage"] == stage), key=lambda r: r["factor"])
         factors, seconds = [record["factor"] for record in mine], [record["seconds"] for record in mine]
         memory = [record["peak_rss_mib"] for record in mine]
+        workers = [record["worker_peak_rss_mib"] for record in mine]
         rows.append({"stage": stage, "factors": factors, "seconds": seconds,
                      "time_slope": log_log_slope(factors, seconds),
-                     "peak_rss_mib": memory, "memory_spread": round(max(memory) / min(memory), 3)})
+                     "peak_rss_mib": memory, "memory_spread": round(max(memory) / min(memory), 3),
+                     "worker_peak_rss_mib": workers})
     return rows
 
 
@@ -194,6 +203,7 @@ def main(argv: list[str] | None = None) -> dict:
         records += measure("study", base + scaled_overrides(profile, 1) + STUDY_SIZES, 1, stages)
     report = {"command": " ".join(["python -m benchmarks.scaling", *(argv if argv is not None else sys.argv[1:])]),
               "profile": args.profile, **machine(torch.get_num_threads()), "cpus": os.cpu_count(),
+              "workers": worker_count(),
               "wall_s": round(time.perf_counter() - started, 1), "records": records, "summary": summarise(records)}
     print(f"\n{'stage':<28} {'slope':>6} {'memory spread':>14}")
     for row in report["summary"]:

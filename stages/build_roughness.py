@@ -1,4 +1,5 @@
-"""Stage build_roughness: GeoMat patches -> data/roughness (ground truth of App. D.2, in cm)."""
+"""Stage build_roughness: GeoMat patches -> data/roughness (ground truth of App. D.2, in cm), on every
+core ($TSRE_WORKERS to set how many; the bytes are the same for any number)."""
 
 from __future__ import annotations
 
@@ -7,12 +8,13 @@ from src.core.atomic import atomic_directory, write_json
 from src.core.config import Params
 from src.core.stage import run_stage
 from src.data.build_roughness import build_roughness_dataset
+from src.data.parallel import worker_count
 
 
 def build_roughness(params: Params) -> None:
     output = paths.ROUGHNESS
     with atomic_directory(output) as staging:
-        stats = build_roughness_dataset(params.data.geomat_root, params.roughness, staging)
+        stats = build_roughness_dataset(params.data.geomat_root, params.roughness, staging, worker_count())
         write_json(staging / "stats.json", stats)
     train, val = stats["splits"]["train"], stats["splits"]["val"]
     print(f"build_roughness: wrote {output}/train ({train['patches']} patches), {output}/val "

@@ -3,19 +3,33 @@ resized to 100x100, with per-pixel ground-truth roughness in cm and a validity m
 
 from __future__ import annotations
 
+import os
 from collections import Counter
 from dataclasses import asdict, dataclass
+from functools import partial
 from pathlib import Path
 
 import cv2
 import numpy as np
-from tqdm import tqdm
 
 from src.core.config.data import RoughnessSettings
 from src.core.errors import DataError
+from src.core.progress import progress
 from src.data.geomat import CLASSES, list_patches, patch_scale, read_patch, split_folder_index
+from src.data.parallel import ordered_map
 from src.data.patch_camera import check_footprint, footprint_cm, patch_intrinsics
 from src.data.roughness import roughness_map
+from src.data.value_summary import ValueSummary
+
+
+@dataclass(frozen=True)
+class PatchGeometry:
+    """What a patch's file said about its geometry (stats.json's `cameras` and `footprint_cm`)."""
+
+    class_name: str
+    camera: str                 # "patch" | "photo": the camera its Intrinsics described
+    footprint_cm: float         # the back-projected patch's extent on the ground
+    scale: int | None           # the crop's size in photo pixels (its file name's)
 
 
 @dataclass(frozen=True)
@@ -24,9 +38,14 @@ class GroundTruth:
     invalid, valid bool, class_index) and what its file said about it."""
 
     arrays: dict[str, np.ndarray]
-    camera: str                 # "patch" | "photo": the camera its Intrinsics described
-    footprint_cm: float         # the back-projected patch's extent on the ground
-    scale: int | None           # the crop's size in photo pixels (its file name's)
+    camera: str
+    footprint_cm: float
+    scale: int | None
+
+    @property
+    def geometry(self) -> PatchGeometry:
+        class_name = CLASSES[int(self.arrays["class_index"]) - 1]
+        return PatchGeometry(class_name, self.camera, self.footprint_cm, self.scale)
 
 
 def ground_truth(path: Path, settings: RoughnessSettings) -> GroundTruth:
@@ -64,52 +83,65 @@ def output_name(relative: Path, split_folders: dict[str, str]) -> str:
     return "_".join(parts).replace(" ", "")
 
 
-def build_roughness_dataset(geomat_root: str, roughness: RoughnessSettings, out_dir: Path) -> dict:
-    """Write `out_dir/{train,val}/<patch>.npz` and return the statistics."""
+@dataclass(frozen=True)
+class BuiltPatch:
+    """A patch written by build_patch: its valid roughness values and its geometry."""
+
+    values: np.ndarray
+    geometry: PatchGeometry
+
+
+def build_patch(settings: RoughnessSettings, job: tuple[Path, Path]) -> BuiltPatch:
+    """One patch's ground truth, written to `job`'s part file (a worker process may run this)."""
+    path, part = job
+    truth = ground_truth(path, settings)
+    np.savez_compressed(part, **truth.arrays)
+    return BuiltPatch(truth.arrays["roughness"][truth.arrays["valid"]], truth.geometry)
+
+
+def build_roughness_dataset(geomat_root: str, roughness: RoughnessSettings, out_dir: Path, workers: int = 1
+                            ) -> dict:
+    """Write `out_dir/{train,val}/<patch>.npz` and return the statistics. The patches are built on
+    `workers` processes, with the same bytes for any number; memory holds one patch at a time."""
     folders = asdict(roughness.split_folders)
     files, left_out = list_patches(geomat_root, roughness.scales, folders)
-    skipped: list[dict] = []
-    values: dict[str, list[np.ndarray]] = {"train": [], "val": []}
-    classes: dict[str, Counter] = {"train": Counter(), "val": Counter()}
-    geometry: list[tuple[str, GroundTruth]] = []
     root = Path(geomat_root)
+    edges = np.linspace(0.0, roughness.histogram_max_cm, roughness.histogram_bins + 1)
+    skipped: list[dict] = []
+    geometry: list[PatchGeometry] = []
+    summary = {}
     for split, paths in files.items():
-        for path in tqdm(paths, desc=f"build_roughness {split}", leave=False, disable=None):
-            target = out_dir / split / f"{output_name(path.relative_to(root), folders)}.npz"
-            if target.exists():           # two patches of one name (in every mode: not a bad file)
+        (out_dir / split).mkdir(parents=True, exist_ok=True)
+        targets = [out_dir / split / f"{output_name(path.relative_to(root), folders)}.npz" for path in paths]
+        jobs = [(path, target.with_name(f".part-{index}.npz")) for index, (path, target) in
+                enumerate(zip(paths, targets, strict=True))]
+        values = ValueSummary(edges)
+        classes: Counter = Counter()
+        written: list[Path] = []
+        outcomes = progress(ordered_map(partial(build_patch, roughness), jobs, workers),
+                            f"build_roughness {split}", len(jobs))
+        for (path, part), target, outcome in zip(jobs, targets, outcomes, strict=True):
+            if target.exists():      # two patches of one name (in every mode: not a bad file)
                 skipped.append({"file": str(path), "reason": "output name taken",
                                 "detail": f"another patch already gave the output name {target.name}"})
-                continue
-            try:
-                truth = ground_truth(path, roughness)
-            except DataError as error:
+            elif isinstance(outcome, DataError):
                 if roughness.on_bad_file == "error":
-                    raise
-                skipped.append({"file": error.path, "reason": error.reason, "detail": error.problem})
-                continue
-            sample = truth.arrays
-            target.parent.mkdir(parents=True, exist_ok=True)
-            np.savez_compressed(target, **sample)
-            values[split].append(sample["roughness"][sample["valid"]])
-            class_name = CLASSES[int(sample["class_index"]) - 1]
-            classes[split][class_name] += 1
-            geometry.append((class_name, truth))
-    if not values["train"] or not values["val"]:
-        raise DataError(root, f"no usable patches in train or val ({len(skipped)} skipped)")
-    edges = np.linspace(0.0, roughness.histogram_max_cm, roughness.histogram_bins + 1)
-    summary = {}
-    for split, chunks in values.items():
-        all_values = np.concatenate(chunks)
-        histogram, _ = np.histogram(all_values, bins=edges)   # values above the last edge: above_max
-        summary[split] = {
-            "patches": len(chunks), "valid_pixels": int(all_values.size),
-            "min_cm": float(all_values.min()), "max_cm": float(all_values.max()),
-            "mean_cm": float(all_values.mean()),
-            "percentiles_cm": {str(q): float(np.percentile(all_values, q)) for q in (1, 50, 99)},
-            "histogram": {"edges_cm": edges.round(6).tolist(), "counts": histogram.tolist(),
-                          "above_max": int((all_values > roughness.histogram_max_cm).sum())},
-            "patches_by_class": dict(sorted(classes[split].items())),
-        }
+                    raise outcome
+                skipped.append({"file": outcome.path, "reason": outcome.reason, "detail": outcome.problem})
+            else:
+                os.replace(part, target)
+                written.append(target)
+                values.add(outcome.values)
+                classes[outcome.geometry.class_name] += 1
+                geometry.append(outcome.geometry)
+            part.unlink(missing_ok=True)
+        if not written:
+            raise DataError(root, f"no usable patches in {split} ({len(skipped)} skipped)")
+        if not values.count:
+            raise DataError(root, f"no valid roughness pixel in any {split} patch")
+        summary[split] = {"patches": len(written),
+                          **values.summary(lambda written=written: map(valid_roughness, written)),
+                          "patches_by_class": dict(sorted(classes.items()))}
     return {"splits": summary, "scales": roughness.scales, "neighbours": roughness.neighbours,
             "patch_size": roughness.patch_size, "unit": "cm",
             **geometry_stats(geometry),
@@ -118,14 +150,20 @@ def build_roughness_dataset(geomat_root: str, roughness: RoughnessSettings, out_
                         "by_reason": dict(sorted(Counter(item["reason"] for item in skipped).items()))}}
 
 
-def geometry_stats(geometry: list[tuple[str, GroundTruth]]) -> dict:
+def valid_roughness(path: Path) -> np.ndarray:
+    """A written patch's valid roughness values (the second pass of its split's percentiles)."""
+    with np.load(path) as sample:
+        return sample["roughness"][sample["valid"]]
+
+
+def geometry_stats(geometry: list[PatchGeometry]) -> dict:
     """What the built patches' files said about their geometry: the cameras their Intrinsics
     described, and their footprints (none when nothing was built)."""
-    return {"cameras": dict(sorted(Counter(truth.camera for _, truth in geometry).items())),
+    return {"cameras": dict(sorted(Counter(patch.camera for patch in geometry).items())),
             "footprint_cm": footprints(geometry) if geometry else {}}
 
 
-def footprints(geometry: list[tuple[str, GroundTruth]]) -> dict:
+def footprints(geometry: list[PatchGeometry]) -> dict:
     """The patches' ground footprints (cm) per crop scale and per class: a wrong depth unit or
     camera shows as footprints that do not grow with the scale, or mm per photo pixel far from
     a close-range photo's."""
@@ -136,11 +174,11 @@ def footprints(geometry: list[tuple[str, GroundTruth]]) -> dict:
 
     by_scale: dict[str, list[float]] = {}
     by_class: dict[str, list[float]] = {}
-    for class_name, truth in geometry:   # every built patch has a scale (list_patches)
-        if not np.isfinite(truth.footprint_cm):
+    for patch in geometry:   # every built patch has a scale (list_patches)
+        if not np.isfinite(patch.footprint_cm):
             continue
-        by_scale.setdefault(str(truth.scale), []).append(truth.footprint_cm)
-        by_class.setdefault(class_name, []).append(truth.footprint_cm)
+        by_scale.setdefault(str(patch.scale), []).append(patch.footprint_cm)
+        by_class.setdefault(patch.class_name, []).append(patch.footprint_cm)
     scales = {scale: {**spread(values), "mm_per_photo_pixel": float(np.median(values)) * 10.0 / int(scale)}
               for scale, values in by_scale.items()}
     return {"by_scale": dict(sorted(scales.items(), key=lambda item: int(item[0]))),

@@ -11,15 +11,16 @@ import os
 import shutil
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from functools import partial
 from pathlib import Path
 
 import cv2
 import numpy as np
-from tqdm import tqdm
 
 from src.core.config.data import DataSettings, SelectionSettings, TerrainSettings
 from src.core.errors import DataError
+from src.core.progress import progress
 from src.core.terrain_classes import NUM_TERRAIN_CLASSES, TERRAIN_CLASSES, TERRAIN_LABELS
 from src.data import ade20k, opensurfaces
 from src.data.images import read_color_image, write_png
@@ -32,6 +33,7 @@ from src.data.labels import (
     mapped_at_several_values,
     with_path_class,
 )
+from src.data.parallel import ordered_map
 from src.data.selection import Candidate, restrict_classes, select, selection_stats
 from src.data.weights import median_frequency_weights
 
@@ -42,7 +44,8 @@ NOT_SELECTED = "not selected"      # a candidate the selection left out (counted
 @dataclass
 class Source:
     """One raw dataset: its samples on disk, the files that could not be paired, and how to turn
-    a sample's annotation into terrain labels (`read_labels(annotation_path, image_shape)`)."""
+    a sample's annotation into terrain labels (`read_labels(annotation_path, image_shape)`, a partial of
+    a module function, which pickles for the worker processes)."""
 
     name: str
     samples: list[AnnotatedImage]
@@ -57,8 +60,7 @@ def ade20k_source(root: str, layout: str, settings: TerrainSettings) -> Source:
         samples, problems = ade20k.list_sceneparsing(root)
         table = ade150_table(ade20k.read_object_info(ade20k.object_info_file(root)), settings.mapping,
                              settings.path_class)
-        return Source("ade20k", samples, problems, lambda path, shape: apply_table(
-            ade20k.read_sceneparsing_annotation(path, shape), table))
+        return Source("ade20k", samples, problems, partial(sceneparsing_labels, table=table))
     samples, problems = ade20k.list_full_release(root)      # layout "full"
     names = ade20k.read_full_object_names(root)
     entries = with_path_class(settings.mapping.ade20k_full, settings.path_class)
@@ -66,16 +68,29 @@ def ade20k_source(root: str, layout: str, settings: TerrainSettings) -> Source:
         entries.pop(ADE_PATH_CLASS)
     class_names = {0: "nothing", **dict(enumerate(names, start=1))}
     table = lookup_table(class_names, entries, "ade20k_full")
-    return Source("ade20k", samples, problems, lambda path, shape: apply_table(
-        ade20k.read_full_annotation(path, shape, len(names)), table), mapped_at_several_values(class_names, entries))
+    return Source("ade20k", samples, problems, partial(full_release_labels, table=table, num_names=len(names)),
+                  mapped_at_several_values(class_names, entries))
 
 
 def opensurfaces_source(root: str, settings: TerrainSettings) -> Source:
     samples, problems = opensurfaces.list_photos(root)
     substances = opensurfaces.read_substances(root)
     table = lookup_table({0: "unlabelled", **substances}, settings.mapping.opensurfaces, "opensurfaces")
-    return Source("opensurfaces", samples, problems, lambda path, shape: apply_table(
-        opensurfaces.read_substance_labels(path, shape, substances), table))
+    return Source("opensurfaces", samples, problems, partial(substance_labels, table=table, substances=substances))
+
+
+# Each source's annotation -> terrain labels: module functions, so that worker processes can run them.
+def sceneparsing_labels(path: Path, shape: tuple[int, int], table: np.ndarray) -> np.ndarray:
+    return apply_table(ade20k.read_sceneparsing_annotation(path, shape), table)
+
+
+def full_release_labels(path: Path, shape: tuple[int, int], table: np.ndarray, num_names: int) -> np.ndarray:
+    return apply_table(ade20k.read_full_annotation(path, shape, num_names), table)
+
+
+def substance_labels(path: Path, shape: tuple[int, int], table: np.ndarray, substances: dict[int, str]
+                     ) -> np.ndarray:
+    return apply_table(opensurfaces.read_substance_labels(path, shape, substances), table)
 
 
 @dataclass
@@ -131,49 +146,64 @@ def too_little_terrain(labels: np.ndarray, settings: TerrainSettings) -> str | N
     return f"terrain covers {share:.3f} of the image" if share < settings.min_terrain_fraction else None
 
 
-def collect(sources: list[Source], settings: TerrainSettings, pending: Path) -> Collected:
-    """Read every sample, map its labels (only the classes `terrain.selection.sources` gives its
-    source), keep it if it holds enough terrain, and write it resized (area for the image, nearest
-    neighbour for the labels) under `pending/{images,labels}`: the candidates of the selection.
+@dataclass(frozen=True)
+class Resized:
+    """A candidate written to the pending folder: its label histogram at the dataset's size."""
+
+    pixel_counts: np.ndarray
+
+
+def prepare_sample(source: Source, settings: TerrainSettings, pending: Path, sample: AnnotatedImage
+                   ) -> Resized | str:
+    """One sample read and mapped (read_sample); with enough terrain, resized (area for the image,
+    nearest neighbour for the labels) and written under `pending/{images,labels}`; else why it was
+    filtered out (too_little_terrain)."""
+    image, labels = read_sample(source, sample, settings)
+    shortfall = too_little_terrain(labels, settings)
+    if shortfall:
+        return shortfall
+    size = (settings.width, settings.height)
+    name = f"{source.name}_{sample.sample_id}"
+    labels = cv2.resize(labels, size, interpolation=cv2.INTER_NEAREST)
+    write_png(pending / "images" / f"{name}.png", cv2.resize(image, size, interpolation=cv2.INTER_AREA))
+    write_png(pending / "labels" / f"{name}.png", labels)
+    return Resized(np.bincount(labels.ravel(), minlength=len(TERRAIN_LABELS)))
+
+
+def collect(sources: list[Source], settings: TerrainSettings, pending: Path, workers: int = 1) -> Collected:
+    """Every sample through prepare_sample, on `workers` processes: the candidates of the selection.
 
     Unreadable or invalid files are skipped and counted (or raised with on_bad_file=error); an
     image with too little terrain is filtered out and counted, as the study's selection did; a file
     without its pair (a photo whose download failed: common in OpenSurfaces) is counted in every mode."""
     collected = Collected()
-    size = (settings.width, settings.height)
 
     def count(error: DataError, reason: str) -> None:
         collected.skipped.append({"file": error.path, "reason": reason, "detail": error.problem})
-
-    def skip(error: DataError, reason: str) -> None:
-        if settings.on_bad_file == "error":
-            raise error
-        count(error, reason)
 
     for source in sources:
         for problem in source.problems:
             count(problem, "unpaired file")
         collected.kept[source.name] = []
-        for sample in tqdm(source.samples, desc=f"build_terrain {source.name}", leave=False, disable=None):
-            try:
-                image, labels = read_sample(source, sample, settings)
-            except DataError as error:
-                skip(error, "unreadable or invalid file")
+        job = partial(prepare_sample, replace(source, samples=[], problems=[]), settings, pending)  # no file lists
+        outcomes = ordered_map(job, source.samples, workers)
+        for sample, outcome in zip(source.samples, progress(outcomes, f"build_terrain {source.name}",
+                                                            len(source.samples)), strict=True):
+            if isinstance(outcome, DataError):
+                if settings.on_bad_file == "error":
+                    raise outcome
+                count(outcome, "unreadable or invalid file")
                 continue
-            shortfall = too_little_terrain(labels, settings)
-            if shortfall:
+            if isinstance(outcome, str):
                 collected.skipped.append({"file": str(sample.image_path), "reason": "too little terrain",
-                                          "detail": shortfall})
+                                          "detail": outcome})
                 continue
             name = f"{source.name}_{sample.sample_id}"
             if name in collected.origin:
                 raise DataError(sample.image_path, f"same sample name as {collected.origin[name]}")
-            labels = cv2.resize(labels, size, interpolation=cv2.INTER_NEAREST)
-            write_png(pending / "images" / f"{name}.png", cv2.resize(image, size, interpolation=cv2.INTER_AREA))
-            write_png(pending / "labels" / f"{name}.png", labels)
             collected.kept[source.name].append(name)
             collected.origin[name] = str(sample.image_path)
-            collected.pixel_counts[name] = np.bincount(labels.ravel(), minlength=len(TERRAIN_LABELS))
+            collected.pixel_counts[name] = outcome.pixel_counts
     return collected
 
 
@@ -204,12 +234,14 @@ def distribute(collected: Collected, pending: Path, out_dir: Path, train: set[st
     return {split: len(rows[split]) for split in SPLITS}, counts
 
 
-def build_terrain_dataset(data: DataSettings, terrain: TerrainSettings, seed: int, out_dir: Path) -> dict:
-    """Write `out_dir/{train,val}/{images,labels}/<source>_<id>.png` and return the statistics."""
+def build_terrain_dataset(data: DataSettings, terrain: TerrainSettings, seed: int, out_dir: Path, workers: int = 1
+                          ) -> dict:
+    """Write `out_dir/{train,val}/{images,labels}/<source>_<id>.png` and return the statistics; the
+    samples are read and resized on `workers` processes, with the same bytes for any number."""
     sources = [ade20k_source(data.ade20k_root, data.ade20k_layout, terrain),
                opensurfaces_source(data.opensurfaces_root, terrain)]
     pending = out_dir / "pending"
-    collected = collect(sources, terrain, pending)
+    collected = collect(sources, terrain, pending, workers)
     if not collected.origin:
         reasons = dict(Counter(item["reason"] for item in collected.skipped))
         roots = f"{data.ade20k_root}, {data.opensurfaces_root}"     # the inputs, not the staging folder

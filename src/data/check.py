@@ -13,17 +13,17 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from src.core.atomic import write_json
 from src.core.config import load_params
 from src.core.config.data import ADE20K_LAYOUTS, RoughnessSettings, TerrainSettings
 from src.core.errors import ArgumentParser, DataError, add_debug_flag, one_line_errors
 from src.core.paths import PARAMS
+from src.core.progress import progress
 from src.core.terrain_classes import TERRAIN_LABELS
 from src.data.build_roughness import geometry_stats, ground_truth
 from src.data.build_terrain import Source, ade20k_source, opensurfaces_source, read_sample, too_little_terrain
-from src.data.geomat import CLASSES, list_patches
+from src.data.geomat import list_patches
 
 DATASETS = ("ade20k", "opensurfaces", "geomat")
 EXAMPLES = 3                 # files shown per skip reason
@@ -58,7 +58,7 @@ def check_images(source: Source, settings: TerrainSettings, findings: Findings) 
     histogram counts pixels per label at the photo's own size."""
     for problem in source.problems:
         findings.skip(problem, "unpaired file")
-    for sample in tqdm(source.samples, desc=f"check {source.name}", leave=False, disable=None):
+    for sample in progress(source.samples, f"check {source.name}", len(source.samples)):
         try:
             _, labels = read_sample(source, sample, settings)
         except DataError as error:
@@ -78,16 +78,15 @@ def check_patches(root: str, settings: RoughnessSettings, findings: Findings) ->
     files, left_out = list_patches(root, settings.scales, asdict(settings.split_folders))
     built = []
     for split, paths in files.items():
-        for path in tqdm(paths, desc=f"check geomat {split}", leave=False, disable=None):
+        for path in progress(paths, f"check geomat {split}", len(paths)):
             try:
                 truth = ground_truth(path, settings)
             except DataError as error:
                 findings.skip(error)
                 continue
             findings.usable += 1
-            class_name = CLASSES[int(truth.arrays["class_index"]) - 1]
-            findings.classes[class_name] += 1
-            built.append((class_name, truth))
+            findings.classes[truth.geometry.class_name] += 1
+            built.append(truth.geometry)
     findings.extra = {"patches_by_split": {split: len(paths) for split, paths in files.items()},
                       "left_out": left_out, **geometry_stats(built)}
 

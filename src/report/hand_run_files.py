@@ -287,6 +287,7 @@ class ScalingRecord(TypedDict):
     stage: str
     seconds: float
     peak_rss_mib: float                       # the stage process's ru_maxrss
+    worker_peak_rss_mib: float                # its largest worker process's (0: no workers)
     summary: str                              # the stage's "wrote ..." line
 
 
@@ -300,6 +301,7 @@ class ScalingSummary(TypedDict):
     time_slope: float | None                  # None with one factor
     peak_rss_mib: list[float]
     memory_spread: float                      # largest over smallest peak memory (1 = flat)
+    worker_peak_rss_mib: list[float]
 
 
 @output
@@ -312,6 +314,7 @@ class ScalingBenchmark(TypedDict):
     threads: int
     torch: str
     cpus: int
+    workers: int                              # the data stages' worker processes ($TSRE_WORKERS)
     wall_s: float
     records: list[ScalingRecord]
     summary: list[ScalingSummary]

@@ -384,9 +384,16 @@ def soak_table(inputs: ReportInputs) -> Table:
                   "pools)."])
 
 
+def peaks(stage_mib: list[float], worker_mib: list[float]) -> str:
+    """Peak memory at each factor: the stage's, and its largest worker's where it had workers."""
+    return ", ".join(f"{stage:.0f}" + (f" / {worker:.0f}" if worker else "")
+                     for stage, worker in zip(stage_mib, worker_mib, strict=True))
+
+
 def scaling_table(inputs: ReportInputs) -> Table:
     """benchmarks/scaling.py: each stage's time and peak memory at several release sizes."""
-    columns = ("stage", "factors", "seconds", "time slope", "peak MiB", "memory spread", "linear and flat")
+    columns = ("stage", "factors", "seconds", "time slope", "peak MiB (stage / largest worker)", "memory spread",
+               "linear and flat")
     scaling = inputs.benchmarks.get("scaling")
     title = "How each stage's cost grows with the data"
     if scaling is None:
@@ -398,13 +405,14 @@ def scaling_table(inputs: ReportInputs) -> Table:
         rows.append([label(row["stage"]), label(", ".join(f"{factor}x" for factor in row["factors"])),
                      label(", ".join(f"{seconds:.1f}" for seconds in row["seconds"])),
                      ours(scaling, file, f"summary.{index}.time_slope", 2) if slope is not None else not_measured(),
-                     label(", ".join(f"{mib:.0f}" for mib in row["peak_rss_mib"])),
+                     label(peaks(row["peak_rss_mib"], row["worker_peak_rss_mib"])),
                      ours(scaling, file, f"summary.{index}.memory_spread", 2),
                      yes_no(slope is not None and slope <= LINEAR_SLOPE and row["memory_spread"] <= FLAT_MEMORY)])
     return Table("scaling", title, PERFORMANCE_DOC, source("scaling", scaling), columns, rows,
                  [f"`{scaling['command']}`: the synthesizer's releases at each factor times the {scaling['profile']} "
                   "profile's image and patch counts, each stage in its own process as dvc repro runs it (the "
-                  "trainings: one epoch). Time slope: the log-log slope of the seconds over the factor (1 = linear); "
+                  f"trainings: one epoch; the data stages on {scaling['workers']} worker processes). Time slope: "
+                  "the log-log slope of the seconds over the factor (1 = linear); "
                   f"memory spread: the largest peak resident memory over the smallest (1 = flat). Linear and flat: "
                   f"slope ≤ {LINEAR_SLOPE} and spread ≤ {FLAT_MEMORY}."])
 

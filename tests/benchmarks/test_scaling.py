@@ -44,12 +44,14 @@ def test_one_factor_has_no_slope():
 
 def test_the_summary_gives_each_stage_its_slope_and_memory_spread():
     records = [{"run": "scaled", "factor": f, "stage": "build_terrain", "seconds": 2.0 * f, "peak_rss_mib": m,
-                "summary": ""} for f, m in ((1, 100.0), (4, 110.0), (16, 125.0))]
+                "worker_peak_rss_mib": w, "summary": ""} for f, m, w in ((1, 100.0, 0.0), (4, 110.0, 90.0),
+                                                                         (16, 125.0, 91.0))]
     records.append({"run": "study", "factor": 1, "stage": "build_terrain", "seconds": 50.0, "peak_rss_mib": 900.0,
-                    "summary": ""})
+                    "worker_peak_rss_mib": 95.0, "summary": ""})
     (row,) = scaling.summarise(records)
     assert row["factors"] == [1, 4, 16] and row["time_slope"] == pytest.approx(1.0)
     assert row["memory_spread"] == 1.25                                     # the study-size run is not a factor
+    assert row["worker_peak_rss_mib"] == [0.0, 90.0, 91.0]
 
 
 @pytest.mark.parametrize("stage", scaling.STAGES)
@@ -68,6 +70,8 @@ def test_a_run_writes_a_record_per_stage_and_factor(tmp_path, capsys):
     assert [(r["factor"], r["stage"]) for r in report["records"]] == [
         (1, "synthesize"), (1, "build_roughness"), (2, "synthesize"), (2, "build_roughness")]
     assert all(r["seconds"] > 0 and r["peak_rss_mib"] > 0 for r in report["records"])
+    if report["workers"] > 1:                              # the data stages ran on workers, measured apart
+        assert all(r["worker_peak_rss_mib"] > 0 for r in report["records"])
     patches = [r["summary"] for r in report["records"] if r["stage"] == "synthesize"]
     assert patches[0] != patches[1]                        # twice the patches at 2x
     assert [row["stage"] for row in report["summary"]] == ["synthesize", "build_roughness"]

@@ -97,7 +97,7 @@ WINOGRAD = {"size": "256x512", "wide_channels": 256, "device": "test CPU", "laye
                               ("compiled_winograd_everywhere", 0.3, 0.99996, 121, 9e-6))}}}
 SCALING = {"command": "python -m benchmarks.scaling", "profile": "default", "device": "test CPU", "summary": [
     {"stage": stage, "factors": [1, 4, 16], "seconds": seconds, "time_slope": slope, "peak_rss_mib": memory,
-     "memory_spread": round(max(memory) / min(memory), 3)}
+     "memory_spread": round(max(memory) / min(memory), 3), "worker_peak_rss_mib": [0.0, 120.0, 121.0]}
     for stage, seconds, slope, memory in (("build_terrain", [10.0, 41.0, 170.0], 1.02, [300.0, 310.0, 330.0]),
                                           ("synthesize", [5.0, 40.0, 300.0], 1.48, [200.0, 420.0, 900.0]))]}
 BENCHMARKS = {"inference": INFERENCE, "quantization": QUANTIZATION, "training": TRAINING, "roughness": ROUGHNESS,

@@ -3,14 +3,17 @@ uint8 annotation PNGs with the real 150-class indices, and objectInfo150.txt."""
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
 from src.core.atomic import write_text
 from src.core.config.data import SyntheticADE20KSettings
+from src.core.progress import progress
 from src.data.class_lists import ade20k_150_names
 from src.data.images import write_jpeg, write_png
+from src.data.parallel import ordered_map
 from src.data.synthetic.layout import add_blobs, outdoor_layout, render_regions
 from src.data.textures import apply_lighting, render_material, to_uint8
 
@@ -56,26 +59,32 @@ def _object_info(names: tuple[str, ...], pixel_counts: np.ndarray, train_images:
     return "\n".join(lines) + "\n"
 
 
-def write_ade20k(root: Path, settings: SyntheticADE20KSettings, seed: int) -> dict:
-    """Write the SceneParsing layout under `root`; returns counts for the stage summary."""
+def write_scene(root: Path, settings: SyntheticADE20KSettings, seed: int, job: tuple[str, int]) -> np.ndarray:
+    """One scene's photo and annotation, from its own seed; returns the annotation's class histogram."""
+    split, index = job
+    rng = np.random.default_rng([seed, 20, index, split == "validation"])
+    height = int(rng.integers(settings.height[0], settings.height[1] + 1))
+    width = int(rng.integers(settings.width[0], settings.width[1] + 1))
+    image, annotation = render_scene(rng, height, width)
+    stem = f"ADE_{'train' if split == 'training' else 'val'}_{index:08d}"
+    write_jpeg(root / "images" / split / f"{stem}.jpg", image)
+    write_png(root / "annotations" / split / f"{stem}.png", annotation)
+    return np.bincount(annotation.ravel(), minlength=len(ade20k_150_names()) + 1)
+
+
+def write_ade20k(root: Path, settings: SyntheticADE20KSettings, seed: int, workers: int = 1) -> dict:
+    """Write the SceneParsing layout under `root` (the scenes on `workers` processes, the same bytes for
+    any number); returns counts for the stage summary."""
     names = ade20k_150_names()
     pixel_counts = np.zeros(len(names) + 1, np.int64)
     present = {"training": np.zeros(len(names) + 1, np.int64),
                "validation": np.zeros(len(names) + 1, np.int64)}
     counts = {"training": settings.train_images, "validation": settings.val_images}
-    for split, number in counts.items():
-        prefix = "train" if split == "training" else "val"
-        for index in range(1, number + 1):
-            rng = np.random.default_rng([seed, 20, index, split == "validation"])
-            height = int(rng.integers(settings.height[0], settings.height[1] + 1))
-            width = int(rng.integers(settings.width[0], settings.width[1] + 1))
-            image, annotation = render_scene(rng, height, width)
-            stem = f"ADE_{prefix}_{index:08d}"
-            write_jpeg(root / "images" / split / f"{stem}.jpg", image)
-            write_png(root / "annotations" / split / f"{stem}.png", annotation)
-            values = np.bincount(annotation.ravel(), minlength=len(names) + 1)
-            pixel_counts += values
-            present[split] += values > 0
+    jobs = [(split, index) for split, number in counts.items() for index in range(1, number + 1)]
+    histograms = ordered_map(partial(write_scene, root, settings, seed), jobs, workers)
+    for (split, _), values in zip(jobs, progress(histograms, "synthesize ade20k", len(jobs)), strict=True):
+        pixel_counts += values
+        present[split] += values > 0
     write_text(root / "objectInfo150.txt",
                _object_info(names, pixel_counts, present["training"], present["validation"]))
     return {"images": sum(counts.values())}

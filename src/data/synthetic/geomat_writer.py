@@ -13,6 +13,7 @@ follows it."""
 from __future__ import annotations
 
 import io
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -20,8 +21,10 @@ import scipy.io
 
 from src.core.atomic import write_bytes, write_json
 from src.core.config.data import SyntheticGeoMatSettings
+from src.core.progress import progress
 from src.data import portable_math as pm
 from src.data.geomat import CLASSES
+from src.data.parallel import ordered_map
 from src.data.patch_camera import crop_camera
 from src.data.textures import render_material, shade_height_field, to_uint8
 
@@ -107,30 +110,37 @@ def crop_origin(rng: np.random.Generator, scale: int) -> tuple[int, int]:
     return int(rng.integers(0, width - scale + 1)), int(rng.integers(0, height - scale + 1))
 
 
-def write_geomat(root: Path, settings: SyntheticGeoMatSettings, seed: int) -> dict:
-    """Write `<Class>/Train/` and `<Class>/Test/` patches under `root`; returns counts for the stage summary."""
-    per_split = {"train": settings.train_per_class_and_scale, "test": settings.test_per_class_and_scale}
+def write_patch(root: Path, settings: SyntheticGeoMatSettings, seed: int, job: tuple[str, int, int, int]
+                ) -> tuple[str, float, bool]:
+    """One patch file, from its own seed; returns its path below `root`, its height std's scale and
+    whether a photo's camera describes it."""
+    split, class_number, scale, index = job
+    class_name = CLASSES[class_number - 1]
     low, high = pm.log(settings.height_std_cm)
+    rng = np.random.default_rng([seed, 40, split == "test", class_number, scale, index])
+    amplitude = float(pm.exp(rng.uniform(low, high)) * APPEARANCE[class_name][1])   # log-uniform
+    origin = crop_origin(rng, scale) if rng.random() < settings.photo_camera_share else None
+    fields = render_patch(rng, class_name, scale, settings.patch_size, amplitude, settings.albedo_contrast, origin)
+    image_id = int(rng.integers(1, 1000))
+    relative_path = f"{class_name}/{SPLIT_FOLDERS[split]}/{class_name}_{image_id:03d}_{scale}x{scale}_{index:03d}.mat"
+    buffer = io.BytesIO()
+    scipy.io.savemat(buffer, fields, do_compression=True)
+    write_bytes(root / relative_path, MAT_HEADER + buffer.getvalue()[len(MAT_HEADER):])
+    return relative_path, amplitude, origin is not None
+
+
+def write_geomat(root: Path, settings: SyntheticGeoMatSettings, seed: int, workers: int = 1) -> dict:
+    """Write `<Class>/Train/` and `<Class>/Test/` patches under `root` (on `workers` processes, the same
+    bytes for any number); returns counts for the stage summary."""
+    per_split = {"train": settings.train_per_class_and_scale, "test": settings.test_per_class_and_scale}
+    jobs = [(split, class_number, scale, index) for split, number in per_split.items()
+            for class_number in range(1, len(CLASSES) + 1) for scale in settings.scales for index in range(number)]
     amplitudes: dict[str, float] = {}
     photo_cameras: list[str] = []
-    for split, number in per_split.items():
-        for class_number, class_name in enumerate(CLASSES, start=1):
-            _, relative = APPEARANCE[class_name]
-            for scale in settings.scales:
-                for index in range(number):
-                    rng = np.random.default_rng([seed, 40, split == "test", class_number, scale, index])
-                    amplitude = float(pm.exp(rng.uniform(low, high)) * relative)   # log-uniform
-                    origin = crop_origin(rng, scale) if rng.random() < settings.photo_camera_share else None
-                    fields = render_patch(rng, class_name, scale, settings.patch_size, amplitude,
-                                          settings.albedo_contrast, origin)
-                    image_id = int(rng.integers(1, 1000))
-                    relative_path = (f"{class_name}/{SPLIT_FOLDERS[split]}/"
-                                     f"{class_name}_{image_id:03d}_{scale}x{scale}_{index:03d}.mat")
-                    buffer = io.BytesIO()
-                    scipy.io.savemat(buffer, fields, do_compression=True)
-                    write_bytes(root / relative_path, MAT_HEADER + buffer.getvalue()[len(MAT_HEADER):])
-                    amplitudes[relative_path] = round(amplitude, 6)
-                    if origin is not None:
-                        photo_cameras.append(relative_path)
+    written = ordered_map(partial(write_patch, root, settings, seed), jobs, workers)
+    for relative_path, amplitude, photo_camera in progress(written, "synthesize geomat", len(jobs)):
+        amplitudes[relative_path] = round(amplitude, 6)
+        if photo_camera:
+            photo_cameras.append(relative_path)
     write_json(root / "synthesis.json", {"height_std_cm": amplitudes, "photo_cameras": sorted(photo_cameras)})
     return {"patches": len(amplitudes), "photo_cameras": len(photo_cameras)}

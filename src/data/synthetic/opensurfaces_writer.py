@@ -12,6 +12,7 @@ Two quirks of the release are written too, so that the default run reads them:
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 
 import cv2
@@ -19,9 +20,11 @@ import numpy as np
 
 from src.core.atomic import write_text
 from src.core.config.data import SyntheticOpenSurfacesSettings
+from src.core.progress import progress
 from src.data import portable_math as pm
 from src.data.class_lists import opensurfaces_substances
 from src.data.images import write_jpeg, write_png
+from src.data.parallel import ordered_map
 from src.data.synthetic.layout import render_regions, smooth_curve
 from src.data.textures import apply_lighting, render_material, to_uint8
 
@@ -94,24 +97,32 @@ def exif_orientation(rng: np.random.Generator, index: int) -> int | None:
     return int(rng.choice(EXIF_ORIENTATIONS)) if index % EXIF_EVERY == 3 else None
 
 
-def write_opensurfaces(root: Path, settings: SyntheticOpenSurfacesSettings, seed: int) -> dict:
-    """Write the release layout under `root`; returns counts for the stage summary: the photos (with
-    their labels), the labels without a photo and the photos with an EXIF orientation tag."""
+def write_photo(root: Path, settings: SyntheticOpenSurfacesSettings, seed: int, index: int) -> bool:
+    """One photo and its label image, from its own seed (past `settings.photos`, the label alone: a
+    failed download); returns whether the photo has an EXIF orientation tag."""
+    rng = np.random.default_rng([seed, 30, index])
+    height = int(rng.integers(settings.height[0], settings.height[1] + 1))
+    width = int(rng.integers(settings.width[0], settings.width[1] + 1))
+    photo, label = render_photo(rng, height, width, settings.label_height)
+    photo_id = 100000 + index
+    write_png(root / "photos-labels" / f"{photo_id}.png", label)
+    if index > settings.photos:
+        return False                     # a failed download: the label is there, its photo is not
+    orientation = exif_orientation(rng, index)
+    write_jpeg(root / "photos" / f"{photo_id}.jpg", photo, orientation=orientation)
+    return orientation is not None
+
+
+def write_opensurfaces(root: Path, settings: SyntheticOpenSurfacesSettings, seed: int, workers: int = 1) -> dict:
+    """Write the release layout under `root` (the photos on `workers` processes, the same bytes for any
+    number); returns counts for the stage summary: the photos (with their labels), the labels without a
+    photo and the photos with an EXIF orientation tag."""
     names = opensurfaces_substances()
     rows = ["substance_id,substance_name,red_color"]
     rows += [f"{index},{name},{index}" for index, name in enumerate(names, start=1)]
     write_text(root / "label-substance-colors.csv", "\n".join(rows) + "\n")
-    missing, oriented = labels_without_photo(settings.photos), 0
-    for index in range(1, settings.photos + missing + 1):
-        rng = np.random.default_rng([seed, 30, index])
-        height = int(rng.integers(settings.height[0], settings.height[1] + 1))
-        width = int(rng.integers(settings.width[0], settings.width[1] + 1))
-        photo, label = render_photo(rng, height, width, settings.label_height)
-        photo_id = 100000 + index
-        write_png(root / "photos-labels" / f"{photo_id}.png", label)
-        if index > settings.photos:
-            continue                     # a failed download: the label is there, its photo is not
-        orientation = exif_orientation(rng, index)
-        write_jpeg(root / "photos" / f"{photo_id}.jpg", photo, orientation=orientation)
-        oriented += orientation is not None
+    missing = labels_without_photo(settings.photos)
+    indices = list(range(1, settings.photos + missing + 1))
+    oriented = sum(progress(ordered_map(partial(write_photo, root, settings, seed), indices, workers),
+                            "synthesize opensurfaces", len(indices)))
     return {"photos": settings.photos, "labels_without_photo": missing, "exif_oriented_photos": oriented}
