@@ -286,12 +286,21 @@ def measured_cells(arms, comparison: Comparison | None, adjusted_p: float | None
              value=comparison.detectable, note=f"|difference| found with probability {POWER:.0%} at α = {ALPHA}")]
 
 
-def conclusions_table(inputs: ReportInputs) -> Table:
-    """The study's conclusions (thesis.CLAIMS), each tested over the seeds, Holm-adjusted across all of them."""
+def experiment_cell(name: str, sweeps: dict[str, Sweep], figures: set[str]) -> Cell:
+    """A claim's experiment, linked to its curves where the report draws them, else to its table."""
+    if name in figures:
+        return Cell(name, href=f"#seed-curves-{name}", note="its curves over the seeds")
+    return Cell(name, href=f"#experiment-{name}") if name in sweeps else label(name)
+
+
+def conclusions_table(inputs: ReportInputs, figures: set[str] = frozenset()) -> Table:
+    """The study's conclusions (thesis.CLAIMS), each tested over the seeds, Holm-adjusted across all of them;
+    `figures`: the experiments whose curves the report draws."""
     found = claim_comparisons(inputs)
     adjusted = holm([None if comparison is None else comparison.p for _, _, comparison in found])
     tested = sum(p is not None for p in adjusted)
-    rows = [[label(claim.experiment), label(claim.statement, claim.reference),
+    sweeps = experiment_sweeps(inputs)
+    rows = [[experiment_cell(claim.experiment, sweeps, figures), label(claim.statement, claim.reference),
              label(f"{dict(SHOWN_METRICS).get(claim.metric, claim.metric)}, "
                    f"{'higher' if claim.higher_is_better else 'lower'} is better"),
              *measured_cells(arms, comparison, adjusted_p, tested),
@@ -319,6 +328,6 @@ def conclusions_table(inputs: ReportInputs) -> Table:
                  notes)
 
 
-def all_experiment_tables(inputs: ReportInputs) -> list[Table]:
-    return [conclusions_table(inputs),
+def all_experiment_tables(inputs: ReportInputs, figures: set[str] = frozenset()) -> list[Table]:
+    return [conclusions_table(inputs, figures),
             *(experiment_table(sweep, inputs.params) for sweep in experiment_sweeps(inputs).values())]

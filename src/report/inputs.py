@@ -212,6 +212,8 @@ class Sweep:
     summary: object = None        # summary.csv over the seeds (DataFrame), None where the experiment wrote none
     info: dict = field(default_factory=dict)   # sweep.json: name, figure, reference, overrides
     summary_csv: str | None = None
+    curves: object = None         # curves.csv (DataFrame: job, part, epoch, the val metrics), None where absent
+    curves_csv: str | None = None
 
 
 def shown_path(path: Path, root: Path) -> str:
@@ -245,8 +247,27 @@ def load_sweep(root: Path, table_dir: Path) -> Sweep:
     html = path.with_name("results.html")
     swept = tuple(column for column in frame.columns if column not in SWEEP_FIXED_COLUMNS)
     summary, info, summary_csv = load_sweep_summary(table_dir, root)
+    curves, curves_csv = load_sweep_curves(table_dir, root)
     return Sweep(table_dir.name, relative, html.resolve() if html.is_file() else None, frame, swept,
-                 summary, info, summary_csv)
+                 summary, info, summary_csv, curves, curves_csv)
+
+
+def load_sweep_curves(table_dir: Path, root: Path) -> tuple[object, str | None]:
+    """An experiment's curves.csv (its trainings' validation metrics per epoch), when there."""
+    import pandas as pd
+
+    path = table_dir / "curves.csv"
+    if not path.is_file():
+        return None, None
+    relative = shown_path(path, root)
+    try:
+        curves = pd.read_csv(path, keep_default_na=True)
+    except (OSError, ValueError, pd.errors.ParserError) as error:
+        raise DataError(relative, f"not a readable CSV table ({one_line(error)})") from error
+    absent = [column for column in ("job", "part", "epoch") if column not in curves.columns]
+    if absent:
+        raise DataError(relative, f"no column {', '.join(absent)} (not the curves of an experiment)")
+    return curves, relative
 
 
 def load_sweep_summary(table_dir: Path, root: Path) -> tuple[object, dict, str | None]:

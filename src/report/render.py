@@ -11,6 +11,7 @@ from jinja2 import Environment, FileSystemLoader, StrictUndefined
 from src.core import paths
 from src.core.config import Params
 from src.report.convergence import convergence_table
+from src.report.experiment_curves import experiment_curve_figures
 from src.report.experiments import all_experiment_tables
 from src.report.figures import all_figures
 from src.report.inputs import load_inputs
@@ -44,13 +45,16 @@ def build_report(root: Path, params: Params, params_file: Path, report: str = RE
     inputs = load_inputs(root, params, Path(params_file))
     report_dir = (root / report).parent
     skipped = inputs.terrain_stats["skipped"]
+    curves = experiment_curve_figures(inputs)
     return environment().get_template(TEMPLATE).render(
         provenance=provenance(root, params, inputs.params_sha256),
         generated_at=generated_at or generation_time(),
         rerun=RERUN,
         tables={**all_tables(inputs, report_dir), **performance_tables(inputs), "reference": reference_table(inputs),
                 "convergence-targets": convergence_table(inputs)},
-        experiment_tables=[study_settings_table(inputs), *all_experiment_tables(inputs)],
+        experiment_tables=[study_settings_table(inputs),
+                           *all_experiment_tables(inputs, {key.removeprefix("experiment-") for key in curves})],
+        experiment_figures=curves,
         lineage=load_lineage(root),
         figures=all_figures(inputs),
         inputs=inputs.files,

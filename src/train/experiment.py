@@ -23,7 +23,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from src.core.config import SweepParams, as_settings
 from src.core.errors import ConfigError
-from src.train.sweep import execute_job, write_table
+from src.train.sweep import execute_job, training_curves, write_table
 
 EXPERIMENTS_DIR = Path(__file__).resolve().parents[2] / "conf" / "experiment"
 SWEEP_DEFAULTS = EXPERIMENTS_DIR.parent / "sweep.yaml"
@@ -95,8 +95,9 @@ def applied(config: DictConfig, overrides: list[tuple[str, str, object]]) -> Dic
 
 def run_experiment(name: str, params: DictConfig, table_dir: Path, work_dir: Path, base: Path = Path(".")) -> Path:
     """Run experiment `name` on `params` (params.yaml's tree): every point into work_dir/<job>/, then
-    the table into table_dir (results.csv, summary.csv, their HTML, sweep.json). Every point's
-    settings are checked before the first trains. Returns results.csv."""
+    the table into table_dir (results.csv, summary.csv, their HTML, sweep.json, and curves.csv: every
+    training's validation metrics per epoch). Every point's settings are checked before the first
+    trains. Returns results.csv."""
     config, swept = experiment_config(name, params)
     stages = list(config.sweep.stages)
     fixed = [(o.get_key_element(), o.get_value_element_as_str(), o.value())
@@ -120,4 +121,5 @@ def run_experiment(name: str, params: DictConfig, table_dir: Path, work_dir: Pat
     info = {"name": name, "figure": config.sweep.figure, "reference": dict(config.sweep.reference),
             "stage": f"experiment@{name}", "sizes": [f"{key}={text}" for key, text, _ in fixed],
             "seeds": config.experiments.seeds, "table_dir": table_dir.as_posix()}
-    return write_table(rows, table_dir, info)
+    finished = {row["job"]: work_dir / row["dir"] for row in rows if not row["error"]}   # a failed job's: stale
+    return write_table(rows, table_dir, info, training_curves(finished))

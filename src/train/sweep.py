@@ -289,11 +289,30 @@ def html_table(frame, classes: str) -> str:
                          float_format=lambda value: f"{value:.4g}") + "\n"
 
 
-def write_table(rows: list[dict], table_dir: Path, info: dict | None = None) -> Path:
+TRAINING_DIRS = {"segmentation": "seg", "roughness": "rough"}     # a job's trainings, under its directory
+
+
+def training_curves(job_dirs: dict[int, Path]):
+    """One row per job, training and epoch: `job`, `part` (segmentation | roughness), then the columns
+    of the training's history.tsv (epoch, train_loss, the val metrics). The curves the report draws
+    over the seeds."""
+    import pandas as pd
+
+    frames = [pd.read_csv(history, sep="\t").assign(job=job, part=part)
+              for job, directory in job_dirs.items() for part, name in TRAINING_DIRS.items()
+              if (history := directory / name / "history.tsv").is_file()]
+    if not frames:
+        return pd.DataFrame(columns=["job", "part", "epoch"])
+    curves = pd.concat(frames, ignore_index=True)
+    return curves[["job", "part", *(column for column in curves.columns if column not in ("job", "part"))]]
+
+
+def write_table(rows: list[dict], table_dir: Path, info: dict | None = None, curves=None) -> Path:
     """results.csv / results.html (one row per job), summary.csv / summary.html (one row per
-    setting, over its seeds: src/train/sweep_summary.py) and the sweep's sweep.json (`info`: its
-    name, thesis figure, reference setting, overrides) in `table_dir`, together; a `table_dir` with
-    files this command did not write is refused unless info["overwrite"] (src/core/owned_folder.py)."""
+    setting, over its seeds: src/train/sweep_summary.py), the sweep's sweep.json (`info`: its
+    name, thesis figure, reference setting, overrides) and, when given, curves.csv (training_curves)
+    in `table_dir`, together; a `table_dir` with files this command did not write is refused unless
+    info["overwrite"] (src/core/owned_folder.py)."""
     info = info or {}
     frame = results_frame(rows)
     swept = [column for column in frame.columns if column not in ("job", *SWEEP_COLUMNS)]
@@ -304,6 +323,8 @@ def write_table(rows: list[dict], table_dir: Path, info: dict | None = None) -> 
         write_text(staging / "results.html", html_table(frame, "sweep-results"))
         write_text(staging / "summary.csv", summary.to_csv(index=False))
         write_text(staging / "summary.html", html_table(summary, "sweep-summary"))
+        if curves is not None:
+            write_text(staging / "curves.csv", curves.to_csv(index=False))
     return table_dir / "results.csv"
 
 

@@ -146,7 +146,10 @@ HAND_EXPERIMENTS = {
 
 def write_experiment(table_dir: Path, name: str, run: tuple, pipeline: bool) -> None:
     """The tables of an experiment through src.sweep's own writer (results, summary, sweep.json): as
-    stage experiment@<name> writes them (`pipeline`), or as a sweep by hand."""
+    stage experiment@<name> writes them (`pipeline`, with curves.csv: three epochs a job, the last at
+    its score), or as a sweep by hand."""
+    import pandas as pd
+
     from src.train.sweep import write_table
 
     figure, metric, reference, values = run
@@ -160,9 +163,14 @@ def write_experiment(table_dir: Path, name: str, run: tuple, pipeline: bool) -> 
                                                          f"seed={seed}"],
                          "metrics": metrics, "seconds": 2.0, "error": None, "sweep_id": None, "dir": str(len(rows))})
     info = {"name": name, "figure": figure, "reference": dict(item.split("=") for item in reference.split())}
+    curves = None
     if pipeline:
         info.update(stage=f"experiment@{name}", sizes=SIZES_OF_POINTS, seeds=3)
-    write_table(rows, table_dir, info)
+        part, sign = ("segmentation", -1) if metric == "val_mean_iou" else ("roughness", 1)
+        curves = pd.DataFrame([{"job": row["job"], "part": part, "epoch": epoch, "train_loss": 1.0 / epoch,
+                                metric: row["metrics"][metric] + sign * 0.01 * (3 - epoch)}
+                               for row in rows for epoch in (1, 2, 3)])
+    write_table(rows, table_dir, info, curves)
 
 
 def write_report_inputs(root: Path, sweeps: bool = True, data_source: str = "synthetic", init: bool = True) -> dict:
@@ -451,10 +459,12 @@ def fixture_figures(rendered) -> dict:
 
 @pytest.fixture
 def figures_drawn_once(monkeypatch, fixture_figures) -> None:
-    """The figures of the fixture inputs, drawn once: for tests about the tables and the header."""
+    """The figures of the fixture inputs, drawn once: for tests about the tables and the header (the
+    experiments' curves are left out)."""
     from src.report import render as render_module
 
     monkeypatch.setattr(render_module, "all_figures", lambda _inputs: fixture_figures)
+    monkeypatch.setattr(render_module, "experiment_curve_figures", lambda _inputs: {})
 
 
 # ------------------------------------------------------------------------------------------ tables
@@ -669,6 +679,18 @@ def test_each_experiment_shows_mean_and_std_over_its_seeds_against_the_reference
     assert "thesis: Fig. C.3" in html and "dvc repro experiment@freeze (segmentation_training.epochs=4)" in html
     assert "Every point trained at segmentation_training.epochs=4" in html and "9 jobs in 18 s" in html
     assert tables["experiment-block"]                          # by hand, under its own name
+
+
+def test_each_curve_experiment_draws_its_seed_bands_under_its_table_and_its_claims_link_there(rendered):
+    _, _, html = rendered
+    for name in ("networks", "segmentation_lr", "skip", "roughness_grid"):
+        table, figure = html.index(f'id="experiment-{name}"'), html.index(f'<figure id="seed-curves-{name}">')
+        assert table < figure < html.index('<section class="table"', table + 1)      # right under its table
+    assert '<figure id="seed-curves-freeze">' not in html                          # Fig. C.3 is no curve
+    caption = html[html.index('<figure id="seed-curves-skip">'):].split("</figure>")[0]
+    assert "falls faster" in caption and "True 0.1250 ± 0.0071 (2 seeds); False 0.1250 ± 0.0000 (2 seeds)" in caption
+    conclusions = parse(html)
+    assert "#seed-curves-skip" in conclusions.urls and "#experiment-freeze" in conclusions.urls
 
 
 def test_the_headline_tables_show_the_seed_statistics_beside_the_single_run(rendered):

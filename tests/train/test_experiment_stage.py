@@ -97,6 +97,10 @@ def test_a_run_writes_the_table_and_a_rerun_copies_every_finished_training(tmp_p
     assert info["stage"] == "experiment@skip" and info["sizes"] == ["roughness_training.epochs=1"]
     assert info["figure"] == "Fig. B.6" and info["seeds"] == 2
     assert all("roughness_training.epochs=1" in line for line in results["overrides"])
+    curves = pd.read_csv(tmp_path / "table" / "curves.csv")      # one epoch of each job's roughness training
+    assert curves[["job", "part", "epoch"]].values.tolist() == [[job, "roughness", 1] for job in range(4)]
+    history = pd.read_csv(tmp_path / "jobs" / "3" / "rough" / "history.tsv", sep="\t")
+    assert curves.loc[3, "val_rmse"] == history.loc[0, "val_rmse"]
     capsys.readouterr()
     again = run_experiment("skip", params, tmp_path / "again", tmp_path / "jobs-again", tmp_path)
     assert capsys.readouterr().out.count("reused the finished training") == 4
