@@ -16,6 +16,7 @@ from src.data.build_roughness import build_roughness_dataset
 from src.data.build_terrain import build_terrain_dataset
 from src.data.parallel import WORKERS_VARIABLE, ordered_map, worker_count
 from src.data.synthetic.ade20k_writer import write_ade20k
+from src.data.synthetic.camera_writer import write_camera_split
 from src.data.synthetic.geomat_writer import write_geomat
 from src.data.synthetic.opensurfaces_writer import write_opensurfaces
 
@@ -91,3 +92,9 @@ def test_the_synthesizers_write_the_serial_bytes_on_two_workers(tmp_path, raw_ro
     serial = digests(raw_root)
     assert {path.split("/")[0] for path in serial} == {"ade20k", "opensurfaces", "geomat"}
     assert digests(tmp_path) == serial
+
+
+def test_the_camera_split_has_the_serial_bytes_on_two_workers(tmp_path, smoke_data, smoke_settings):
+    write_camera_split(tmp_path, smoke_settings.camera_split, 0, workers=2)   # smoke_data's: one worker, seed 0
+    serial = digests(smoke_data / "camera")
+    assert len(serial) == 2 * smoke_settings.camera_split.images and digests(tmp_path) == serial

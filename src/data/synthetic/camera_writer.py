@@ -13,14 +13,17 @@ files have the same bytes on every CPU."""
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
 from src.core.config.data import CameraSplitSettings
+from src.core.progress import progress
 from src.core.terrain_classes import NUM_TERRAIN_CLASSES, TERRAIN_MATERIALS, UNLABELLED
 from src.data import portable_math as pm
 from src.data.images import write_jpeg, write_png
+from src.data.parallel import ordered_map
 from src.data.synthetic.layout import add_blobs, outdoor_layout, render_regions
 from src.data.textures import apply_lighting, render_material, to_uint8
 
@@ -85,15 +88,20 @@ def through_camera(image: np.ndarray, labels: np.ndarray, rng: np.random.Generat
     return to_uint8(photo), seen, quality
 
 
-def write_camera_split(root: Path, settings: CameraSplitSettings, seed: int) -> dict:
-    """images/camera_<n>.jpg and labels/camera_<n>.png under `root`; returns counts for the stage summary."""
-    height, width = settings.size
-    labelled = 0
-    for index in range(1, settings.images + 1):
-        rng = np.random.default_rng([seed, 50, index])     # stream 50: no other writer draws from it
-        scene, labels = render_terrain_scene(rng, height, width)
-        photo, seen, quality = through_camera(scene, labels, rng, settings)
-        write_jpeg(root / "images" / f"camera_{index:05d}.jpg", photo, quality=quality)
-        write_png(root / "labels" / f"camera_{index:05d}.png", seen)
-        labelled += int((seen != UNLABELLED).sum())
+def write_camera_photo(root: Path, settings: CameraSplitSettings, seed: int, index: int) -> int:
+    """One photo and its labels, from its own seed; returns its labelled pixels."""
+    rng = np.random.default_rng([seed, 50, index])     # stream 50: no other writer draws from it
+    scene, labels = render_terrain_scene(rng, *settings.size)
+    photo, seen, quality = through_camera(scene, labels, rng, settings)
+    write_jpeg(root / "images" / f"camera_{index:05d}.jpg", photo, quality=quality)
+    write_png(root / "labels" / f"camera_{index:05d}.png", seen)
+    return int((seen != UNLABELLED).sum())
+
+
+def write_camera_split(root: Path, settings: CameraSplitSettings, seed: int, workers: int = 1) -> dict:
+    """images/camera_<n>.jpg and labels/camera_<n>.png under `root` (the photos on `workers` processes,
+    the same bytes for any number); returns counts for the stage summary."""
+    indices = list(range(1, settings.images + 1))
+    labelled = sum(progress(ordered_map(partial(write_camera_photo, root, settings, seed), indices, workers),
+                            "synthesize_camera", len(indices)))
     return {"images": settings.images, "labelled_pixels": labelled}
