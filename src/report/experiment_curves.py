@@ -1,7 +1,8 @@
-"""The experiments whose thesis figure is a training curve (Fig. 2's networks, Fig. B.4, Fig. B.6 and
-Table B.4's grid), drawn over the seeds: per setting, the validation metric after each epoch as the
-mean over the seeds, in a band of ± one sample standard deviation, from the experiment stage's
-curves.csv (one row per job, training and epoch) joined to results.csv (each job's setting)."""
+"""The experiments whose thesis figure is a training curve (Fig. 2's networks, Fig. B.4, Fig. B.6,
+Table B.4's grid and Fig. C.2), drawn over the seeds: per setting, the validation metric after each
+epoch as the mean over the seeds, in a band of ± one sample standard deviation. From the experiment
+stage's curves.csv (one row per job, training and epoch) joined to results.csv (each job's setting),
+and from compare_init's models/init/curves.csv (one row per weights file, seed and epoch)."""
 
 from __future__ import annotations
 
@@ -11,10 +12,11 @@ import matplotlib
 import numpy as np
 from matplotlib.ticker import MaxNLocator
 
+from src.report import thesis
 from src.report.experiments import experiment_sweeps, setting_keys
 from src.report.figures import STYLE, FigureImage, new_figure, png_data_uri
 from src.report.formatting import format_number
-from src.report.inputs import ReportInputs, Sweep
+from src.report.inputs import INIT_MODELS, ReportInputs, Sweep
 
 
 @dataclass(frozen=True)
@@ -60,18 +62,24 @@ def setting_title(keys: list[str], values: tuple) -> str:
     return ", ".join(f"{key}={value}" for key, value in zip(keys, values, strict=True))
 
 
+def bands(curves, keys: list[str], metric: str) -> dict[str, SeedBand]:
+    """The band of each setting (`keys`' values) of `curves` (one row per seed and epoch), in the order
+    the settings first appear."""
+    found = {}
+    for values, group in curves.groupby(keys, sort=False):
+        by_epoch = group.groupby("epoch")[metric]
+        found[setting_title(keys, values)] = SeedBand(
+            by_epoch.mean().index.to_numpy(), by_epoch.mean().to_numpy(), by_epoch.std(ddof=1).to_numpy(),
+            by_epoch.count().to_numpy())
+    return found
+
+
 def seed_bands(sweep: Sweep, part: str, metric: str) -> dict[str, SeedBand]:
     """Each setting's band, in the order of the sweep's jobs; jobs that failed are left out."""
     keys = setting_keys(sweep)
     finished = sweep.frame[sweep.frame["error"].isna()][["job", *keys]]
-    curves = sweep.curves[sweep.curves["part"] == part][["job", "epoch", metric]].merge(finished, on="job")
-    bands = {}
-    for values, group in curves.groupby(keys, sort=False):
-        by_epoch = group.groupby("epoch")[metric]
-        bands[setting_title(keys, values)] = SeedBand(
-            by_epoch.mean().index.to_numpy(), by_epoch.mean().to_numpy(), by_epoch.std(ddof=1).to_numpy(),
-            by_epoch.count().to_numpy())
-    return bands
+    return bands(sweep.curves[sweep.curves["part"] == part][["job", "epoch", metric]].merge(finished, on="job"),
+                 keys, metric)
 
 
 def last_epoch_phrase(bands: dict[str, SeedBand]) -> str:
@@ -83,28 +91,47 @@ def last_epoch_phrase(bands: dict[str, SeedBand]) -> str:
     return f"Ours after epoch {int(max(band.epochs[-1] for band in bands.values()))}: {'; '.join(parts)}."
 
 
-def curve_figure(sweep: Sweep, shown: CurveFigure) -> FigureImage:
-    """One experiment's curves: a line per setting (the mean over the seeds), its band ± one std."""
-    bands = seed_bands(sweep, shown.part, shown.metric)
+def band_plot(found: dict[str, SeedBand], axis: str) -> str:
+    """A line per setting (the mean over the seeds) in its band ± one std, as a PNG URI."""
     with matplotlib.rc_context(STYLE):
         figure = new_figure(6.5, 3.2)
         axes = figure.add_subplot()
-        for title, band in bands.items():
+        for title, band in found.items():
             line, = axes.plot(band.epochs, band.mean, marker="o", markersize=3, label=title)
             axes.fill_between(band.epochs, band.mean - band.std, band.mean + band.std, color=line.get_color(),
                               alpha=0.2, linewidth=0)
         axes.set_xlabel("epoch")
         axes.xaxis.set_major_locator(MaxNLocator(integer=True))
-        axes.set_ylabel(shown.axis)
+        axes.set_ylabel(axis)
         axes.grid(alpha=0.3)
         axes.legend(fontsize=7)
-        uri = png_data_uri(figure)
+        return png_data_uri(figure)
+
+
+def curve_figure(sweep: Sweep, shown: CurveFigure) -> FigureImage:
+    """One experiment's curves over the seeds."""
+    bands = seed_bands(sweep, shown.part, shown.metric)
+    uri = band_plot(bands, shown.axis)
     figure_name = sweep.info.get("figure") or sweep.name
     return FigureImage(f"seed-curves-{sweep.name}", f"{figure_name}: {shown.axis} per epoch over the seeds",
                        figure_name,
                        f"stage {sweep.info.get('stage') or sweep.name} → {sweep.curves_csv}, {sweep.csv}",
                        f"{shown.thesis} Here: each setting's mean over the seeds, the band ± one sample standard "
                        f"deviation. {last_epoch_phrase(bands)}", uri, f"{shown.axis} per epoch, per setting")
+
+
+def init_figure(inputs: ReportInputs) -> FigureImage:
+    """Fig. C.2: the network fine-tuned from each initial weights file, mean IoU per epoch over the seeds."""
+    found = bands(inputs.init_seed_curves.assign(start=lambda frame: "from " + frame["name"]), ["start"],
+                  "val_mean_iou")
+    network = thesis.NETWORK_TITLES.get(inputs.init_comparison["network"], inputs.init_comparison["network"])
+    return FigureImage("figure-c2", f"{network}: validation mean IoU per epoch from each initial weights file",
+                       "Fig. C.2", f"stage compare_init → {INIT_MODELS}/curves.csv",
+                       "The thesis's Fig. C.2: SegNet fine-tuned from Cityscapes weights does better than from "
+                       "SUN-RGBD's, an indoor dataset less related to terrain. Here: each file's mean over the seeds, "
+                       "the band ± one sample standard deviation (the table above scores each seed at the epoch its "
+                       f"checkpoint rule kept). {last_epoch_phrase(found)}",
+                       band_plot(found, "validation mean IoU"), "validation mean IoU per epoch per initialisation")
 
 
 def experiment_curve_figures(inputs: ReportInputs) -> dict[str, FigureImage]:

@@ -26,7 +26,6 @@ from src.report.epochs import rule_phrase
 from src.report.inputs import (
     BENCHMARK_FILES,
     CONFUSION_MATRICES,
-    INIT_MODELS,
     ROUGHNESS_MODELS,
     ROUGHNESS_SAMPLES,
     SEGMENTATION_MODELS,
@@ -242,19 +241,6 @@ def segmentation_curves(inputs: ReportInputs) -> FigureImage:
                        uri, "validation mean IoU per epoch")
 
 
-def init_curves(inputs: ReportInputs) -> FigureImage:
-    """Fig. C.2: validation mean IoU per epoch from each initial weights file (stage compare_init)."""
-    uri = mean_iou_curves({f"from {name}": curve for name, curve in inputs.init_curves.items()},
-                          {f"from {name}": int(summary["epoch"]) for name, summary in inputs.init_summaries.items()})
-    network = thesis.NETWORK_TITLES.get(inputs.init_comparison["network"], inputs.init_comparison["network"])
-    return FigureImage("figure-c2", f"{network}: validation mean IoU per epoch from each initial weights file",
-                       "Fig. C.2", f"stage compare_init → {INIT_MODELS}/<name>/history.tsv, summary.json (epoch)",
-                       "Validation mean IoU after each epoch of the fine-tuning from each file (dashed: with the "
-                       "confidence rule); one training per file. "
-                       f"{kept_caption(inputs.init_summaries, 'segmentation')}",
-                       uri, "validation mean IoU per epoch per initialisation")
-
-
 def roughness_curves(inputs: ReportInputs) -> FigureImage:
     """The training curves behind Table B.4: validation RMSE per epoch of the optimizer x loss grid."""
     names = list(inputs.roughness_curves)
@@ -442,6 +428,5 @@ def all_figures(inputs: ReportInputs) -> dict[str, FigureImage]:
                roughness_examples(inputs), roughness_curves(inputs),
                *(traverse_timeline(inputs, course, "figure-9" if index == 0 else f"figure-9-{course}")
                  for index, course in enumerate(inputs.traverse["course_order"])),
-               *([init_curves(inputs)] if inputs.init_curves else []),
                *([scaling_figure(inputs)] if "scaling" in inputs.benchmarks else [])]
     return {figure.key: figure for figure in figures}

@@ -177,24 +177,26 @@ def load_npz(root: Path, relative: str, required: dict[str, int]) -> dict[str, n
     return arrays
 
 
-def load_tsv(root: Path, relative: str, columns: tuple[str, ...]):
-    """A training curve (history.tsv): the columns the report plots, one row per epoch."""
+def load_tsv(root: Path, relative: str, columns: tuple[str, ...], separator: str = "\t", labels: tuple[str, ...] = ()):
+    """A training curve (history.tsv; with separator "," and a `labels` column, compare_init's
+    curves.csv): the columns the report plots, one row per epoch; all numbers but the labels."""
     import pandas as pd
 
     path = root / relative
     if not path.is_file():
         raise missing_file(relative)
     try:
-        frame = pd.read_csv(path, sep="\t")
+        frame = pd.read_csv(path, sep=separator)
     except (OSError, ValueError, pd.errors.ParserError) as error:
-        raise DataError(relative, f"not a readable tab-separated table ({one_line(error)})") from error
+        kind = "CSV" if separator == "," else "tab-separated"
+        raise DataError(relative, f"not a readable {kind} table ({one_line(error)})") from error
     absent = [column for column in columns if column not in frame.columns]
     if absent:
         raise DataError(relative, f"no column {', '.join(absent)}")
     if frame.empty:
         raise DataError(relative, "no rows (no epoch trained)")
     frame = frame[list(columns)]
-    if not all(pd.api.types.is_numeric_dtype(frame[column]) for column in columns):
+    if not all(pd.api.types.is_numeric_dtype(frame[column]) for column in columns if column not in labels):
         raise DataError(relative, "a column holds something other than numbers")
     return frame
 
@@ -308,6 +310,7 @@ class ReportInputs:
     segmentation_summaries: dict = field(default_factory=dict)  # network -> summary.json
     init_comparison: dict = field(default_factory=dict)         # models/init/comparison.json (Fig. C.2)
     init_curves: dict = field(default_factory=dict)             # name -> DataFrame (models/init/<name>/)
+    init_seed_curves: object = None                             # models/init/curves.csv: every seed's (DataFrame)
     init_summaries: dict = field(default_factory=dict)          # name -> summary.json
     pretraining: dict = field(default_factory=dict)             # models/pretrained/<task>/<network> -> summary.json
     roughness_curves: dict = field(default_factory=dict)       # <optimizer>-<loss> -> DataFrame
@@ -372,6 +375,9 @@ def load_inputs(root: Path, params: Params, params_file: Path) -> ReportInputs:
         inputs.segmentation_summaries[network] = read_output(root, f"{SEGMENTATION_MODELS}/{network}/summary.json",
                                                              outputs.SegmentationSummary)
     inputs.init_comparison = read_output(root, INIT_COMPARISON, outputs.InitComparison)
+    if inputs.init_comparison["trained"]:
+        inputs.init_seed_curves = load_tsv(root, f"{INIT_MODELS}/curves.csv",
+                                           ("name", "seed", "epoch", "val_mean_iou"), separator=",", labels=("name",))
     for name in inputs.init_comparison["trained"]:
         inputs.init_curves[name] = load_tsv(root, f"{INIT_MODELS}/{name}/history.tsv", SEGMENTATION_CURVE_COLUMNS)
         inputs.init_summaries[name] = read_output(root, f"{INIT_MODELS}/{name}/summary.json",
@@ -397,6 +403,7 @@ def load_inputs(root: Path, params: Params, params_file: Path) -> ReportInputs:
               for file in ("history.tsv", "summary.json")), INIT_COMPARISON,
             *(f"{INIT_MODELS}/{name}/{file}" for name in inputs.init_comparison["trained"]
               for file in ("history.tsv", "summary.json")),
+            *([f"{INIT_MODELS}/curves.csv"] if inputs.init_comparison["trained"] else []),
             *(f"{ROUGHNESS_MODELS}/{name}/{file}" for name in inputs.roughness_models
               for file in ("history.tsv", "summary.json")), TRAVERSE_METRICS,
             *map(course_decisions, inputs.traverse["course_order"]),

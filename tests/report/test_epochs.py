@@ -62,7 +62,6 @@ def test_the_curves_star_the_kept_epoch_and_say_by_which_rule(html):
             f"{SEGMENTATION_BEST}; lr_schedule: constant.") in html
     assert ("(adam-berhu 3, adam-euclidean 3, rmsprop-berhu 3, rmsprop-euclidean 3, sgd-berhu 2, sgd-euclidean 3): "
             f"{ROUGHNESS_BEST}; lr_schedule: constant.") in html
-    assert "(cityscapes 2, sun_rgbd 2)" in html                                           # Fig. C.2's curves
 
 
 def test_the_star_sits_on_the_kept_epochs_point():

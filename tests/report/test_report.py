@@ -148,8 +148,6 @@ def write_experiment(table_dir: Path, name: str, run: tuple, pipeline: bool) -> 
     """The tables of an experiment through src.sweep's own writer (results, summary, sweep.json): as
     stage experiment@<name> writes them (`pipeline`, with curves.csv: three epochs a job, the last at
     its score), or as a sweep by hand."""
-    import pandas as pd
-
     from src.train.sweep import write_table
 
     figure, metric, reference, values = run
@@ -272,6 +270,11 @@ def write_report_inputs(root: Path, sweeps: bool = True, data_source: str = "syn
                 for epoch in range(1, 4)]
         init_summaries[f"models/init/{name}/summary.json"] = write_segmentation_run(
             root / f"models/init/{name}", "segnet", INIT_FILES[name], rows)
+    if comparison["trained"]:      # every seed's curve: seed 0's above, each next one 0.01 higher
+        seeds = [{"name": name, "seed": seed, "epoch": epoch, "train_loss": 1 / epoch,
+                  "val_mean_iou": (0.3, 0.5, 0.4)[epoch - 1] - 0.1 * number + 0.01 * seed}
+                 for number, name in enumerate(comparison["trained"]) for seed in range(3) for epoch in range(1, 4)]
+        (root / "models/init/curves.csv").write_text(pd.DataFrame(seeds).to_csv(index=False), encoding="utf-8")
     for name in GRID:   # sgd-berhu's lowest val RMSE is its second epoch of 3, the others' their last
         rows = [{"epoch": epoch, "train_loss": 0.2 / epoch,
                  "val_rmse": SGD_BERHU_CURVE[epoch - 1] if name == "sgd-berhu" else 0.3 / epoch,
@@ -809,6 +812,8 @@ def test_the_init_comparison_shows_each_file_with_its_kept_and_best_epoch(render
     # 0.1 at every seed: a paired t-test's p is ~0
     assert "cityscapes − sun_rgbd = +0.1000 mean IoU, paired t p &lt; 0.0001 (unadjusted" in html
     assert re.search(r'<figure id="figure-c2">\s*<img src="data:image/png;base64,', html)
+    caption = html[html.index('<figure id="figure-c2">'):].split("</figure>")[0]
+    assert "from cityscapes 0.4100 ± 0.0100 (3 seeds); from sun_rgbd 0.3100 ± 0.0100 (3 seeds)" in caption
 
 
 def test_without_two_weights_files_the_init_comparison_says_what_it_needs(tmp_path, figures_drawn_once):
@@ -828,7 +833,7 @@ def test_without_two_weights_files_the_init_comparison_says_what_it_needs(tmp_pa
                                       "models/seg/enet/history.tsv", "models/rough/adam-euclidean/history.tsv",
                                       "models/rough/sgd-berhu/summary.json", "metrics/traverse.json",
                                       "models/seg/segnet/summary.json", "models/init/comparison.json",
-                                      "models/init/sun_rgbd/history.tsv",
+                                      "models/init/sun_rgbd/history.tsv", "models/init/curves.csv",
                                       "traverse/default.jsonl", "traverse/hilly.jsonl"])
 def test_a_missing_input_is_one_line_naming_it(report_root, relative):
     (report_root / relative).unlink()

@@ -10,6 +10,7 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
+import pandas as pd
 import pytest
 import torch
 
@@ -61,6 +62,10 @@ def test_each_file_trains_its_own_network_named_by_its_sha256(workspace, smoke_p
     assert first[0]["val_mean_iou"] == json.loads(Path("models/init/cityscapes/summary.json").read_text())[
         "val_mean_iou"]                                        # the folder holds seed 0's training
     assert Path("checkpoints/init/cityscapes/seed-1/model.pt").is_file()
+    curves = pd.read_csv("models/init/curves.csv")          # every seed's curve, seed 1's from its checkpoint folder
+    assert curves[["name", "seed", "epoch"]].values.tolist() == [[name, seed, 1] for name in weights for seed in (0, 1)]
+    seed_1 = pd.read_csv("checkpoints/init/sun_rgbd/seed-1/history.tsv", sep="\t")
+    assert curves.loc[3, "val_mean_iou"] == seed_1.loc[0, "val_mean_iou"]
     trained = {}
     for name, path in weights.items():
         summary = json.loads(Path(f"models/init/{name}/summary.json").read_text())
