@@ -1,43 +1,10 @@
-"""Inference time of the study's networks (Table B.1, Table A.1, Sec. V.B), measured side by side.
+"""Inference time of the study's networks (Table B.1, Table A.1, Sec. V-B), measured side by side.
 
-    python -m benchmarks.inference [--models segnet,enet,fcn8s,segnet_roughness,enet_roughness]
-        [--sizes 256x512,192x384]
-        [--paths eager,folded,folded_channels_last,compiled,compiled_winograd,aot_compiled,onnxruntime,
-                 onnxruntime_int8]
-        [--runs 10] [--warmup 3] [--threads N] [--device cpu|cuda] [--compile-timeout 300]
-        [--reference LABEL FILE] [--out reports/benchmarks/inference.json]
+    python -m benchmarks.inference [--models ...] [--sizes 256x512,192x384] [--paths eager,folded,...] [--runs 10]
+        [--warmup 3] [--threads N] [--device cpu|cuda] [--compile-timeout 300] [--reference LABEL FILE] [--out FILE]
 
-Batch 1, eval mode, torch.inference_mode; warm-up runs, then timed rounds that run every path once in
-turn (interleaved, so a slow spell of the machine hits all paths alike): the median, min and max per
-path (CUDA synchronised) and "speedup_vs_eager", the median of the same-round eager / path ratios.
-Untrained weights with the study's width (1.0) and 6 terrain classes, BN statistics randomised (seeded)
-so that folding is really exercised: time does not depend on the weights. One record per model x size x
-path, plus a "reference" record with this run's fp32 GEMM and 3x3-conv throughput, so the numbers can be
-put in context. Every path but eager records "max_abs_diff_vs_eager" (its output against the eager
-network's on the same input) and "label_agreement_vs_eager" (the share of pixels whose class is eager's).
-
-Paths: eager, folded, folded_channels_last (src/inference/timing.py); compiled: torch.compile (inductor,
-with freezing: weights as constants, prepacked for oneDNN) of the folded network in channels_last
-(compile time recorded as "compile_s"); compiled_winograd: the same with the wide convolutions (>= 256
-channels on one side, >= 128 on the other) computed as Winograd F(2x2, 3x3) GEMMs
-(src/inference/winograd.py; where that pays and what it costs in accuracy on the trained network:
-`python -m benchmarks.winograd`); aot_compiled: the folded channels_last network compiled ahead of time by
-AOTInductor (src.inference.compiled.AheadOfTimeNetwork: the same inductor kernels, called from C++ without
-Dynamo's guards or Python between them); onnxruntime: the folded network exported with
-src.deploy.export.export_onnx, run by onnxruntime's CPUExecutionProvider with all graph optimisations
-and intra-op threads = the torch thread count; onnxruntime_int8: that graph statically quantised
-(src/deploy/quantize.py, calibrated on seeded random inputs; its accuracy on the trained networks:
-`python -m benchmarks.quantization`). A path that fails (or whose compilation runs
-past --compile-timeout) becomes a record with "skipped": "<reason>" and no times. Without --paths every
-path runs (CUDA: the torch ones; the onnxruntime paths are skipped there), so a plain run shows the real best.
-
---reference LABEL FILE: a peer's network, e.g. `--reference public-enet PyTorch-ENet/models/enet.py` (a Python
-file defining class ENet(num_classes), as the public PyTorch-ENet does; FILE:CLASS names another class),
-built with 6 classes and BN randomised alike, timed eager in the same interleaved rounds as every model x
-size: its record has "model": LABEL, "reference_file" and "timed_with" (the model of those rounds), and
-every path of that model records "speedup_vs_reference", the median of the same-round reference / path
-ratios. Nothing of the peer's code is part of this project: the file is the user's.
-The measuring code is src/inference/timing.py, shared with the `benchmark` stage (metrics/timing.json)."""
+docs/performance.md, "What each benchmark measures and records", has the paths and the JSON fields.
+"""
 
 from __future__ import annotations
 

@@ -1,22 +1,10 @@
-"""What int8 costs in accuracy and gains in time on the trained segmentation networks (the rule: an
-int8 path is kept only where val mean IoU drops by <= 1 point; Fig. 2 / Table B.3's metric).
+"""What int8 costs in accuracy and gains in time on the trained segmentation networks (kept at <= 1 mIoU point lost).
 
     python -m benchmarks.quantization [--models segnet,enet] [--calibration 16] [--runs 10] [--warmup 2]
-        [--threads N] [--params params.yaml] [--terrain data/terrain] [--models-dir models]
-        [--out reports/benchmarks/quantization.json]
+        [--threads N] [--params params.yaml] [--terrain data/terrain] [--models-dir models] [--out FILE]
 
-Per trained network (models/seg/<network>/model.pt, rebuilt with params.yaml's settings, the evaluate
-stage's loader): BN folded, exported to ONNX, quantised to int8 by src/deploy/quantize.py with its
-activation ranges calibrated on the first --calibration images of the TRAIN split (never val), once
-all int8 and once with the first and last layers left fp32 (per-layer exclusion). The whole val split
-is then scored four ways with the evaluate stage's code (one confusion matrix, with and without the
-confidence threshold): eager PyTorch (the evaluate stage's numbers), ONNX Runtime fp32 and the two
-int8 graphs. Then the four are timed interleaved (src/inference/timing.py) on the first val image.
-Last, "int8_ceiling" (once per run, in every record): one wide 3x3 convolution (512 -> 512 channels
-at 32x64, as in SegNet's fourth block at 256x512) timed fp32 and int8 in ONNX Runtime, with the CPU's
-int8 dot-product extensions (VNNI, AMX) read from /proc/cpuinfo: what int8 can gain at most on this
-machine. Accuracy depends on the weights, so this is measured at the width the pipeline trained
-(models.<network>.width); `python -m benchmarks.inference` times the study-width networks."""
+docs/performance.md, "What each benchmark measures and records" and "int8 on the trained networks", has the details.
+"""
 
 from __future__ import annotations
 

@@ -1,28 +1,10 @@
-"""Real time (thesis Sec. V-B): frames per second of the robot's whole path, frame read -> networks ->
-CoM policy, against the 30 fps of its Kinect v1 camera.
+"""Real time (Sec. V-B): frames per second of the robot's whole path against its camera's 30 fps.
 
     python -m benchmarks.realtime [--networks segnet_roughness,enet_roughness] [--paths eager,folded,compiled,aot,onnx]
         [--reading ahead,inline] [--size 192x384] [--frame 256x512] [--runs 600] [--max-seconds 120]
-        [--warmup 5] [--threads N] [--out reports/benchmarks/realtime.json]
-
-Per network (the study's full width, 6 classes, untrained weights with seeded BN statistics: time
-does not depend on the weights) and path (eager PyTorch; BN folded into the convolutions, App. A;
-the folded network compiled by torch.compile or ahead of time by AOTInductor, src.inference.compiled,
-compiling in the warm-up frames;
-the folded network exported to ONNX as stage export_model does and run by onnxruntime), frames come
-from a synthetic MJPG video written to a temporary file, so reading and decoding are in the path.
-Each frame goes through src.inference.pipeline, the code `python -m src.inference` runs: frames read
-ahead by a thread of their own (src.inference.read_ahead: decoding the next frame overlaps this one's
-network; --reading inline reads each in turn, for comparison), ROI crop (the bottom 192x384 of a 256x512
-frame), resize to --size (a no-op at the defaults), network + confidence rule, observe + CoMPolicy.step.
-Warm-up frames, then up to --runs timed frames per path, the paths of a network interleaved frame by frame
-in an order shuffled each round (a slow spell of the machine lands on all of them alike; each path reads
-its own pass of the video), a path stopping early when it has used --max-seconds, so a slow network does
-not take the afternoon ("frames" says how many): the median, min and max ms and the fps of the median per
-stage (read: decoding; wait: what the path waited for the frame) and in total, with the total's 99th
-percentile, judged against the camera's frame period (33.3 ms). Torch, onnxruntime
-(intra-op) and OpenCV threads are pinned to --threads and recorded, with the machine and its load
-average (other processes on the same cores slow every path down). Writes --out atomically."""
+        [--warmup 5] [--threads N] [--out FILE]
+docs/performance.md, "What each benchmark measures and records", has the details.
+"""
 
 from __future__ import annotations
 

@@ -3,24 +3,7 @@
     python -m benchmarks.roughness_diagnosis [--data data/roughness] [--weights models/seg/segnet/model.pt]
                                              [--epochs 16] [--out reports/benchmarks/roughness_diagnosis.json]
 
-Three measurements, all on the val split, RMSE over the valid pixels divided by the predict-the-
-training-mean baseline's (the unit of the Table B.4 targets):
-
-1. What the image shows. Patches sorted by their mean ground-truth roughness, in eight equal groups:
-   each group's mean image detail (mean Sobel gradient magnitude of the grey image). Where detail
-   stops rising with roughness, no regressor on the image can tell those patches apart.
-2. What a linear read-out reaches, per pixel, least squares: from the frozen network's features at
-   the tap (bilinearly upsampled, plus their patch means) and from hand-made local image statistics
-   (gradient, |Laplacian| and grey std, blurred at 3, 7, 15 and 31 px, with squares).
-3. The branch itself, trained on the frozen features as train_roughness trains it (SGD of
-   optimizers.sgd, berHu with roughness_training.berhu_fraction, gradient clipping, the head started at
-   the training mean, the lr schedule per epoch, loop.epoch_sampler's shuffle, the checkpoint rule),
-   once with the deployed settings and once with each suspect changed: the loss (berHu at the study's
-   c = 0.2 max|e|, Euclidean), the target's scale (the loss on mm instead of cm; berHu is homogeneous,
-   so this is 10x the gradient), no clipping, a random head, three times the epochs, Adam. Without
-   augmentation, so that every variant reads the same features, computed once; the deployed training
-   (with augmentation) is in metrics/roughness.json. The train split's own RMSE says whether the branch
-   under- or overfits.
+docs/training.md, "The branch on the embedded data", has the details.
 """
 
 from __future__ import annotations

@@ -1,19 +1,9 @@
-"""Memory over a long run of `python -m src.inference` on a video (the robot streams for hours,
-Sec. V-B): its resident set size, frame by frame, and how much it grew after the warm-up.
+"""Memory over a long run of `python -m src.inference` on a video (Sec. V-B): resident set growth after warm-up.
 
     python -m benchmarks.soak [--model models/deployed/model.pt] [--network enet] [--backend compiled]
-        [--frames 10000] [--warmup-frames 500] [--sample-every 100] [--frame 256x512] [--size 192x384]
-        [--threads N] [--out reports/benchmarks/soak.json]
-
-Writes a synthetic MJPG video of --frames frames (benchmarks.realtime.write_video) and runs the real
-command line on it in a child process, with --jsonl-stdout: each frame's line tells which frame is
-done, and every --sample-every frames the child's VmRSS is read from /proc/<pid>/status (Linux). The
-frames' pictures go to a temporary --out, removed afterwards. --model: a deployed model.pt (stage
-export_model); without it, an untrained full-width --network with params.yaml's roughness_branch (its
-weights do not change what memory it holds). Growth = RSS at the last sample - RSS after the warm-up
-frames (compiling, the allocator's first pools); the slope per 1000 frames is the least-squares fit over
-the samples after the warm-up: a leak shows as a slope, a one-off allocation does not. Target: growth
-<= 5 MB."""
+        [--frames 10000] [--warmup-frames 500] [--sample-every 100] [--frame 256x512] [--size 192x384] [--threads N]
+docs/performance.md, "What each benchmark measures and records", has the details.
+"""
 
 from __future__ import annotations
 

@@ -1,32 +1,10 @@
 """Training steps split into their parts: data loading should stay under 10 % of a training step.
 
     python -m benchmarks.training [--profile default] [--trainings segnet,enet,roughness] [--steps 20]
-        [--warmup 2] [--threads N] [--data data] [--models models]
-        [--out reports/benchmarks/training.json] [override ...]
+        [--warmup 2] [--threads N] [--data data] [--models models] [--out FILE] [override ...]
 
-Each training the pipeline runs is built by the training's own code (src/train/segmentation.py's
-SegmentationTask, src/train/roughness.py's RoughnessTask) from the profile's composed params
-(src.params, checked as src.core.config.Params; overrides such as device=cuda are applied on top):
-segnet and enet as in train_segmentation, and roughness as train_roughness runs the selected branch
-(`optimizer`-`loss` on `roughness_training.network`, on the weights models/seg/<network>/model.pt).
-So the DataLoader (src/train/loop.py's epoch_loader: sampler, batch size, workers), model, loss and
-optimizer are the stage's. --warmup untimed steps, then --steps timed steps in train_epochs' order
-(epochs follow one another when the split runs out). The roughness branch's warm-up is at least one
-epoch: its training keeps the frozen network's taps of every draw without the photometric change
-(src/train/tap_cache.py), so the timed steps are those of its later epochs, where only the photometric
-draws run the frozen layers (`roughness_training.augmentation.photometric_probability=0` as an override
-measures it without). Each step is split into:
-
-    data          waiting on the DataLoader iterator (__getitem__: augmentation, tensors; collate)
-    to_device     the host -> device copy of the batch
-    forward_loss  the forward pass and the loss
-    backward      loss.backward()
-    optimizer     zero_grad, gradient clipping, the optimizer step, loss.item()
-
-(CUDA is synchronised after each part). Per training: ms per step of each part and its share of the
-step, samples/s, and data_loading_share against the target 0.10. Torch threads default to torch's
-own count, as the training stages run; the load average is recorded (other processes on the same
-cores slow every part down, unevenly). Prints a table; writes --out atomically."""
+docs/performance.md, "What each benchmark measures and records", has the details.
+"""
 
 from __future__ import annotations
 

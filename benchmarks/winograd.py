@@ -1,20 +1,10 @@
 """Where Winograd F(2x2, 3x3) pays, and what it costs in accuracy (src/inference/winograd.py).
 
-    python -m benchmarks.winograd [--size 256x512] [--runs 10] [--warmup 2] [--threads N]
-        [--channels IN:OUT,...] [--params params.yaml] [--terrain data/terrain] [--models-dir models]
-        [--out reports/benchmarks/winograd.json]
+    python -m benchmarks.winograd [--size 256x512] [--runs 10] [--warmup 2] [--threads N] [--channels IN:OUT,...]
+        [--params params.yaml] [--terrain data/terrain] [--models-dir models] [--out FILE]
 
-Layers: every distinct 3x3 convolution of the study-width SegNet (App. B.1.2) at --size (--channels:
-only those of the given in:out channels), as (in, out channels, height, width) with its count, timed
-as a compiled conv + ReLU (inductor, freezing, channels_last: the `compiled` path) and as its Winograd
-version compiled the same way, interleaved (src/inference/timing.py). Each also records both
-outputs' max |error| against a float64 convolution. This is where src.inference.winograd.pays_off
-comes from: the layers that win are the wide ones.
-
-Trained: the pipeline's trained SegNet (models/seg/segnet/model.pt, params.yaml's width) with EVERY
-supported convolution made a Winograd one (a stricter case than the deployed rule), compiled, against
-the eager network over the whole val split: max |Δ| of the logits, the share of pixels given eager's
-class, and the val scores with the evaluate stage's code; the plain compiled network beside it."""
+docs/performance.md, "Winograd for SegNet's wide layers", has the details.
+"""
 
 from __future__ import annotations
 

@@ -1,32 +1,9 @@
 """The values of our BatchNorm2d after a convolution, from the normalisation layers Caffe has there.
 
-Facts verified in the sources, and the mapping chosen:
-- caffe-segnet's `BN` layer (alexgkendall/caffe-segnet `src/caffe/layers/bn_layer.cpp`, the same in
-  TimoSaemann/caffe-segnet-cudnn5): 2 blobs, scale and shift, each 1xCx1x1; `bn_param { bn_mode }`
-  (caffe.proto: LEARN = 0, the default, INFERENCE = 1). INFERENCE computes y = scale * x + shift;
-  LEARN normalises by the statistics of the current batch (var_eps 1e-9) and then applies
-  scale/shift. SegNet-Tutorial's `Scripts/compute_bn_statistics.py` averages the batch statistics
-  over the training set and folds them in: scale' = scale / sqrt(var + 1e-9),
-  shift' = shift - scale * mean / sqrt(var + 1e-9), and switches bn_mode to INFERENCE. So an
-  INFERENCE file holds only scale' and shift', and a LEARN snapshot only gamma and beta: its
-  statistics are stored nowhere.
-  INFERENCE -> BatchNorm2d weight = scale', bias = shift', running_mean = 0, running_var = 1 - eps:
-  in eval, (x - 0) / sqrt(1 - eps + eps) * scale' + shift' = scale' * x + shift' (exact up to float32
-  rounding of 1 - eps + eps, ~6e-8). In train mode PyTorch renormalises by batch statistics and
-  applies scale'/shift' as gamma/beta, as caffe-segnet does when such weights are fine-tuned with a
-  training prototxt (bn_mode LEARN, the default, as in SegNet-Tutorial's `Models/segnet_train.prototxt`).
-  LEARN (a training prototxt) is refused, there being no statistics to take, unless `learn_bn`: then
-  gamma/beta with running statistics 0/1, to be re-estimated before evaluating (the report says so).
-- BVLC `BatchNorm` (BVLC caffe `src/caffe/layers/batch_norm_layer.cpp`): 3 blobs, mean and variance
-  sums (C) and the moving-average factor (1); with global statistics (the TEST-phase default, or
-  `use_global_stats: true`) it uses mean = blob0 / f, var = blob1 / f with f = blob2[0], f == 0
-  giving 0, then y = (x - mean) / sqrt(var + eps), eps = batch_norm_param.eps (default 1e-5). A
-  following `Scale` applies gamma (blob 0) and, with `bias_term` (default false), beta (blob 1).
-  -> weight = gamma, bias = beta, running_mean = mean, running_var = var + eps_caffe - eps_torch; where
-  that would be negative (a channel with var < 1e-5 - eps_caffe) running_var = 0 and the weight
-  absorbs the difference, weight = gamma * sqrt(eps_torch / (var + eps_caffe)): eval-exact either way.
-- VGG16 has no BN: the encoder's BatchNorm2d are set to the identity (weight 1, bias 0, mean 0,
-  var 1 - eps) and only the encoder is written (the decoder keeps its own initialisation)."""
+caffe-segnet's BN (INFERENCE): weight = scale', bias = shift', mean 0, var 1 - eps; BVLC BatchNorm + Scale:
+mean, var + eps_caffe - eps_torch (clamped at 0, the weight absorbing the rest); VGG16: the identity.
+docs/networks.md, "What the importer reads, and where each fact was checked", has the sources and formulas.
+"""
 
 from __future__ import annotations
 

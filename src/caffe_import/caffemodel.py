@@ -1,30 +1,9 @@
-"""A `.caffemodel` (a binary protobuf `NetParameter`) read by a small wire-format reader, and the
-layers' blobs fetched and shaped for the import. Only what the import maps is decoded; every other
-field is skipped.
+"""A `.caffemodel` (a binary protobuf `NetParameter`) read by a small wire-format reader, and the layers' blobs.
 
-Facts verified in the sources (BVLC caffe `src/caffe/proto/caffe.proto`, the same numbers in
-alexgkendall/caffe-segnet's and TimoSaemann/caffe-segnet-cudnn5's copies):
-- NetParameter: name = 1, layers = 2 (V1LayerParameter, deprecated), input = 3, input_dim = 4,
-  input_shape = 8 (BlobShape), layer = 100 (LayerParameter).
-- LayerParameter: name = 1, type = 2 (string), bottom = 3, top = 4, blobs = 7 (BlobProto).
-- V1LayerParameter: layer = 1 (a V0LayerParameter: the pre-2014 format, refused here), bottom = 2,
-  top = 3, name = 4, type = 5 (enum LayerType), blobs = 6.
-- V1LayerParameter.LayerType numbers (CONVOLUTION = 4, POOLING = 17, RELU = 18, ...; `V1_LAYER_TYPES`)
-  and the type strings Caffe upgrades them to (BVLC `src/caffe/util/upgrade_proto.cpp`,
-  UpgradeV1LayerType). The V1 enum has no BN or Upsample: those exist only as `layer` strings.
-- BlobProto: num = 1, channels = 2, height = 3, width = 4 (int32, the legacy 4-D shape), data = 5
-  (float, [packed = true]), diff = 6, shape = 7 (BlobShape), double_data = 8 (double, packed; BVLC
-  only, absent from caffe-segnet's proto). BlobShape: dim = 1 (int64, packed).
-- A caffemodel is what `Net::ToProto` writes: each layer's LayerParameter copied whole, blobs
-  appended (caffe-segnet `include/caffe/layer.hpp`, Layer::ToProto), so it also holds the layer
-  parameters of the net that saved it, which need not be the net it is used with (see the package
-  docstring).
-
-The reader accepts both encodings a decoder must (packed and unpacked repeated scalars, several
-packed chunks of one field) and fails with a one-line `DataError(path, problem)` on a truncated file
-or a byte sequence that is not protobuf. Nothing is allocated from what a length or a shape claims:
-a length-delimited field must fit in its message (else the file is truncated), and a blob's dims
-must multiply (as Python integers, no overflow) to the number of values it holds."""
+Field numbers are BVLC caffe.proto's: NetParameter layers 2 (V1), layer 100; LayerParameter name 1, type 2,
+bottom 3, top 4, blobs 7; BlobProto data 5 (packed), shape 7; every field not mapped is skipped.
+docs/networks.md, "What the importer reads, and where each fact was checked", has the full list and sources.
+"""
 
 from __future__ import annotations
 

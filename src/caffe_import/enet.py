@@ -1,51 +1,9 @@
-"""TimoSaemann/ENet's Caffe model (the ENet whose weights the thesis names as open source, App. B.1.2;
-Cityscapes, 19 classes) as our ENet(layout="caffe"), without Caffe: `load_caffe_enet`.
+"""TimoSaemann/ENet's Caffe model (App. B.1.2; Cityscapes, 19 classes) as our ENet(layout="caffe"): `load_caffe_enet`.
 
-Facts verified in TimoSaemann/ENet (prototxts/enet_deploy.prototxt, enet_deploy_final.prototxt,
-scripts/create_enet_prototxt.py, BN-absorber-enet.py, compute_bn_statistics.py, test_segmentation.py):
-- Layer names: the initial block conv0_1 (3x3/2 pad 1, bias) and pool0_1 (2x2/2), concat0_1, bn0_1
-  over the 16 channels, prelu0_1. Bottleneck b of stage s: conv{s}_{b}_0 (1x1; 2x2/2 when b = 0 in
-  stages 1-2), conv{s}_{b}_1 (3x3, dilated, or conv{s}_{b}_1_a 5x1 then conv{s}_{b}_1 1x5, each with
-  `pad: 1`), conv{s}_{b}_2 (1x1), each followed by bn{s}_{b}_{m} and prelu{s}_{b}_{m} (in stages 4-5
-  ReLU layers under the same names), drop{s}_{b}_3 after bn{s}_{b}_2, eltwise{s}_{b}_4 and
-  prelu{s}_{b}_4. Downsampling (b = 0, stages 1-2): pool{s}_0_4 (with a mask top) -> conv{s}_0_4 (1x1)
-  -> bn{s}_0_4 as the shortcut. Upsampling (b = 0, stages 4-5): deconv{s}_0_1 (2x2/2, bias) in the
-  middle; the shortcut conv{s}_0_4 -> bn{s}_0_4 -> upsample{s}_0_4 (scale 2, by pool2_0_4_mask /
-  pool1_0_4_mask). Stage 3 has no downsampling (conv3_1 ... conv3_8); the classifier is
-  deconv6_0_0 (2x2/2, bias, 19 outputs). The internal widths are out / 4.
-- BN is caffe-segnet's `BN` (bn_mode INFERENCE after compute_bn_statistics.py, which folds the
-  statistics into scale/shift as SegNet-Tutorial's does: batchnorm.py).
-- enet_deploy_final.prototxt is BN-absorber-enet.py's output: every Convolution gets a bias
-  (add_bias_to_conv, 0 where it had none), the BN layers are merged into the convolution before
-  them and removed, except bn0_1 (after the concat) and those after a Deconvolution; the dropout
-  layers are removed. Where our convolution has no bias, its bias goes into the BN after it (running
-  mean - bias, exact), which is the identity where Caffe has no BN left.
-- Dropout: drop layers are Python layers, spatial_dropout.SpatialDropoutLayer (caffe-enet's
-  python/spatial_dropout.py, by the same author; read in a copy, the submodule is not in the
-  repository): any phase but TRAIN multiplies by 1 / (1 - p), at test time too, as the deploy
-  prototxt's param_str `'phase': 'TEST'` has it. That factor goes into the BN before it. (The
-  absorber meant to fold those factors into the convolutions, but its drop_absorber_weights
-  returns inside its loop, after the first, drop1_0_3: so the two published forms need not compute
-  the same function. Inferred from the script, not checked on the published files; each form is
-  imported as Caffe runs it.) A BVLC `Dropout` layer is the identity at test time.
-- PReLU: one slope per channel (channel_shared false, Caffe's default); a shared one broadcasts.
-- Input: test_segmentation.py feeds cv2.imread's image (BGR, 0-255, float32) resized to the input
-  blob, with no mean and no scale; the training data layer (DenseImageData) has no transform_param:
-  `caffe_bgr`.
-- Sizes: the Input layer declares 1x3x512x1024. The 2x2/2 convolution of a downsampling block
-  floors an odd size and its pooling ceils it, and Eltwise needs both equal: Caffe runs the net only
-  where the half size is divisible by 4 (multiples of 8), and gives 2 x ceil(H/2) rows out. The
-  5x1 / 1x5 with `pad: 1` on both axes: H - 2 rows and W + 2 columns, then H x W again, i.e. the
-  same-padded pair with the 5x1's output rows 0 and H - 1 set to its bias (the `caffe` layout's
-  padding reproduces it as it is). Our caffe layout runs any size (src/models/enet.py); the report
-  notes a declared size Caffe itself could not run.
-
-Every layer is matched by name, type and bottoms, and its prototxt parameters (num_output, kernel,
-stride, pad, dilation, group, bias_term, pooling, Upsample scale, Eltwise SUM, Concat axis) against
-our module; a prototxt layer the walk does not reach, a type we cannot map, a layer missing from
-the caffemodel, a blob of the wrong shape: a one-line DataError naming the file and the layer. The
-prototxt's parameter counts (shapes.implied_sizes) and the classifier's, which the class count sets,
-are checked against MAX_PARAMETERS before anything is allocated; the rest of this ENet is fixed."""
+Every layer is matched by name, type, bottoms and prototxt parameters against our module.
+docs/networks.md, "Published ENet weights" and "TimoSaemann/ENet's layers", has the layer names, the
+dropout and merged-BN forms, and the sizes Caffe runs.
+"""
 
 from __future__ import annotations
 

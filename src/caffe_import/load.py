@@ -1,21 +1,9 @@
-"""The import itself: a Caffe SegNet (SegNet-Tutorial's layout) or the Caffe VGG16 (its encoder)
-as our SegNet, with a report of what was read; `network` "enet" hands over to enet.py
-(TimoSaemann/ENet's model as our ENet).
+"""The import itself: a Caffe SegNet (SegNet-Tutorial's layout) or the Caffe VGG16's encoder as our SegNet.
 
-- Inputs, as src/models/preprocessing.py has them: SegNet-Tutorial's nets take BGR 0-255 with no mean
-  ("caffe_bgr"; their prototxts have no transform_param), VGG_ILSVRC_16_layers BGR 0-255 minus the
-  ILSVRC mean ("caffe_bgr_mean"); a data layer's transform_param (mean_value, scale) overrides these.
-- Convolution weights are (num_output, channels, kh, kw) in both frameworks and both compute a
-  cross-correlation: copied as they are. Legacy 4-D blob shapes (a bias as 1x1x1xC) are accepted
-  wherever the values fit.
-
-The channel width is read from conv1_1 (num_output / 64), so files of a reduced SegNet(width=...)
-import as well; the class count from the classifier's blob (`classes` different from the file's:
-the classifier is re-initialised, and the report says so).
-
-Nothing is allocated from the files' sizes unchecked: the prototxt's parameter counts
-(shapes.implied_sizes), the classifier blob's dims other than the class count, and the SegNet that
-width and class count make (`segnet_parameters`) are checked against MAX_PARAMETERS first."""
+`network` "enet" hands over to enet.py. The width comes from conv1_1, the class count from the classifier;
+sizes are checked against MAX_PARAMETERS before anything is allocated.
+docs/networks.md, "The Caffe weights, without Caffe", has the details.
+"""
 
 from __future__ import annotations
 

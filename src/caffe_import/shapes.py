@@ -1,25 +1,9 @@
 """The layer geometry this SegNet can hold, and the feature-map sizes through it.
 
-Facts verified in the sources:
-- Convolution (BVLC caffe.proto ConvolutionParameter: kernel_size / pad / stride once, per axis, or
-  as `_h`/`_w`): this SegNet's are 3x3, pad 1, stride 1, dilation 1, group 1.
-- Pooling (caffe-segnet `src/caffe/layers/pooling_layer.cpp`): pooled = ceil((H + 2 pad - k) / s) + 1
-  (reduced by one if the last window would start in the padding), the mask (second top) holding the
-  per-plane flat index h * W + w of each maximum, as our `max_pool_with_indices` (ceil_mode) does.
-- Upsample (caffe-segnet `src/caffe/layers/upsample_layer.cpp`): bottom 0 the values, bottom 1 the
-  mask; output upsample_h x upsample_w when both are given, else H * scale - pad_out_h (likewise W;
-  scale_h/scale_w may replace scale); each value is written at its mask index of the output plane.
-  Our unpooling restores the size the pool saw, so each Upsample's output must equal its pool's
-  input size: checked at the prototxt's input size (input_shape / input_dim / an Input or MemoryData
-  layer; otherwise the size the explicit upsample_h/w imply), a mismatch an error naming the layer.
-- Parameters a layer allocates (BVLC `src/caffe/layers/`): Convolution (base_conv_layer.cpp) a
-  weight num_output x channels / group x kernel_h x kernel_w, Deconvolution channels x num_output /
-  group x kernel_h x kernel_w, and a bias of num_output when bias_term (the default); InnerProduct
-  (inner_product_layer.cpp) num_output x the input's channels x height x width, and a bias of
-  num_output; BatchNorm (batch_norm_layer.cpp) 2 x channels + 1; Scale (scale_layer.cpp) channels,
-  twice with bias_term; PReLU (prelu_layer.cpp) channels, or 1 when channel_shared; caffe-segnet's BN
-  (bn_layer.cpp) scale and shift, 2 x channels. `implied_sizes` counts them from the prototxt alone,
-  before any blob is read, and refuses a net over MAX_PARAMETERS."""
+Pooling (caffe-segnet pooling_layer.cpp): ceil((H + 2 pad - k) / s) + 1; Upsample (upsample_layer.cpp):
+upsample_h x upsample_w, else H * scale - pad_out_h; `implied_sizes` counts the parameters before any blob.
+docs/networks.md, "What the importer reads, and where each fact was checked", has the details.
+"""
 
 from __future__ import annotations
 

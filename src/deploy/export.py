@@ -1,29 +1,9 @@
-"""ONNX export of the study's networks for deployment: the trained segmentation + roughness model
-runs on the CENTAURO robot (thesis Sec. V.B, where it takes a 192x384 bottom crop instead of the
-256x512 training size) with batch norm merged into the convolutions (App. A, Table A.1: `--fold`).
-`export_onnx` writes the graph atomically and checks it; the CLI also measures it against PyTorch.
+"""ONNX export of the study's networks for the robot (Sec. V-B), batch norm optionally folded (App. A).
 
-PyTorch has no ONNX translation for max_unpool2d (pytorch/pytorch#25088), so the networks unpool
-with a scatter (`src.models.layers.unpool`, exported as ScatterElements) fed by the max-pooling
-indices. ONNX MaxPool numbers those indices over the whole (N, C, H, W) tensor and PyTorch within
-each (n, c) plane, and both exporters subtract the plane offsets in the graph (a second, 1x1 MaxPool
-yields them), which tests/models/test_export.py checks with batch 2 and several channels.
+    python -m src.deploy.export --model segnet --out segnet.onnx [--num-classes 6] [--width 1.0]
+        [--size 256x512 | --height 256 --width-px 512] [--checkpoint ckpt.pt] [--fold] [--dynamic]
 
-Exporter: the TorchScript-based one (`torch.onnx.export(..., dynamo=False)`), deprecated in favour
-of the torch.export-based one but chosen knowingly: it exports each network here in about a second
-and makes batch, height and width dynamic for all five, where torch.export cannot handle ENet's
-ceil-mode sizes symbolically. `dynamo=True` (CLI `--dynamo`) selects the newer exporter: the same
-results with fixed shapes, dynamic shapes for SegNet and FCN-8s only. With a fixed size the
-TorchScript exporter writes unpool's zero canvases out in full; `compact_uniform_constants` turns
-them back into ConstantOfShape nodes (a full SegNet file: 112 MB of weights instead of 173 MB).
-
-Parity: onnxruntime and PyTorch agree to about 1e-7, except where rounding flips the argmax of a
-2x2 window whose two largest values lie within ~1e-7 of each other: the unpooled value then lands
-one pixel off, a local difference of the size of the activations (now and then on full-size
-networks at 256x512). The CLI therefore also reports the share of values off by more than 1e-4.
-
-CLI: python -m src.deploy.export --model segnet --out segnet.onnx [--num-classes 6] [--width 1.0]
-     [--size 256x512 | --height 256 --width-px 512] [--checkpoint ckpt.pt] [--fold] [--dynamic]
+docs/networks.md, "BN folding and ONNX export", has the details.
 """
 
 from __future__ import annotations

@@ -1,29 +1,9 @@
-"""The deployed network behind one interface: `predict(images) -> (labels, roughness_cm)` for a
-batch of RGB images (N, 3, H, W) float32 in [0, 1], labels (N, H, W) 0..6 after the study's
-confidence rule (Sec. III-A: max softmax probability below the threshold -> 6 unlabelled) and
-roughness (N, H, W) in cm. Any H x W: the networks are fully convolutional.
+"""The deployed network behind one interface, `predict(images) -> (labels, roughness_cm)`, on four backends.
 
-- `PyTorchBackend`: models/deployed/model.pt (src.deploy.deployed.load_deployed), BN folded into the
-  convolutions as on the robot (App. A), with the confidence rule in the network's forward
-  (src.evaluation.confidence.WithConfidenceRule: the compiled backends fuse it into their kernels).
-- `CompiledBackend`: the same, the folded network compiled by torch.compile (src.inference.compiled:
-  inductor with freezing, channels_last, Winograd for the wide convolutions); the first frame
-  of each size compiles.
-- `AheadOfTimeBackend`: the folded network compiled ahead of time by AOTInductor
-  (src.inference.compiled.AheadOfTimeNetwork: no Dynamo guards or Python between the kernels, the
-  fastest fp32 path for ENet on the CPU); the first frame of each size compiles.
-- `OnnxBackend`: models/deployed/model.onnx (written beside model.pt by stage export_model, BN
-  folded, dynamic sizes) through onnxruntime on the CPU; the same confidence rule
-  (labels_from_logits) on its logits. An ONNX graph carries no threshold or class count, so they are
-  read from summary.json beside it (stage export_model writes it with model.pt's metadata), or else
-  from model.pt beside it; without either the file is refused.
-
-Every backend refuses at load a model whose weights or outputs are not finite (check_finite: the
-weights, then one forward pass on a fixed probe image): NaN logits would make every pixel sand and
-NaN roughness an empty summary, and the policy would decide on them.
-
-`open_backend(path, backend)` picks the file: --model names the deployed model by either of its two
-files, --backend the one that runs (auto: the file named)."""
+PyTorchBackend, CompiledBackend (torch.compile), AheadOfTimeBackend (AOTInductor) run model.pt, BN folded
+(App. A); OnnxBackend runs model.onnx; `open_backend(path, backend)` picks one; all refuse non-finite models.
+docs/robot.md, "Running the model on images and video", has the details.
+"""
 
 from __future__ import annotations
 

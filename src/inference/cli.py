@@ -1,31 +1,10 @@
-"""Run the deployed model on an image, a folder of images or a video, the way the robot runs it on
-its camera stream (thesis Sec. V-B/V-C): per frame the ROI in front of the wheels (the bottom
-192x384 of a 256x512 frame, scaled for other sizes), the network at --size, the CoM policy.
+"""Run the deployed model on an image, a folder of images or a video, as the robot does (Sec. V-B/V-C).
 
     python -m src.inference INPUT --model models/deployed/model.pt [--out DIR] [--force] [--size 192x384]
         [--backend auto|pytorch|compiled|aot|onnx] [--jsonl-stdout] [--params params.yaml]
         [--allow-drops] [--max-pixels N] [--debug]
-
-INPUT: an image file (.png .jpg .jpeg .bmp .tif .tiff .webp), a folder of them (sorted by name; other
-entries are counted and reported), or a video file FFmpeg can read (PyAV). --model: models/deployed/model.pt
-or model.onnx (the pair stage export_model writes); --backend picks which of the two runs (auto: the
-file named; the ONNX graph takes its threshold and class count from summary.json beside it); compiled
-runs model.pt through torch.compile, aot through AOTInductor (the fastest fp32 paths on a CPU; the first
-frame of each size compiles).
-
-Writes, under --out (default outputs/infer/<INPUT name>/, never left half-written): per frame
-NNNNNN_labels.png (class overlay on the ROI, the report's colours) and NNNNNN_roughness.png (heat map,
-magma, fixed scale 0..1 cm), frames.jsonl (one JSON line per frame), run.json (what ran on what, and
-every frame dropped, with why) and .tsre-manifest.json (the names written). A folder --out that holds
-anything this command did not write is refused unless --force, which replaces only this command's own
-files there (src.core.owned_folder). Stdout: one summary line; with --jsonl-stdout each frame's JSON line
-as it is produced instead (the summary then goes to stderr). A progress bar goes to stderr when it is
-a terminal.
-
-Bad input: one line `error: <path>: <what>` on stderr and exit code 1 (--debug adds the traceback).
-A folder's images that cannot be used, and a video's frames that do not decode, are dropped: the
-other frames are processed and written, run.json lists the dropped ones, and the exit code is 1 unless
---allow-drops. A model whose weights or outputs are not finite is refused before any frame."""
+docs/robot.md, "Running the model on images and video", has the details.
+"""
 
 from __future__ import annotations
 

@@ -1,19 +1,9 @@
-"""Frames for inference: one image file, a folder of images (sorted by name) or a video file (PyAV,
-FFmpeg's decoders). Each frame is an HxWx3 RGB uint8 array with its index, where it came from (the
-file name, or the frame's position in the video) and how long reading it took.
+"""Frames for inference: one image file, a folder of images (sorted by name) or a video file (PyAV).
 
-Nothing bad reaches the network, and nothing is dropped unseen:
-- only regular files and folders are read (a named pipe would block forever);
-- an image is read by src.data.images (pixel count checked from the header, JPEG decoded strictly);
-- a frame smaller than MIN_FRAME_SIDE on a side is refused: its ROI would be a few pixels blown up;
-- a video is decoded with FFmpeg's error detection set to fail on damage (`err_detect=explode`), so
-  a damaged packet is a failed frame, never a frame of concealment garbage; frames the container
-  announces but that never decode are counted as missing.
-
-A single image that fails is a one-line DataError. A folder's or a video's failed frames are listed in
-`FrameSource.failed` as the frames are read, and the frames around them go on; only a source with no
-good frame at all is an error, before any output exists. Entries of a folder that are not image files
-(by extension) are listed in `FrameSource.skipped`."""
+Each frame is an HxWx3 RGB uint8 array with its index, its origin and its read time; failed frames are
+listed in `FrameSource.failed`, non-image entries in `FrameSource.skipped`.
+docs/robot.md, "Running the model on images and video", has the rules.
+"""
 
 from __future__ import annotations
 
