@@ -6,6 +6,7 @@ The build is the session's one (tests/pipeline/conftest.py: smoke_build); the ex
 from __future__ import annotations
 
 import json
+import math
 import sys
 
 import pytest
@@ -52,9 +53,6 @@ def test_dvc_repro_builds_the_data_stages_then_does_nothing(smoke_build):
     assert set(headline) == {"segnet", "enet", "roughness", "robot", "fps"}
     assert headline["fps"] == {"segnet_roughness": None}     # the smoke profile times no network at the robot's crop
     assert "<html" in (repository_copy / "reports/index.html").read_text(encoding="utf-8")
-    for name in PIPELINE_EXPERIMENTS:
-        table = (repository_copy / "experiments" / name / "summary.csv").read_text(encoding="utf-8")
-        assert table.count("\n") >= 3, name                    # a header and two or more settings
     camera = json.loads((repository_copy / "metrics/camera.json").read_text())
     assert camera["photos"] == 3 and set(camera["models"]) == {"segnet", "enet"}
     networks = (repository_copy / "experiments/networks/results.csv").read_text(encoding="utf-8").splitlines()
@@ -64,6 +62,22 @@ def test_dvc_repro_builds_the_data_stages_then_does_nothing(smoke_build):
     second = run([sys.executable, "-m", "dvc", "repro"], repository_copy)
     assert "Running stage" not in second
     assert "up to date" in second
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", PIPELINE_EXPERIMENTS)
+def test_each_experiment_stage_summarises_its_settings_over_the_seeds(smoke_build, name):
+    """The experiment stages of the build (tests/train/test_experiments.py runs the others through the CLI)."""
+    import pandas as pd
+
+    table = smoke_build.repository / "experiments" / name
+    results, summary = pd.read_csv(table / "results.csv"), pd.read_csv(table / "summary.csv")
+    seeds = json.loads((table / "sweep.json").read_text())["seeds"]
+    assert results["error"].isna().all(), results["error"].tolist()
+    assert seeds >= 2 and len(results) == seeds * len(summary) >= 4 and (summary["seeds"] == seeds).all()
+    assert summary["reference"].sum() == 1
+    metric = "val_mean_iou" if summary["val_mean_iou_mean"].notna().all() else "val_rmse"
+    assert summary[f"{metric}_mean"].map(math.isfinite).all() and summary[f"{metric}_std"].map(math.isfinite).all()
 
 
 @pytest.mark.slow

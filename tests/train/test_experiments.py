@@ -1,7 +1,8 @@
 """The study's experiments (conf/experiment/*.yaml, `python -m src.sweep +experiment=<name>`): each
 composes into a valid sweep over its thesis figure's settings and the seeds; the summary over the
 seeds (src/train/sweep_summary.py) against hand-computed means, standard deviations and paired
-p-values; and one smoke run of each experiment (slow)."""
+p-values; and a smoke run through the CLI of each experiment that no pipeline stage runs, and of one that
+a stage runs (slow; tests/pipeline/test_pipeline.py checks the stages' tables)."""
 
 from __future__ import annotations
 
@@ -18,12 +19,15 @@ from hydra.core.global_hydra import GlobalHydra
 from omegaconf import OmegaConf
 
 from src.core.config import SweepParams, as_settings
+from src.core.config.training import PIPELINE_EXPERIMENTS
 from src.statistics import same_value
 from src.train.sweep import CONFIG_DIR
 from src.train.sweep_summary import summarise
 from tests.helpers import REPOSITORY
 
 EXPERIMENTS = sorted(path.stem for path in (CONFIG_DIR / "experiment").glob("*.yaml"))
+# Run here through `python -m src.sweep`: those no stage runs, and one that a stage runs too.
+CLI_RUNS = sorted({name for name in EXPERIMENTS if name not in PIPELINE_EXPERIMENTS} | {"augmentation"})
 FIGURES = {"networks": "Fig. 2", "roughness_grid": "Table B.4", "augmentation": "Fig. 4", "segmentation_lr": "Fig. B.4",
            "freeze": "Fig. C.3", "skip": "Fig. B.6", "kernel_lr": "Fig. B.7", "features": "Fig. 6",
            "tap": "Sec. III-B", "block": "App. B.2.2", "enet_branch": "real time (ENet + roughness)",
@@ -134,15 +138,13 @@ def workspace(tmp_path_factory, tiny_segmentation_workspace) -> Path:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", EXPERIMENTS)
+@pytest.mark.parametrize("name", CLI_RUNS)
 def test_each_experiment_runs_and_summarises_its_settings_over_the_seeds(workspace, smoke_data, name):
     command = [sys.executable, "-m", "src.sweep", f"+experiment={name}", "profile=smoke", "experiments.seeds=2",
                "segmentation_training.epochs=1", "roughness_training.epochs=1", "optimizer=sgd", "loss=berhu",
                f"hydra.sweep.dir={workspace / 'jobs' / name}", f"sweep.terrain_dir={smoke_data / 'terrain'}",
                f"sweep.roughness_dir={smoke_data / 'roughness'}", f"sweep.camera_dir={smoke_data / 'camera'}",
                f"sweep.reports_dir={workspace / 'reports'}"]
-    if name == "roughness_grid":
-        command = [part for part in command if part not in ("optimizer=sgd", "loss=berhu")]
     environment = {**os.environ, "OMP_NUM_THREADS": "1", "HYDRA_FULL_ERROR": "1", "TSRE_REUSE": "0",
                    "PYTHONPATH": os.pathsep.join(filter(None, [str(REPOSITORY), os.environ.get("PYTHONPATH")]))}
     result = subprocess.run(command, cwd=workspace, capture_output=True, text=True, timeout=600, env=environment)
@@ -152,7 +154,6 @@ def test_each_experiment_runs_and_summarises_its_settings_over_the_seeds(workspa
     assert results["error"].isna().all(), results["error"].tolist()
     assert len(results) == 2 * len(summary) and (summary["seeds"] == 2).all()
     assert summary["reference"].sum() == 1
-    metric = "val_mean_iou" if "segmentation" in result.stdout.split("Launching")[0] or name in (
-        "networks", "augmentation", "segmentation_lr", "freeze", "deployed_seeds") else "val_rmse"
+    metric = "val_mean_iou" if summary["val_mean_iou_mean"].notna().all() else "val_rmse"
     for _, row in summary.iterrows():
         assert math.isfinite(row[f"{metric}_mean"]) and math.isfinite(row[f"{metric}_std"])
