@@ -3,7 +3,11 @@
 OMP_WAIT_POLICY=PASSIVE (unless set): torch's OpenMP threads sleep instead of spinning when they wait,
 here and in every process the tests start (stages, dvc, scripts). Same threads, same bytes; on the CI
 machine's two shared cores a spinning thread steals the core its partner needs and the smoke trainings
-ran several times slower (a smoke `dvc repro` took 319 s instead of 85 s with another process busy)."""
+ran several times slower (a smoke `dvc repro` took 319 s instead of 85 s with another process busy).
+
+TSRE_WORKERS=1 (unless set): the data stages run in one process, here and in every process the tests
+start. `make test`'s two pytest workers already use both cores; a stage's own workers would only add
+their start-up. tests/data/test_parallel.py asks for two workers where it compares them with one."""
 
 from __future__ import annotations
 
@@ -17,6 +21,7 @@ if "torch" in sys.modules:        # libgomp reads the setting when torch loads i
     warnings.warn("torch was imported before tests/conftest.py: OMP_WAIT_POLICY=PASSIVE applies to subprocesses only",
                   stacklevel=1)
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+os.environ.setdefault("TSRE_WORKERS", "1")
 
 from pathlib import Path  # noqa: E402
 

@@ -62,7 +62,8 @@ def test_each_stage_command_is_python_that_names_its_stage_function(stage, defau
     assert f"from stages.{module} import " in command and "peak_rss_kib=" in command
 
 
-def test_a_run_writes_a_record_per_stage_and_factor(tmp_path, capsys):
+def test_a_run_writes_a_record_per_stage_and_factor(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("TSRE_WORKERS", "2")                 # the data stages on workers, whose memory is recorded
     out = tmp_path / "scaling.json"
     report = scaling.main(["--profile", "smoke", "--factors", "1,2", "--stages", "synthesize,build_roughness",
                            "--out", str(out)])
@@ -70,8 +71,7 @@ def test_a_run_writes_a_record_per_stage_and_factor(tmp_path, capsys):
     assert [(r["factor"], r["stage"]) for r in report["records"]] == [
         (1, "synthesize"), (1, "build_roughness"), (2, "synthesize"), (2, "build_roughness")]
     assert all(r["seconds"] > 0 and r["peak_rss_mib"] > 0 for r in report["records"])
-    if report["workers"] > 1:                              # the data stages ran on workers, measured apart
-        assert all(r["worker_peak_rss_mib"] > 0 for r in report["records"])
+    assert report["workers"] == 2 and all(r["worker_peak_rss_mib"] > 0 for r in report["records"])
     patches = [r["summary"] for r in report["records"] if r["stage"] == "synthesize"]
     assert patches[0] != patches[1]                        # twice the patches at 2x
     assert [row["stage"] for row in report["summary"]] == ["synthesize", "build_roughness"]
