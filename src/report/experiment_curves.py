@@ -120,18 +120,22 @@ def curve_figure(sweep: Sweep, shown: CurveFigure) -> FigureImage:
                        f"deviation. {last_epoch_phrase(bands)}", uri, f"{shown.axis} per epoch, per setting")
 
 
-def init_figure(inputs: ReportInputs) -> FigureImage:
-    """Fig. C.2: the network fine-tuned from each initial weights file, mean IoU per epoch over the seeds."""
+def init_figures(inputs: ReportInputs) -> dict[str, FigureImage]:
+    """Fig. C.2 where compare_init trained: the network fine-tuned from each initial weights file, mean IoU
+    per epoch over the seeds (none where it had fewer than two files)."""
+    if not inputs.init_comparison["trained"]:
+        return {}
     found = bands(inputs.init_seed_curves.assign(start=lambda frame: "from " + frame["name"]), ["start"],
                   "val_mean_iou")
     network = thesis.NETWORK_TITLES.get(inputs.init_comparison["network"], inputs.init_comparison["network"])
-    return FigureImage("figure-c2", f"{network}: validation mean IoU per epoch from each initial weights file",
-                       "Fig. C.2", f"stage compare_init → {INIT_MODELS}/curves.csv",
-                       "The thesis's Fig. C.2: SegNet fine-tuned from Cityscapes weights does better than from "
-                       "SUN-RGBD's, an indoor dataset less related to terrain. Here: each file's mean over the seeds, "
-                       "the band ± one sample standard deviation (the table above scores each seed at the epoch its "
-                       f"checkpoint rule kept). {last_epoch_phrase(found)}",
-                       band_plot(found, "validation mean IoU"), "validation mean IoU per epoch per initialisation")
+    figure = FigureImage("figure-c2", f"{network}: validation mean IoU per epoch from each initial weights file",
+                         "Fig. C.2", f"stage compare_init → {INIT_MODELS}/curves.csv",
+                         "The thesis's Fig. C.2: SegNet fine-tuned from Cityscapes weights does better than from "
+                         "SUN-RGBD's, an indoor dataset less related to terrain. Here: each file's mean over the "
+                         "seeds, the band ± one sample standard deviation (the table above scores each seed at the "
+                         f"epoch its checkpoint rule kept). {last_epoch_phrase(found)}",
+                         band_plot(found, "validation mean IoU"), "validation mean IoU per epoch per initialisation")
+    return {figure.key: figure}
 
 
 def experiment_curve_figures(inputs: ReportInputs) -> dict[str, FigureImage]:

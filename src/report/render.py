@@ -11,7 +11,7 @@ from jinja2 import Environment, FileSystemLoader, StrictUndefined
 from src.core import paths
 from src.core.config import Params
 from src.report.convergence import convergence_table
-from src.report.experiment_curves import experiment_curve_figures, init_figure
+from src.report.experiment_curves import experiment_curve_figures, init_figures
 from src.report.experiments import all_experiment_tables
 from src.report.figures import all_figures
 from src.report.inputs import load_inputs
@@ -56,8 +56,7 @@ def build_report(root: Path, params: Params, params_file: Path, report: str = RE
                            *all_experiment_tables(inputs, {key.removeprefix("experiment-") for key in curves})],
         experiment_figures=curves,
         lineage=load_lineage(root),
-        figures={**all_figures(inputs), **({"figure-c2": init_figure(inputs)} if inputs.init_comparison["trained"]
-                                           else {})},
+        figures={**all_figures(inputs), **init_figures(inputs)},
         inputs=inputs.files,
         skipped_by_reason=sorted((skipped.get("by_reason") or {}).items()),
         skipped_files=skipped["files"][:SKIPPED_FILES_SHOWN],

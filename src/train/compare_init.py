@@ -2,8 +2,8 @@
 of init_comparison.weights, over seeds 0 .. experiments.seeds - 1, at the experiments' sizes
 (experiments.segmentation, as every experiment's points) -> models/init/<name>/ (seed 0's training),
 models/init/comparison.json (every seed's kept-epoch scores) and models/init/curves.csv (every seed's
-curve). With fewer than two files given
-there is nothing to compare: comparison.json says which are missing."""
+curve). With fewer than two files given there is nothing to compare: comparison.json says which are
+missing."""
 
 from __future__ import annotations
 
@@ -18,18 +18,10 @@ from src.core.config import Params, as_params
 from src.core.outputs import InitComparison, write_output
 from src.train.experiment import applied, parse_overrides
 from src.train.jobs import segmentation_job
+from src.train.sweep import labelled_histories
 
 SCORES = ("val_mean_iou", "val_class_average_accuracy")
 CURVES_FILE = "curves.csv"      # every seed's history, for the report's band over the seeds
-
-
-def seed_curves(histories: list[tuple[str, int, Path]]):
-    """One row per weights file, seed and epoch: `name`, `seed`, then the history.tsv's columns."""
-    import pandas as pd
-
-    frames = [pd.read_csv(path, sep="\t").assign(name=name, seed=seed) for name, seed, path in histories]
-    curves = pd.concat(frames, ignore_index=True)
-    return curves[["name", "seed", *(column for column in curves.columns if column not in ("name", "seed"))]]
 
 
 def experiment_sized(params: Params) -> Params:
@@ -48,7 +40,7 @@ def compare_init(params: Params) -> dict:
     trained = list(given) if len(given) >= 2 else []
     network, seeds = settings.network, range(params.experiments.seeds)
     results: dict[str, list[dict]] = {}
-    histories: list[tuple[str, int, Path]] = []
+    histories: list[tuple[dict, Path]] = []
     with atomic_directory(paths.INIT_MODELS) as staging:
         for name in trained:
             results[name] = []
@@ -61,7 +53,7 @@ def compare_init(params: Params) -> dict:
                 last = segmentation_job(network, run, paths.TERRAIN, output,
                                         paths.training_checkpoint(paths.INIT_MODELS / f"{name}-seed-{seed}"))
                 results[name].append({"seed": seed, **{key: last[key] for key in SCORES}})
-                histories.append((name, seed, output / "history.tsv"))
+                histories.append(({"name": name, "seed": seed}, output / "history.tsv"))
                 print(f"compare_init: {network} from {name} ({given[name]}), seed {seed}: "
                       f"val mIoU {last['val_mean_iou']:.4f}")
         comparison = {"network": network, "given": list(given),
@@ -69,7 +61,7 @@ def compare_init(params: Params) -> dict:
                       "results": results}
         write_output(staging / paths.INIT_COMPARISON.name, InitComparison, comparison)
         if histories:
-            write_text(staging / CURVES_FILE, seed_curves(histories).to_csv(index=False))
+            write_text(staging / CURVES_FILE, labelled_histories(histories, ["name", "seed"]).to_csv(index=False))
     if not trained:
         print(f"compare_init: nothing to compare ({len(given)} of {len(settings.weights)} weights files given; "
               "set init_comparison.weights.<name>=PATH for two or more)")

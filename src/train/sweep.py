@@ -292,19 +292,25 @@ def html_table(frame, classes: str) -> str:
 TRAINING_DIRS = {"segmentation": "seg", "roughness": "rough"}     # a job's trainings, under its directory
 
 
+def labelled_histories(histories: list[tuple[dict, Path]], labels: list[str]):
+    """Several history.tsv files as one table: one row per file and epoch, each file's `labels` (a
+    dict of column -> value beside its path) first, then the history's columns."""
+    import pandas as pd
+
+    frames = [pd.read_csv(path, sep="\t").assign(**label) for label, path in histories]
+    if not frames:
+        return pd.DataFrame(columns=[*labels, "epoch"])
+    curves = pd.concat(frames, ignore_index=True)
+    return curves[[*labels, *(column for column in curves.columns if column not in labels)]]
+
+
 def training_curves(job_dirs: dict[int, Path]):
     """One row per job, training and epoch: `job`, `part` (segmentation | roughness), then the columns
     of the training's history.tsv (epoch, train_loss, the val metrics). The curves the report draws
     over the seeds."""
-    import pandas as pd
-
-    frames = [pd.read_csv(history, sep="\t").assign(job=job, part=part)
-              for job, directory in job_dirs.items() for part, name in TRAINING_DIRS.items()
-              if (history := directory / name / "history.tsv").is_file()]
-    if not frames:
-        return pd.DataFrame(columns=["job", "part", "epoch"])
-    curves = pd.concat(frames, ignore_index=True)
-    return curves[["job", "part", *(column for column in curves.columns if column not in ("job", "part"))]]
+    return labelled_histories([({"job": job, "part": part}, history) for job, directory in job_dirs.items()
+                               for part, name in TRAINING_DIRS.items()
+                               if (history := directory / name / "history.tsv").is_file()], ["job", "part"])
 
 
 def write_table(rows: list[dict], table_dir: Path, info: dict | None = None, curves=None) -> Path:
